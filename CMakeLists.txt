@@ -1,0 +1,27 @@
+cmake_minimum_required(VERSION 3.25)
+project(crowddrone VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Crowd-robotics server: a crowd steers a simulated quadcopter together")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(CROWDDRONE_BUILD_TESTS "Build the Catch2 tests" ON)
+option(CROWDDRONE_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+
+# Warnings as errors for the project's own code only (never for dependencies).
+add_library(crowddrone_warnings INTERFACE)
+target_compile_options(crowddrone_warnings INTERFACE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Werror>)
+
+add_subdirectory(aggregators)
+add_subdirectory(server)
+
+if(CROWDDRONE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(CROWDDRONE_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,3 @@
+find_package(benchmark REQUIRED)
+add_executable(aggregators_bench aggregators_bench.cpp)
+target_link_libraries(aggregators_bench PRIVATE crowddrone_reference benchmark::benchmark crowddrone_warnings)

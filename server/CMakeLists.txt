@@ -1,0 +1,15 @@
+# The process: command line and its subcommands.
+find_package(nlohmann_json 3 REQUIRED)
+
+add_library(crowddrone_server
+  aggregate_command.cpp
+  cli.cpp)
+add_library(crowddrone::server ALIAS crowddrone_server)
+target_include_directories(crowddrone_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(crowddrone_server
+  PUBLIC crowddrone::aggregators
+  PRIVATE nlohmann_json::nlohmann_json crowddrone_warnings)
+target_compile_definitions(crowddrone_server PRIVATE CROWDDRONE_VERSION="${PROJECT_VERSION}")
+
+add_executable(crowddrone main.cpp)
+target_link_libraries(crowddrone PRIVATE crowddrone::server crowddrone_warnings)

@@ -1,0 +1,88 @@
+// Every aggregator against its naive reference over random vote streams.
+#include <catch2/catch.hpp>
+#include <sstream>
+
+#include "tests/aggregators/reference.hpp"
+#include "tests/aggregators/streams.hpp"
+
+using namespace crowddrone;
+
+namespace {
+
+struct Collect final : agg::DecisionSink {
+  std::vector<ref::TimedDecision> out;
+  void decide(double t_s, agg::Decision d) override { out.push_back({t_s, d}); }
+};
+
+std::string describe(const ref::TimedDecision& d) {
+  std::ostringstream s;
+  s.precision(17);
+  s << "t=" << d.t_s << " (" << d.d.linear << "," << d.d.angular << ")";
+  return s.str();
+}
+
+// Runs one stream through both; returns "" when the decision streams match.
+std::string compare(std::string_view name, const ref::Stream& s) {
+  auto fast = agg::make_aggregator(name, s.params);
+  ref::Reference naive(name, s.params);
+  Collect got;
+  std::vector<ref::TimedDecision> want;
+  for (const ref::StreamEvent& e : s.events) {
+    if (e.leave) {
+      fast->leave(e.t_s, e.member, got);
+      naive.leave(e.t_s, e.member, want);
+    } else {
+      fast->vote(e.t_s, e.member, e.action, got);
+      naive.vote(e.t_s, e.member, e.action, want);
+    }
+  }
+  if (got.out == want) return {};
+  std::size_t i = 0;
+  while (i < got.out.size() && i < want.size() && got.out[i] == want[i]) ++i;
+  std::ostringstream msg;
+  msg << name << ": first difference at decision " << i << " of " << want.size() << ": fast "
+      << (i < got.out.size() ? describe(got.out[i]) : "none") << ", reference "
+      << (i < want.size() ? describe(want[i]) : "none");
+  return msg.str();
+}
+
+}  // namespace
+
+TEST_CASE("every aggregator matches its naive reference on 10,000 random streams", "[aggregators]") {
+  const char* names[] = {"mob", "leader", "majority", "borda", "weighted-borda"};
+  std::size_t events = 0;
+  for (std::uint64_t seed = 1; seed <= 10'000; ++seed) {
+    const ref::Stream s = ref::random_stream(seed);
+    events += s.events.size();
+    for (const char* name : names) {
+      const std::string diff = compare(name, s);
+      if (!diff.empty()) {
+        INFO("seed " << seed << ", crowd " << s.crowd << ", window " << s.params.window_s
+                     << ", alpha " << s.params.alpha << ", w0 " << s.params.w0);
+        FAIL(diff);
+      }
+    }
+  }
+  // The streams must be substantial for the comparison to mean something.
+  CHECK(events > 1'000'000);
+}
+
+TEST_CASE("the comparison detects a wrong aggregator", "[aggregators]") {
+  // Feed the fast Majority a stream and the reference a Borda: they must differ,
+  // or the differential test above could not fail.
+  bool some_differ = false;
+  for (std::uint64_t seed = 1; seed <= 50 && !some_differ; ++seed) {
+    const ref::Stream s = ref::random_stream(seed);
+    auto fast = agg::make_aggregator("majority", s.params);
+    ref::Reference naive("borda", s.params);
+    Collect got;
+    std::vector<ref::TimedDecision> want;
+    for (const ref::StreamEvent& e : s.events) {
+      if (e.leave) continue;
+      fast->vote(e.t_s, e.member, e.action, got);
+      naive.vote(e.t_s, e.member, e.action, want);
+    }
+    some_differ = got.out != want;
+  }
+  CHECK(some_differ);
+}
