@@ -16,8 +16,8 @@ namespace crowddrone::agg {
 enum class Action : std::uint8_t { forward = 0, backward = 1, left = 2, right = 3 };
 
 inline constexpr std::size_t action_count = 4;
-inline constexpr std::array<Action, action_count> all_actions = {
-    Action::forward, Action::backward, Action::left, Action::right};
+inline constexpr std::array<Action, action_count> all_actions = {Action::forward, Action::backward,
+                                                                 Action::left, Action::right};
 
 /// Index of an action into per-action arrays (tallies, counts).
 constexpr std::size_t index(Action a) { return static_cast<std::size_t>(a); }

@@ -52,16 +52,17 @@ class DecisionSink {
 struct Snapshot {
   struct Member {
     MemberId id = 0;
-    double weight = 0.0;        ///< weight in force (Mob and Borda: 1)
+    double weight = 0.0;  ///< weight in force (Mob and Borda: 1)
     bool connected = true;
     bool has_vote_in_window = false;
   };
   std::string aggregator;
-  double t_s = 0.0;                      ///< time of the last call
-  std::optional<MemberId> leader;        ///< Leader only
-  std::array<int, action_count> counts{};  ///< members whose latest vote in the window is each action
+  double t_s = 0.0;                ///< time of the last call
+  std::optional<MemberId> leader;  ///< Leader only
+  std::array<int, action_count>
+      counts{};  ///< members whose latest vote in the window is each action
   std::array<double, action_count> weighted{};  ///< the same, summed by weight
-  std::vector<Member> members;           ///< every member seen so far, by id
+  std::vector<Member> members;                  ///< every member seen so far, by id
 };
 
 class Aggregator {

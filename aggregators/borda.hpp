@@ -11,7 +11,9 @@ namespace crowddrone::agg {
 class RealTimeBorda final : public Aggregator {
  public:
   RealTimeBorda(const Params& p, bool weighted)
-      : params_(p), weighted_(weighted), boundaries_(p.window_s),
+      : params_(p),
+        weighted_(weighted),
+        boundaries_(p.window_s),
         window_(p.window_s, weighted ? p.w0 : 1.0) {}
 
   void advance(double t_s, DecisionSink& out) override;

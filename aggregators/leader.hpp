@@ -32,8 +32,8 @@ class Leader final : public Aggregator {
   struct Member {
     std::array<int, action_count> counts{};  // votes in the window per action
     double weight = 0.0;
-    std::uint32_t epoch = 0;        // bumped on leave: older window entries stop counting
-    std::uint32_t active_pos = 0;   // index in active_ while any count > 0
+    std::uint32_t epoch = 0;       // bumped on leave: older window entries stop counting
+    std::uint32_t active_pos = 0;  // index in active_ while any count > 0
     Action latest = Action::forward;
     bool known = false;
     bool connected = true;

@@ -10,7 +10,7 @@ namespace crowddrone::agg {
 
 namespace {
 constexpr std::array<std::string_view, 5> names = {"mob", "leader", "majority", "borda",
-                                                    "weighted-borda"};
+                                                   "weighted-borda"};
 }
 
 std::span<const std::string_view> aggregator_names() { return names; }

@@ -29,7 +29,7 @@ constexpr OptionSpec aggregate_options[] = {
     {"help", "", "this text"},
 };
 
-constexpr std::size_t max_line_bytes = 64 * 1024;
+constexpr std::size_t max_line_bytes = std::size_t{64} * 1024;
 
 class StdoutSink final : public agg::DecisionSink {
  public:
@@ -126,7 +126,8 @@ int aggregate_command(std::span<const std::string> args) {
       continue;
     }
     last_t = in.t_s;
-    auto [it, inserted] = members.try_emplace(in.worker, static_cast<agg::MemberId>(members.size()));
+    auto [it, inserted] =
+        members.try_emplace(in.worker, static_cast<agg::MemberId>(members.size()));
     if (in.leave)
       aggregator->leave(in.t_s, it->second, sink);
     else

@@ -27,8 +27,8 @@ Options::Options(std::span<const std::string> args, std::span<const OptionSpec> 
       values_[name] = *inline_value;
     } else {
       if (i + 1 >= args.size())
-        throw UsageError("option '--" + name + "' needs a value (" +
-                         std::string(spec->value_name) + ")");
+        throw UsageError("option '--" + name + "' needs a value (" + std::string(spec->value_name) +
+                         ")");
       values_[name] = args[++i];
     }
   }
@@ -66,8 +66,10 @@ std::string describe(std::span<const OptionSpec> specs) {
       left += ' ';
       left += s.value_name;
     }
-    if (left.size() < 26) left.resize(26, ' ');
-    else left += "  ";
+    if (left.size() < 26)
+      left.resize(26, ' ');
+    else
+      left += "  ";
     out += left + std::string(s.help) + "\n";
   }
   return out;

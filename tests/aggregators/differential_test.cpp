@@ -48,7 +48,8 @@ std::string compare(std::string_view name, const ref::Stream& s) {
 
 }  // namespace
 
-TEST_CASE("every aggregator matches its naive reference on 10,000 random streams", "[aggregators]") {
+TEST_CASE("every aggregator matches its naive reference on 10,000 random streams",
+          "[aggregators]") {
   const char* names[] = {"mob", "leader", "majority", "borda", "weighted-borda"};
   std::size_t events = 0;
   for (std::uint64_t seed = 1; seed <= 10'000; ++seed) {

@@ -101,7 +101,8 @@ TEST_CASE("Majority: tie rules", "[aggregators][majority]") {
   CHECK(c.out[3].d == Decision{0, -1});  // right 1.0 beats 0.5
 }
 
-TEST_CASE("Majority: a boundary is applied before a vote at the same time", "[aggregators][majority]") {
+TEST_CASE("Majority: a boundary is applied before a vote at the same time",
+          "[aggregators][majority]") {
   // A votes forward at 1.0. At T = 2 the window (0, 2] holds only A's vote, so
   // w_A = 0.94 * 0.5 + 0.06 * 1/1 = 0.53; B's vote at 2.0 is counted after it
   // with w0 = 0.5: forward 0.53 beats backward 0.5. (Had B's vote been in the
@@ -113,7 +114,8 @@ TEST_CASE("Majority: a boundary is applied before a vote at the same time", "[ag
   CHECK(c.last() == Decision{1, 0});
 }
 
-TEST_CASE("Majority: a member who keeps disagreeing ends with a lower weight", "[aggregators][majority]") {
+TEST_CASE("Majority: a member who keeps disagreeing ends with a lower weight",
+          "[aggregators][majority]") {
   // Members 0-2 vote forward, member 3 backward, every 0.5 s for 60 s. Eq. 6
   // moves the agreeing members towards 3/4 and the disagreeing one towards 1/4.
   for (const char* name : {"majority", "weighted-borda"}) {

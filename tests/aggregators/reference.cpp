@@ -39,12 +39,18 @@ int component(const double score[3]) {
 }  // namespace
 
 Reference::Reference(std::string_view name, agg::Params p) : p_(p) {
-  if (name == "mob") kind_ = Kind::mob;
-  else if (name == "leader") kind_ = Kind::leader;
-  else if (name == "majority") kind_ = Kind::majority;
-  else if (name == "borda") kind_ = Kind::borda;
-  else if (name == "weighted-borda") kind_ = Kind::weighted_borda;
-  else throw std::invalid_argument("reference: unknown aggregator");
+  if (name == "mob")
+    kind_ = Kind::mob;
+  else if (name == "leader")
+    kind_ = Kind::leader;
+  else if (name == "majority")
+    kind_ = Kind::majority;
+  else if (name == "borda")
+    kind_ = Kind::borda;
+  else if (name == "weighted-borda")
+    kind_ = Kind::weighted_borda;
+  else
+    throw std::invalid_argument("reference: unknown aggregator");
 }
 
 std::optional<double> Reference::weight(MemberId m) const {
@@ -73,8 +79,10 @@ std::vector<bool> Reference::connected() const {
 std::vector<std::optional<Action>> Reference::latest_votes_in_window(double T_s) const {
   std::vector<std::optional<Event>> latest(weights_.size());
   for (const Event& e : history_) {
-    if (e.leave) latest[e.m].reset();
-    else latest[e.m] = e;
+    if (e.leave)
+      latest[e.m].reset();
+    else
+      latest[e.m] = e;
   }
   std::vector<std::optional<Action>> out(weights_.size());
   for (std::size_t m = 0; m < latest.size(); ++m)
@@ -86,8 +94,10 @@ std::vector<std::optional<Action>> Reference::latest_votes_in_window(double T_s)
 std::vector<std::array<int, 4>> Reference::counts_in_window(double T_s) const {
   std::vector<std::array<int, 4>> counts(weights_.size(), {0, 0, 0, 0});
   for (const Event& e : history_) {
-    if (e.leave) counts[e.m] = {0, 0, 0, 0};
-    else if (e.t_s > T_s - p_.window_s && e.t_s <= T_s) counts[e.m][agg::index(e.a)] += 1;
+    if (e.leave)
+      counts[e.m] = {0, 0, 0, 0};
+    else if (e.t_s > T_s - p_.window_s && e.t_s <= T_s)
+      counts[e.m][agg::index(e.a)] += 1;
   }
   return counts;
 }

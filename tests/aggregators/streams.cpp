@@ -7,7 +7,9 @@ namespace crowddrone::ref {
 
 Stream random_stream(std::uint64_t seed, std::size_t max_events) {
   std::mt19937_64 rng(seed);
-  auto uniform = [&](double lo, double hi) { return std::uniform_real_distribution<>(lo, hi)(rng); };
+  auto uniform = [&](double lo, double hi) {
+    return std::uniform_real_distribution<>(lo, hi)(rng);
+  };
   auto chance = [&](double p) { return uniform(0, 1) < p; };
   auto pick = [&](int lo, int hi) { return std::uniform_int_distribution<>(lo, hi)(rng); };
 
@@ -46,8 +48,9 @@ Stream random_stream(std::uint64_t seed, std::size_t max_events) {
       left = false;
       const int burst = chance(0.05) ? pick(2, 6) : 1;  // key mashing, same timestamp
       for (int b = 0; b < burst; ++b) {
-        agg::Action a = unknown_actions_skewed && chance(0.6) ? favourite
-                                                              : static_cast<agg::Action>(pick(0, 3));
+        agg::Action a = unknown_actions_skewed && chance(0.6)
+                            ? favourite
+                            : static_cast<agg::Action>(pick(0, 3));
         ev.push_back({t, static_cast<agg::MemberId>(m), a, false});
       }
     }

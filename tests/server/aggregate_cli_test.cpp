@@ -24,8 +24,8 @@ std::string slurp(const std::filesystem::path& p) {
 
 // Runs `crowddrone ARGS < input` and collects what it printed.
 Result run(const std::string& args, const std::string& input) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("crowddrone-cli-" + std::to_string(::getpid()));
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("crowddrone-cli-" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   { std::ofstream(dir / "in") << input; }
   const std::string cmd = std::string(CROWDDRONE_BIN) + " " + args + " < " + (dir / "in").string() +
