@@ -1,21 +1,25 @@
 find_package(Catch2 2 REQUIRED)
 include(Catch)
 
+# Catch2's main, compiled once for every test program. Not under the project's
+# -Werror: GCC 12 with sanitizers warns inside libstdc++'s <regex> that Catch uses.
+add_library(catch_main STATIC main.cpp)
+target_link_libraries(catch_main PUBLIC Catch2::Catch2)
+
 # The naive reference aggregators, shared by the tests and the benchmark.
 add_library(crowddrone_reference STATIC aggregators/reference.cpp aggregators/streams.cpp)
 target_link_libraries(crowddrone_reference PUBLIC crowddrone::aggregators PRIVATE crowddrone_warnings)
 target_include_directories(crowddrone_reference PUBLIC ${PROJECT_SOURCE_DIR})
 
 add_executable(aggregators_test
-  main.cpp
   aggregators/differential_test.cpp
   aggregators/hand_test.cpp
   aggregators/window_test.cpp)
-target_link_libraries(aggregators_test PRIVATE crowddrone_reference Catch2::Catch2 crowddrone_warnings)
+target_link_libraries(aggregators_test PRIVATE crowddrone_reference catch_main crowddrone_warnings)
 catch_discover_tests(aggregators_test TEST_PREFIX "aggregators/")
 
-add_executable(cli_test main.cpp server/aggregate_cli_test.cpp)
-target_link_libraries(cli_test PRIVATE Catch2::Catch2 crowddrone_warnings)
+add_executable(cli_test server/aggregate_cli_test.cpp)
+target_link_libraries(cli_test PRIVATE catch_main crowddrone_warnings)
 target_compile_definitions(cli_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(cli_test crowddrone)
 catch_discover_tests(cli_test TEST_PREFIX "cli/")

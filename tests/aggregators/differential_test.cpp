@@ -1,5 +1,6 @@
 // Every aggregator against its naive reference over random vote streams.
 #include <catch2/catch.hpp>
+#include <cstdlib>
 #include <sstream>
 
 #include "tests/aggregators/reference.hpp"
@@ -65,7 +66,7 @@ TEST_CASE("every aggregator matches its naive reference on 10,000 random streams
     }
   }
   // The streams must be substantial for the comparison to mean something.
-  CHECK(events > 1'000'000);
+  CHECK(events > 100 * streams);
 }
 
 TEST_CASE("the comparison detects a wrong aggregator", "[aggregators]") {

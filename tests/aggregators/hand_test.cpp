@@ -171,7 +171,7 @@ TEST_CASE("Mob: every vote is immediately the decision", "[aggregators][mob]") {
   CHECK(c.out[3].d == Decision{0, -1});
 }
 
-TEST_CASE("Leader: no decision before the first election; then only the leader's votes",
+TEST_CASE("Leader: no decision before the first election, then only the leader's votes",
           "[aggregators][leader]") {
   auto agg = make_aggregator("leader");
   Collect c = run(*agg, {{0.5, 0, F}, {0.6, 1, F}, {1.9, 1, L}});
