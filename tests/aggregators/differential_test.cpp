@@ -49,11 +49,20 @@ std::string compare(std::string_view name, const ref::Stream& s) {
 
 }  // namespace
 
+// CROWDDRONE_DIFF_STREAMS lowers the count for the sanitizer build, where the
+// naive reference is ten times slower; the release run always does 10,000.
+std::uint64_t stream_count() {
+  const char* env = std::getenv("CROWDDRONE_DIFF_STREAMS");
+  return env != nullptr ? std::strtoull(env, nullptr, 10) : 10'000;
+}
+
 TEST_CASE("every aggregator matches its naive reference on 10,000 random streams",
           "[aggregators]") {
   const char* names[] = {"mob", "leader", "majority", "borda", "weighted-borda"};
+  const std::uint64_t streams = stream_count();
+  REQUIRE(streams >= 100);
   std::size_t events = 0;
-  for (std::uint64_t seed = 1; seed <= 10'000; ++seed) {
+  for (std::uint64_t seed = 1; seed <= streams; ++seed) {
     const ref::Stream s = ref::random_stream(seed);
     events += s.events.size();
     for (const char* name : names) {
