@@ -123,6 +123,11 @@ void BM_naive(benchmark::State& state, bool borda) {
 void crowds(benchmark::internal::Benchmark* b) {
   for (int n : {10, 100, 1000, 10000, 100000}) b->Arg(n);
 }
+// The naive rescan costs ~17 us a vote at 10,000 members; 100,000 would take
+// minutes for its warm-up pass alone, and the target compares at 10,000.
+void naive_crowds(benchmark::internal::Benchmark* b) {
+  for (int n : {10, 100, 1000, 10000}) b->Arg(n);
+}
 
 }  // namespace
 
@@ -131,7 +136,7 @@ BENCHMARK_CAPTURE(BM_aggregator, leader, "leader")->Apply(crowds);
 BENCHMARK_CAPTURE(BM_aggregator, majority, "majority")->Apply(crowds);
 BENCHMARK_CAPTURE(BM_aggregator, borda, "borda")->Apply(crowds);
 BENCHMARK_CAPTURE(BM_aggregator, weighted_borda, "weighted-borda")->Apply(crowds);
-BENCHMARK_CAPTURE(BM_naive, majority_rescan, false)->Apply(crowds);
-BENCHMARK_CAPTURE(BM_naive, borda_rescan, true)->Apply(crowds);
+BENCHMARK_CAPTURE(BM_naive, majority_rescan, false)->Apply(naive_crowds);
+BENCHMARK_CAPTURE(BM_naive, borda_rescan, true)->Apply(naive_crowds);
 
 BENCHMARK_MAIN();
