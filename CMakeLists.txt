@@ -16,6 +16,7 @@ target_compile_options(crowddrone_warnings INTERFACE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Werror>)
 
 add_subdirectory(aggregators)
+add_subdirectory(sim)
 add_subdirectory(server)
 
 if(CROWDDRONE_BUILD_TESTS)

@@ -27,3 +27,9 @@ catch_discover_tests(cli_test TEST_PREFIX "cli/")
 add_executable(aggregators_alloc_test aggregators/alloc_test.cpp)
 target_link_libraries(aggregators_alloc_test PRIVATE crowddrone::aggregators crowddrone_warnings)
 add_test(NAME aggregators/no-allocation-per-vote COMMAND aggregators_alloc_test)
+
+add_executable(sim_test
+  sim/physics_test.cpp)
+target_link_libraries(sim_test PRIVATE crowddrone::sim catch_main crowddrone_warnings)
+target_compile_definitions(sim_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+catch_discover_tests(sim_test TEST_PREFIX "sim/")
