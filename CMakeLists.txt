@@ -13,7 +13,9 @@ option(CROWDDRONE_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 # Warnings as errors for the project's own code only (never for dependencies).
 add_library(crowddrone_warnings INTERFACE)
 target_compile_options(crowddrone_warnings INTERFACE
-  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Werror>)
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Werror>
+  # GCC 12 reports std::string concatenation as overlapping memcpy (GCC bug 105651).
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>)
 
 add_subdirectory(aggregators)
 add_subdirectory(sim)

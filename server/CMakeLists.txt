@@ -3,13 +3,15 @@ find_package(nlohmann_json 3 REQUIRED)
 
 add_library(crowddrone_server
   aggregate_command.cpp
-  cli.cpp)
+  cli.cpp
+  simulate_command.cpp)
 add_library(crowddrone::server ALIAS crowddrone_server)
 target_include_directories(crowddrone_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_server
-  PUBLIC crowddrone::aggregators
+  PUBLIC crowddrone::aggregators crowddrone::sim
   PRIVATE nlohmann_json::nlohmann_json crowddrone_warnings)
-target_compile_definitions(crowddrone_server PRIVATE CROWDDRONE_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(crowddrone_server PRIVATE CROWDDRONE_VERSION="${PROJECT_VERSION}"
+  CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
 
 add_executable(crowddrone main.cpp)
 target_link_libraries(crowddrone PRIVATE crowddrone::server crowddrone_warnings)

@@ -85,6 +85,7 @@ struct Subcommand {
 
 constexpr Subcommand subcommands[] = {
     {"aggregate", "run one aggregator over a JSON Lines vote stream", aggregate_command},
+    {"simulate", "fly one headless run with simulated crowd members", simulate_command},
 };
 
 void print_help(std::ostream& out) {

@@ -50,4 +50,10 @@ int run_cli(int argc, char** argv);
 /// `crowddrone aggregate`: JSON Lines votes on stdin, decisions on stdout.
 int aggregate_command(std::span<const std::string> args);
 
+/// `crowddrone simulate`: one headless run, metrics as JSON on stdout.
+int simulate_command(std::span<const std::string> args);
+
+/// "300", "300s", "5m", "1h" -> seconds; UsageError otherwise.
+double parse_duration(const std::string& text);
+
 }  // namespace crowddrone::server

@@ -10,7 +10,9 @@ constexpr double g = 9.81;
 struct V3 {
   double x, y, z;
 };
-V3 cross(V3 a, V3 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
+V3 cross(V3 a, V3 b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
 double dot(V3 a, V3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 // R^T v: a world vector in the body frame.
 V3 to_body(const std::array<double, 9>& R, V3 v) {
@@ -35,16 +37,16 @@ ControlOutput control(const DroneParams& p, const DroneState& s, const Command& 
 
   // Velocity loop in the heading frame: reach the commanded forward speed,
   // cancel sideways drift; feed forward the drag of the commanded speed.
-  const double a_fwd =
-      p.k_velocity * (c.forward_mps - dot(v, heading)) + p.drag_ns_per_m / p.mass_kg * c.forward_mps;
+  const double a_fwd = p.k_velocity * (c.forward_mps - dot(v, heading)) +
+                       p.drag_ns_per_m / p.mass_kg * c.forward_mps;
   const double a_lat = p.k_velocity * (0.0 - dot(v, left));
   Vec2 a_h = a_fwd * heading + a_lat * left;
   const double a_max = g * std::tan(p.max_tilt_rad);
   if (const double n = norm(a_h); n > a_max) a_h = (a_max / n) * a_h;
 
   // Altitude hold: a climb rate towards the altitude, then a vertical acceleration.
-  const double climb = std::clamp(p.k_altitude * (altitude_m - s.position_m.z), -p.max_climb_mps,
-                                  p.max_climb_mps);
+  const double climb =
+      std::clamp(p.k_altitude * (altitude_m - s.position_m.z), -p.max_climb_mps, p.max_climb_mps);
   const double climb_error = climb - s.velocity_mps.z;
   memory.climb_integral = std::clamp(memory.climb_integral + climb_error * dt_s, -1.0, 1.0);
   const double a_z = p.k_climb * climb_error + p.ki_climb * memory.climb_integral;
@@ -61,8 +63,8 @@ ControlOutput control(const DroneParams& p, const DroneState& s, const Command& 
   // Attitude PD on the tilt error (the axis that turns body z onto z_des), and
   // a P loop on the yaw rate.
   const V3 e = to_body(R, cross(z_body, z_des));
-  const V3 w = to_body(R, {s.angular_velocity_rps.x, s.angular_velocity_rps.y,
-                           s.angular_velocity_rps.z});
+  const V3 w =
+      to_body(R, {s.angular_velocity_rps.x, s.angular_velocity_rps.y, s.angular_velocity_rps.z});
   out.torque_nm = {p.inertia_kgm2.x * (p.k_attitude * e.x - p.d_attitude * w.x),
                    p.inertia_kgm2.y * (p.k_attitude * e.y - p.d_attitude * w.y),
                    p.inertia_kgm2.z * p.k_yaw_rate * (c.yaw_rate_rps - w.z)};

@@ -14,12 +14,12 @@ namespace crowddrone::sim {
 
 /// The airframe: AR.Drone 2.0-like with its indoor hull.
 struct DroneParams {
-  double mass_kg = 0.45;                          ///< AR.Drone 2.0 with indoor hull: 420-480 g
-  Vec3 inertia_kgm2 = {0.0089, 0.0089, 0.0168};   ///< principal moments about body x, y, z
-  Vec3 size_m = {0.52, 0.52, 0.12};               ///< collision box: hull span and height
-  double drag_ns_per_m = 0.15;                    ///< linear air drag, N per m/s
-  double max_tilt_rad = 0.35;                     ///< 20 degrees: caps horizontal accel at ~3.6 m/s^2
-  double max_thrust_n = 2.5 * 0.45 * 9.81;        ///< thrust-to-weight 2.5
+  double mass_kg = 0.45;                         ///< AR.Drone 2.0 with indoor hull: 420-480 g
+  Vec3 inertia_kgm2 = {0.0089, 0.0089, 0.0168};  ///< principal moments about body x, y, z
+  Vec3 size_m = {0.52, 0.52, 0.12};              ///< collision box: hull span and height
+  double drag_ns_per_m = 0.15;                   ///< linear air drag, N per m/s
+  double max_tilt_rad = 0.35;               ///< 20 degrees: caps horizontal accel at ~3.6 m/s^2
+  double max_thrust_n = 2.5 * 0.45 * 9.81;  ///< thrust-to-weight 2.5
   double max_climb_mps = 1.0;
   // Gains (per second or per second squared, as the loop's units imply).
   double k_velocity = 2.0;    ///< 1/s: speed error -> acceleration
@@ -33,8 +33,8 @@ struct DroneParams {
 
 /// What the controller is asked for: the executed decision, scaled.
 struct Command {
-  double forward_mps = 0;  ///< along the heading, in the horizontal plane
-  double yaw_rate_rps = 0; ///< counter-clockwise positive
+  double forward_mps = 0;   ///< along the heading, in the horizontal plane
+  double yaw_rate_rps = 0;  ///< counter-clockwise positive
 };
 
 /// The drone's state as the physics reports it (world frame unless noted).
@@ -42,7 +42,7 @@ struct DroneState {
   Vec3 position_m;
   Vec3 velocity_mps;
   std::array<double, 9> rotation{1, 0, 0, 0, 1, 0, 0, 0, 1};  ///< body->world, row-major 3x3
-  Vec3 angular_velocity_rps;  ///< world frame
+  Vec3 angular_velocity_rps;                                  ///< world frame
   double yaw_rad() const;
   double forward_speed_mps() const;  ///< velocity along the heading
   double yaw_rate_rps() const { return angular_velocity_rps.z; }

@@ -34,6 +34,7 @@ Physics::Physics(const DroneParams& params, Vec2 start, double yaw_rad, bool on_
   dWorldSetERP(world_.get(), 0.2);
   dWorldSetCFM(world_.get(), 1e-6);
   dWorldSetContactSurfaceLayer(world_.get(), 0.0005);
+  dWorldSetQuickStepNumIterations(world_.get(), 30);
   statics_.reset(dSimpleSpaceCreate(nullptr));
   dSpaceSetCleanup(statics_.get(), 1);  // the space destroys its geoms
   contacts_.reset(dJointGroupCreate(0));
@@ -92,7 +93,8 @@ void Physics::step(const Command& command, double dt_s) {
 
   touching_wall_ = false;
   dSpaceCollide2(reinterpret_cast<dGeomID>(statics_.get()), hull_.get(), this, &near_callback);
-  dWorldStep(world_.get(), dt_s);
+  dWorldQuickStep(world_.get(),
+                  dt_s);  // iterative: robust to the redundant contacts of overlapping walls
   dJointGroupEmpty(contacts_.get());
   read_state();
 }

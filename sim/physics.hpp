@@ -24,8 +24,8 @@ namespace crowddrone::sim {
 class Physics {
  public:
   /// The drone starts at (start, on the ground or at `altitude_m`) facing `yaw`.
-  Physics(const DroneParams& params, Vec2 start, double yaw_rad, bool on_ground,
-          double altitude_m, unsigned long seed);
+  Physics(const DroneParams& params, Vec2 start, double yaw_rad, bool on_ground, double altitude_m,
+          unsigned long seed);
   ~Physics();
   Physics(const Physics&) = delete;
   Physics& operator=(const Physics&) = delete;
@@ -56,8 +56,8 @@ class Physics {
   std::unique_ptr<dxWorld, Deleter> world_;
   std::unique_ptr<dxSpace, Deleter> statics_;  // owns the floor and the walls
   std::unique_ptr<dxJointGroup, Deleter> contacts_;
-  std::unique_ptr<dxGeom, Deleter> hull_;      // the drone's collision box
-  dxBody* body_ = nullptr;                     // destroyed with the world
+  std::unique_ptr<dxGeom, Deleter> hull_;  // the drone's collision box
+  dxBody* body_ = nullptr;                 // destroyed with the world
   dxGeom* floor_ = nullptr;
   DroneState state_;
   ControllerMemory memory_;

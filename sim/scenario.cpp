@@ -83,10 +83,10 @@ void load_figure_of_eight(const json& j, const Reader& r, Scenario& s) {
     const std::string p = "rings[" + std::to_string(i) + "]";
     const json& id = r.at(rings[i], p, "id");
     if (!id.is_number_integer()) r.fail(p + ".id", "expected an integer");
-    s.rings.push_back({id.get<int>(),
-                       {r.number(rings[i], p, "x"), r.number(rings[i], p, "y"),
-                        r.number(rings[i], p, "z")},
-                       r.number(rings[i], p, "yaw")});
+    s.rings.push_back(
+        {id.get<int>(),
+         {r.number(rings[i], p, "x"), r.number(rings[i], p, "y"), r.number(rings[i], p, "z")},
+         r.number(rings[i], p, "yaw")});
   }
   const json& path = r.array(j, "", "path", 2);
   for (std::size_t i = 0; i < path.size(); ++i) {
@@ -146,9 +146,12 @@ Scenario load_scenario(const std::filesystem::path& file) {
   if (!name.is_string()) r.fail("name", "expected a string");
   s.name = name.get<std::string>();
   const json& kind = r.at(j, "", "kind");
-  if (kind == "figure-of-eight") s.kind = ScenarioKind::figure_of_eight;
-  else if (kind == "dynamic-blocked-path") s.kind = ScenarioKind::dynamic_blocked_path;
-  else r.fail("kind", "expected \"figure-of-eight\" or \"dynamic-blocked-path\"");
+  if (kind == "figure-of-eight")
+    s.kind = ScenarioKind::figure_of_eight;
+  else if (kind == "dynamic-blocked-path")
+    s.kind = ScenarioKind::dynamic_blocked_path;
+  else
+    r.fail("kind", "expected \"figure-of-eight\" or \"dynamic-blocked-path\"");
 
   const json& start = r.at(j, "", "drone_start");
   s.start = {r.number(start, "drone_start", "x"), r.number(start, "drone_start", "y")};
@@ -159,8 +162,10 @@ Scenario load_scenario(const std::filesystem::path& file) {
   }
   s.altitude_m = r.positive(j, "", "flight_altitude");
 
-  if (s.kind == ScenarioKind::figure_of_eight) load_figure_of_eight(j, r, s);
-  else load_blocked_path(j, r, s);
+  if (s.kind == ScenarioKind::figure_of_eight)
+    load_figure_of_eight(j, r, s);
+  else
+    load_blocked_path(j, r, s);
 
   if (!s.interior.contains(s.start)) r.fail("drone_start", "outside the interior");
   if (s.altitude_m >= s.wall_height_m) r.fail("flight_altitude", "not below the walls' height");
@@ -168,8 +173,8 @@ Scenario load_scenario(const std::filesystem::path& file) {
 }
 
 Scenario find_scenario(const std::string& name_or_path, const std::filesystem::path& config_dir) {
-  const bool is_path = name_or_path.find('/') != std::string::npos ||
-                       name_or_path.ends_with(".json");
+  const bool is_path =
+      name_or_path.find('/') != std::string::npos || name_or_path.ends_with(".json");
   return load_scenario(is_path ? std::filesystem::path(name_or_path)
                                : config_dir / "scenarios" / (name_or_path + ".json"));
 }
@@ -202,17 +207,23 @@ std::vector<Box> Scenario::wall_sections(const Trigger& t, double drone_y, int c
   // ai_decorator.py keys on the middle centres (-3 and 3 in the shipped file).
   const auto& c = section_centres_y;
   int lo;  // the lower of the two nearest sections
-  if (drone_y >= c[2]) lo = 2;
-  else if (drone_y >= c[1]) lo = 1;
-  else lo = 0;
+  if (drone_y >= c[2])
+    lo = 2;
+  else if (drone_y >= c[1])
+    lo = 1;
+  else
+    lo = 0;
   int extra;  // one of the remaining two, by the seeded coin
-  if (lo == 0) extra = coin == 0 ? 2 : 3;
-  else if (lo == 1) extra = coin == 0 ? 0 : 3;
-  else extra = coin == 0 ? 0 : 1;
+  if (lo == 0)
+    extra = coin == 0 ? 2 : 3;
+  else if (lo == 1)
+    extra = coin == 0 ? 0 : 3;
+  else
+    extra = coin == 0 ? 0 : 1;
   std::vector<Box> boxes;
   for (int i : {lo, lo + 1, extra}) {
-    boxes.push_back({{t.spawn_x_m, c[static_cast<std::size_t>(i)], section_size.z / 2},
-                     section_size});
+    boxes.push_back(
+        {{t.spawn_x_m, c[static_cast<std::size_t>(i)], section_size.z / 2}, section_size});
   }
   return boxes;
 }

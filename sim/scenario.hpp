@@ -35,25 +35,25 @@ struct Trigger {
 struct Scenario {
   std::string name;
   ScenarioKind kind = ScenarioKind::figure_of_eight;
-  Rect interior;              ///< where the drone may fly; walls surround it
+  Rect interior;  ///< where the drone may fly; walls surround it
   double wall_height_m = 3.0;
   Vec2 start;
   double start_yaw_rad = 0;
   bool start_on_ground = true;
-  double altitude_m = 1.3;    ///< flight altitude held by the controller
+  double altitude_m = 1.3;  ///< flight altitude held by the controller
 
   // Figure of eight.
   double ring_radius_m = 0.75;
   double ring_tube_m = 0.02;
   std::vector<Ring> rings;
-  std::vector<int> path;      ///< indices into rings, a closed loop
+  std::vector<int> path;  ///< indices into rings, a closed loop
 
   // Dynamic blocked path.
   Vec2 goal;
   Rect goal_region;
   std::vector<Trigger> triggers;
   std::vector<double> section_centres_y;
-  Vec3 section_size;          ///< x, y, z extent of one wall section
+  Vec3 section_size;  ///< x, y, z extent of one wall section
 
   /// The optimal path for the positional error: ring centres in path order,
   /// closed (figure of eight); start to goal (dynamic blocked path).

@@ -85,8 +85,8 @@ double front_x(const Physics& p) {
   for (double sx : {-1.0, 1.0})
     for (double sy : {-1.0, 1.0})
       for (double sz : {-1.0, 1.0})
-        best = std::max(best, p.state().position_m.x + R[0] * sx * h.x + R[1] * sy * h.y +
-                                  R[2] * sz * h.z);
+        best = std::max(
+            best, p.state().position_m.x + R[0] * sx * h.x + R[1] * sy * h.y + R[2] * sz * h.z);
   return best;
 }
 

@@ -1,0 +1,96 @@
+// One run: scenario + drone + aggregator + clock, stepped at a fixed dt.
+//
+// Each step at t = k * dt: the aggregator advances to t (elections), the
+// pending votes are counted stamped with t, the newest decision is executed
+// under the hold rule (until a newer one arrives or `hold` passes, then the
+// drone stops), the physics steps, and the scenario's events are detected at
+// t + dt. The same code runs headless (as fast as it can) and live (the
+// server sleeps to the wall clock between steps); only the caller differs.
+// Not thread-safe: one thread owns an arena.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <random>
+#include <vector>
+
+#include "aggregators/aggregator.hpp"
+#include "sim/physics.hpp"
+#include "sim/run_log.hpp"
+#include "sim/scenario.hpp"
+
+namespace crowddrone::sim {
+
+struct ArenaConfig {
+  double dt_s = 0.001;            ///< physics step, seconds
+  double hold_s = 1.0;            ///< how long a decision is executed without a newer one
+  double max_speed_mps = 1.0;     ///< forward speed of linear = +1
+  double max_yaw_rate_rps = 1.0;  ///< yaw rate of angular = +1
+  double sample_hz = 50.0;        ///< trajectory samples per second (>= 20)
+  std::uint64_t seed = 1;         ///< ODE's random seed and the DBP sections' coin
+  DroneParams drone;
+};
+
+/// The scenario's mutable state.
+struct Progress {
+  std::size_t next_ring = 0;  ///< index into Scenario::path of the ring to fly through next
+  int rings_passed = 0;
+  std::vector<bool> fired;  ///< per trigger
+  std::vector<Box> walls;   ///< DBP wall sections that have appeared
+  bool goal_reached = false;
+  int collisions = 0;
+};
+
+class Arena final : private agg::DecisionSink {
+ public:
+  /// `observer` may be null; it must outlive the arena.
+  Arena(const Scenario& scenario, std::unique_ptr<agg::Aggregator> aggregator,
+        const ArenaConfig& config, ArenaObserver* observer = nullptr);
+
+  /// Queues a vote; it is counted, stamped with the run time, at the next step.
+  void submit_vote(agg::MemberId member, agg::Action action);
+  /// The member disconnected (counted at the next step).
+  void member_left(agg::MemberId member);
+
+  void step();
+
+  double time_s() const { return static_cast<double>(steps_) * config_.dt_s; }
+  bool finished() const { return progress_.goal_reached; }
+  const DroneState& drone() const { return physics_.state(); }
+  const Progress& progress() const { return progress_; }
+  const Scenario& scenario() const { return scenario_; }
+  const ArenaConfig& config() const { return config_; }
+  const agg::Aggregator& aggregator() const { return *aggregator_; }
+  /// The decision the last step executed, if any was in force.
+  std::optional<agg::Decision> executing() const { return executing_; }
+  /// Distance from the drone to the DBP goal, or to the next ring (figure of eight).
+  double distance_to_target_m() const;
+
+ private:
+  void decide(double t_s, agg::Decision d) override;
+  void detect_events(Vec3 before, Vec3 after, double t_s);
+  void record_sample(double t_s);
+
+  struct Pending {
+    agg::MemberId member;
+    agg::Action action;
+    bool leave;
+  };
+
+  const Scenario& scenario_;
+  std::unique_ptr<agg::Aggregator> aggregator_;
+  ArenaConfig config_;
+  ArenaObserver* observer_;
+  Physics physics_;
+  Progress progress_;
+  std::mt19937_64 coin_;
+  std::vector<Pending> pending_;
+  std::optional<DecisionRecord> current_;   // the newest decision
+  std::optional<agg::Decision> executing_;  // what the last step executed
+  std::int64_t steps_ = 0;
+  std::int64_t sample_every_ = 20;  // steps between samples
+  double last_touch_s_ = -1e9;
+};
+
+}  // namespace crowddrone::sim

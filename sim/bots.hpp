@@ -1,0 +1,76 @@
+// Simulated crowd members, as in the original CrowdDrone's simulated input.
+//
+// Each member decides from what it observes (the drone's pose, the scenario
+// and its progress) with its own seeded random source, and waits U(0.2, 2.0)
+// seconds between votes:
+//  - optimal: pure pursuit of the optimal path (look-ahead 1.5 m); votes a turn
+//    when the heading error times a personal multiplier drawn from U(1, 3)
+//    exceeds 0.8 rad, otherwise forward. In the blocked path it aims for the
+//    gap of every wall that has appeared ahead, then the goal.
+//  - malicious: the same pursuit of the point opposite the optimal one, so it
+//    steers away from the path.
+//  - random: one of the four actions, uniformly.
+//  - idle: never votes.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "aggregators/action.hpp"
+#include "aggregators/aggregator.hpp"
+#include "sim/arena.hpp"
+
+namespace crowddrone::sim {
+
+enum class BotKind { optimal, random, malicious, idle };
+
+/// "optimal:5,malicious:1" -> five optimal members then one malicious.
+/// Throws std::invalid_argument saying what is wrong and what is valid.
+std::vector<BotKind> parse_crowd(const std::string& spec);
+std::string_view to_string(BotKind k);
+
+/// What a bot sees at the moment it decides.
+struct Observation {
+  const Scenario& scenario;
+  const Progress& progress;
+  const DroneState& drone;
+};
+
+/// The point 1.5 m ahead on the optimal path from the drone (pure pursuit).
+Vec2 pursuit_target(const Observation& o, double lookahead_m = 1.5);
+
+class Bot {
+ public:
+  Bot(BotKind kind, std::uint64_t seed);
+  /// The vote due at time t, if one is due; advances the bot's own clock.
+  std::optional<agg::Action> poll(double t_s, const Observation& o);
+  BotKind kind() const { return kind_; }
+
+ private:
+  agg::Action decide(const Observation& o);
+
+  BotKind kind_;
+  std::mt19937_64 rng_;
+  double multiplier_;  // U(1, 3): how readily this member turns
+  double next_vote_s_;
+};
+
+/// A crowd of bots; member ids are `first_id` + their position in the spec.
+class Crowd {
+ public:
+  Crowd(const std::vector<BotKind>& kinds, std::uint64_t seed, agg::MemberId first_id = 0);
+
+  /// Submits to the arena every vote due at the arena's current time.
+  void poll(Arena& arena);
+  std::size_t size() const { return bots_.size(); }
+
+ private:
+  std::vector<Bot> bots_;
+  agg::MemberId first_id_;
+};
+
+}  // namespace crowddrone::sim

@@ -1,0 +1,73 @@
+// What a run produces: votes, decisions, trajectory samples and events. The
+// arena reports each record to an observer as it happens; RunLog keeps them
+// all in memory (headless runs, metrics); the live server's store writes
+// them to SQLite. Metrics are computed from these records alone, so they can
+// be recomputed from any stored log.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "aggregators/aggregator.hpp"
+#include "sim/geometry.hpp"
+
+namespace crowddrone::sim {
+
+struct VoteRecord {
+  double t_s = 0;
+  agg::MemberId member = 0;
+  agg::Action action = agg::Action::forward;
+};
+
+struct DecisionRecord {
+  double t_s = 0;
+  agg::Decision decision;
+};
+
+/// The drone at one instant, with the command it was executing.
+struct Sample {
+  double t_s = 0;
+  Vec3 position_m;
+  double yaw_rad = 0;
+  Vec3 velocity_mps;
+  double yaw_rate_rps = 0;
+  agg::Decision executed;  ///< the decision being executed ({0,0} when none)
+  bool executing = false;  ///< false when no decision is in force (none yet, or hold expired)
+};
+
+enum class EventKind { ring_passed, wall_spawned, goal_reached, collision, member_left };
+
+std::string_view to_string(EventKind k);
+
+struct Event {
+  double t_s = 0;
+  EventKind kind = EventKind::ring_passed;
+  int index = 0;     ///< ring id, trigger number (0-based), or member id
+  std::string data;  ///< details as a JSON object
+};
+
+class ArenaObserver {
+ public:
+  virtual void on_vote(const VoteRecord&) {}
+  virtual void on_decision(const DecisionRecord&) {}
+  virtual void on_sample(const Sample&) {}
+  virtual void on_event(const Event&) {}
+
+ protected:
+  ~ArenaObserver() = default;
+};
+
+/// Every record of one run, in time order.
+struct RunLog final : ArenaObserver {
+  std::vector<VoteRecord> votes;
+  std::vector<DecisionRecord> decisions;
+  std::vector<Sample> samples;
+  std::vector<Event> events;
+
+  void on_vote(const VoteRecord& v) override { votes.push_back(v); }
+  void on_decision(const DecisionRecord& d) override { decisions.push_back(d); }
+  void on_sample(const Sample& s) override { samples.push_back(s); }
+  void on_event(const Event& e) override { events.push_back(e); }
+};
+
+}  // namespace crowddrone::sim
