@@ -1,3 +1,7 @@
 find_package(benchmark REQUIRED)
 add_executable(aggregators_bench aggregators_bench.cpp)
 target_link_libraries(aggregators_bench PRIVATE crowddrone_reference benchmark::benchmark crowddrone_warnings)
+
+add_executable(simulation_bench simulation_bench.cpp)
+target_link_libraries(simulation_bench PRIVATE crowddrone::sim benchmark::benchmark crowddrone_warnings)
+target_compile_definitions(simulation_bench PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")

@@ -1,4 +1,5 @@
 find_package(Catch2 2 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 include(Catch)
 
 # Catch2's main, compiled once for every test program. Not under the project's
@@ -18,8 +19,9 @@ add_executable(aggregators_test
 target_link_libraries(aggregators_test PRIVATE crowddrone_reference catch_main crowddrone_warnings)
 catch_discover_tests(aggregators_test TEST_PREFIX "aggregators/")
 
-add_executable(cli_test server/aggregate_cli_test.cpp)
-target_link_libraries(cli_test PRIVATE catch_main crowddrone_warnings)
+add_executable(cli_test server/aggregate_cli_test.cpp server/simulate_cli_test.cpp)
+target_include_directories(cli_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(cli_test PRIVATE catch_main nlohmann_json::nlohmann_json crowddrone_warnings)
 target_compile_definitions(cli_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(cli_test crowddrone)
 catch_discover_tests(cli_test TEST_PREFIX "cli/")
@@ -29,7 +31,13 @@ target_link_libraries(aggregators_alloc_test PRIVATE crowddrone::aggregators cro
 add_test(NAME aggregators/no-allocation-per-vote COMMAND aggregators_alloc_test)
 
 add_executable(sim_test
-  sim/physics_test.cpp)
-target_link_libraries(sim_test PRIVATE crowddrone::sim catch_main crowddrone_warnings)
+  sim/arena_test.cpp
+  sim/bots_test.cpp
+  sim/flight_test.cpp
+  sim/metrics_test.cpp
+  sim/physics_test.cpp
+  sim/scenario_test.cpp)
+target_link_libraries(sim_test PRIVATE crowddrone::sim nlohmann_json::nlohmann_json catch_main
+  crowddrone_warnings)
 target_compile_definitions(sim_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
 catch_discover_tests(sim_test TEST_PREFIX "sim/")

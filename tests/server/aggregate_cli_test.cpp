@@ -1,48 +1,14 @@
 // `crowddrone aggregate` through the real binary: stdin in, stdout and stderr out.
-#include <sys/wait.h>
-
 #include <catch2/catch.hpp>
-#include <cstdlib>
-#include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <string>
 
-namespace {
-
-struct Result {
-  int status = -1;
-  std::string out, err;
-};
-
-std::string slurp(const std::filesystem::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// Runs `crowddrone ARGS < input` and collects what it printed.
-Result run(const std::string& args, const std::string& input) {
-  const auto dir =
-      std::filesystem::temp_directory_path() / ("crowddrone-cli-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  { std::ofstream(dir / "in") << input; }
-  const std::string cmd = std::string(CROWDDRONE_BIN) + " " + args + " < " + (dir / "in").string() +
-                          " > " + (dir / "out").string() + " 2> " + (dir / "err").string();
-  const int raw = std::system(cmd.c_str());
-  Result r{WIFEXITED(raw) ? WEXITSTATUS(raw) : -1, slurp(dir / "out"), slurp(dir / "err")};
-  std::filesystem::remove_all(dir);
-  return r;
-}
-
-}  // namespace
+#include "tests/server/run_binary.hpp"
 
 TEST_CASE("aggregate: Mob turns every vote into a decision line", "[cli]") {
-  Result r = run("aggregate --aggregator mob",
-                 "{\"t\": 0.5, \"worker\": \"w1\", \"action\": \"forward\"}\n"
-                 "{\"t\": 1.25, \"worker\": \"w2\", \"action\": \"left\"}\n"
-                 "{\"t\": 1.25, \"worker\": \"w1\", \"action\": \"backward\"}\n");
+  BinaryResult r = run_binary("aggregate --aggregator mob",
+                              "{\"t\": 0.5, \"worker\": \"w1\", \"action\": \"forward\"}\n"
+                              "{\"t\": 1.25, \"worker\": \"w2\", \"action\": \"left\"}\n"
+                              "{\"t\": 1.25, \"worker\": \"w1\", \"action\": \"backward\"}\n");
   CHECK(r.status == 0);
   CHECK(r.out ==
         "{\"angular\":0,\"linear\":1,\"t\":0.5}\n"
@@ -53,11 +19,11 @@ TEST_CASE("aggregate: Mob turns every vote into a decision line", "[cli]") {
 
 TEST_CASE("aggregate: Leader decides at the election and writes nothing for ignored votes",
           "[cli]") {
-  Result r = run("aggregate --aggregator leader --window 1",
-                 "{\"t\": 0.2, \"worker\": \"a\", \"action\": \"left\"}\n"
-                 "{\"t\": 0.4, \"worker\": \"b\", \"action\": \"left\"}\n"
-                 "{\"t\": 1.5, \"worker\": \"b\", \"action\": \"right\"}\n"
-                 "{\"t\": 1.6, \"worker\": \"a\", \"action\": \"forward\"}\n");
+  BinaryResult r = run_binary("aggregate --aggregator leader --window 1",
+                              "{\"t\": 0.2, \"worker\": \"a\", \"action\": \"left\"}\n"
+                              "{\"t\": 0.4, \"worker\": \"b\", \"action\": \"left\"}\n"
+                              "{\"t\": 1.5, \"worker\": \"b\", \"action\": \"right\"}\n"
+                              "{\"t\": 1.6, \"worker\": \"a\", \"action\": \"forward\"}\n");
   CHECK(r.status == 0);
   // Election at T = 1 (window 1): a and b tie, a voted first; a's left is decided at 1.
   CHECK(r.out ==
@@ -66,16 +32,16 @@ TEST_CASE("aggregate: Leader decides at the election and writes nothing for igno
 }
 
 TEST_CASE("aggregate: bad lines are reported with their number and skipped", "[cli]") {
-  Result r = run("aggregate --aggregator borda",
-                 "{\"t\": 0.5, \"worker\": \"w1\", \"action\": \"forward\"}\n"
-                 "not json\n"
-                 "{\"t\": 0.6, \"worker\": \"w1\", \"action\": \"up\"}\n"
-                 "{\"t\": 0.7, \"action\": \"left\"}\n"
-                 "{\"t\": 0.1, \"worker\": \"w2\", \"action\": \"left\"}\n"
-                 "{\"t\": \"soon\", \"worker\": \"w2\", \"action\": \"left\"}\n"
-                 "[1, 2]\n"
-                 "\n"
-                 "{\"t\": 0.9, \"worker\": \"w2\", \"action\": \"left\"}\n");
+  BinaryResult r = run_binary("aggregate --aggregator borda",
+                              "{\"t\": 0.5, \"worker\": \"w1\", \"action\": \"forward\"}\n"
+                              "not json\n"
+                              "{\"t\": 0.6, \"worker\": \"w1\", \"action\": \"up\"}\n"
+                              "{\"t\": 0.7, \"action\": \"left\"}\n"
+                              "{\"t\": 0.1, \"worker\": \"w2\", \"action\": \"left\"}\n"
+                              "{\"t\": \"soon\", \"worker\": \"w2\", \"action\": \"left\"}\n"
+                              "[1, 2]\n"
+                              "\n"
+                              "{\"t\": 0.9, \"worker\": \"w2\", \"action\": \"left\"}\n");
   CHECK(r.status == 1);
   CHECK(r.out ==
         "{\"angular\":0,\"linear\":1,\"t\":0.5}\n"
@@ -91,11 +57,11 @@ TEST_CASE("aggregate: bad lines are reported with their number and skipped", "[c
 }
 
 TEST_CASE("aggregate: a leave stops a member's votes from counting", "[cli]") {
-  Result r = run("aggregate --aggregator majority",
-                 "{\"t\": 0.1, \"worker\": \"a\", \"action\": \"forward\"}\n"
-                 "{\"t\": 0.2, \"worker\": \"a\", \"type\": \"leave\"}\n"
-                 "{\"t\": 0.3, \"worker\": \"b\", \"action\": \"left\"}\n"
-                 "{\"t\": 0.4, \"worker\": \"c\", \"type\": \"wave\"}\n");
+  BinaryResult r = run_binary("aggregate --aggregator majority",
+                              "{\"t\": 0.1, \"worker\": \"a\", \"action\": \"forward\"}\n"
+                              "{\"t\": 0.2, \"worker\": \"a\", \"type\": \"leave\"}\n"
+                              "{\"t\": 0.3, \"worker\": \"b\", \"action\": \"left\"}\n"
+                              "{\"t\": 0.4, \"worker\": \"c\", \"type\": \"wave\"}\n");
   CHECK(r.status == 1);
   CHECK(r.out ==
         "{\"angular\":0,\"linear\":1,\"t\":0.1}\n"
@@ -104,33 +70,33 @@ TEST_CASE("aggregate: a leave stops a member's votes from counting", "[cli]") {
 }
 
 TEST_CASE("aggregate: usage errors exit 2 and say what is valid", "[cli]") {
-  Result unknown = run("aggregate --aggregator kemeny", "");
+  BinaryResult unknown = run_binary("aggregate --aggregator kemeny", "");
   CHECK(unknown.status == 2);
   CHECK_THAT(unknown.err, Catch::Contains("mob, leader, majority, borda, weighted-borda"));
-  Result missing = run("aggregate", "");
+  BinaryResult missing = run_binary("aggregate", "");
   CHECK(missing.status == 2);
   CHECK_THAT(missing.err, Catch::Contains("--aggregator' is required"));
-  Result bad_number = run("aggregate --aggregator mob --window two", "");
+  BinaryResult bad_number = run_binary("aggregate --aggregator mob --window two", "");
   CHECK(bad_number.status == 2);
   CHECK_THAT(bad_number.err, Catch::Contains("'--window' expects a number"));
-  Result bad_alpha = run("aggregate --aggregator mob --alpha 3", "");
+  BinaryResult bad_alpha = run_binary("aggregate --aggregator mob --alpha 3", "");
   CHECK(bad_alpha.status == 2);
   CHECK_THAT(bad_alpha.err, Catch::Contains("alpha must be in [0, 1]"));
-  Result stray = run("aggregate --aggregator mob extra", "");
+  BinaryResult stray = run_binary("aggregate --aggregator mob extra", "");
   CHECK(stray.status == 2);
 }
 
 TEST_CASE("crowddrone --help, --version and unknown subcommands", "[cli]") {
-  Result help = run("--help", "");
+  BinaryResult help = run_binary("--help", "");
   CHECK(help.status == 0);
   CHECK_THAT(help.out, Catch::Contains("aggregate"));
-  Result sub_help = run("aggregate --help", "");
+  BinaryResult sub_help = run_binary("aggregate --help", "");
   CHECK(sub_help.status == 0);
   CHECK_THAT(sub_help.out, Catch::Contains("--window"));
-  Result version = run("--version", "");
+  BinaryResult version = run_binary("--version", "");
   CHECK(version.status == 0);
   CHECK_THAT(version.out, Catch::StartsWith("crowddrone "));
-  Result nope = run("fly", "");
+  BinaryResult nope = run_binary("fly", "");
   CHECK(nope.status == 2);
   CHECK_THAT(nope.err, Catch::Contains("unknown subcommand 'fly'"));
 }

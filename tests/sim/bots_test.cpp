@@ -1,0 +1,120 @@
+// Simulated crowd members: the crowd spec, and what each kind decides.
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "sim/bots.hpp"
+
+using namespace crowddrone;
+using namespace crowddrone::sim;
+
+namespace {
+
+DroneState facing(Vec2 p, double yaw) {
+  DroneState s;
+  s.position_m = {p.x, p.y, 1.3};
+  s.rotation = {std::cos(yaw), -std::sin(yaw), 0, std::sin(yaw), std::cos(yaw), 0, 0, 0, 1};
+  return s;
+}
+
+// The first vote a fresh bot of `kind` casts (it waits U(0.2, 2) s for it).
+agg::Action first_vote(BotKind kind, const Observation& o, std::uint64_t seed = 1) {
+  Bot bot(kind, seed);
+  for (double t = 0; t < 3; t += 0.001)
+    if (auto a = bot.poll(t, o)) return *a;
+  FAIL("no vote within 3 s");
+  return agg::Action::forward;
+}
+
+}  // namespace
+
+TEST_CASE("crowd specs", "[sim]") {
+  const auto c = parse_crowd("optimal:5,malicious:1");
+  REQUIRE(c.size() == 6);
+  CHECK(c[0] == BotKind::optimal);
+  CHECK(c[5] == BotKind::malicious);
+  CHECK(parse_crowd("random") == std::vector<BotKind>{BotKind::random});
+  CHECK(parse_crowd("idle:2,optimal:0").size() == 2);
+  for (const char* bad :
+       {"", "robot:2", "optimal:x", "optimal:-1", "optimal:5,", "optimal:1.5", "optimal:5:2"}) {
+    INFO(bad);
+    CHECK_THROWS_WITH(parse_crowd(bad), Catch::Contains("optimal, random, malicious, idle") ||
+                                            Catch::Contains("expected a whole number"));
+  }
+}
+
+TEST_CASE("an optimal member votes forward on course and turns towards the path", "[sim]") {
+  Scenario s;
+  s.kind = ScenarioKind::dynamic_blocked_path;
+  s.interior = {-2, 42, -11, 11};
+  s.start = {0, 0};
+  s.goal = {40, 0};
+  Progress progress;
+  const DroneState ahead = facing({0, 0}, 0.0);
+  CHECK(first_vote(BotKind::optimal, {s, progress, ahead}) == agg::Action::forward);
+  const DroneState left_of = facing({0, 0}, -1.5);  // the goal is to its left
+  CHECK(first_vote(BotKind::optimal, {s, progress, left_of}) == agg::Action::left);
+  const DroneState right_of = facing({0, 0}, 1.5);
+  CHECK(first_vote(BotKind::optimal, {s, progress, right_of}) == agg::Action::right);
+  // A malicious member steers away: it turns when on course, and goes forward facing away.
+  const agg::Action m = first_vote(BotKind::malicious, {s, progress, ahead});
+  CHECK((m == agg::Action::left || m == agg::Action::right));
+  CHECK(first_vote(BotKind::malicious, {s, progress, facing({0, 0}, 3.1)}) == agg::Action::forward);
+}
+
+TEST_CASE("an optimal member aims for the gap in a wall that has appeared", "[sim]") {
+  Scenario s;
+  s.kind = ScenarioKind::dynamic_blocked_path;
+  s.interior = {-2, 42, -11, 11};
+  s.goal = {40, 0};
+  Progress progress;
+  // Sections at y = -3, 3 and 9: the gap is y in [-11, -6.8], centre -8.9.
+  for (double y : {-3.0, 3.0, 9.0}) progress.walls.push_back({{9.0, y, 1.5}, {1.6, 7.6, 3.0}});
+  const DroneState d = facing({6.5, 0}, 0.0);
+  const Vec2 target = pursuit_target({s, progress, d});
+  CHECK(target.y < -1.0);  // heading for the gap's side
+  CHECK(first_vote(BotKind::optimal, {s, progress, d}) == agg::Action::right);
+  // Past the wall, the goal again.
+  const DroneState past = facing({12.0, -8.9}, 0.0);
+  CHECK(pursuit_target({s, progress, past}).y > -8.9);
+}
+
+TEST_CASE("members wait U(0.2, 2.0) s between votes; idle members never vote", "[sim]") {
+  Scenario s;
+  s.kind = ScenarioKind::dynamic_blocked_path;
+  s.goal = {40, 0};
+  Progress progress;
+  const DroneState d = facing({0, 0}, 0.0);
+  for (BotKind kind : {BotKind::optimal, BotKind::random, BotKind::malicious}) {
+    Bot bot(kind, 42);
+    std::vector<double> times;
+    for (int i = 0; i < 200'000; ++i)
+      if (bot.poll(i * 0.001, {s, progress, d})) times.push_back(i * 0.001);
+    REQUIRE(times.size() > 100);
+    double lo = 1e9, hi = 0, sum = 0;
+    for (std::size_t i = 1; i < times.size(); ++i) {
+      const double gap = times[i] - times[i - 1];
+      lo = std::min(lo, gap);
+      hi = std::max(hi, gap);
+      sum += gap;
+    }
+    CHECK(lo >= 0.2 - 1e-9);
+    CHECK(hi <= 2.0 + 0.001);
+    CHECK(sum / static_cast<double>(times.size() - 1) ==
+          Approx(1.1).margin(0.1));  // mean of U(0.2, 2)
+  }
+  Bot idle(BotKind::idle, 1);
+  for (int i = 0; i < 100'000; ++i) REQUIRE_FALSE(idle.poll(i * 0.001, {s, progress, d}));
+}
+
+TEST_CASE("a random member votes every action about equally often", "[sim]") {
+  Scenario s;
+  s.kind = ScenarioKind::dynamic_blocked_path;
+  Progress progress;
+  const DroneState d = facing({0, 0}, 0.0);
+  Bot bot(BotKind::random, 5);
+  std::array<int, 4> counts{};
+  for (int i = 0; i < 2'000'000; ++i)
+    if (auto a = bot.poll(i * 0.001, {s, progress, d})) counts[agg::index(*a)] += 1;
+  const int total = counts[0] + counts[1] + counts[2] + counts[3];
+  for (int c : counts) CHECK(c == Approx(total / 4.0).epsilon(0.15));
+}
