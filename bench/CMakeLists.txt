@@ -5,3 +5,7 @@ target_link_libraries(aggregators_bench PRIVATE crowddrone_reference benchmark::
 add_executable(simulation_bench simulation_bench.cpp)
 target_link_libraries(simulation_bench PRIVATE crowddrone::sim benchmark::benchmark crowddrone_warnings)
 target_compile_definitions(simulation_bench PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+
+add_executable(render_bench render_bench.cpp)
+target_link_libraries(render_bench PRIVATE crowddrone::sim benchmark::benchmark crowddrone_warnings)
+target_compile_definitions(render_bench PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")

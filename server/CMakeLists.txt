@@ -4,6 +4,7 @@ find_package(nlohmann_json 3 REQUIRED)
 add_library(crowddrone_server
   aggregate_command.cpp
   cli.cpp
+  render_command.cpp
   simulate_command.cpp)
 add_library(crowddrone::server ALIAS crowddrone_server)
 target_include_directories(crowddrone_server PUBLIC ${PROJECT_SOURCE_DIR})

@@ -86,6 +86,7 @@ struct Subcommand {
 constexpr Subcommand subcommands[] = {
     {"aggregate", "run one aggregator over a JSON Lines vote stream", aggregate_command},
     {"simulate", "fly one headless run with simulated crowd members", simulate_command},
+    {"render", "draw the onboard camera or the top-down map to an image", render_command},
 };
 
 void print_help(std::ostream& out) {

@@ -2,6 +2,7 @@
 // each with its own options and --help. Usage errors exit with status 2.
 #pragma once
 
+#include <filesystem>
 #include <functional>
 #include <map>
 #include <optional>
@@ -52,6 +53,12 @@ int aggregate_command(std::span<const std::string> args);
 
 /// `crowddrone simulate`: one headless run, metrics as JSON on stdout.
 int simulate_command(std::span<const std::string> args);
+
+/// `crowddrone render`: an onboard frame or the top-down map to an image file.
+int render_command(std::span<const std::string> args);
+
+/// The config directory: --config-dir, $CROWDDRONE_CONFIG_DIR, or the source tree's config/.
+std::filesystem::path config_dir(const Options& opts);
 
 /// "300", "300s", "5m", "1h" -> seconds; UsageError otherwise.
 double parse_duration(const std::string& text);

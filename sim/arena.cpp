@@ -25,9 +25,35 @@ std::string fmt(double v) {
   std::snprintf(buf, sizeof buf, "%.3f", v);
   return buf;
 }
-// The ring the drone starts towards: the end of the path segment nearest the
-// start among those that run the way the drone faces (figure of eight: it
-// starts between rings 1 and 2, facing ring 2).
+std::mt19937_64 section_coin(std::uint64_t seed) {
+  return std::mt19937_64(seed ^ 0x9E3779B97F4A7C15ull);
+}
+
+// The trigger (if any) that a drone at x fires now, given what has fired.
+std::optional<std::size_t> trigger_at(const Scenario& s, const std::vector<bool>& fired, double x) {
+  for (std::size_t i = 0; i < s.triggers.size(); ++i)
+    if (!fired[i] && x >= s.triggers[i].x0_m && x <= s.triggers[i].x1_m) return i;
+  return std::nullopt;
+}
+
+}  // namespace
+
+std::vector<Box> walls_along(const Scenario& s, const std::vector<Vec2>& trail,
+                             std::uint64_t seed) {
+  std::mt19937_64 coin = section_coin(seed);
+  std::vector<bool> fired(s.triggers.size(), false);
+  std::vector<Box> walls;
+  for (const Vec2& p : trail) {
+    while (auto i = trigger_at(s, fired, p.x)) {
+      fired[*i] = true;
+      for (const Box& b : s.wall_sections(s.triggers[*i], p.y, static_cast<int>(coin() & 1u)))
+        walls.push_back(b);
+    }
+  }
+  return walls;
+}
+
+// Figure of eight: the drone starts between rings 1 and 2, facing ring 2.
 std::size_t first_ring(const Scenario& s) {
   if (s.path.empty()) return 0;
   const std::vector<Vec2> pts = s.optimal_path();
@@ -46,8 +72,6 @@ std::size_t first_ring(const Scenario& s) {
   return best;
 }
 
-}  // namespace
-
 Arena::Arena(const Scenario& scenario, std::unique_ptr<agg::Aggregator> aggregator,
              const ArenaConfig& config, ArenaObserver* observer)
     : scenario_(scenario),
@@ -56,7 +80,7 @@ Arena::Arena(const Scenario& scenario, std::unique_ptr<agg::Aggregator> aggregat
       observer_(observer),
       physics_(config.drone, scenario.start, scenario.start_yaw_rad, scenario.start_on_ground,
                scenario.altitude_m, static_cast<unsigned long>(config.seed)),
-      coin_(config.seed ^ 0x9E3779B97F4A7C15ull) {
+      coin_(section_coin(config.seed)) {
   for (const Box& wall : scenario.boundary_walls()) physics_.add_wall(wall);
   progress_.fired.assign(scenario.triggers.size(), false);
   progress_.next_ring = first_ring(scenario);
@@ -159,9 +183,9 @@ void Arena::detect_events(Vec3 before, Vec3 after, double t_s) {
     return;
   }
 
-  for (std::size_t i = 0; i < scenario_.triggers.size(); ++i) {
+  while (auto fire = trigger_at(scenario_, progress_.fired, after.x)) {
+    const std::size_t i = *fire;
     const Trigger& trig = scenario_.triggers[i];
-    if (progress_.fired[i] || after.x < trig.x0_m || after.x > trig.x1_m) continue;
     progress_.fired[i] = true;
     const int coin = static_cast<int>(coin_() & 1u);
     std::string ys;

@@ -42,6 +42,15 @@ struct Progress {
   int collisions = 0;
 };
 
+/// The path index of the ring a drone at the scenario's start is heading to:
+/// the end of the nearest path segment that runs the way it faces.
+std::size_t first_ring(const Scenario& scenario);
+
+/// The DBP walls a run with `seed` made along `trail` (positions in time
+/// order), by the arena's rule: for redrawing a stored trajectory.
+std::vector<Box> walls_along(const Scenario& scenario, const std::vector<Vec2>& trail,
+                             std::uint64_t seed);
+
 class Arena final : private agg::DecisionSink {
  public:
   /// `observer` may be null; it must outlive the arena.
@@ -84,7 +93,7 @@ class Arena final : private agg::DecisionSink {
   ArenaObserver* observer_;
   Physics physics_;
   Progress progress_;
-  std::mt19937_64 coin_;
+  std::mt19937_64 coin_;  // the sections' coin: seeded by section_coin(seed)
   std::vector<Pending> pending_;
   std::optional<DecisionRecord> current_;   // the newest decision
   std::optional<agg::Decision> executing_;  // what the last step executed

@@ -36,6 +36,7 @@ add_executable(sim_test
   sim/flight_test.cpp
   sim/metrics_test.cpp
   sim/physics_test.cpp
+  sim/render_test.cpp
   sim/scenario_test.cpp)
 target_link_libraries(sim_test PRIVATE crowddrone::sim nlohmann_json::nlohmann_json catch_main
   crowddrone_warnings)
