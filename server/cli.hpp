@@ -12,6 +12,8 @@
 #include <string_view>
 #include <vector>
 
+#include "sim/arena.hpp"
+
 namespace crowddrone::server {
 
 /// A mistake in how the program was called: reported with a hint to --help, exit 2.
@@ -59,6 +61,10 @@ int render_command(std::span<const std::string> args);
 
 /// The config directory: --config-dir, $CROWDDRONE_CONFIG_DIR, or the source tree's config/.
 std::filesystem::path config_dir(const Options& opts);
+
+/// A run's parameters as the JSON stored in runs.params.
+std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
+                            const std::string& crowd);
 
 /// "300", "300s", "5m", "1h" -> seconds; UsageError otherwise.
 double parse_duration(const std::string& text);

@@ -5,7 +5,10 @@
 #include <fstream>
 #include <iostream>
 
+#include <nlohmann/json.hpp>
+
 #include "server/cli.hpp"
+#include "server/store.hpp"
 #include "sim/simulation.hpp"
 
 namespace crowddrone::server {
@@ -20,6 +23,7 @@ constexpr OptionSpec simulate_options[] = {
     {"seed", "N", "random seed of the physics, the wall sections and the crowd (default 1)"},
     {"out", "FILE", "also write the metrics JSON to FILE"},
     {"trajectory", "FILE.csv", "write the trajectory samples as CSV"},
+    {"db", "FILE", "log the run to a SQLite database (the live server's schema, mode simulated)"},
     {"window", "S", "election window d in seconds (default 2)"},
     {"alpha", "A", "weight decay (default 0.94)"},
     {"w0", "W", "initial weight (default 0.5)"},
@@ -46,6 +50,20 @@ void write_trajectory(const std::string& path, const sim::RunLog& log) {
 }
 
 }  // namespace
+
+std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
+                            const std::string& crowd) {
+  const nlohmann::ordered_json j = {{"window_s", p.window_s},
+                                    {"alpha", p.alpha},
+                                    {"w0", p.w0},
+                                    {"hold_s", a.hold_s},
+                                    {"max_speed_mps", a.max_speed_mps},
+                                    {"max_yaw_rate_rps", a.max_yaw_rate_rps},
+                                    {"dt_s", a.dt_s},
+                                    {"sample_hz", a.sample_hz},
+                                    {"crowd", crowd}};
+  return j.dump();
+}
 
 double parse_duration(const std::string& text) {
   double value = 0;
@@ -124,10 +142,37 @@ int simulate_command(std::span<const std::string> args) {
     return 1;
   }
 
+  std::unique_ptr<Store> store;
+  std::unique_ptr<StoreObserver> recorder;
+  std::int64_t run_id = 0;
+  if (auto db = opts.get("db")) {
+    try {
+      store = std::make_unique<Store>(*db);
+      run_id = store->begin_run({scenario.name, spec.aggregator,
+                                 run_params_json(spec.params, spec.arena, crowd_spec),
+                                 static_cast<std::int64_t>(spec.arena.seed), "simulated"});
+      for (std::size_t i = 0; i < spec.crowd.size(); ++i)
+        store->worker(run_id, static_cast<std::int64_t>(i), "bot-" + std::to_string(i),
+                      std::string(sim::to_string(spec.crowd[i])), 0.0);
+    } catch (const StoreError& e) {
+      std::cerr << "crowddrone simulate: " << e.what() << "\n";
+      return 1;
+    }
+    recorder = std::make_unique<StoreObserver>(*store, run_id);
+  }
+
   const auto t0 = std::chrono::steady_clock::now();
-  const sim::SimulationResult r = sim::simulate(scenario, spec);
+  const sim::SimulationResult r = sim::simulate(scenario, spec, recorder.get());
   const double wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (store) {
+    store->end_run(run_id, r.simulated_s, r.finished ? "goal" : "completed");
+    if (!store->flush()) {
+      std::cerr << "crowddrone simulate: " << store->path().string()
+                << ": not every row was written (" << store->stats().last_error << ")\n";
+      return 1;
+    }
+  }
 
   const std::string json = sim::to_json(r.metrics);
   std::cout << json << "\n";
@@ -146,7 +191,7 @@ int simulate_command(std::span<const std::string> args) {
   const sim::Metrics& m = r.metrics;
   std::snprintf(summary, sizeof summary,
                 "simulate: %s, %s, %s, seed %llu: %.1f s simulated in %.2f s (%.0fx real time); "
-                "%d rings, %d collisions%s%s\n",
+                "%d rings, %d collisions%s%s%s\n",
                 scenario.name.c_str(), spec.aggregator.c_str(), crowd_spec.c_str(),
                 static_cast<unsigned long long>(spec.arena.seed), r.simulated_s, wall_s,
                 wall_s > 0 ? r.simulated_s / wall_s : 0.0, m.rings_passed, m.collisions,
@@ -154,7 +199,8 @@ int simulate_command(std::span<const std::string> args) {
                                         std::to_string(*m.positional_error_m).substr(0, 4) + " m")
                                            .c_str()
                                      : "",
-                m.goal_reached ? ", goal reached" : "");
+                m.goal_reached ? ", goal reached" : "",
+                store ? (", logged as run " + std::to_string(run_id)).c_str() : "");
   std::cerr << summary;
   return 0;
 }

@@ -85,6 +85,7 @@ Arena::Arena(const Scenario& scenario, std::unique_ptr<agg::Aggregator> aggregat
   progress_.fired.assign(scenario.triggers.size(), false);
   progress_.next_ring = first_ring(scenario);
   sample_every_ = std::max<std::int64_t>(1, std::llround(1.0 / (config.sample_hz * config.dt_s)));
+  weights_every_ = std::max<std::int64_t>(1, std::llround(config.weights_every_s / config.dt_s));
   pending_.reserve(64);
   record_sample(0.0);
 }
@@ -130,6 +131,8 @@ void Arena::step() {
   const double after_t = time_s();
   detect_events(before, physics_.state().position_m, after_t);
   if (steps_ % sample_every_ == 0) record_sample(after_t);
+  if (observer_ != nullptr && steps_ % weights_every_ == 0)
+    observer_->on_weights(after_t, aggregator_->snapshot());
 }
 
 void Arena::record_sample(double t_s) {

@@ -28,6 +28,7 @@ struct ArenaConfig {
   double max_speed_mps = 1.0;     ///< forward speed of linear = +1
   double max_yaw_rate_rps = 1.0;  ///< yaw rate of angular = +1
   double sample_hz = 50.0;        ///< trajectory samples per second (>= 20)
+  double weights_every_s = 2.0;   ///< how often the aggregator's weights are reported
   std::uint64_t seed = 1;         ///< ODE's random seed and the DBP sections' coin
   DroneParams drone;
 };
@@ -98,7 +99,8 @@ class Arena final : private agg::DecisionSink {
   std::optional<DecisionRecord> current_;   // the newest decision
   std::optional<agg::Decision> executing_;  // what the last step executed
   std::int64_t steps_ = 0;
-  std::int64_t sample_every_ = 20;  // steps between samples
+  std::int64_t sample_every_ = 20;     // steps between samples
+  std::int64_t weights_every_ = 2000;  // steps between weight reports
   double last_touch_s_ = -1e9;
 };
 

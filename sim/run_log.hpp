@@ -52,6 +52,8 @@ class ArenaObserver {
   virtual void on_decision(const DecisionRecord&) {}
   virtual void on_sample(const Sample&) {}
   virtual void on_event(const Event&) {}
+  /// The aggregator's snapshot, once per `ArenaConfig::weights_every_s`.
+  virtual void on_weights(double /*t_s*/, const agg::Snapshot&) {}
 
  protected:
   ~ArenaObserver() = default;

@@ -24,6 +24,9 @@ struct Tee final : ArenaObserver {
     log.on_event(e);
     if (also) also->on_event(e);
   }
+  void on_weights(double t_s, const agg::Snapshot& s) override {
+    if (also) also->on_weights(t_s, s);
+  }
 };
 }  // namespace
 
