@@ -84,6 +84,7 @@ struct Subcommand {
 };
 
 constexpr Subcommand subcommands[] = {
+    {"serve", "serve the worker page and fly the drone by the crowd's votes", serve_command},
     {"aggregate", "run one aggregator over a JSON Lines vote stream", aggregate_command},
     {"simulate", "fly one headless run with simulated crowd members", simulate_command},
     {"render", "draw the onboard camera or the top-down map to an image", render_command},

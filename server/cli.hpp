@@ -56,6 +56,9 @@ int aggregate_command(std::span<const std::string> args);
 /// `crowddrone simulate`: one headless run, metrics as JSON on stdout.
 int simulate_command(std::span<const std::string> args);
 
+/// `crowddrone serve`: the live server.
+int serve_command(std::span<const std::string> args);
+
 /// `crowddrone render`: an onboard frame or the top-down map to an image file.
 int render_command(std::span<const std::string> args);
 

@@ -1,0 +1,51 @@
+// HTTP routing without sockets: a request's method and target in, a response
+// out, so that tests call it directly (as Crow's handle_full). The socket
+// side (http_server.cpp) only converts to and from Beast.
+//
+// Routes: GET / (worker page), GET /admin, static files from the static
+// directory (never outside it), GET /api/health, GET /api/state. /ws and
+// /stream.mjpg are taken by the socket side before routing.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace crowddrone::server {
+
+struct HttpRequest {
+  std::string method;
+  std::string target;  ///< as sent: path and query
+};
+
+struct HttpResponse {
+  int status = 200;
+  std::string content_type = "text/plain; charset=utf-8";
+  std::string body;
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+/// The file under `root` that `target` names, or nullopt when it names none
+/// or would leave root (`..` in any spelling, backslashes, NUL, bad escapes).
+std::optional<std::filesystem::path> resolve_static(const std::filesystem::path& root,
+                                                    std::string_view target);
+
+/// Content-Type by extension; application/octet-stream for unknown ones.
+std::string_view mime_type(const std::filesystem::path& file);
+
+class Router {
+ public:
+  Router(std::filesystem::path static_dir, std::function<std::string()> health_json,
+         std::function<std::string()> state_json);
+  HttpResponse handle(const HttpRequest& request) const;
+
+ private:
+  std::filesystem::path root_;
+  std::function<std::string()> health_, state_;
+};
+
+}  // namespace crowddrone::server
