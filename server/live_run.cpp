@@ -236,6 +236,12 @@ void LiveRun::loop() {
     if (k % publish_every == 0) publish(arena);
   }
   publish(arena);
+  if (store_ != nullptr) {
+    // Workers still connected when the run ends leave with it.
+    std::lock_guard lock(inputs_mutex_);
+    for (auto& [id, b] : buckets_)
+      if (b.connected) store_->worker_left(run_id_, id, arena.time_s());
+  }
   if (store_ != nullptr) store_->end_run(run_id_, arena.time_s(), arena.finished() ? "goal" : "stopped");
 }
 

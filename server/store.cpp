@@ -280,13 +280,14 @@ bool Store::flush() {
 StoreStats Store::stats() const {
   std::lock_guard lock(mutex_);
   StoreStats s = stats_;
-  s.pending = queue_.size();
+  s.pending = queue_.size() + in_flight_;
   return s;
 }
 
 void Store::writer_loop() {
   using namespace std::chrono_literals;
   std::vector<Row> batch;
+  int retries_while_stopping = 0;
   std::unique_lock lock(mutex_);
   for (;;) {
     wake_.wait_for(lock, 50ms, [&] { return stopping_ || !queue_.empty(); });
@@ -303,6 +304,7 @@ void Store::writer_loop() {
       queue_.clear();
     }
     const std::size_t n = batch.size();
+    in_flight_ = n;
     bool ok;
     std::string error;
     {
@@ -318,6 +320,7 @@ void Store::writer_loop() {
       ++stats_.commits;
       committed_seq_ += n;
       batch.clear();
+      in_flight_ = 0;
     } else {
       ++stats_.failed_commits;
       stats_.last_error = error;
@@ -327,6 +330,16 @@ void Store::writer_loop() {
         stats_.rows_dropped += drop;
         committed_seq_ += drop;
       }
+      if (stopping_ && ++retries_while_stopping >= 3) {  // shutting down: give up, counted
+        stats_.rows_dropped += batch.size() + queue_.size();
+        committed_seq_ += batch.size() + queue_.size();
+        batch.clear();
+        queue_.clear();
+        in_flight_ = 0;
+        flushed_.notify_all();
+        return;
+      }
+      in_flight_ = batch.size();
       flushed_.notify_all();
       lock.unlock();
       std::this_thread::sleep_for(100ms);  // then retry the same rows

@@ -48,7 +48,7 @@ struct StoreStats {
   std::uint64_t rows_dropped = 0;  ///< lost for good (queue over its limit)
   std::uint64_t failed_commits = 0;
   std::uint64_t commits = 0;
-  std::size_t pending = 0;
+  std::size_t pending = 0;  ///< queued or being retried
   std::string last_error;
 };
 
@@ -106,6 +106,7 @@ class Store {
   std::uint64_t queued_seq_ = 0;     // rows ever queued
   std::uint64_t committed_seq_ = 0;  // rows committed or dropped
   bool stopping_ = false;
+  std::size_t in_flight_ = 0;  // rows the writer holds (committing, or retrying after a failure)
   StoreStats stats_;
   std::thread writer_;
 };

@@ -42,3 +42,29 @@ target_link_libraries(sim_test PRIVATE crowddrone::sim nlohmann_json::nlohmann_j
   crowddrone_warnings)
 target_compile_definitions(sim_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
 catch_discover_tests(sim_test TEST_PREFIX "sim/")
+
+find_package(SQLite3 REQUIRED)
+find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
+
+add_executable(server_test server/config_test.cpp server/router_test.cpp server/store_test.cpp)
+target_link_libraries(server_test PRIVATE crowddrone::server SQLite::SQLite3 catch_main
+  crowddrone_warnings)
+target_compile_definitions(server_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+catch_discover_tests(server_test TEST_PREFIX "server/")
+
+# The live server over real sockets (Beast clients against the real binary).
+add_executable(live_test server/live_test.cpp)
+target_include_directories(live_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(live_test PRIVATE crowddrone::sim SQLite::SQLite3 Boost::system
+  nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
+target_compile_definitions(live_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
+add_dependencies(live_test crowddrone)
+catch_discover_tests(live_test TEST_PREFIX "live/" PROPERTIES RUN_SERIAL TRUE)
+
+# The worker page in a real browser (Debian's chromium, driven by playwright-core).
+find_program(NODE node REQUIRED)
+add_test(NAME browser/worker-page
+  COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/worker_page.mjs)
+set_tests_properties(browser/worker-page PROPERTIES
+  ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
+  TIMEOUT 180 RUN_SERIAL TRUE)

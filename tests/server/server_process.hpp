@@ -1,0 +1,86 @@
+// Runs `crowddrone serve` as a real process on a free loopback port, for the
+// integration tests: start, read the port it prints, signal it, wait for it.
+#pragma once
+
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+extern char** environ;
+
+class ServerProcess {
+ public:
+  /// Starts the server with `--port 0 --db DB` and the extra arguments.
+  ServerProcess(const std::filesystem::path& db, const std::vector<std::string>& extra) {
+    out_ = db.string() + ".out";
+    std::vector<std::string> args = {CROWDDRONE_BIN, "serve", "--port", "0", "--db", db.string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_addopen(&fa, 2, (out_ + ".err").c_str(),
+                                     O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (posix_spawn(&pid_, args[0].c_str(), &fa, nullptr, argv.data(), environ) != 0)
+      throw std::runtime_error("cannot start the server");
+    posix_spawn_file_actions_destroy(&fa);
+    const std::regex open(R"(Open http://127\.0\.0\.1:(\d+)/)");
+    for (int i = 0; i < 300 && port_ == 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      std::smatch m;
+      const std::string text = read(out_);
+      if (std::regex_search(text, m, open)) port_ = static_cast<unsigned short>(std::stoi(m[1]));
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        throw std::runtime_error("the server exited: " + read(out_ + ".err"));
+      }
+    }
+    if (port_ == 0) throw std::runtime_error("the server printed no port");
+  }
+  ~ServerProcess() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  ServerProcess(const ServerProcess&) = delete;
+  ServerProcess& operator=(const ServerProcess&) = delete;
+
+  unsigned short port() const { return port_; }
+  std::string stderr_text() const { return read(out_ + ".err"); }
+
+  /// Sends `sig` and waits; returns the exit status (128 + signal if killed).
+  int stop(int sig) {
+    ::kill(pid_, sig);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = -1;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  }
+
+ private:
+  static std::string read(const std::string& path) {
+    std::ifstream in(path);
+    std::stringstream s;
+    s << in.rdbuf();
+    return s.str();
+  }
+  pid_t pid_ = -1;
+  unsigned short port_ = 0;
+  std::string out_;
+};
