@@ -9,3 +9,7 @@ target_compile_definitions(simulation_bench PRIVATE CROWDDRONE_CONFIG_DIR="${PRO
 add_executable(render_bench render_bench.cpp)
 target_link_libraries(render_bench PRIVATE crowddrone::sim benchmark::benchmark crowddrone_warnings)
 target_compile_definitions(render_bench PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+
+find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
+add_executable(load_bench load_bench.cpp)
+target_link_libraries(load_bench PRIVATE Boost::system crowddrone_warnings)

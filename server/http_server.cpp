@@ -159,9 +159,9 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
       return reply_error("unknown_type", "unknown message type '" + type->get<std::string>() +
                                              "' (expected vote or ping)");
     const auto action = j.find("action");
-    const std::optional<agg::Action> a =
-        action != j.end() && action->is_string() ? agg::parse_action(action->get<std::string>())
-                                                 : std::nullopt;
+    const std::optional<agg::Action> a = action != j.end() && action->is_string()
+                                             ? agg::parse_action(action->get<std::string>())
+                                             : std::nullopt;
     if (!a) return reply_error("bad_vote", "action must be forward, backward, left or right");
     switch (run_.vote(member_, *a)) {
       case VoteResult::accepted: {
@@ -255,8 +255,13 @@ struct HttpServer::Impl {
   Registry registry;
 
   Impl(const Config& c, LiveRun& r, FrameHub& f, const Router& ro, ServerCounters& co)
-      : config(c), run(r), frames(f), router(ro), counters(co),
-        ioc(c.server.threads), acceptor(ioc) {
+      : config(c),
+        run(r),
+        frames(f),
+        router(ro),
+        counters(co),
+        ioc(c.server.threads),
+        acceptor(ioc) {
     boost::system::error_code ec;
     const auto address = net::ip::make_address(c.server.bind, ec);
     if (ec) throw std::runtime_error("server.bind: bad address '" + c.server.bind + "'");
@@ -338,7 +343,8 @@ struct HttpServer::Impl {
           co_await viewer->run(frames);
           co_return;
         }
-        const HttpResponse r = router.handle({std::string(req.method_string()), std::string(target)});
+        const HttpResponse r =
+            router.handle({std::string(req.method_string()), std::string(target)});
         http::response<http::string_body> res{static_cast<http::status>(r.status), req.version()};
         res.set(http::field::server, "crowddrone");
         res.set(http::field::content_type, r.content_type);
@@ -346,8 +352,7 @@ struct HttpServer::Impl {
         res.keep_alive(req.keep_alive());
         if (req.method() != http::verb::head) res.body() = r.body;
         res.prepare_payload();
-        if (req.method() == http::verb::head)
-          res.content_length(r.body.size());
+        if (req.method() == http::verb::head) res.content_length(r.body.size());
         co_await http::async_write(stream, res, use_awaitable);
         if (!res.keep_alive()) break;
       }

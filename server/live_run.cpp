@@ -49,8 +49,8 @@ LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* sto
                                      {"dt_s", a.dt_s},
                                      {"sample_hz", a.sample_hz},
                                      {"bots", config.run.bots}};
-    run_id_ = store_->begin_run({scenario.name, config.run.aggregator, params.dump(),
-                                 config.run.seed, "live"});
+    run_id_ = store_->begin_run(
+        {scenario.name, config.run.aggregator, params.dump(), config.run.seed, "live"});
     recorder_ = std::make_unique<StoreObserver>(*store_, run_id_);
     for (std::size_t i = 0; i < bot_kinds_.size(); ++i)
       store_->worker(run_id_, static_cast<std::int64_t>(i), "bot-" + std::to_string(i),
@@ -92,7 +92,8 @@ VoteResult LiveRun::vote(agg::MemberId member, agg::Action action) {
   if (it == buckets_.end() || !it->second.connected) return VoteResult::not_joined;
   Bucket& b = it->second;
   const double dt = std::chrono::duration<double>(now - b.last).count();
-  b.tokens = std::min<double>(config_.limits.vote_burst, b.tokens + dt * config_.limits.votes_per_s);
+  b.tokens =
+      std::min<double>(config_.limits.vote_burst, b.tokens + dt * config_.limits.votes_per_s);
   b.last = now;
   if (b.tokens < 1.0) {
     ++rejected_;
@@ -151,14 +152,16 @@ void LiveRun::publish(const sim::Arena& arena) {
   nlohmann::ordered_json j;
   j["type"] = "state";
   j["t"] = std::round(st->t_s * 1000) / 1000;
-  j["pose"] = {{"x", d.position_m.x}, {"y", d.position_m.y}, {"z", d.position_m.z},
-               {"yaw", st->yaw_rad}};
+  j["pose"] = {
+      {"x", d.position_m.x}, {"y", d.position_m.y}, {"z", d.position_m.z}, {"yaw", st->yaw_rad}};
   j["executing"] = st->executing ? nlohmann::ordered_json{{"linear", st->executing->linear},
                                                           {"angular", st->executing->angular}}
                                  : nlohmann::ordered_json(nullptr);
   j["crowd"] = st->crowd;
-  j["tallies"] = {{"forward", st->tallies[0]}, {"backward", st->tallies[1]},
-                  {"left", st->tallies[2]}, {"right", st->tallies[3]}};
+  j["tallies"] = {{"forward", st->tallies[0]},
+                  {"backward", st->tallies[1]},
+                  {"left", st->tallies[2]},
+                  {"right", st->tallies[3]}};
   j["leader"] = st->leader ? nlohmann::ordered_json(*st->leader) : nlohmann::ordered_json(nullptr);
   const sim::Progress& p = st->progress;
   nlohmann::ordered_json progress = {{"scenario", scenario_.name},
@@ -192,8 +195,8 @@ void LiveRun::loop() {
                                         {config_.run.window_s, config_.run.alpha, config_.run.w0}),
                    a, recorder_.get());
   sim::Crowd crowd(bot_kinds_, a.seed, 0);
-  const auto publish_every = std::max<std::int64_t>(
-      1, std::llround(1.0 / (config_.server.state_hz * config_.run.dt_s)));
+  const auto publish_every =
+      std::max<std::int64_t>(1, std::llround(1.0 / (config_.server.state_hz * config_.run.dt_s)));
   std::vector<Input> batch;
   batch.reserve(4096);
   std::vector<double> waits_us;
@@ -204,8 +207,10 @@ void LiveRun::loop() {
     const auto due = start + std::chrono::duration_cast<Clock::duration>(k * dt);
     const auto now = Clock::now();
     bool late = false;
-    if (now < due) std::this_thread::sleep_until(due);
-    else late = now - due > std::chrono::milliseconds(1);
+    if (now < due)
+      std::this_thread::sleep_until(due);
+    else
+      late = now - due > std::chrono::milliseconds(1);
     {
       std::lock_guard lock(inputs_mutex_);
       batch.swap(inputs_);
@@ -227,7 +232,8 @@ void LiveRun::loop() {
     {
       std::lock_guard lock(state_mutex_);
       for (const Input& in : batch)
-        if (!in.leave) latency_.add(std::chrono::duration<double, std::micro>(done - in.arrived).count());
+        if (!in.leave)
+          latency_.add(std::chrono::duration<double, std::micro>(done - in.arrived).count());
       ++steps_;
       late_steps_ += late ? 1 : 0;
     }
@@ -242,7 +248,8 @@ void LiveRun::loop() {
     for (auto& [id, b] : buckets_)
       if (b.connected) store_->worker_left(run_id_, id, arena.time_s());
   }
-  if (store_ != nullptr) store_->end_run(run_id_, arena.time_s(), arena.finished() ? "goal" : "stopped");
+  if (store_ != nullptr)
+    store_->end_run(run_id_, arena.time_s(), arena.finished() ? "goal" : "stopped");
 }
 
 }  // namespace crowddrone::server

@@ -49,8 +49,10 @@ std::optional<std::filesystem::path> resolve_static(const std::filesystem::path&
     const std::size_t end = std::min(decoded.find('/', start), decoded.size());
     const std::string seg = decoded.substr(start, end - start);
     if (seg == ".." || seg == ".") return std::nullopt;
-    if (!seg.empty()) rel /= seg;
-    else if (end != decoded.size()) return std::nullopt;  // "//"
+    if (!seg.empty())
+      rel /= seg;
+    else if (end != decoded.size())
+      return std::nullopt;  // "//"
     start = end + 1;
   }
   if (rel.empty()) rel = "index.html";
@@ -83,7 +85,9 @@ std::string_view mime_type(const std::filesystem::path& file) {
 
 Router::Router(std::filesystem::path static_dir, std::function<std::string()> health_json,
                std::function<std::string()> state_json)
-    : root_(std::move(static_dir)), health_(std::move(health_json)), state_(std::move(state_json)) {}
+    : root_(std::move(static_dir)),
+      health_(std::move(health_json)),
+      state_(std::move(state_json)) {}
 
 HttpResponse Router::handle(const HttpRequest& req) const {
   if (req.method != "GET" && req.method != "HEAD") {

@@ -1,5 +1,7 @@
 // `crowddrone serve`: the live server. The configuration comes from
 // config/crowddrone.json, then --config FILE, then the flags.
+#include <sys/resource.h>
+
 #include <iostream>
 #include <nlohmann/json.hpp>
 
@@ -17,8 +19,9 @@ namespace {
 
 constexpr OptionSpec serve_options[] = {
     {"config", "FILE", "a configuration file over config/crowddrone.json"},
-    {"set", "KEY=VALUE", "set any configuration key, e.g. --set video.fps=15 (repeatable: use "
-                         "commas, KEY=V,KEY=V)"},
+    {"set", "KEY=VALUE",
+     "set any configuration key, e.g. --set video.fps=15 (repeatable: use "
+     "commas, KEY=V,KEY=V)"},
     {"port", "N", "server.port (0 picks a free one)"},
     {"bind", "ADDRESS", "server.bind (0.0.0.0 to serve other machines)"},
     {"threads", "N", "server.threads"},
@@ -50,11 +53,9 @@ int serve_command(std::span<const std::string> args) {
     config = load_config(cdir / "crowddrone.json");
     if (auto file = opts.get("config")) config = load_config(*file, config);
     const std::pair<const char*, const char*> flags[] = {
-        {"port", "server.port"},       {"bind", "server.bind"},
-        {"threads", "server.threads"}, {"db", "database"},
-        {"scenario", "run.scenario"},  {"aggregator", "run.aggregator"},
-        {"bots", "run.bots"},          {"seed", "run.seed"},
-        {"static-dir", "server.static_dir"}};
+        {"port", "server.port"}, {"bind", "server.bind"},      {"threads", "server.threads"},
+        {"db", "database"},      {"scenario", "run.scenario"}, {"aggregator", "run.aggregator"},
+        {"bots", "run.bots"},    {"seed", "run.seed"},         {"static-dir", "server.static_dir"}};
     for (const auto& [flag, key] : flags)
       if (auto v = opts.get(flag)) set_config_value(config, key, *v);
     if (auto sets = opts.get("set")) {
@@ -63,7 +64,8 @@ int serve_command(std::span<const std::string> args) {
         const std::size_t comma = std::min(sets->find(',', pos), sets->size());
         const std::string item = sets->substr(pos, comma - pos);
         const std::size_t eq = item.find('=');
-        if (eq == std::string::npos) throw ConfigError("--set: expected KEY=VALUE, got '" + item + "'");
+        if (eq == std::string::npos)
+          throw ConfigError("--set: expected KEY=VALUE, got '" + item + "'");
         set_config_value(config, item.substr(0, eq), item.substr(eq + 1));
         pos = comma + 1;
       }
@@ -90,6 +92,18 @@ int serve_command(std::span<const std::string> args) {
     return 1;
   }
 
+  // Thousands of workers and viewers need as many descriptors: take the hard limit.
+  rlimit files{};
+  if (getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur < files.rlim_max) {
+    files.rlim_cur = files.rlim_max;
+    setrlimit(RLIMIT_NOFILE, &files);
+  }
+  getrlimit(RLIMIT_NOFILE, &files);
+  if (files.rlim_cur < static_cast<rlim_t>(config.server.max_connections) + 64)
+    std::cerr << "crowddrone serve: warning: only " << files.rlim_cur
+              << " file descriptors for server.max_connections = " << config.server.max_connections
+              << "\n";
+
   ServerCounters counters;
   FrameHub frames;
   LiveRun run(config, scenario, store.get());
@@ -110,7 +124,9 @@ int serve_command(std::span<const std::string> args) {
             {"viewers", frames.viewers()},
             {"votes", {{"accepted", rs.votes_accepted}, {"rejected", rs.votes_rejected}}},
             {"latency_us",
-             {{"p50", rs.latency_p50_us}, {"p99", rs.latency_p99_us}, {"samples", rs.latency_samples}}},
+             {{"p50", rs.latency_p50_us},
+              {"p99", rs.latency_p99_us},
+              {"samples", rs.latency_samples}}},
             {"control_loop", {{"steps", rs.steps}, {"late_steps", rs.late_steps}}},
             {"video",
              {{"frames", frames.frames()},

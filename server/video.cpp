@@ -59,8 +59,8 @@ void VideoPipeline::loop() {
   using Clock = std::chrono::steady_clock;
   std::unique_ptr<sim::Renderer> renderer;
   try {
-    renderer = sim::make_renderer(
-        {config_.video.width, config_.video.height, config_.video.fov_deg});
+    renderer =
+        sim::make_renderer({config_.video.width, config_.video.height, config_.video.fov_deg});
   } catch (const std::exception& e) {
     std::lock_guard lock(error_mutex_);
     error_ = e.what();

@@ -37,8 +37,10 @@ TEST_CASE("config/crowddrone.json holds exactly the built-in defaults", "[config
 }
 
 TEST_CASE("bad configuration values are errors naming the key", "[config]") {
-  CHECK_THAT(error_of(R"({"run": {"hold_s": -1}})"), Catch::Contains("run.hold_s: expected a number in"));
-  CHECK_THAT(error_of(R"({"server": {"port": "eighty"}})"), Catch::Contains("server.port: expected a whole number"));
+  CHECK_THAT(error_of(R"({"run": {"hold_s": -1}})"),
+             Catch::Contains("run.hold_s: expected a number in"));
+  CHECK_THAT(error_of(R"({"server": {"port": "eighty"}})"),
+             Catch::Contains("server.port: expected a whole number"));
   CHECK_THAT(error_of(R"({"server": {"prot": 80}})"), Catch::Contains("unknown key 'server.prot'"));
   CHECK_THAT(error_of(R"({"run": {"aggregator": "kemeny"}})"),
              Catch::Contains("run.aggregator: unknown aggregator 'kemeny' (valid: mob"));
@@ -58,6 +60,7 @@ TEST_CASE("flags set keys from text", "[config]") {
   CHECK(c.run.aggregator == "leader");
   CHECK(c.database == "123");
   CHECK(c.run.bots == "optimal:3");
-  CHECK_THROWS_WITH(set_config_value(c, "video.fps", "fast"), Catch::Contains("video.fps: expected a number"));
+  CHECK_THROWS_WITH(set_config_value(c, "video.fps", "fast"),
+                    Catch::Contains("video.fps: expected a number"));
   CHECK_THROWS_WITH(set_config_value(c, "nope", "1"), Catch::Contains("unknown key 'nope'"));
 }

@@ -23,8 +23,8 @@ namespace fs = std::filesystem;
 namespace {
 
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("crowddrone-live-" + name + "-" +
-                                                  std::to_string(::getpid()));
+  const fs::path d =
+      fs::temp_directory_path() / ("crowddrone-live-" + name + "-" + std::to_string(::getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
   return d;
@@ -66,7 +66,8 @@ struct Client {
 
 // Sends raw bytes and returns everything the server answers until it closes
 // or `wait` passes.
-std::string raw_http(unsigned short port, const std::string& bytes, std::chrono::milliseconds wait = 3000ms) {
+std::string raw_http(unsigned short port, const std::string& bytes,
+                     std::chrono::milliseconds wait = 3000ms) {
   net::io_context ioc;
   beast::tcp_stream s(ioc);
   s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
@@ -94,7 +95,9 @@ std::string get(unsigned short port, const std::string& target) {
 
 struct Db {
   sqlite3* db = nullptr;
-  explicit Db(const fs::path& p) { REQUIRE(sqlite3_open_v2(p.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK); }
+  explicit Db(const fs::path& p) {
+    REQUIRE(sqlite3_open_v2(p.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK);
+  }
   ~Db() { sqlite3_close(db); }
   double scalar(const std::string& sql) {
     sqlite3_stmt* s = nullptr;
@@ -147,7 +150,8 @@ std::vector<std::vector<std::uint8_t>> read_mjpeg(unsigned short port, int frame
       pos = hdr_end + 4 + len;
     }
   }
-  CHECK(data.rfind("HTTP/1.1 200 OK\r\nContent-Type: multipart/x-mixed-replace; boundary=frame", 0) == 0);
+  CHECK(data.rfind("HTTP/1.1 200 OK\r\nContent-Type: multipart/x-mixed-replace; boundary=frame",
+                   0) == 0);
   return out;
 }
 
@@ -155,7 +159,8 @@ std::vector<std::vector<std::uint8_t>> read_mjpeg(unsigned short port, int frame
 std::pair<int, std::string> run_serve(const std::vector<std::string>& args) {
   std::string cmd = std::string("timeout 20 ") + CROWDDRONE_BIN + " serve --port 0";
   for (const std::string& a : args) cmd += " '" + a + "'";
-  const fs::path err = fs::temp_directory_path() / ("crowddrone-serve-err-" + std::to_string(::getpid()));
+  const fs::path err =
+      fs::temp_directory_path() / ("crowddrone-serve-err-" + std::to_string(::getpid()));
   cmd += " > /dev/null 2> " + err.string();
   const int raw = std::system(cmd.c_str());
   std::ifstream in(err);
@@ -166,7 +171,8 @@ std::pair<int, std::string> run_serve(const std::vector<std::string>& args) {
 
 }  // namespace
 
-TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajectory", "[ws][store]") {
+TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajectory",
+          "[ws][store]") {
   const fs::path dir = fresh_dir("votes");
   ServerProcess server(dir / "run.db", {"--aggregator", "mob"});
   Client c(server.port(), "/ws?workerId=TESTER&assignmentId=A1");
@@ -209,7 +215,8 @@ TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajec
   CHECK(samples >= std::floor(duration * 50));
   CHECK(db.text("SELECT outcome FROM runs") == "stopped");
   CHECK(db.text("SELECT mode FROM runs") == "live");
-  CHECK(db.scalar("SELECT COUNT(*) FROM workers WHERE name = 'TESTER' AND left_t IS NOT NULL") == 1);
+  CHECK(db.scalar("SELECT COUNT(*) FROM workers WHERE name = 'TESTER' AND left_t IS NOT NULL") ==
+        1);
 }
 
 TEST_CASE("bad WebSocket input: errors for bad messages, 1009 for big frames, floods limited",
@@ -306,7 +313,8 @@ TEST_CASE("slow requests time out; past the connection limit clients get 503", "
                        {"--set", "server.request_timeout_s=1,server.max_connections=4"});
   const auto t0 = std::chrono::steady_clock::now();
   const std::string partial = raw_http(server.port(), "GET / HTTP/1.1\r\nHost:", 5000ms);
-  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   CHECK(partial.empty());  // closed without an answer
   CHECK(waited > 0.8);
   CHECK(waited < 3.0);
@@ -381,7 +389,8 @@ TEST_CASE("SIGKILL mid-run leaves an intact log with every committed row", "[sto
   CHECK(db.text("SELECT outcome FROM runs").empty());  // it never got to end the run
 }
 
-TEST_CASE("serve: bad configuration and an unusable database are clear errors at start", "[config]") {
+TEST_CASE("serve: bad configuration and an unusable database are clear errors at start",
+          "[config]") {
   const fs::path dir = fresh_dir("start");
   { std::ofstream(dir / "bad.json") << R"({"run": {"hold_s": -1}})"; }
   auto r = run_serve({"--config", (dir / "bad.json").string(), "--db", (dir / "x.db").string()});
@@ -395,7 +404,8 @@ TEST_CASE("serve: bad configuration and an unusable database are clear errors at
   CHECK_THAT(r.second, Catch::Contains("cannot open the database"));
   { std::ofstream(dir / "ro.db") << ""; }
   fs::permissions(dir / "ro.db", fs::perms::owner_read);
-  if (::geteuid() != 0) {  // root can write anything; the read-only case is tested in the store tests
+  if (::geteuid() !=
+      0) {  // root can write anything; the read-only case is tested in the store tests
     r = run_serve({"--db", (dir / "ro.db").string()});
     CHECK(r.first == 1);
   }

@@ -21,14 +21,15 @@ TEST_CASE("static paths never leave the static directory", "[http]") {
   CHECK(resolve_static(root, "/index.html?x=1") == fs::canonical(root / "index.html"));
   CHECK(resolve_static(root, "/sub/a.js") == fs::canonical(root / "sub" / "a.js"));
   CHECK(resolve_static(root, "/sub%2Fa.js") == fs::canonical(root / "sub" / "a.js"));
-  for (const char* bad : {"/../secret.txt", "/%2e%2e/secret.txt", "/%2E%2E%2Fsecret.txt",
-                          "/sub/../../secret.txt", "/..%5csecret.txt", "/sub\\..\\..\\secret.txt",
-                          "/link", "/index.html%00", "/%", "/%g1", "//index.html", "/./index.html",
-                          "index.html", "/sub", "/missing"}) {
+  for (const char* bad :
+       {"/../secret.txt", "/%2e%2e/secret.txt", "/%2E%2E%2Fsecret.txt", "/sub/../../secret.txt",
+        "/..%5csecret.txt", "/sub\\..\\..\\secret.txt", "/link", "/index.html%00", "/%", "/%g1",
+        "//index.html", "/./index.html", "index.html", "/sub", "/missing"}) {
     INFO(bad);
     CHECK_FALSE(resolve_static(root, bad).has_value());
   }
-  const Router router(root, [] { return std::string("{\"ok\":1}"); }, [] { return std::string("{}"); });
+  const Router router(
+      root, [] { return std::string("{\"ok\":1}"); }, [] { return std::string("{}"); });
   CHECK(router.handle({"GET", "/"}).body == "<p>hi</p>");
   CHECK(router.handle({"GET", "/"}).content_type == "text/html; charset=utf-8");
   CHECK(router.handle({"GET", "/sub/a.js"}).content_type == "text/javascript; charset=utf-8");

@@ -14,7 +14,8 @@ namespace fs = std::filesystem;
 
 namespace {
 fs::path fresh(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("crowddrone-store-" + name + "-" + std::to_string(::getpid()));
+  const fs::path d =
+      fs::temp_directory_path() / ("crowddrone-store-" + name + "-" + std::to_string(::getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
   return d / "log.db";
@@ -52,7 +53,8 @@ TEST_CASE("a new database gets the schema, WAL and the version; reopening keeps 
     CHECK(store.stats().rows_written == 8);
   }
   CHECK(scalar(file, "PRAGMA user_version") == schema_version);
-  CHECK(scalar(file, "SELECT COUNT(*) FROM votes WHERE reason = 'rate_limited' AND accepted = 0") == 1);
+  CHECK(scalar(file, "SELECT COUNT(*) FROM votes WHERE reason = 'rate_limited' AND accepted = 0") ==
+        1);
   CHECK(scalar(file, "SELECT duration_s FROM runs") == 3.0);
   CHECK(scalar(file, "SELECT seed FROM runs") == 7);
   CHECK(scalar(file, "SELECT COUNT(*) FROM weights WHERE leader = 1") == 1);
@@ -97,7 +99,8 @@ TEST_CASE("a full disk is reported at start, and at run time counted without blo
   const std::int64_t run = store.begin_run({"s", "a", "{}", 1, "live"});
   const auto t0 = std::chrono::steady_clock::now();
   for (int i = 0; i < 100'000; ++i) store.vote(run, i * 0.01, 1, agg::Action::forward, true);
-  const double push_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double push_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   CHECK(push_s < 2.0);  // producers never wait for the disk
   CHECK_FALSE(store.flush());
   const StoreStats st = store.stats();
@@ -110,7 +113,8 @@ TEST_CASE("a full disk is reported at start, and at run time counted without blo
 TEST_CASE("files that cannot be a database are clear errors naming the file", "[store]") {
   const fs::path junk = fresh("junk");
   { std::ofstream(junk) << std::string(4096, 'j'); }
-  CHECK_THROWS_WITH(Store(junk), Catch::Contains(junk.string()) && Catch::Contains("not a database"));
+  CHECK_THROWS_WITH(Store(junk),
+                    Catch::Contains(junk.string()) && Catch::Contains("not a database"));
   CHECK_THROWS_WITH(Store(junk.parent_path() / "no" / "such" / "dir.db"),
                     Catch::Contains("cannot open the database"));
 }
