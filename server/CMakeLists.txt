@@ -8,12 +8,17 @@ add_library(crowddrone_server
   aggregate_command.cpp
   cli.cpp
   config.cpp
+  evaluate_command.cpp
+  evaluation.cpp
   http_server.cpp
   live_run.cpp
+  log_reader.cpp
   render_command.cpp
+  replay.cpp
   router.cpp
   serve_command.cpp
   simulate_command.cpp
+  statistics.cpp
   store.cpp
   video.cpp)
 add_library(crowddrone::server ALIAS crowddrone_server)

@@ -87,6 +87,9 @@ constexpr Subcommand subcommands[] = {
     {"serve", "serve the worker page and fly the drone by the crowd's votes", serve_command},
     {"aggregate", "run one aggregator over a JSON Lines vote stream", aggregate_command},
     {"simulate", "fly one headless run with simulated crowd members", simulate_command},
+    {"evaluate", "compare aggregators over scenarios and repeats, with a report", evaluate_command},
+    {"report", "metrics, tables and charts from any log", report_command},
+    {"replay", "fly a stored run's votes through another aggregator", replay_command},
     {"render", "draw the onboard camera or the top-down map to an image", render_command},
 };
 

@@ -56,6 +56,11 @@ int aggregate_command(std::span<const std::string> args);
 /// `crowddrone simulate`: one headless run, metrics as JSON on stdout.
 int simulate_command(std::span<const std::string> args);
 
+/// `crowddrone evaluate`, `report` and `replay` (evaluate_command.cpp).
+int evaluate_command(std::span<const std::string> args);
+int report_command(std::span<const std::string> args);
+int replay_command(std::span<const std::string> args);
+
 /// `crowddrone serve`: the live server.
 int serve_command(std::span<const std::string> args);
 

@@ -8,6 +8,7 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 add_library(crowddrone_sim
   arena.cpp
   bots.cpp
+  charts.cpp
   controller.cpp
   geometry.cpp
   gl_context_osmesa.cpp

@@ -104,13 +104,16 @@ void Arena::decide(double t_s, agg::Decision d) {
 void Arena::step() {
   const double t = time_s();
   aggregator_->advance(t, *this);
+  // Departures at a step come before its votes, so that a stored log (votes
+  // and events in separate tables) replays in the same order.
   for (const Pending& p : pending_) {
-    if (p.leave) {
-      aggregator_->leave(t, p.member, *this);
-      if (observer_ != nullptr)
-        observer_->on_event({t, EventKind::member_left, static_cast<int>(p.member), "{}"});
-      continue;
-    }
+    if (!p.leave) continue;
+    aggregator_->leave(t, p.member, *this);
+    if (observer_ != nullptr)
+      observer_->on_event({t, EventKind::member_left, static_cast<int>(p.member), "{}"});
+  }
+  for (const Pending& p : pending_) {
+    if (p.leave) continue;
     if (observer_ != nullptr) observer_->on_vote({t, p.member, p.action});
     aggregator_->vote(t, p.member, p.action, *this);
   }

@@ -70,13 +70,16 @@ std::string_view to_string(BotKind k) {
     case BotKind::random: return "random";
     case BotKind::malicious: return "malicious";
     case BotKind::idle: return "idle";
+    case BotKind::human: return "human";
+    case BotKind::flooder: return "flooder";
   }
   return "?";
 }
 
 std::vector<BotKind> parse_crowd(const std::string& spec) {
   const std::string valid =
-      " (valid kinds: optimal, random, malicious, idle; e.g. optimal:5,malicious:1)";
+      " (valid kinds: optimal, random, malicious, idle, human, flooder; e.g. "
+      "optimal:5,malicious:1)";
   std::vector<BotKind> out;
   if (spec.empty()) throw std::invalid_argument("empty crowd spec" + valid);
   std::size_t pos = 0;
@@ -94,6 +97,10 @@ std::vector<BotKind> parse_crowd(const std::string& spec) {
       kind = BotKind::malicious;
     else if (name == "idle")
       kind = BotKind::idle;
+    else if (name == "human")
+      kind = BotKind::human;
+    else if (name == "flooder")
+      kind = BotKind::flooder;
     else
       throw std::invalid_argument("unknown crowd member kind '" + name + "'" + valid);
     int count = 1;
@@ -149,20 +156,69 @@ Vec2 pursuit_target(const Observation& o, double lookahead_m) {
 Bot::Bot(BotKind kind, std::uint64_t seed) : kind_(kind), rng_(seed) {
   multiplier_ = std::uniform_real_distribution<>(1.0, 3.0)(rng_);
   next_vote_s_ = std::uniform_real_distribution<>(0.2, 2.0)(rng_);
+  if (kind_ == BotKind::flooder) next_vote_s_ = 0.1;
+  if (kind_ == BotKind::human) {
+    const bool late = std::uniform_real_distribution<>(0, 1)(rng_) < human_.late_join_fraction;
+    const double join =
+        late ? std::uniform_real_distribution<>(0, human_.late_join_max_s)(rng_) : 0;
+    present_ = !late;
+    active_ = !late;
+    phase_end_s_ = late ? join : exponential(human_.active_mean_s);
+    next_vote_s_ = join + exponential(human_.interval_mean_s);
+  }
 }
 
 std::optional<agg::Action> Bot::poll(double t_s, const Observation& o) {
+  if (kind_ == BotKind::human) return poll_human(t_s, o);
   if (kind_ == BotKind::idle || t_s < next_vote_s_) return std::nullopt;
-  next_vote_s_ = t_s + std::uniform_real_distribution<>(0.2, 2.0)(rng_);
+  // A flooder votes at the rate limit (10/s); everyone else waits U(0.2, 2) s.
+  next_vote_s_ = kind_ == BotKind::flooder ? next_vote_s_ + 0.1
+                                           : t_s + std::uniform_real_distribution<>(0.2, 2.0)(rng_);
   return decide(o);
+}
+
+std::optional<agg::Action> Bot::poll_human(double t_s, const Observation& o) {
+  // Alternate spells of voting and pauses; a long pause is a departure.
+  while (t_s >= phase_end_s_) {
+    active_ = !active_;
+    const double len = exponential(active_ ? human_.active_mean_s : human_.pause_mean_s);
+    if (active_) {
+      present_ = true;
+      next_vote_s_ = phase_end_s_ + exponential(human_.interval_mean_s);
+    } else {
+      present_ = len < human_.leave_after_s;
+      pending_.reset();
+    }
+    phase_end_s_ += len;
+  }
+  if (!active_) return std::nullopt;
+  // A decision made now is voted after the member's reaction delay.
+  if (pending_ && t_s >= pending_due_s_) {
+    const agg::Action a = *pending_;
+    pending_.reset();
+    next_vote_s_ = t_s + std::max(0.15, exponential(human_.interval_mean_s));
+    return a;
+  }
+  if (!pending_ && t_s >= next_vote_s_) {
+    const double delay = human_.reaction_median_s *
+                         std::exp(human_.reaction_sigma * std::normal_distribution<>(0, 1)(rng_));
+    const bool mistake = std::uniform_real_distribution<>(0, 1)(rng_) < human_.mistake_rate;
+    pending_ = mistake ? static_cast<agg::Action>(rng_() % 4) : pursue(o, false);
+    pending_due_s_ = t_s + delay;
+  }
+  return std::nullopt;
 }
 
 agg::Action Bot::decide(const Observation& o) {
   if (kind_ == BotKind::random) return static_cast<agg::Action>(rng_() % 4);
+  return pursue(o, kind_ == BotKind::malicious || kind_ == BotKind::flooder);
+}
+
+agg::Action Bot::pursue(const Observation& o, bool away) {
   const Vec2 p = o.drone.position_m.xy();
   const Vec2 target = pursuit_target(o);
   double bearing = std::atan2(target.y - p.y, target.x - p.x);
-  if (kind_ == BotKind::malicious) bearing += std::numbers::pi;  // away from the path
+  if (away) bearing += std::numbers::pi;  // away from the path
   const double error = wrap_angle(bearing - o.drone.yaw_rad());
   if (std::abs(error) * multiplier_ > turn_threshold_rad)
     return error > 0 ? agg::Action::left : agg::Action::right;

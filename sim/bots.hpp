@@ -11,6 +11,11 @@
 //    steers away from the path.
 //  - random: one of the four actions, uniformly.
 //  - idle: never votes.
+//  - human: the optimal member's judgement with a human's timing and errors,
+//    so that a crowd reproduces the rates the paper observed (see
+//    HumanModel below and the README for where each number comes from).
+//  - flooder: a malicious member voting at the rate limit (10 votes/s),
+//    the single fast voter the paper says Mob falls to.
 #pragma once
 
 #include <cstdint>
@@ -26,7 +31,20 @@
 
 namespace crowddrone::sim {
 
-enum class BotKind { optimal, random, malicious, idle };
+enum class BotKind { optimal, random, malicious, idle, human, flooder };
+
+/// The human-like member's parameters (README, "Simulated crowd members").
+struct HumanModel {
+  double reaction_median_s = 0.7;  ///< lognormal delay from seeing to voting
+  double reaction_sigma = 0.4;     ///< of log(delay)
+  double interval_mean_s = 0.9;    ///< exponential gaps between votes while active (min 0.15 s)
+  double active_mean_s = 12.0;     ///< exponential spells of voting...
+  double pause_mean_s = 8.7;       ///< ...and of not voting: active 58% of the time
+  double leave_after_s = 15.0;     ///< a pause longer than this is a departure (and a return)
+  double late_join_fraction = 0.25;
+  double late_join_max_s = 60.0;  ///< late joiners arrive at U(0, this)
+  double mistake_rate = 0.08;     ///< votes that are a random action
+};
 
 /// "optimal:5,malicious:1" -> five optimal members then one malicious.
 /// Throws std::invalid_argument saying what is wrong and what is valid.
@@ -49,14 +67,26 @@ class Bot {
   /// The vote due at time t, if one is due; advances the bot's own clock.
   std::optional<agg::Action> poll(double t_s, const Observation& o);
   BotKind kind() const { return kind_; }
+  /// Whether the member is connected now (humans leave during long pauses).
+  bool present() const { return present_; }
 
  private:
   agg::Action decide(const Observation& o);
+  agg::Action pursue(const Observation& o, bool away);
+  std::optional<agg::Action> poll_human(double t_s, const Observation& o);
+  double exponential(double mean) { return std::exponential_distribution<>(1.0 / mean)(rng_); }
 
   BotKind kind_;
   std::mt19937_64 rng_;
   double multiplier_;  // U(1, 3): how readily this member turns
   double next_vote_s_;
+  // Human timing.
+  HumanModel human_;
+  bool present_ = true;
+  bool active_ = true;
+  double phase_end_s_ = 0;              // when the current active spell or pause ends
+  std::optional<agg::Action> pending_;  // decided, not yet voted (reaction delay)
+  double pending_due_s_ = 0;
 };
 
 /// A crowd of bots; member ids are `first_id` + their position in the spec.

@@ -46,7 +46,8 @@ catch_discover_tests(sim_test TEST_PREFIX "sim/")
 find_package(SQLite3 REQUIRED)
 find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
 
-add_executable(server_test server/config_test.cpp server/router_test.cpp server/store_test.cpp)
+add_executable(server_test server/config_test.cpp server/evaluation_test.cpp server/router_test.cpp
+  server/statistics_test.cpp server/store_test.cpp)
 target_link_libraries(server_test PRIVATE crowddrone::server SQLite::SQLite3 catch_main
   crowddrone_warnings)
 target_compile_definitions(server_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")

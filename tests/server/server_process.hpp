@@ -11,7 +11,6 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -38,12 +37,15 @@ class ServerProcess {
     if (posix_spawn(&pid_, args[0].c_str(), &fa, nullptr, argv.data(), environ) != 0)
       throw std::runtime_error("cannot start the server");
     posix_spawn_file_actions_destroy(&fa);
-    const std::regex open(R"(Open http://127\.0\.0\.1:(\d+)/)");
-    for (int i = 0; i < 300 && port_ == 0; ++i) {
+    const std::string open = "Open http://127.0.0.1:";
+    for (int i = 0; i < 500 && port_ == 0; ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      std::smatch m;
       const std::string text = read(out_);
-      if (std::regex_search(text, m, open)) port_ = static_cast<unsigned short>(std::stoi(m[1]));
+      const auto at = text.find(open);
+      const auto end = at == std::string::npos ? at : text.find('/', at + open.size());
+      if (end != std::string::npos)
+        port_ = static_cast<unsigned short>(
+            std::stoi(text.substr(at + open.size(), end - at - open.size())));
       int status = 0;
       if (waitpid(pid_, &status, WNOHANG) == pid_) {
         pid_ = -1;

@@ -1,0 +1,36 @@
+// The statistics of the evaluation report: means with 95% confidence
+// intervals (Student's t), and Welch's two-sample t-test with its p-value,
+// as the paper's comparisons use. Pure functions; no I/O.
+#pragma once
+
+#include <span>
+
+namespace crowddrone::server::stats {
+
+struct Summary {
+  int n = 0;
+  double mean = 0;
+  double sd = 0;         ///< sample standard deviation (n - 1)
+  double ci95_half = 0;  ///< half-width of the 95% confidence interval of the mean
+};
+
+Summary summarize(std::span<const double> x);
+
+struct Welch {
+  double t = 0;
+  double df = 0;
+  double p = 1;  ///< two-sided
+};
+
+/// Welch's t-test of mean(a) = mean(b). Needs at least two values on each side;
+/// with no variance at all, p is 1 for equal means and 0 otherwise.
+Welch welch(std::span<const double> a, std::span<const double> b);
+
+/// Student's t distribution: P(T <= t) with `df` degrees of freedom (df > 0).
+double t_cdf(double t, double df);
+/// The q-quantile of Student's t (0 < q < 1).
+double t_quantile(double q, double df);
+/// The regularized incomplete beta function I_x(a, b).
+double incomplete_beta(double x, double a, double b);
+
+}  // namespace crowddrone::server::stats
