@@ -258,7 +258,8 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
   {
     std::ofstream csv(dir / "runs.csv");
     csv << "run_id,scenario,aggregator,crowd,malicious,repeat,seed,wall_s,duration_s,rings_passed,"
-           "collisions,goal_reached,time_to_goal_s,votes,voters,input_rate_per_member_per_min";
+           "collisions,goal_reached,time_to_goal_s,votes,voters,input_rate_per_member_per_min,"
+           "unique_voters_per_window";
     for (const MetricInfo& m : metrics) csv << "," << m.key;
     csv << "\n";
     for (const EvalRun& r : runs) {
@@ -268,7 +269,8 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
           << r.metrics.rings_passed << "," << r.metrics.collisions << ","
           << (r.metrics.goal_reached ? 1 : 0) << "," << csv_number(r.metrics.time_to_goal_s) << ","
           << r.metrics.votes << "," << r.metrics.voters << ","
-          << csv_number(r.metrics.input_rate_per_member_per_min);
+          << csv_number(r.metrics.input_rate_per_member_per_min) << ","
+          << csv_number(r.metrics.unique_voters_per_window);
       for (const MetricInfo& m : metrics) csv << "," << csv_number(m.get(r.metrics));
       csv << "\n";
     }
@@ -332,6 +334,66 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
           }
       if (!any) md << "- none\n";
       md << "\n";
+    }
+  }
+
+  // The sweep: each aggregator against the fraction of malicious members.
+  if (fractions.size() > 1) {
+    struct Row {
+      const char* title;
+      const char* scenario;
+      const char* file;
+      std::function<std::optional<double>(const std::string&, double)> value;
+    };
+    auto mean_of = [&](const std::string& sc, const std::string& a, double f, const MetricInfo& m) {
+      const auto v = values(sc, a, f, m);
+      return v.empty() ? std::optional<double>() : std::optional<double>(stats::summarize(v).mean);
+    };
+    auto completion = [&](const std::string& a, double f) -> std::optional<double> {
+      int n = 0, goals = 0;
+      for (const EvalRun& r : runs)
+        if (r.scenario == "dynamic-blocked-path" && r.aggregator == a && r.malicious == f) {
+          ++n;
+          goals += r.metrics.goal_reached ? 1 : 0;
+        }
+      return n > 0 ? std::optional<double>(static_cast<double>(goals) / n) : std::nullopt;
+    };
+    const std::vector<Row> rows = {
+        {"Positional error (m), figure of eight", "figure-of-eight", "sweep_positional_error.png",
+         [&](const std::string& a, double f) {
+           return mean_of("figure-of-eight", a, f, metrics[1]);
+         }},
+        {"Time between rings (s), figure of eight", "figure-of-eight",
+         "sweep_time_between_rings.png",
+         [&](const std::string& a, double f) {
+           return mean_of("figure-of-eight", a, f, metrics[0]);
+         }},
+        {"Completion (share of runs reaching the goal), blocked path", "dynamic-blocked-path",
+         "sweep_completion.png", completion},
+    };
+    md << "## Sweep: malicious fraction\n\n";
+    for (const Row& row : rows) {
+      if (std::find(scenarios.begin(), scenarios.end(), row.scenario) == scenarios.end()) continue;
+      md << "### " << row.title << "\n\n| aggregator |";
+      for (double f : fractions) md << " " << f << " |";
+      md << "\n|---|";
+      for (std::size_t i = 0; i < fractions.size(); ++i) md << "---|";
+      md << "\n";
+      std::vector<sim::Line> lines;
+      for (const std::string& a : aggregators) {
+        md << "| " << a << " |";
+        sim::Line line{a, {}};
+        for (double f : fractions) {
+          const auto v = row.value(a, f);
+          md << " " << (v ? csv_number(v) : "n/a") << " |";
+          line.points.emplace_back(f, v ? *v : std::nan(""));
+        }
+        md << "\n";
+        lines.push_back(std::move(line));
+      }
+      sim::write_image((dir / row.file).string(),
+                       sim::line_chart(row.title, "fraction of malicious members", "", lines));
+      md << "\n![" << row.title << "](" << row.file << ")\n\n";
     }
   }
 

@@ -187,24 +187,25 @@ std::optional<agg::Action> Bot::poll_human(double t_s, const Observation& o) {
       next_vote_s_ = phase_end_s_ + exponential(human_.interval_mean_s);
     } else {
       present_ = len < human_.leave_after_s;
-      pending_.reset();
+      pending_.clear();
     }
     phase_end_s_ += len;
   }
   if (!active_) return std::nullopt;
-  // A decision made now is voted after the member's reaction delay.
-  if (pending_ && t_s >= pending_due_s_) {
-    const agg::Action a = *pending_;
-    pending_.reset();
-    next_vote_s_ = t_s + std::max(0.15, exponential(human_.interval_mean_s));
-    return a;
-  }
-  if (!pending_ && t_s >= next_vote_s_) {
+  // Decisions come at the member's own pace; each is voted after a reaction
+  // delay, so the vote reflects what the member saw then.
+  if (t_s >= next_vote_s_) {
     const double delay = human_.reaction_median_s *
                          std::exp(human_.reaction_sigma * std::normal_distribution<>(0, 1)(rng_));
     const bool mistake = std::uniform_real_distribution<>(0, 1)(rng_) < human_.mistake_rate;
-    pending_ = mistake ? static_cast<agg::Action>(rng_() % 4) : pursue(o, false);
-    pending_due_s_ = t_s + delay;
+    pending_.emplace_back(t_s + delay,
+                          mistake ? static_cast<agg::Action>(rng_() % 4) : pursue(o, false));
+    next_vote_s_ = t_s + std::max(0.15, exponential(human_.interval_mean_s));
+  }
+  if (!pending_.empty() && t_s >= pending_.front().first) {
+    const agg::Action a = pending_.front().second;
+    pending_.pop_front();
+    return a;
   }
   return std::nullopt;
 }

@@ -19,6 +19,7 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <optional>
 #include <random>
 #include <stdexcept>
@@ -37,7 +38,7 @@ enum class BotKind { optimal, random, malicious, idle, human, flooder };
 struct HumanModel {
   double reaction_median_s = 0.7;  ///< lognormal delay from seeing to voting
   double reaction_sigma = 0.4;     ///< of log(delay)
-  double interval_mean_s = 0.9;    ///< exponential gaps between votes while active (min 0.15 s)
+  double interval_mean_s = 0.87;   ///< exponential gaps between decisions while active (min 0.15 s)
   double active_mean_s = 12.0;     ///< exponential spells of voting...
   double pause_mean_s = 8.7;       ///< ...and of not voting: active 58% of the time
   double leave_after_s = 15.0;     ///< a pause longer than this is a departure (and a return)
@@ -84,9 +85,8 @@ class Bot {
   HumanModel human_;
   bool present_ = true;
   bool active_ = true;
-  double phase_end_s_ = 0;              // when the current active spell or pause ends
-  std::optional<agg::Action> pending_;  // decided, not yet voted (reaction delay)
-  double pending_due_s_ = 0;
+  double phase_end_s_ = 0;  // when the current active spell or pause ends
+  std::deque<std::pair<double, agg::Action>> pending_;  // decided, voted after the reaction delay
 };
 
 /// A crowd of bots; member ids are `first_id` + their position in the spec.

@@ -1,6 +1,7 @@
 #include "sim/metrics.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -81,6 +82,12 @@ Metrics compute_metrics(const Scenario& scenario, double hold_s, double duration
     m.input_rate_per_min = m.votes / minutes;
     if (m.voters > 0) m.input_rate_per_member_per_min = m.input_rate_per_min / m.voters;
     m.rings_per_min = m.rings_passed / minutes;
+    // Distinct voters in each 2 s window [2k, 2k + 2) (the paper's d).
+    const auto windows = static_cast<std::size_t>(std::ceil(duration_s / 2.0));
+    std::set<std::pair<std::size_t, agg::MemberId>> seen;
+    for (const VoteRecord& v : log.votes)
+      if (v.t_s < duration_s) seen.insert({static_cast<std::size_t>(v.t_s / 2.0), v.member});
+    if (windows > 0) m.unique_voters_per_window = static_cast<double>(seen.size()) / windows;
   }
 
   // Reaction: from a wall's appearance until the heading has turned by 20 degrees.
@@ -122,6 +129,7 @@ std::string to_json(const Metrics& m, int indent) {
       {"inaction_s_per_min", m.inaction_s_per_min},
       {"input_rate_per_min", m.input_rate_per_min},
       {"input_rate_per_member_per_min", opt(m.input_rate_per_member_per_min)},
+      {"unique_voters_per_window", m.unique_voters_per_window},
       {"reaction_time_s", opt(m.reaction_time_s)},
       {"walls_spawned", m.walls_spawned},
       {"walls_reacted", m.walls_reacted},

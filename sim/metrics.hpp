@@ -22,6 +22,7 @@ struct Metrics {
   double inaction_s_per_min = 0;             ///< executed (0, 0) or nothing
   double input_rate_per_min = 0;             ///< votes per minute, whole crowd
   std::optional<double> input_rate_per_member_per_min;
+  double unique_voters_per_window = 0;    ///< distinct voters per 2 s window (paper: 4.4)
   std::optional<double> reaction_time_s;  ///< DBP: mean over walls the drone reacted to
   int walls_spawned = 0;
   int walls_reacted = 0;
