@@ -12,7 +12,7 @@
 #include <string_view>
 #include <vector>
 
-#include "sim/arena.hpp"
+#include "server/store.hpp"
 
 namespace crowddrone::server {
 
@@ -69,10 +69,6 @@ int render_command(std::span<const std::string> args);
 
 /// The config directory: --config-dir, $CROWDDRONE_CONFIG_DIR, or the source tree's config/.
 std::filesystem::path config_dir(const Options& opts);
-
-/// A run's parameters as the JSON stored in runs.params.
-std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
-                            const std::string& crowd);
 
 /// "300", "300s", "5m", "1h" -> seconds; UsageError otherwise.
 double parse_duration(const std::string& text);

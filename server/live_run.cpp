@@ -7,7 +7,20 @@ namespace crowddrone::server {
 
 namespace {
 using Clock = std::chrono::steady_clock;
+
+agg::Params params_of(const Config& c) { return {c.run.window_s, c.run.alpha, c.run.w0}; }
+
+sim::ArenaConfig arena_of(const Config& c) {
+  sim::ArenaConfig a;
+  a.hold_s = c.run.hold_s;
+  a.max_speed_mps = c.run.max_speed_mps;
+  a.max_yaw_rate_rps = c.run.max_yaw_rate_rps;
+  a.dt_s = c.run.dt_s;
+  a.sample_hz = c.run.sample_hz;
+  a.seed = static_cast<std::uint64_t>(c.run.seed);
+  return a;
 }
+}  // namespace
 
 void LatencyHistogram::add(double us) {
   const auto bin = static_cast<std::size_t>(std::max(0.0, us) / 10.0);
@@ -31,26 +44,12 @@ LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* sto
   if (!config.run.bots.empty()) bot_kinds_ = sim::parse_crowd(config.run.bots);
   next_member_ = static_cast<agg::MemberId>(bot_kinds_.size());
   // Validate the aggregator here, on the caller's thread, so errors reach it.
-  agg::make_aggregator(config.run.aggregator,
-                       {config.run.window_s, config.run.alpha, config.run.w0});
+  agg::make_aggregator(config.run.aggregator, params_of(config));
   if (store_ != nullptr) {
-    sim::ArenaConfig a;
-    a.hold_s = config.run.hold_s;
-    a.max_speed_mps = config.run.max_speed_mps;
-    a.max_yaw_rate_rps = config.run.max_yaw_rate_rps;
-    a.dt_s = config.run.dt_s;
-    a.sample_hz = config.run.sample_hz;
-    nlohmann::ordered_json params = {{"window_s", config.run.window_s},
-                                     {"alpha", config.run.alpha},
-                                     {"w0", config.run.w0},
-                                     {"hold_s", a.hold_s},
-                                     {"max_speed_mps", a.max_speed_mps},
-                                     {"max_yaw_rate_rps", a.max_yaw_rate_rps},
-                                     {"dt_s", a.dt_s},
-                                     {"sample_hz", a.sample_hz},
-                                     {"bots", config.run.bots}};
-    run_id_ = store_->begin_run(
-        {scenario.name, config.run.aggregator, params.dump(), config.run.seed, "live"});
+    run_id_ =
+        store_->begin_run({scenario.name, config.run.aggregator,
+                           run_params_json(params_of(config), arena_of(config), config.run.bots),
+                           config.run.seed, "live"});
     recorder_ = std::make_unique<StoreObserver>(*store_, run_id_);
     for (std::size_t i = 0; i < bot_kinds_.size(); ++i)
       store_->worker(run_id_, static_cast<std::int64_t>(i), "bot-" + std::to_string(i),
@@ -183,17 +182,9 @@ void LiveRun::publish(const sim::Arena& arena) {
 }
 
 void LiveRun::loop() {
-  sim::ArenaConfig a;
-  a.hold_s = config_.run.hold_s;
-  a.max_speed_mps = config_.run.max_speed_mps;
-  a.max_yaw_rate_rps = config_.run.max_yaw_rate_rps;
-  a.dt_s = config_.run.dt_s;
-  a.sample_hz = config_.run.sample_hz;
-  a.seed = static_cast<std::uint64_t>(config_.run.seed);
-  sim::Arena arena(scenario_,
-                   agg::make_aggregator(config_.run.aggregator,
-                                        {config_.run.window_s, config_.run.alpha, config_.run.w0}),
-                   a, recorder_.get());
+  const sim::ArenaConfig a = arena_of(config_);
+  sim::Arena arena(scenario_, agg::make_aggregator(config_.run.aggregator, params_of(config_)), a,
+                   recorder_.get());
   sim::Crowd crowd(bot_kinds_, a.seed, 0);
   const auto publish_every =
       std::max<std::int64_t>(1, std::llround(1.0 / (config_.server.state_hz * config_.run.dt_s)));

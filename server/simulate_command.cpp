@@ -51,20 +51,6 @@ void write_trajectory(const std::string& path, const sim::RunLog& log) {
 
 }  // namespace
 
-std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
-                            const std::string& crowd) {
-  const nlohmann::ordered_json j = {{"window_s", p.window_s},
-                                    {"alpha", p.alpha},
-                                    {"w0", p.w0},
-                                    {"hold_s", a.hold_s},
-                                    {"max_speed_mps", a.max_speed_mps},
-                                    {"max_yaw_rate_rps", a.max_yaw_rate_rps},
-                                    {"dt_s", a.dt_s},
-                                    {"sample_hz", a.sample_hz},
-                                    {"crowd", crowd}};
-  return j.dump();
-}
-
 double parse_duration(const std::string& text) {
   double value = 0;
   std::size_t used = 0;

@@ -87,6 +87,23 @@ using Stmt = std::unique_ptr<sqlite3_stmt, StmtDelete>;
 
 }  // namespace
 
+std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
+                            const std::string& crowd, const std::string& extra) {
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "{\"window_s\":%.17g,\"alpha\":%.17g,\"w0\":%.17g,\"hold_s\":%.17g,"
+                "\"max_speed_mps\":%.17g,\"max_yaw_rate_rps\":%.17g,\"dt_s\":%.17g,"
+                "\"sample_hz\":%.17g,\"crowd\":\"",
+                p.window_s, p.alpha, p.w0, a.hold_s, a.max_speed_mps, a.max_yaw_rate_rps, a.dt_s,
+                a.sample_hz);
+  std::string out = buf;
+  for (char c : crowd)
+    if (c != '"' && c != '\\') out += c;  // crowd specs are plain words, digits, ':' and ','
+  out += "\"";
+  if (!extra.empty()) out += "," + extra;
+  return out + "}";
+}
+
 struct Store::Row {
   enum Kind { worker, worker_left, vote, decision, weight, sample, event, end_run } kind;
   Row(Kind k, std::int64_t r, double time, std::int64_t a = 0, std::int64_t b = 0,

@@ -22,6 +22,7 @@
 #include <thread>
 #include <vector>
 
+#include "sim/arena.hpp"
 #include "sim/run_log.hpp"
 
 struct sqlite3;
@@ -42,6 +43,12 @@ struct RunInfo {
   std::int64_t seed = 0;
   std::string mode = "live";  ///< "live" or "simulated"
 };
+
+/// A run's parameters as runs.params stores them (what replay reads back):
+/// window, alpha, w0, hold, speeds, dt, sample rate and the crowd, plus
+/// `extra` fields (already JSON: "\"repeat\":3").
+std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
+                            const std::string& crowd, const std::string& extra = {});
 
 struct StoreStats {
   std::uint64_t rows_written = 0;

@@ -183,7 +183,7 @@ Image timeline(const std::string& title, const RunLog& log, double t0, double t1
   const int mx = x_of(mark_t);
   cv::line(m, {mx, top - 5}, {mx, y + row_h / 2}, cv::Scalar(40, 40, 220), 2);
   text(m, "wall appears", {mx + 4, top - 8}, 0.42, {40, 40, 220});
-  for (double t = std::ceil(t0); t <= t1; t += 1)
+  for (double t = mark_t + std::ceil(t0 - mark_t); t <= t1; t += 1)
     text(m, fmt(t - mark_t) + " s", {x_of(t) - 12, H - 25}, 0.38);
   return to_image(m);
 }

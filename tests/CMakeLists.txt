@@ -19,7 +19,8 @@ add_executable(aggregators_test
 target_link_libraries(aggregators_test PRIVATE crowddrone_reference catch_main crowddrone_warnings)
 catch_discover_tests(aggregators_test TEST_PREFIX "aggregators/")
 
-add_executable(cli_test server/aggregate_cli_test.cpp server/simulate_cli_test.cpp)
+add_executable(cli_test server/aggregate_cli_test.cpp server/evaluate_cli_test.cpp
+  server/simulate_cli_test.cpp)
 target_include_directories(cli_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(cli_test PRIVATE catch_main nlohmann_json::nlohmann_json crowddrone_warnings)
 target_compile_definitions(cli_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")

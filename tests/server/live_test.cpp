@@ -178,7 +178,10 @@ TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajec
   Client c(server.port(), "/ws?workerId=TESTER&assignmentId=A1");
   const auto welcome = c.until("welcome");
   REQUIRE(welcome.is_object());
-  auto first = c.until("state");
+  // The state published after the join counts this worker (an earlier one may not).
+  nlohmann::json first;
+  for (int i = 0; i < 30 && !(first.is_object() && first["crowd"] == 1); ++i)
+    first = c.until("state");
   REQUIRE(first.is_object());
   CHECK(first["crowd"] == 1);
   CHECK(first["you"]["id"] == welcome["id"]);
