@@ -102,8 +102,7 @@ int evaluate_command(std::span<const std::string> args) {
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<EvalRun> runs;
   try {
-    auto store = std::make_unique<Store>(db);
-    runs = evaluate(spec, cdir, store.get(), [](int done, int total, double elapsed) {
+    runs = evaluate(spec, cdir, db, [](int done, int total, double elapsed) {
       const double left = done > 0 ? elapsed / done * (total - done) : 0;
       std::fprintf(stderr, "\revaluate: %d/%d runs, %.0f s elapsed, ~%.0f s left   ", done, total,
                    elapsed, left);

@@ -14,6 +14,7 @@
 
 #include "server/log_reader.hpp"
 #include "server/statistics.hpp"
+#include "server/store.hpp"
 #include "sim/charts.hpp"
 #include "sim/jpeg.hpp"
 #include "sim/top_down.hpp"
@@ -110,8 +111,9 @@ const std::vector<MetricInfo>& paper_metrics() {
 }
 
 std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path& config_dir,
-                              Store* store, const std::function<void(int, int, double)>& progress) {
-  if (store == nullptr) throw std::invalid_argument("evaluate needs a store");
+                              const std::filesystem::path& db,
+                              const std::function<void(int, int, double)>& progress) {
+  { Store schema(db); }  // create or migrate it now; its writer thread ends here, before fork()
   std::vector<sim::Scenario> scenarios;
   for (const std::string& name : spec.scenarios)
     scenarios.push_back(sim::find_scenario(name, config_dir));
@@ -125,7 +127,6 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
           jobs.push_back({s, a, f < 0 ? spec.crowd : sweep_crowd(spec.crowd, f, spec.flooder), r,
                           spec.seed + static_cast<std::uint64_t>(r),
                           f});  // paired: seed per repeat
-  const std::filesystem::path db = store->path();
   const std::size_t total = jobs.size();
   std::vector<EvalRun> runs(total);
 
@@ -135,7 +136,6 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
   const int workers = std::max(1, std::min<int>(spec.jobs, static_cast<int>(total)));
   std::vector<pid_t> pids;
   std::vector<FILE*> pipes;
-  store->flush();
   for (int w = 0; w < workers; ++w) {
     int fd[2];
     if (pipe(fd) != 0) throw std::runtime_error("cannot create a pipe");

@@ -12,7 +12,6 @@
 #include <string>
 #include <vector>
 
-#include "server/store.hpp"
 #include "sim/simulation.hpp"
 
 namespace crowddrone::server {
@@ -49,9 +48,12 @@ std::string sweep_crowd(const std::string& crowd, double fraction, bool flooder)
 /// Parses "malicious=0,0.1,0.5"; throws std::invalid_argument saying what is wrong.
 std::vector<double> parse_sweep(const std::string& text);
 
-/// Runs everything; `progress(done, total, elapsed_s)` is called after each run.
+/// Runs everything, logging to the database `db` (created if need be);
+/// `progress(done, total, elapsed_s)` is called after each run. The runs go to
+/// forked worker processes: the caller must not have threads running (a
+/// Store open, say) when it calls this.
 std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path& config_dir,
-                              Store* store,
+                              const std::filesystem::path& db,
                               const std::function<void(int, int, double)>& progress = {});
 
 /// The six metrics of the paper and how the report names them.

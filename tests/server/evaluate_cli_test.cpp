@@ -37,7 +37,7 @@ TEST_CASE("evaluate: bad options are clear usage errors", "[cli][eval]") {
   CHECK(!fs::exists("/tmp/crowddrone-never"));
 }
 
-TEST_CASE("evaluate writes its report; report and replay read any log, a live one too",
+TEST_CASE("evaluate writes its report, and report and replay read any log, a live one too",
           "[cli][eval]") {
   const fs::path dir = fresh("e2e");
   const auto e = run_binary(

@@ -44,15 +44,12 @@ TEST_CASE("a tiny evaluation produces every file, paired seeds and a log that re
   spec.duration_s = 30;
   spec.seed = 5;
   std::vector<EvalRun> runs;
-  {
-    Store store(dir / "eval.db");
-    int calls = 0;
-    runs = evaluate(spec, config, &store, [&](int done, int total, double) {
-      ++calls;
-      CHECK(done <= total);
-    });
-    CHECK(calls == 8);
-  }
+  int calls = 0;
+  runs = evaluate(spec, config, dir / "eval.db", [&](int done, int total, double) {
+    ++calls;
+    CHECK(done <= total);
+  });
+  CHECK(calls == 8);
   REQUIRE(runs.size() == 8);  // 2 scenarios x 2 aggregators x 2 repeats
   for (const EvalRun& r : runs) {
     CHECK(r.seed == 5u + static_cast<unsigned>(r.repeat));  // the same seed per repeat
@@ -89,10 +86,7 @@ TEST_CASE("replaying a simulated run with its own aggregator reproduces it bit f
   spec.duration_s = 40;
   spec.jobs = 1;
   std::vector<EvalRun> runs;
-  {
-    Store store(dir / "eval.db");
-    runs = evaluate(spec, config, &store);
-  }
+  runs = evaluate(spec, config, dir / "eval.db");
   const StoredRun original = load_run(dir / "eval.db", runs[0].run_id);
   const sim::Scenario sc = sim::find_scenario("dynamic-blocked-path", config);
   const sim::SimulationResult same = replay(original, sc, "majority");

@@ -310,7 +310,7 @@ TEST_CASE("HTTP: static files with their types, no way out of static/, 404 and 4
   CHECK(server.stop(SIGTERM) == 0);
 }
 
-TEST_CASE("slow requests time out; past the connection limit clients get 503", "[http]") {
+TEST_CASE("slow requests time out, and past the connection limit clients get 503", "[http]") {
   const fs::path dir = fresh_dir("limits");
   ServerProcess server(dir / "run.db",
                        {"--set", "server.request_timeout_s=1,server.max_connections=4"});

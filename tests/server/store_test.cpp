@@ -32,7 +32,7 @@ double scalar(const fs::path& file, const char* sql) {
 }
 }  // namespace
 
-TEST_CASE("a new database gets the schema, WAL and the version; reopening keeps the data",
+TEST_CASE("a new database gets the schema, WAL and the version, and reopening keeps the data",
           "[store]") {
   const fs::path file = fresh("schema");
   std::int64_t run = 0;

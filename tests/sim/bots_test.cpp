@@ -78,7 +78,7 @@ TEST_CASE("an optimal member aims for the gap in a wall that has appeared", "[si
   CHECK(pursuit_target({s, progress, past}).y > -8.9);
 }
 
-TEST_CASE("members wait U(0.2, 2.0) s between votes; idle members never vote", "[sim]") {
+TEST_CASE("members wait U(0.2, 2.0) s between votes, and idle members never vote", "[sim]") {
   Scenario s;
   s.kind = ScenarioKind::dynamic_blocked_path;
   s.goal = {40, 0};
