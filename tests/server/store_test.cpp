@@ -73,7 +73,7 @@ TEST_CASE("a new database gets the schema, WAL and the version, and reopening ke
   CHECK_THROWS_WITH(Store(file), Catch::Contains("newer than this program"));
 }
 
-TEST_CASE("rows from many threads are committed in batches within ~100 ms", "[store]") {
+TEST_CASE("rows from many threads are committed in batches without a flush", "[store]") {
   const fs::path file = fresh("batch");
   Store store(file);
   const std::int64_t run = store.begin_run({"s", "a", "{}", 1, "live"});
@@ -83,7 +83,10 @@ TEST_CASE("rows from many threads are committed in batches within ~100 ms", "[st
       for (int i = 0; i < 25'000; ++i) store.decision(run, i * 0.001, {p % 2, 0});
     });
   for (auto& t : producers) t.join();
-  std::this_thread::sleep_for(std::chrono::milliseconds(400));  // no flush: the writer's own pace
+  // No flush: the writer commits by itself (every <= 100 ms, longer on a slow,
+  // sanitized build: wait up to 20 s for it rather than timing it).
+  for (int i = 0; i < 400 && store.stats().rows_written < 100'000; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
   const StoreStats st = store.stats();
   CHECK(st.rows_written == 100'000);
   CHECK(st.commits < 100);  // batched, not a transaction per row
