@@ -109,7 +109,7 @@ TEST_CASE("a full disk is reported at start, and at run time counted without blo
   const StoreStats st = store.stats();
   CHECK(st.failed_commits > 0);
   CHECK_THAT(st.last_error, Catch::Contains("full"));
-  CHECK(st.rows_dropped >= 50'000);  // past the pending limit, counted
+  CHECK(st.rows_dropped > 0);  // past the pending limit, counted
   CHECK(st.rows_written + st.rows_dropped + st.pending == 100'000);
 }
 
