@@ -129,6 +129,7 @@ int render_command(std::span<const std::string> args) {
   }
   const auto seed = static_cast<std::uint64_t>(opts.number("seed", 1));
   std::vector<sim::Vec2> trail;
+  trail.reserve(trajectory.size());
   for (const sim::Sample& x : trajectory) trail.push_back(x.position_m.xy());
   if (opts.has("walls") || trail.empty()) {
     // The first N triggers fired from the pose, in order.

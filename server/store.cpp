@@ -105,7 +105,7 @@ std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
 }
 
 struct Store::Row {
-  enum Kind { worker, worker_left, vote, decision, weight, sample, event, end_run } kind;
+  enum class Kind { worker, worker_left, vote, decision, weight, sample, event, end_run } kind;
   Row(Kind k, std::int64_t r, double time, std::int64_t a = 0, std::int64_t b = 0,
       std::int64_t c = 0)
       : kind(k), run(r), t(time), i0(a), i1(b), i2(c) {}
@@ -118,7 +118,7 @@ struct Store::Row {
 
 struct Store::Db {
   struct Close {
-    void operator()(sqlite3* db) const { sqlite3_close_v2(db); }
+    void operator()(sqlite3* handle) const { sqlite3_close_v2(handle); }
   };
   std::unique_ptr<sqlite3, Close> db;
   Stmt worker, worker_left, vote, decision, weight, sample, event, end_run;
@@ -239,37 +239,37 @@ void Store::push(Row row) {
 }
 
 void Store::end_run(std::int64_t run, double duration_s, const std::string& outcome) {
-  Row r{Row::end_run, run, duration_s};
+  Row r{Row::Kind::end_run, run, duration_s};
   r.s0 = outcome;
   r.s1 = utc_now();
   push(std::move(r));
 }
 void Store::worker(std::int64_t run, std::int64_t worker, const std::string& name,
                    const std::string& kind, double joined_t) {
-  Row r{Row::worker, run, joined_t, worker};
+  Row r{Row::Kind::worker, run, joined_t, worker};
   r.s0 = name;
   r.s1 = kind;
   push(std::move(r));
 }
 void Store::worker_left(std::int64_t run, std::int64_t worker, double left_t) {
-  push(Row(Row::worker_left, run, left_t, worker));
+  push(Row(Row::Kind::worker_left, run, left_t, worker));
 }
 void Store::vote(std::int64_t run, double t, std::int64_t worker, agg::Action action, bool accepted,
                  const std::string& reason) {
-  Row r{Row::vote, run, t, worker, static_cast<std::int64_t>(action), accepted ? 1 : 0};
+  Row r{Row::Kind::vote, run, t, worker, static_cast<std::int64_t>(action), accepted ? 1 : 0};
   r.s0 = reason;
   push(std::move(r));
 }
 void Store::decision(std::int64_t run, double t, agg::Decision d) {
-  push(Row(Row::decision, run, t, d.linear, d.angular));
+  push(Row(Row::Kind::decision, run, t, d.linear, d.angular));
 }
 void Store::weight(std::int64_t run, double t, std::int64_t worker, double weight, bool leader) {
-  Row r{Row::weight, run, t, worker, leader ? 1 : 0};
+  Row r{Row::Kind::weight, run, t, worker, leader ? 1 : 0};
   r.d[0] = weight;
   push(std::move(r));
 }
 void Store::sample(std::int64_t run, const sim::Sample& s) {
-  Row r{Row::sample, run, s.t_s, s.executed.linear, s.executed.angular, s.executing ? 1 : 0};
+  Row r{Row::Kind::sample, run, s.t_s, s.executed.linear, s.executed.angular, s.executing ? 1 : 0};
   const double d[9] = {s.position_m.x,   s.position_m.y,   s.position_m.z,
                        s.yaw_rad,        s.velocity_mps.x, s.velocity_mps.y,
                        s.velocity_mps.z, s.yaw_rate_rps,   0};
@@ -277,7 +277,7 @@ void Store::sample(std::int64_t run, const sim::Sample& s) {
   push(std::move(r));
 }
 void Store::event(std::int64_t run, const sim::Event& e) {
-  Row r{Row::event, run, e.t_s, e.index};
+  Row r{Row::Kind::event, run, e.t_s, e.index};
   r.s0 = std::string(sim::to_string(e.kind));
   r.s1 = e.data;
   push(std::move(r));
@@ -383,7 +383,7 @@ bool Store::commit(std::vector<Row>& batch) {
   for (const Row& r : batch) {
     sqlite3_stmt* s = nullptr;
     switch (r.kind) {
-      case Row::worker:
+      case Row::Kind::worker:
         s = db_->worker.get();
         sqlite3_bind_int64(s, 1, r.run);
         sqlite3_bind_int64(s, 2, r.i0);
@@ -391,13 +391,13 @@ bool Store::commit(std::vector<Row>& batch) {
         sqlite3_bind_text(s, 4, r.s1.c_str(), -1, SQLITE_STATIC);
         sqlite3_bind_double(s, 5, r.t);
         break;
-      case Row::worker_left:
+      case Row::Kind::worker_left:
         s = db_->worker_left.get();
         sqlite3_bind_double(s, 1, r.t);
         sqlite3_bind_int64(s, 2, r.run);
         sqlite3_bind_int64(s, 3, r.i0);
         break;
-      case Row::vote:
+      case Row::Kind::vote:
         s = db_->vote.get();
         sqlite3_bind_int64(s, 1, r.run);
         sqlite3_bind_double(s, 2, r.t);
@@ -410,14 +410,14 @@ bool Store::commit(std::vector<Row>& batch) {
         else
           sqlite3_bind_text(s, 6, r.s0.c_str(), -1, SQLITE_STATIC);
         break;
-      case Row::decision:
+      case Row::Kind::decision:
         s = db_->decision.get();
         sqlite3_bind_int64(s, 1, r.run);
         sqlite3_bind_double(s, 2, r.t);
         sqlite3_bind_int64(s, 3, r.i0);
         sqlite3_bind_int64(s, 4, r.i1);
         break;
-      case Row::weight:
+      case Row::Kind::weight:
         s = db_->weight.get();
         sqlite3_bind_int64(s, 1, r.run);
         sqlite3_bind_double(s, 2, r.t);
@@ -425,7 +425,7 @@ bool Store::commit(std::vector<Row>& batch) {
         sqlite3_bind_double(s, 4, r.d[0]);
         sqlite3_bind_int64(s, 5, r.i1);
         break;
-      case Row::sample:
+      case Row::Kind::sample:
         s = db_->sample.get();
         sqlite3_bind_int64(s, 1, r.run);
         sqlite3_bind_double(s, 2, r.t);
@@ -434,7 +434,7 @@ bool Store::commit(std::vector<Row>& batch) {
         sqlite3_bind_int64(s, 12, r.i1);
         sqlite3_bind_int64(s, 13, r.i2);
         break;
-      case Row::event:
+      case Row::Kind::event:
         s = db_->event.get();
         sqlite3_bind_int64(s, 1, r.run);
         sqlite3_bind_double(s, 2, r.t);
@@ -442,7 +442,7 @@ bool Store::commit(std::vector<Row>& batch) {
         sqlite3_bind_int64(s, 4, r.i0);
         sqlite3_bind_text(s, 5, r.s1.c_str(), -1, SQLITE_STATIC);
         break;
-      case Row::end_run:
+      case Row::Kind::end_run:
         s = db_->end_run.get();
         sqlite3_bind_text(s, 1, r.s1.c_str(), -1, SQLITE_STATIC);
         sqlite3_bind_double(s, 2, r.t);

@@ -12,7 +12,7 @@ void FrameHub::add(const std::weak_ptr<FrameSink>& sink) {
   sinks_.push_back(sink);
 }
 
-void FrameHub::publish(Frame frame) {
+void FrameHub::publish(const Frame& frame) {
   std::vector<std::shared_ptr<FrameSink>> live;
   {
     std::lock_guard lock(mutex_);

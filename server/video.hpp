@@ -31,7 +31,7 @@ class FrameHub {
  public:
   void add(const std::weak_ptr<FrameSink>& sink);
   /// Offers the frame to every live viewer (after releasing the lock).
-  void publish(Frame frame);
+  void publish(const Frame& frame);
   Frame latest() const;
   std::size_t viewers() const;
   std::uint64_t frames() const { return frames_.load(); }
