@@ -190,8 +190,6 @@ void LiveRun::loop() {
       std::max<std::int64_t>(1, std::llround(1.0 / (config_.server.state_hz * config_.run.dt_s)));
   std::vector<Input> batch;
   batch.reserve(4096);
-  std::vector<double> waits_us;
-  waits_us.reserve(4096);
   const auto start = Clock::now();
   const auto dt = std::chrono::duration<double>(config_.run.dt_s);
   for (std::int64_t k = 0; !stop_.load(std::memory_order_relaxed); ++k) {

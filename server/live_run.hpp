@@ -131,7 +131,6 @@ class LiveRun {
 
   std::atomic<double> t_{0.0};
   std::atomic<bool> stop_{false};
-  bool ended_ = false;
   std::thread thread_;
 };
 

@@ -17,24 +17,15 @@ std::uint64_t mix(std::uint64_t x) {
   return x ^ (x >> 31);
 }
 
-// Walks `dist` metres along the polyline from point index i + fraction s.
-Vec2 walk(const std::vector<Vec2>& pts, bool closed, std::size_t i, double s, double dist) {
-  const std::size_t n = pts.size();
-  Vec2 here = pts[i] + s * (pts[(i + 1) % n] - pts[i]);
-  for (std::size_t guard = 0; guard < 2 * n; ++guard) {
-    const std::size_t j = (i + 1) % n;
-    if (!closed && i + 1 >= n) return pts[n - 1];
-    const double left = norm(pts[j] - here);
-    if (left >= dist) {
-      const Vec2 d = pts[j] - here;
-      return here + (dist / left) * d;
-    }
-    dist -= left;
-    here = pts[j];
-    i = j;
-    if (!closed && i + 1 >= n) return pts[n - 1];
+// The point `dist` metres along an open polyline from its first point (its
+// last point when the polyline is shorter).
+Vec2 walk(const std::vector<Vec2>& pts, double dist) {
+  for (std::size_t i = 0; i + 1 < pts.size(); ++i) {
+    const double len = norm(pts[i + 1] - pts[i]);
+    if (len >= dist) return pts[i] + (len > 0 ? dist / len : 0.0) * (pts[i + 1] - pts[i]);
+    dist -= len;
   }
-  return here;
+  return pts.back();
 }
 
 // The middle of the widest free interval of the corridor at a wall.
@@ -150,7 +141,7 @@ Vec2 pursuit_target(const Observation& o, double lookahead_m) {
     pts.push_back({x + half + 1.0, y});
   }
   pts.push_back(s.goal);
-  return walk(pts, false, 0, 0.0, lookahead_m);
+  return walk(pts, lookahead_m);
 }
 
 Bot::Bot(BotKind kind, std::uint64_t seed) : kind_(kind), rng_(seed) {
