@@ -31,12 +31,13 @@ namespace crowddrone::agg {
 using MemberId = std::uint32_t;
 
 struct Params {
-  double window_s = 2.0;  ///< election duration d, seconds, > 0
+  double window_s = 2.0;  ///< election duration d, seconds, in [0.01, 600]
   double alpha = 0.94;    ///< historical decay of weights, in [0, 1]
-  double w0 = 0.5;        ///< initial weight of a member, >= 0
+  double w0 = 0.5;        ///< initial weight of a member, in [0, 1e6]
 };
 
-/// Returns an empty string when the parameters are valid, else what is wrong.
+/// The one check of these ranges (the configuration and every command use it):
+/// empty when valid, else "field: expected a number in [lo, hi]".
 std::string validate(const Params& p);
 
 /// Receives the decisions an aggregator makes, in time order.

@@ -1,4 +1,5 @@
 #include <cmath>
+#include <sstream>
 #include <stdexcept>
 
 #include "aggregators/borda.hpp"
@@ -15,10 +16,21 @@ constexpr std::array<std::string_view, 5> names = {"mob", "leader", "majority", 
 
 std::span<const std::string_view> aggregator_names() { return names; }
 
+namespace {
+// "field: expected a number in [lo, hi]" when v is outside, else empty.
+std::string check_range(const char* field, double v, double lo, double hi) {
+  if (std::isfinite(v) && v >= lo && v <= hi) return {};
+  std::ostringstream out;
+  out << field << ": expected a number in [" << lo << ", " << hi << "]";
+  return out.str();
+}
+}  // namespace
+
 std::string validate(const Params& p) {
-  if (!std::isfinite(p.window_s) || p.window_s <= 0) return "window must be a number > 0 seconds";
-  if (!std::isfinite(p.alpha) || p.alpha < 0 || p.alpha > 1) return "alpha must be in [0, 1]";
-  if (!std::isfinite(p.w0) || p.w0 < 0) return "w0 must be a number >= 0";
+  for (const std::string& why :
+       {check_range("window_s", p.window_s, 0.01, 600), check_range("alpha", p.alpha, 0, 1),
+        check_range("w0", p.w0, 0, 1e6)})
+    if (!why.empty()) return why;
   return {};
 }
 

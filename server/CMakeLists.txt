@@ -1,34 +1,37 @@
-# The process: command line and its subcommands.
+# The process, one folder per idea (each its own library):
+#   store/  the SQLite log: the store, the log reader, one RAII SQLite wrapper
+#   lab/    the evaluation: runs, report, statistics, replay, charts
+#   live/   the live server: listener, sessions, protocol, router, video, control loop
+#   cli/    main and one file per subcommand
+# lab/ and live/ never include each other: check_layers fails the build if they do.
 find_package(nlohmann_json 3 REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
 find_package(Threads REQUIRED)
+find_package(spdlog REQUIRED)
 
-add_library(crowddrone_server
-  aggregate_command.cpp
-  cli.cpp
-  config.cpp
-  evaluate_command.cpp
-  evaluation.cpp
-  http_server.cpp
-  live_run.cpp
-  log_reader.cpp
-  render_command.cpp
-  replay.cpp
-  router.cpp
-  serve_command.cpp
-  simulate_command.cpp
-  statistics.cpp
-  store.cpp
-  video.cpp)
-add_library(crowddrone::server ALIAS crowddrone_server)
-target_include_directories(crowddrone_server PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(crowddrone_server
-  PUBLIC crowddrone::aggregators crowddrone::sim
-  PRIVATE nlohmann_json::nlohmann_json SQLite::SQLite3 Boost::system Threads::Threads
-          crowddrone_warnings)
-target_compile_definitions(crowddrone_server PRIVATE CROWDDRONE_VERSION="${PROJECT_VERSION}"
-  CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+add_subdirectory(store)
+add_subdirectory(lab)
+add_subdirectory(live)
+add_subdirectory(cli)
 
-add_executable(crowddrone main.cpp)
-target_link_libraries(crowddrone PRIVATE crowddrone::server crowddrone_warnings)
+# The rooms that must not see each other, checked on every build.
+function(crowddrone_forbid_includes target pattern)
+  get_target_property(sources ${target} SOURCES)
+  get_target_property(dir ${target} SOURCE_DIR)
+  set(files)
+  foreach(s IN LISTS sources)
+    list(APPEND files ${dir}/${s})
+  endforeach()
+  set(stamp ${CMAKE_CURRENT_BINARY_DIR}/${target}.layers.stamp)
+  add_custom_command(OUTPUT ${stamp}
+    COMMAND ${CMAKE_COMMAND} "-DFILES=${files}" "-DFORBIDDEN=${pattern}" "-DSTAMP=${stamp}"
+            -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake
+    DEPENDS ${files} ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake
+    COMMENT "Checking that ${target} includes nothing from ${pattern}" VERBATIM)
+  add_custom_target(${target}_layers DEPENDS ${stamp})
+  add_dependencies(${target} ${target}_layers)
+endfunction()
+crowddrone_forbid_includes(crowddrone_lab "server/live/")
+crowddrone_forbid_includes(crowddrone_live "server/lab/")
+crowddrone_forbid_includes(crowddrone_store "server/(live|lab|cli)/")

@@ -1,4 +1,4 @@
-# The world: physics, scenarios, the arena, metrics, bots (and, later, rendering).
+# The world: physics, scenarios, the arena, metrics, bots, and rendering (camera, map, JPEG).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ODE REQUIRED IMPORTED_TARGET ode)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
@@ -8,7 +8,6 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 add_library(crowddrone_sim
   arena.cpp
   bots.cpp
-  charts.cpp
   controller.cpp
   geometry.cpp
   gl_context_osmesa.cpp

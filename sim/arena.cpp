@@ -1,6 +1,8 @@
 #include "sim/arena.hpp"
 
 #include <cmath>
+#include <sstream>
+#include <stdexcept>
 #include <string>
 
 namespace crowddrone::sim {
@@ -72,6 +74,24 @@ std::size_t first_ring(const Scenario& s) {
   return best;
 }
 
+std::string validate(const ArenaConfig& c) {
+  struct Range {
+    const char* field;
+    double value, lo, hi;
+  };
+  for (const Range& r : {Range{"dt_s", c.dt_s, 0.0001, 0.01}, Range{"hold_s", c.hold_s, 0.01, 600},
+                         Range{"max_speed_mps", c.max_speed_mps, 0.01, 5},
+                         Range{"max_yaw_rate_rps", c.max_yaw_rate_rps, 0.01, 5},
+                         Range{"sample_hz", c.sample_hz, 20, 1000},
+                         Range{"weights_every_s", c.weights_every_s, 0.01, 3600}}) {
+    if (std::isfinite(r.value) && r.value >= r.lo && r.value <= r.hi) continue;
+    std::ostringstream out;
+    out << r.field << ": expected a number in [" << r.lo << ", " << r.hi << "]";
+    return out.str();
+  }
+  return {};
+}
+
 Arena::Arena(const Scenario& scenario, std::unique_ptr<agg::Aggregator> aggregator,
              const ArenaConfig& config, ArenaObserver* observer)
     : scenario_(scenario),
@@ -81,6 +101,7 @@ Arena::Arena(const Scenario& scenario, std::unique_ptr<agg::Aggregator> aggregat
       physics_(config.drone, scenario.start, scenario.start_yaw_rad, scenario.start_on_ground,
                scenario.altitude_m, static_cast<unsigned long>(config.seed)),
       coin_(section_coin(config.seed)) {
+  if (std::string why = validate(config); !why.empty()) throw std::invalid_argument(why);
   for (const Box& wall : scenario.boundary_walls()) physics_.add_wall(wall);
   progress_.fired.assign(scenario.triggers.size(), false);
   progress_.next_ring = first_ring(scenario);

@@ -13,6 +13,7 @@
 #include <memory>
 #include <optional>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "aggregators/aggregator.hpp"
@@ -23,15 +24,19 @@
 namespace crowddrone::sim {
 
 struct ArenaConfig {
-  double dt_s = 0.001;            ///< physics step, seconds
-  double hold_s = 1.0;            ///< how long a decision is executed without a newer one
-  double max_speed_mps = 1.0;     ///< forward speed of linear = +1
-  double max_yaw_rate_rps = 1.0;  ///< yaw rate of angular = +1
-  double sample_hz = 50.0;        ///< trajectory samples per second (>= 20)
-  double weights_every_s = 2.0;   ///< how often the aggregator's weights are reported
+  double dt_s = 0.001;         ///< physics step, seconds, in [0.0001, 0.01]
+  double hold_s = 1.0;         ///< how long a decision is executed without a newer one, [0.01, 600]
+  double max_speed_mps = 1.0;  ///< forward speed of linear = +1, [0.01, 5]
+  double max_yaw_rate_rps = 1.0;  ///< yaw rate of angular = +1, [0.01, 5]
+  double sample_hz = 50.0;        ///< trajectory samples per second, [20, 1000]
+  double weights_every_s = 2.0;   ///< how often the aggregator's weights are reported, [0.01, 3600]
   std::uint64_t seed = 1;         ///< ODE's random seed and the DBP sections' coin
   DroneParams drone;
 };
+
+/// The one check of these ranges: empty when valid, else
+/// "field: expected a number in [lo, hi]" (the field as the JSON key).
+std::string validate(const ArenaConfig& config);
 
 /// The scenario's mutable state.
 struct Progress {

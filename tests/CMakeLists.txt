@@ -19,8 +19,8 @@ add_executable(aggregators_test
 target_link_libraries(aggregators_test PRIVATE crowddrone_reference catch_main crowddrone_warnings)
 catch_discover_tests(aggregators_test TEST_PREFIX "aggregators/")
 
-add_executable(cli_test server/aggregate_cli_test.cpp server/evaluate_cli_test.cpp
-  server/simulate_cli_test.cpp)
+add_executable(cli_test cli/aggregate_cli_test.cpp cli/evaluate_cli_test.cpp
+  cli/simulate_cli_test.cpp)
 target_include_directories(cli_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(cli_test PRIVATE catch_main nlohmann_json::nlohmann_json crowddrone_warnings)
 target_compile_definitions(cli_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
@@ -47,21 +47,41 @@ catch_discover_tests(sim_test TEST_PREFIX "sim/")
 find_package(SQLite3 REQUIRED)
 find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
 
-add_executable(server_test server/config_test.cpp server/evaluation_test.cpp server/router_test.cpp
-  server/statistics_test.cpp server/store_test.cpp)
-target_link_libraries(server_test PRIVATE crowddrone::server SQLite::SQLite3 catch_main
+# One test program per room of server/, linking only that room.
+add_executable(store_test store/store_test.cpp)
+target_link_libraries(store_test PRIVATE crowddrone::store SQLite::SQLite3 catch_main
   crowddrone_warnings)
-target_compile_definitions(server_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
-catch_discover_tests(server_test TEST_PREFIX "server/")
+catch_discover_tests(store_test TEST_PREFIX "store/")
+
+add_executable(lab_test lab/evaluation_test.cpp lab/statistics_test.cpp)
+target_link_libraries(lab_test PRIVATE crowddrone::lab SQLite::SQLite3 catch_main
+  crowddrone_warnings)
+target_compile_definitions(lab_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+catch_discover_tests(lab_test TEST_PREFIX "lab/")
+
+add_executable(live_unit_test live/config_test.cpp live/router_test.cpp)
+target_link_libraries(live_unit_test PRIVATE crowddrone::live catch_main crowddrone_warnings)
+target_compile_definitions(live_unit_test PRIVATE
+  CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+catch_discover_tests(live_unit_test TEST_PREFIX "live/")
+
+# The layer check itself must be able to fail: a file that crosses a room is refused.
+add_test(NAME layers/cross-include-is-refused
+  COMMAND ${CMAKE_COMMAND} "-DFILES=${CMAKE_CURRENT_SOURCE_DIR}/layers/crosses.cpp"
+          "-DFORBIDDEN=server/live/" -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake)
+set_tests_properties(layers/cross-include-is-refused PROPERTIES WILL_FAIL TRUE)
+add_test(NAME layers/clean-file-passes
+  COMMAND ${CMAKE_COMMAND} "-DFILES=${CMAKE_CURRENT_SOURCE_DIR}/layers/clean.cpp"
+          "-DFORBIDDEN=server/live/" -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake)
 
 # The live server over real sockets (Beast clients against the real binary).
-add_executable(live_test server/live_test.cpp)
+add_executable(live_test live/live_test.cpp)
 target_include_directories(live_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(live_test PRIVATE crowddrone::sim SQLite::SQLite3 Boost::system
   nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
 target_compile_definitions(live_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(live_test crowddrone)
-catch_discover_tests(live_test TEST_PREFIX "live/" PROPERTIES RUN_SERIAL TRUE)
+catch_discover_tests(live_test TEST_PREFIX "live/socket/" PROPERTIES RUN_SERIAL TRUE)
 
 # The worker page in a real browser (Debian's chromium, driven by playwright-core).
 find_program(NODE node REQUIRED)

@@ -1,0 +1,74 @@
+// The command line: `crowddrone SUBCOMMAND [OPTIONS]`, a table of subcommands
+// each with its own options and --help. Usage errors exit with status 2.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace crowddrone::server {
+
+/// A mistake in how the program was called: reported with a hint to --help, exit 2.
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct OptionSpec {
+  std::string_view name;        ///< without the leading "--"
+  std::string_view value_name;  ///< empty for a flag that takes no value
+  std::string_view help;
+};
+
+/// Options as given: `--name value` or `--name=value`; flags map to "".
+class Options {
+ public:
+  /// Throws UsageError for an unknown option, a missing value or a stray argument.
+  Options(std::span<const std::string> args, std::span<const OptionSpec> specs);
+
+  bool has(std::string_view name) const { return values_.count(std::string(name)) != 0; }
+  std::optional<std::string> get(std::string_view name) const;
+  /// The value of a required option; UsageError when it is absent.
+  std::string required(std::string_view name) const;
+  /// The option as a number, or `fallback` when absent; UsageError when not a number.
+  double number(std::string_view name, double fallback) const;
+
+ private:
+  std::map<std::string, std::string> values_;
+};
+
+/// "Options:" lines for a subcommand's --help.
+std::string describe(std::span<const OptionSpec> specs);
+
+/// Entry point of the executable; returns the process exit status.
+int run_cli(int argc, char** argv);
+
+/// `crowddrone aggregate`: JSON Lines votes on stdin, decisions on stdout.
+int aggregate_command(std::span<const std::string> args);
+
+/// `crowddrone simulate`: one headless run, metrics as JSON on stdout.
+int simulate_command(std::span<const std::string> args);
+
+/// `crowddrone evaluate`, `report` and `replay`.
+int evaluate_command(std::span<const std::string> args);
+int report_command(std::span<const std::string> args);
+int replay_command(std::span<const std::string> args);
+
+/// `crowddrone serve`: the live server.
+int serve_command(std::span<const std::string> args);
+
+/// `crowddrone render`: an onboard frame or the top-down map to an image file.
+int render_command(std::span<const std::string> args);
+
+/// The config directory: --config-dir, $CROWDDRONE_CONFIG_DIR, or the source tree's config/.
+std::filesystem::path config_dir(const Options& opts);
+
+/// "300", "300s", "5m", "1h" -> seconds; UsageError otherwise.
+double parse_duration(const std::string& text);
+
+}  // namespace crowddrone::server

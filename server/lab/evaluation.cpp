@@ -1,0 +1,200 @@
+#include "server/lab/evaluation.hpp"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+
+#include "server/store/log_reader.hpp"
+#include "server/store/store.hpp"
+
+namespace crowddrone::server {
+
+namespace {
+
+std::string encode_crowd(const std::vector<sim::BotKind>& kinds) {
+  std::string out;
+  for (std::size_t i = 0; i < kinds.size();) {
+    std::size_t j = i;
+    while (j < kinds.size() && kinds[j] == kinds[i]) ++j;
+    out += (out.empty() ? "" : ",") + std::string(sim::to_string(kinds[i])) + ":" +
+           std::to_string(j - i);
+    i = j;
+  }
+  return out;
+}
+
+struct Job {
+  std::string scenario, aggregator, crowd;
+  int repeat;
+  std::uint64_t seed;
+  double malicious;
+};
+
+}  // namespace
+
+std::vector<double> parse_sweep(const std::string& text) {
+  const std::string prefix = "malicious=";
+  if (text.rfind(prefix, 0) != 0)
+    throw std::invalid_argument("--sweep: expected malicious=F,F,... (fractions 0..1), got '" +
+                                text + "'");
+  std::vector<double> out;
+  std::stringstream in(text.substr(prefix.size()));
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    std::size_t used = 0;
+    double f = -1;
+    try {
+      f = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != item.size() || item.empty() || !(f >= 0 && f <= 1))
+      throw std::invalid_argument("--sweep: bad fraction '" + item + "' (expected 0..1)");
+    out.push_back(f);
+  }
+  if (out.empty()) throw std::invalid_argument("--sweep: no fractions given");
+  return out;
+}
+
+std::string sweep_crowd(const std::string& crowd, double fraction, bool flooder) {
+  std::vector<sim::BotKind> kinds = sim::parse_crowd(crowd);
+  const auto k =
+      static_cast<std::size_t>(std::lround(fraction * static_cast<double>(kinds.size())));
+  for (std::size_t i = 0; i < k && i < kinds.size(); ++i)
+    kinds[kinds.size() - 1 - i] = sim::BotKind::malicious;
+  if (flooder) kinds.push_back(sim::BotKind::flooder);
+  return encode_crowd(kinds);
+}
+
+std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path& config_dir,
+                              const std::filesystem::path& db,
+                              const std::function<void(int, int, double)>& progress) {
+  { Store schema(db); }  // create or migrate it now; its writer thread ends here, before fork()
+  std::vector<sim::Scenario> scenarios;
+  for (const std::string& name : spec.scenarios)
+    scenarios.push_back(sim::find_scenario(name, config_dir));
+  std::vector<double> points = spec.malicious;
+  if (points.empty()) points = {-1};
+  std::vector<Job> jobs;
+  for (double f : points)
+    for (const std::string& s : spec.scenarios)
+      for (int r = 0; r < spec.repeats; ++r)
+        for (const std::string& a : spec.aggregators)
+          jobs.push_back({s, a, f < 0 ? spec.crowd : sweep_crowd(spec.crowd, f, spec.flooder), r,
+                          spec.seed + static_cast<std::uint64_t>(r),
+                          f});  // paired: seed per repeat
+  const std::size_t total = jobs.size();
+  std::vector<EvalRun> runs(total);
+
+  // The runs go to `jobs` worker processes (ODE keeps global state, so
+  // threads would not be deterministic); each logs to the same database and
+  // reports "index run_id wall_s" lines on a pipe.
+  const int workers = std::max(1, std::min<int>(spec.jobs, static_cast<int>(total)));
+  std::vector<pid_t> pids;
+  std::vector<FILE*> pipes;
+  for (int w = 0; w < workers; ++w) {
+    int fd[2];
+    if (pipe(fd) != 0) throw std::runtime_error("cannot create a pipe");
+    const pid_t pid = fork();
+    if (pid < 0) throw std::runtime_error("cannot fork");
+    if (pid == 0) {
+      close(fd[0]);
+      int code = 0;
+      try {
+        Store mine(db);
+        for (std::size_t i = static_cast<std::size_t>(w); i < total;
+             i += static_cast<std::size_t>(workers)) {
+          const Job& j = jobs[i];
+          const auto sc = static_cast<std::size_t>(
+              std::find(spec.scenarios.begin(), spec.scenarios.end(), j.scenario) -
+              spec.scenarios.begin());
+          sim::SimulationSpec s = spec.base;
+          s.aggregator = j.aggregator;
+          s.crowd = sim::parse_crowd(j.crowd);
+          s.duration_s = spec.duration_s;
+          s.arena.seed = j.seed;
+          const std::int64_t id =
+              mine.begin_run({j.scenario, j.aggregator,
+                              run_params_json(s.params, s.arena, j.crowd,
+                                              "\"repeat\":" + std::to_string(j.repeat) +
+                                                  ",\"malicious\":" + std::to_string(j.malicious)),
+                              static_cast<std::int64_t>(j.seed), "simulated"});
+          for (std::size_t m = 0; m < s.crowd.size(); ++m)
+            mine.worker(id, static_cast<std::int64_t>(m), "bot-" + std::to_string(m),
+                        std::string(sim::to_string(s.crowd[m])), 0.0);
+          StoreObserver rec(mine, id);
+          const auto t0 = std::chrono::steady_clock::now();
+          const sim::SimulationResult r = sim::simulate(scenarios[sc], s, &rec);
+          mine.end_run(id, r.simulated_s, r.finished ? "goal" : "completed");
+          if (!mine.flush()) throw std::runtime_error(mine.stats().last_error);
+          const double wall =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          dprintf(fd[1], "%zu %lld %.6f\n", i, static_cast<long long>(id), wall);
+        }
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "evaluate: worker %d: %s\n", w, e.what());
+        code = 1;
+      }
+      close(fd[1]);
+      _exit(code);
+    }
+    close(fd[1]);
+    pids.push_back(pid);
+    pipes.push_back(fdopen(fd[0], "r"));
+  }
+  const auto start = std::chrono::steady_clock::now();
+  std::size_t done = 0;
+  // Read the workers' lines as they come (round robin over blocking reads is
+  // fine: each worker's next line is at most one run away).
+  std::vector<bool> open(pipes.size(), true);
+  while (std::find(open.begin(), open.end(), true) != open.end()) {
+    for (std::size_t w = 0; w < pipes.size(); ++w) {
+      if (!open[w]) continue;
+      std::size_t i = 0;
+      long long id = 0;
+      double wall = 0;
+      if (std::fscanf(pipes[w], "%zu %lld %lf", &i, &id, &wall) != 3) {
+        open[w] = false;
+        continue;
+      }
+      const Job& j = jobs[i];
+      runs[i] = {j.scenario,  j.aggregator, j.crowd, j.repeat, j.seed,
+                 j.malicious, id,           wall,    {},       {}};
+      ++done;
+      if (progress)
+        progress(static_cast<int>(done), static_cast<int>(total),
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    }
+  }
+  bool failed = false;
+  for (std::size_t w = 0; w < pids.size(); ++w) {
+    fclose(pipes[w]);
+    int status = 0;
+    waitpid(pids[w], &status, 0);
+    failed = failed || !WIFEXITED(status) || WEXITSTATUS(status) != 0;
+  }
+  if (failed || done != total)
+    throw std::runtime_error("evaluate: " + std::to_string(total - done) + " of " +
+                             std::to_string(total) + " runs failed");
+
+  // Metrics from the stored logs: the same numbers `report` computes later.
+  for (EvalRun& r : runs) {
+    StoredRun s = load_run(db, r.run_id);
+    const auto sc = static_cast<std::size_t>(
+        std::find(spec.scenarios.begin(), spec.scenarios.end(), r.scenario) -
+        spec.scenarios.begin());
+    r.metrics = sim::compute_metrics(scenarios[sc], spec.base.arena.hold_s, s.duration_s, s.log);
+    if (r.repeat == 0) r.log = std::move(s.log);
+  }
+  return runs;
+}
+
+}  // namespace crowddrone::server

@@ -1,0 +1,59 @@
+// Batch evaluation: scenarios x aggregators x repeats of headless runs on a
+// pool of threads, with the same seed per repeat across aggregators (a paired
+// design), optionally swept over the fraction of malicious members; and the
+// report: tables of means with 95% intervals, pairwise Welch t-tests at a
+// Bonferroni-corrected level, runs.csv and PNG charts.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "sim/simulation.hpp"
+
+namespace crowddrone::server {
+
+struct EvalSpec {
+  std::vector<std::string> scenarios = {"figure-of-eight", "dynamic-blocked-path"};
+  std::vector<std::string> aggregators = {"mob", "leader", "majority", "borda", "weighted-borda"};
+  int repeats = 10;
+  std::string crowd = "human:8";
+  double duration_s = 300;
+  std::uint64_t seed = 1;
+  std::vector<double> malicious;  ///< a sweep: fractions of the crowd made malicious (empty: none)
+  bool flooder = false;           ///< the sweep adds one member voting at the rate limit
+  int jobs = 2;
+  sim::SimulationSpec base;  ///< params and arena settings shared by every run
+};
+
+/// One finished run.
+struct EvalRun {
+  std::string scenario, aggregator, crowd;
+  int repeat = 0;
+  std::uint64_t seed = 0;
+  double malicious = -1;  ///< the sweep's fraction, or -1
+  std::int64_t run_id = 0;
+  double wall_s = 0;
+  sim::Metrics metrics;
+  sim::RunLog log;  ///< kept for the first repeat only (charts), empty otherwise
+};
+
+/// The crowd of a sweep point: `crowd` with round(fraction * size) members
+/// turned malicious (from the end), plus a flooder when asked.
+std::string sweep_crowd(const std::string& crowd, double fraction, bool flooder);
+
+/// Parses "malicious=0,0.1,0.5"; throws std::invalid_argument saying what is wrong.
+std::vector<double> parse_sweep(const std::string& text);
+
+/// Runs everything, logging to the database `db` (created if need be);
+/// `progress(done, total, elapsed_s)` is called after each run. The runs go to
+/// forked worker processes: the caller must not have threads running (a
+/// Store open, say) when it calls this.
+std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path& config_dir,
+                              const std::filesystem::path& db,
+                              const std::function<void(int, int, double)>& progress = {});
+
+}  // namespace crowddrone::server

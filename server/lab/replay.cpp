@@ -1,0 +1,62 @@
+#include "server/lab/replay.hpp"
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+namespace crowddrone::server {
+
+sim::SimulationSpec spec_of(const StoredRun& run) {
+  sim::SimulationSpec s;
+  s.aggregator = run.aggregator;
+  s.arena.seed = static_cast<std::uint64_t>(run.seed);
+  s.duration_s = run.duration_s;
+  const nlohmann::json p = nlohmann::json::parse(run.params_json, nullptr, false);
+  if (p.is_object()) {
+    auto num = [&](const char* k, double fallback) {
+      const auto it = p.find(k);
+      return it != p.end() && it->is_number() ? it->get<double>() : fallback;
+    };
+    s.params = {num("window_s", s.params.window_s), num("alpha", s.params.alpha),
+                num("w0", s.params.w0)};
+    s.arena.hold_s = num("hold_s", s.arena.hold_s);
+    s.arena.max_speed_mps = num("max_speed_mps", s.arena.max_speed_mps);
+    s.arena.max_yaw_rate_rps = num("max_yaw_rate_rps", s.arena.max_yaw_rate_rps);
+    s.arena.dt_s = num("dt_s", s.arena.dt_s);
+    s.arena.sample_hz = num("sample_hz", s.arena.sample_hz);
+  }
+  return s;
+}
+
+sim::SimulationResult replay(const StoredRun& run, const sim::Scenario& scenario,
+                             const std::string& aggregator) {
+  sim::SimulationSpec spec = spec_of(run);
+  spec.aggregator = aggregator;
+  sim::SimulationResult result;
+  sim::Arena arena(scenario, agg::make_aggregator(aggregator, spec.params), spec.arena,
+                   &result.log);
+  const auto& votes = run.log.votes;
+  std::vector<const sim::Event*> leaves;
+  for (const sim::Event& e : run.log.events)
+    if (e.kind == sim::EventKind::member_left) leaves.push_back(&e);
+  std::size_t v = 0, l = 0;
+  const double dt = spec.arena.dt_s;
+  const auto steps = static_cast<std::int64_t>(std::llround(run.duration_s / dt));
+  for (std::int64_t k = 0; k < steps && !arena.finished(); ++k) {
+    const double t = arena.time_s();
+    // Inputs recorded at this step (stamped t = k * dt) go in, in their order.
+    while (l < leaves.size() && leaves[l]->t_s <= t + dt / 2)
+      arena.member_left(static_cast<agg::MemberId>(leaves[l++]->index));
+    while (v < votes.size() && votes[v].t_s <= t + dt / 2) {
+      arena.submit_vote(votes[v].member, votes[v].action);
+      ++v;
+    }
+    arena.step();
+  }
+  result.simulated_s = arena.time_s();
+  result.finished = arena.finished();
+  result.metrics =
+      sim::compute_metrics(scenario, spec.arena.hold_s, result.simulated_s, result.log);
+  return result;
+}
+
+}  // namespace crowddrone::server

@@ -1,0 +1,22 @@
+// Replays a stored run's votes, at their recorded times, through an
+// aggregator in the simulator: a counterfactual view of one real crowd.
+// With the run's own aggregator and seed a simulated run is reproduced bit
+// for bit.
+#pragma once
+
+#include <string>
+
+#include "server/store/log_reader.hpp"
+#include "sim/simulation.hpp"
+
+namespace crowddrone::server {
+
+/// The arena settings and aggregator parameters a stored run used (from its
+/// params JSON; defaults for anything it lacks).
+sim::SimulationSpec spec_of(const StoredRun& run);
+
+/// Flies `run`'s recorded votes (and departures) through `aggregator`.
+sim::SimulationResult replay(const StoredRun& run, const sim::Scenario& scenario,
+                             const std::string& aggregator);
+
+}  // namespace crowddrone::server

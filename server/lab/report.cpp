@@ -1,0 +1,267 @@
+#include "server/lab/report.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <functional>
+#include <sstream>
+#include <stdexcept>
+
+#include "server/lab/charts.hpp"
+#include "server/lab/statistics.hpp"
+#include "sim/jpeg.hpp"
+#include "sim/top_down.hpp"
+
+namespace crowddrone::server {
+
+namespace {
+
+std::string csv_number(const std::optional<double>& v) {
+  if (!v || !std::isfinite(*v)) return "";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", *v);
+  return buf;
+}
+
+std::string mean_ci(const stats::Summary& s) {
+  if (s.n == 0) return "n/a";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.3g ± %.2g", s.mean, s.ci95_half);
+  return buf;
+}
+
+}  // namespace
+
+const std::vector<MetricInfo>& paper_metrics() {
+  static const std::vector<MetricInfo> m = {
+      {"time_between_rings_s", "Time between rings", "s",
+       [](const sim::Metrics& x) { return x.time_between_rings_s; }},
+      {"positional_error_m", "Positional error", "m",
+       [](const sim::Metrics& x) { return x.positional_error_m; }},
+      {"stationary_s_per_min", "Stationary time", "s per min",
+       [](const sim::Metrics& x) { return std::optional<double>(x.stationary_s_per_min); }},
+      {"inaction_s_per_min", "Inaction time", "s per min",
+       [](const sim::Metrics& x) { return std::optional<double>(x.inaction_s_per_min); }},
+      {"input_rate_per_min", "Input rate", "votes per min",
+       [](const sim::Metrics& x) { return std::optional<double>(x.input_rate_per_min); }},
+      {"reaction_time_s", "Reaction time", "s",
+       [](const sim::Metrics& x) { return x.reaction_time_s; }},
+  };
+  return m;
+}
+
+void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path& dir,
+                  const std::string& title, const std::filesystem::path& config_dir) {
+  std::filesystem::create_directories(dir);
+  const auto& metrics = paper_metrics();
+  std::vector<std::string> scenarios, aggregators;
+  std::vector<double> fractions;
+  for (const EvalRun& r : runs) {
+    if (std::find(scenarios.begin(), scenarios.end(), r.scenario) == scenarios.end())
+      scenarios.push_back(r.scenario);
+    if (std::find(aggregators.begin(), aggregators.end(), r.aggregator) == aggregators.end())
+      aggregators.push_back(r.aggregator);
+    if (std::find(fractions.begin(), fractions.end(), r.malicious) == fractions.end())
+      fractions.push_back(r.malicious);
+  }
+  auto values = [&](const std::string& s, const std::string& a, double f, const MetricInfo& m) {
+    std::vector<double> v;
+    for (const EvalRun& r : runs)
+      if (r.scenario == s && r.aggregator == a && r.malicious == f)
+        if (auto x = m.get(r.metrics); x && std::isfinite(*x)) v.push_back(*x);
+    return v;
+  };
+
+  // runs.csv: one row per run.
+  {
+    std::ofstream csv(dir / "runs.csv");
+    csv << "run_id,scenario,aggregator,crowd,malicious,repeat,seed,wall_s,duration_s,rings_passed,"
+           "collisions,goal_reached,time_to_goal_s,votes,voters,input_rate_per_member_per_min,"
+           "unique_voters_per_window";
+    for (const MetricInfo& m : metrics) csv << "," << m.key;
+    csv << "\n";
+    for (const EvalRun& r : runs) {
+      csv << r.run_id << "," << r.scenario << "," << r.aggregator << ",\"" << r.crowd << "\","
+          << (r.malicious < 0 ? "" : csv_number(r.malicious)) << "," << r.repeat << "," << r.seed
+          << "," << csv_number(r.wall_s) << "," << csv_number(r.metrics.duration_s) << ","
+          << r.metrics.rings_passed << "," << r.metrics.collisions << ","
+          << (r.metrics.goal_reached ? 1 : 0) << "," << csv_number(r.metrics.time_to_goal_s) << ","
+          << r.metrics.votes << "," << r.metrics.voters << ","
+          << csv_number(r.metrics.input_rate_per_member_per_min) << ","
+          << csv_number(r.metrics.unique_voters_per_window);
+      for (const MetricInfo& m : metrics) csv << "," << csv_number(m.get(r.metrics));
+      csv << "\n";
+    }
+    if (!csv.flush()) throw std::runtime_error((dir / "runs.csv").string() + ": cannot write");
+  }
+
+  std::ostringstream md;
+  md << "# " << title << "\n\n";
+  const std::size_t pairs = aggregators.size() * (aggregators.size() - 1) / 2;
+  const double alpha = pairs > 0 ? 0.05 / static_cast<double>(pairs) : 0.05;
+  md << "Means with 95% confidence intervals (Student's t) over the repeats; pairwise Welch "
+        "t-tests, significant (*) at the Bonferroni-corrected level p < 0.05 / "
+     << pairs << " = " << alpha
+     << ". `n/a`: the metric does not apply (positional error and "
+        "time between rings are figure-of-eight metrics, reaction time a blocked-path one).\n\n";
+  for (double f : fractions) {
+    for (const std::string& s : scenarios) {
+      md << "## " << s;
+      if (f >= 0) md << ", malicious fraction " << f;
+      md << "\n\n| aggregator |";
+      for (const MetricInfo& m : metrics) md << " " << m.title << " (" << m.unit << ") |";
+      md << " completed | collisions |\n|---|";
+      for (std::size_t i = 0; i < metrics.size() + 2; ++i) md << "---|";
+      md << "\n";
+      for (const std::string& a : aggregators) {
+        md << "| " << a << " |";
+        for (const MetricInfo& m : metrics)
+          md << " " << mean_ci(stats::summarize(values(s, a, f, m))) << " |";
+        int n = 0, goals = 0, rings = 0;
+        std::vector<double> coll;
+        for (const EvalRun& r : runs)
+          if (r.scenario == s && r.aggregator == a && r.malicious == f) {
+            ++n;
+            goals += r.metrics.goal_reached ? 1 : 0;
+            rings += r.metrics.rings_passed;
+            coll.push_back(r.metrics.collisions);
+          }
+        if (s == "dynamic-blocked-path")
+          md << " " << goals << "/" << n << " |";
+        else
+          md << " " << rings << " rings |";
+        md << " " << mean_ci(stats::summarize(coll)) << " |\n";
+      }
+      md << "\nSignificant differences (Welch, p < " << alpha << "):\n\n";
+      bool any = false;
+      for (const MetricInfo& m : metrics)
+        for (std::size_t i = 0; i < aggregators.size(); ++i)
+          for (std::size_t j = i + 1; j < aggregators.size(); ++j) {
+            const auto x = values(s, aggregators[i], f, m), y = values(s, aggregators[j], f, m);
+            if (x.size() < 2 || y.size() < 2) continue;
+            const stats::Welch w = stats::welch(x, y);
+            if (w.p < alpha) {
+              char line[256];
+              std::snprintf(line, sizeof line, "- %s: %s %s %s (t = %.2f, df = %.1f, p = %.2g) *\n",
+                            m.title, aggregators[i].c_str(),
+                            stats::summarize(x).mean < stats::summarize(y).mean ? "<" : ">",
+                            aggregators[j].c_str(), w.t, w.df, w.p);
+              md << line;
+              any = true;
+            }
+          }
+      if (!any) md << "- none\n";
+      md << "\n";
+    }
+  }
+
+  // The sweep: each aggregator against the fraction of malicious members.
+  if (fractions.size() > 1) {
+    struct Row {
+      const char* title;
+      const char* scenario;
+      const char* file;
+      std::function<std::optional<double>(const std::string&, double)> value;
+    };
+    auto mean_of = [&](const std::string& sc, const std::string& a, double f, const MetricInfo& m) {
+      const auto v = values(sc, a, f, m);
+      return v.empty() ? std::optional<double>() : std::optional<double>(stats::summarize(v).mean);
+    };
+    auto completion = [&](const std::string& a, double f) -> std::optional<double> {
+      int n = 0, goals = 0;
+      for (const EvalRun& r : runs)
+        if (r.scenario == "dynamic-blocked-path" && r.aggregator == a && r.malicious == f) {
+          ++n;
+          goals += r.metrics.goal_reached ? 1 : 0;
+        }
+      return n > 0 ? std::optional<double>(static_cast<double>(goals) / n) : std::nullopt;
+    };
+    const std::vector<Row> rows = {
+        {"Positional error (m), figure of eight", "figure-of-eight", "sweep_positional_error.png",
+         [&](const std::string& a, double f) {
+           return mean_of("figure-of-eight", a, f, metrics[1]);
+         }},
+        {"Time between rings (s), figure of eight", "figure-of-eight",
+         "sweep_time_between_rings.png",
+         [&](const std::string& a, double f) {
+           return mean_of("figure-of-eight", a, f, metrics[0]);
+         }},
+        {"Completion (share of runs reaching the goal), blocked path", "dynamic-blocked-path",
+         "sweep_completion.png", completion},
+    };
+    md << "## Sweep: malicious fraction\n\n";
+    for (const Row& row : rows) {
+      if (std::find(scenarios.begin(), scenarios.end(), row.scenario) == scenarios.end()) continue;
+      md << "### " << row.title << "\n\n| aggregator |";
+      for (double f : fractions) md << " " << f << " |";
+      md << "\n|---|";
+      for (std::size_t i = 0; i < fractions.size(); ++i) md << "---|";
+      md << "\n";
+      std::vector<Line> lines;
+      for (const std::string& a : aggregators) {
+        md << "| " << a << " |";
+        Line line{a, {}};
+        for (double f : fractions) {
+          const auto v = row.value(a, f);
+          md << " " << (v ? csv_number(v) : "n/a") << " |";
+          line.points.emplace_back(f, v ? *v : std::nan(""));
+        }
+        md << "\n";
+        lines.push_back(std::move(line));
+      }
+      sim::write_image((dir / row.file).string(),
+                       line_chart(row.title, "fraction of malicious members", "", lines));
+      md << "\n![" << row.title << "](" << row.file << ")\n\n";
+    }
+  }
+
+  // Charts: one bar chart per metric (Figure 3), top-down trajectories, and
+  // the votes around the first DBP wall (Figure 4).
+  md << "## Charts\n\n";
+  for (const MetricInfo& m : metrics) {
+    for (double f : fractions) {
+      std::vector<Bar> bars;
+      for (const std::string& s : scenarios)
+        for (const std::string& a : aggregators) {
+          const stats::Summary sum = stats::summarize(values(s, a, f, m));
+          if (sum.n > 0) bars.push_back({s, a, sum.mean, sum.ci95_half});
+        }
+      if (bars.empty()) continue;
+      const std::string name = std::string(m.key) + (f >= 0 ? "_mal" + csv_number(f) : "") + ".png";
+      sim::write_image((dir / name).string(), bar_chart(m.title, m.unit, bars));
+      md << "![" << m.title << "](" << name << ")\n";
+    }
+  }
+  for (const EvalRun& r : runs) {
+    if (r.repeat != 0 || r.log.samples.empty() ||
+        (r.malicious >= 0 && r.malicious != fractions.front()))
+      continue;
+    const sim::Scenario sc = sim::find_scenario(r.scenario, config_dir);
+    std::vector<sim::Vec2> trail;
+    for (const sim::Sample& x : r.log.samples) trail.push_back(x.position_m.xy());
+    sim::Progress p;
+    p.walls = sim::walls_along(sc, trail, r.seed);
+    sim::Image im;
+    sim::TopDownMap(sc, sc.kind == sim::ScenarioKind::figure_of_eight ? 40 : 20)
+        .draw(p, trail, sim::TopDownMap::DronePose{trail.back(), r.log.samples.back().yaw_rad}, im);
+    const std::string name = "trajectory_" + r.scenario + "_" + r.aggregator + ".png";
+    sim::write_image((dir / name).string(), im);
+    md << "![" << r.scenario << " " << r.aggregator << "](" << name << ")\n";
+    if (sc.kind == sim::ScenarioKind::dynamic_blocked_path)
+      for (const sim::Event& e : r.log.events)
+        if (e.kind == sim::EventKind::wall_spawned) {
+          const std::string tl = "timeline_" + r.aggregator + ".png";
+          sim::write_image((dir / tl).string(),
+                           timeline(r.aggregator + ": votes and decisions around a wall", r.log,
+                                    e.t_s - 4, e.t_s + 6, e.t_s));
+          md << "![timeline " << r.aggregator << "](" << tl << ")\n";
+          break;
+        }
+  }
+  std::ofstream out(dir / "report.md");
+  out << md.str();
+  if (!out.flush()) throw std::runtime_error((dir / "report.md").string() + ": cannot write");
+}
+
+}  // namespace crowddrone::server

@@ -1,0 +1,201 @@
+#include "server/live/config.hpp"
+
+#include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <vector>
+
+#include "aggregators/aggregator.hpp"
+#include "sim/bots.hpp"
+
+namespace crowddrone::server {
+
+namespace {
+
+using nlohmann::json;
+
+// One configuration key: how to set it from JSON, and its check.
+struct Key {
+  std::string name;
+  std::function<void(Config&, const json&)> set;  // throws std::invalid_argument("expected ...")
+};
+
+double as_number(const json& v, double lo, double hi) {
+  if (!v.is_number()) throw std::invalid_argument("expected a number");
+  const double d = v.get<double>();
+  if (!(d >= lo && d <= hi))
+    throw std::invalid_argument("expected a number in [" + json(lo).dump() + ", " +
+                                json(hi).dump() + "]");
+  return d;
+}
+long long as_integer(const json& v, long long lo, long long hi) {
+  if (!v.is_number_integer()) throw std::invalid_argument("expected a whole number");
+  const long long n = v.get<long long>();
+  if (n < lo || n > hi)
+    throw std::invalid_argument("expected a whole number in [" + std::to_string(lo) + ", " +
+                                std::to_string(hi) + "]");
+  return n;
+}
+// A number of the run section: any number here; its range is the layer's own
+// (agg::validate, sim::validate), checked by apply() once the key is set.
+double run_number(const Config&, const json& v) {
+  if (!v.is_number()) throw std::invalid_argument("expected a number");
+  return v.get<double>();
+}
+
+// The run section's ranges, from the aggregators and the simulator: an error
+// names the field ("alpha: expected ..."), which apply() prefixes with "run.".
+std::string check_run(const Config& c) {
+  std::string why = agg::validate(c.run.params);
+  if (why.empty()) why = sim::validate(c.run.arena);
+  return why;
+}
+
+std::string as_string(const json& v) {
+  if (!v.is_string()) throw std::invalid_argument("expected a string");
+  return v.get<std::string>();
+}
+
+const std::vector<Key>& keys() {
+  static const std::vector<Key> table = {
+      {"server.bind", [](Config& c, const json& v) { c.server.bind = as_string(v); }},
+      {"server.port",
+       [](Config& c, const json& v) { c.server.port = static_cast<int>(as_integer(v, 0, 65535)); }},
+      {"server.threads",
+       [](Config& c, const json& v) { c.server.threads = static_cast<int>(as_integer(v, 1, 64)); }},
+      {"server.static_dir", [](Config& c, const json& v) { c.server.static_dir = as_string(v); }},
+      {"server.max_connections",
+       [](Config& c, const json& v) {
+         c.server.max_connections = static_cast<int>(as_integer(v, 1, 100000));
+       }},
+      {"server.request_timeout_s",
+       [](Config& c, const json& v) { c.server.request_timeout_s = as_number(v, 0.1, 3600); }},
+      {"server.max_request_body_bytes",
+       [](Config& c, const json& v) {
+         c.server.max_request_body_bytes = static_cast<int>(as_integer(v, 0, 1 << 24));
+       }},
+      {"server.max_ws_frame_bytes",
+       [](Config& c, const json& v) {
+         c.server.max_ws_frame_bytes = static_cast<int>(as_integer(v, 64, 1 << 20));
+       }},
+      {"server.state_hz",
+       [](Config& c, const json& v) { c.server.state_hz = as_number(v, 0.1, 100); }},
+      {"database", [](Config& c, const json& v) { c.database = as_string(v); }},
+      {"run.scenario", [](Config& c, const json& v) { c.run.scenario = as_string(v); }},
+      {"run.aggregator",
+       [](Config& c, const json& v) {
+         const std::string name = as_string(v);
+         bool known = false;
+         std::string list;
+         for (std::string_view n : agg::aggregator_names()) {
+           known = known || n == name;
+           list += (list.empty() ? "" : ", ") + std::string(n);
+         }
+         if (!known)
+           throw std::invalid_argument("unknown aggregator '" + name + "' (valid: " + list + ")");
+         c.run.aggregator = name;
+       }},
+      {"run.window_s", [](Config& c, const json& v) { c.run.params.window_s = run_number(c, v); }},
+      {"run.alpha", [](Config& c, const json& v) { c.run.params.alpha = run_number(c, v); }},
+      {"run.w0", [](Config& c, const json& v) { c.run.params.w0 = run_number(c, v); }},
+      {"run.hold_s", [](Config& c, const json& v) { c.run.arena.hold_s = run_number(c, v); }},
+      {"run.max_speed_mps",
+       [](Config& c, const json& v) { c.run.arena.max_speed_mps = run_number(c, v); }},
+      {"run.max_yaw_rate_rps",
+       [](Config& c, const json& v) { c.run.arena.max_yaw_rate_rps = run_number(c, v); }},
+      {"run.dt_s", [](Config& c, const json& v) { c.run.arena.dt_s = run_number(c, v); }},
+      {"run.sample_hz", [](Config& c, const json& v) { c.run.arena.sample_hz = run_number(c, v); }},
+      {"run.seed",
+       [](Config& c, const json& v) {
+         c.run.arena.seed = static_cast<std::uint64_t>(as_integer(v, 0, 9'000'000'000'000'000LL));
+       }},
+      {"run.bots",
+       [](Config& c, const json& v) {
+         const std::string spec = as_string(v);
+         if (!spec.empty()) sim::parse_crowd(spec);  // throws with what is valid
+         c.run.bots = spec;
+       }},
+      {"video.width",
+       [](Config& c, const json& v) { c.video.width = static_cast<int>(as_integer(v, 16, 4096)); }},
+      {"video.height",
+       [](Config& c, const json& v) {
+         c.video.height = static_cast<int>(as_integer(v, 16, 4096));
+       }},
+      {"video.fov_deg", [](Config& c, const json& v) { c.video.fov_deg = as_number(v, 10, 170); }},
+      {"video.fps", [](Config& c, const json& v) { c.video.fps = as_number(v, 0.5, 120); }},
+      {"video.jpeg_quality",
+       [](Config& c, const json& v) {
+         c.video.jpeg_quality = static_cast<int>(as_integer(v, 1, 100));
+       }},
+      {"limits.votes_per_s",
+       [](Config& c, const json& v) { c.limits.votes_per_s = as_number(v, 0.1, 1000); }},
+      {"limits.vote_burst",
+       [](Config& c, const json& v) {
+         c.limits.vote_burst = static_cast<int>(as_integer(v, 1, 1000));
+       }},
+  };
+  return table;
+}
+
+void apply(Config& c, const std::string& key, const json& v, const std::string& where) {
+  for (const Key& k : keys()) {
+    if (k.name != key) continue;
+    Config next = c;
+    try {
+      k.set(next, v);
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError(where + key + ": " + e.what());
+    }
+    if (key.rfind("run.", 0) == 0) {
+      if (std::string why = check_run(next); !why.empty()) throw ConfigError(where + "run." + why);
+    }
+    c = std::move(next);
+    return;
+  }
+  throw ConfigError(where + "unknown key '" + key + "'");
+}
+
+void walk(Config& c, const json& obj, const std::string& prefix, const std::string& where) {
+  for (auto it = obj.begin(); it != obj.end(); ++it) {
+    const std::string key = prefix.empty() ? it.key() : prefix + "." + it.key();
+    if (it->is_object())
+      walk(c, *it, key, where);
+    else
+      apply(c, key, *it, where);
+  }
+}
+
+}  // namespace
+
+Config load_config(const std::filesystem::path& file, const Config& base) {
+  std::ifstream in(file);
+  if (!in) throw ConfigError(file.string() + ": cannot open the configuration file");
+  std::stringstream text;
+  text << in.rdbuf();
+  const json j = json::parse(text.str(), nullptr, false);
+  if (j.is_discarded()) throw ConfigError(file.string() + ": not valid JSON");
+  if (!j.is_object()) throw ConfigError(file.string() + ": expected a JSON object");
+  Config c = base;
+  walk(c, j, "", file.string() + ": ");
+  return c;
+}
+
+void set_config_value(Config& config, const std::string& key, const std::string& value) {
+  // Flags are text: a number, true/false, or else a string.
+  json v = json::parse(value, nullptr, false);
+  if (v.is_discarded() || v.is_object() || v.is_array()) v = value;
+  if (v.is_number() || v.is_boolean()) {
+    // A key that wants a string takes the text as given ("seed" excepted).
+    for (const char* s : {"server.bind", "server.static_dir", "database", "run.scenario",
+                          "run.aggregator", "run.bots"})
+      if (key == s) v = value;
+  }
+  apply(config, key, v, "");
+}
+
+void validate(const Config& c) {
+  if (std::string why = check_run(c); !why.empty()) throw ConfigError("run." + why);
+}
+
+}  // namespace crowddrone::server

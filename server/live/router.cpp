@@ -1,0 +1,121 @@
+#include "server/live/router.hpp"
+
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+
+namespace crowddrone::server {
+
+namespace {
+
+int hex(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
+
+HttpResponse text(int status, std::string body) {
+  HttpResponse r;
+  r.status = status;
+  r.body = std::move(body);
+  return r;
+}
+
+}  // namespace
+
+std::optional<std::filesystem::path> resolve_static(const std::filesystem::path& root,
+                                                    std::string_view target) {
+  std::string_view path = target.substr(0, target.find_first_of("?#"));
+  if (path.empty() || path[0] != '/') return std::nullopt;
+  std::string decoded;
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    if (path[i] == '%') {
+      if (i + 2 >= path.size()) return std::nullopt;  // a truncated escape
+      const int hi = hex(path[i + 1]), lo = hex(path[i + 2]);
+      if (hi < 0 || lo < 0) return std::nullopt;
+      decoded += static_cast<char>(hi * 16 + lo);
+      i += 2;
+    } else {
+      decoded += path[i];
+    }
+  }
+  if (decoded.find('\0') != std::string::npos || decoded.find('\\') != std::string::npos)
+    return std::nullopt;
+  // Every segment must be a plain name: no "..", no ".", no empty ones in the middle.
+  std::filesystem::path rel;
+  std::size_t start = 1;
+  while (start <= decoded.size()) {
+    const std::size_t end = std::min(decoded.find('/', start), decoded.size());
+    const std::string seg = decoded.substr(start, end - start);
+    if (seg == ".." || seg == ".") return std::nullopt;
+    if (!seg.empty())
+      rel /= seg;
+    else if (end != decoded.size())
+      return std::nullopt;  // "//"
+    start = end + 1;
+  }
+  if (rel.empty()) rel = "index.html";
+  std::error_code ec;
+  const auto base = std::filesystem::canonical(root, ec);
+  if (ec) return std::nullopt;
+  const auto file = std::filesystem::weakly_canonical(base / rel, ec);
+  if (ec) return std::nullopt;
+  // Symlinks and anything else that resolves outside root are refused too.
+  const auto [b, f] = std::mismatch(base.begin(), base.end(), file.begin(), file.end());
+  if (b != base.end()) return std::nullopt;
+  if (!std::filesystem::is_regular_file(file, ec)) return std::nullopt;
+  return file;
+}
+
+std::string_view mime_type(const std::filesystem::path& file) {
+  const std::string ext = file.extension().string();
+  if (ext == ".html") return "text/html; charset=utf-8";
+  if (ext == ".js" || ext == ".mjs") return "text/javascript; charset=utf-8";
+  if (ext == ".css") return "text/css; charset=utf-8";
+  if (ext == ".json") return "application/json";
+  if (ext == ".svg") return "image/svg+xml";
+  if (ext == ".png") return "image/png";
+  if (ext == ".jpg" || ext == ".jpeg") return "image/jpeg";
+  if (ext == ".ico") return "image/x-icon";
+  if (ext == ".txt") return "text/plain; charset=utf-8";
+  if (ext == ".woff2") return "font/woff2";
+  return "application/octet-stream";
+}
+
+Router::Router(std::filesystem::path static_dir, std::function<std::string()> health_json,
+               std::function<std::string()> state_json)
+    : root_(std::move(static_dir)),
+      health_(std::move(health_json)),
+      state_(std::move(state_json)) {}
+
+HttpResponse Router::handle(const HttpRequest& req) const {
+  if (req.method != "GET" && req.method != "HEAD") {
+    HttpResponse r = text(405, "method not allowed\n");
+    r.headers.emplace_back("Allow", "GET, HEAD");
+    return r;
+  }
+  const std::string_view path = std::string_view(req.target).substr(0, req.target.find('?'));
+  if (path == "/api/health" || path == "/api/state") {
+    HttpResponse r;
+    r.content_type = "application/json";
+    r.body = path == "/api/health" ? health_() : state_();
+    r.headers.emplace_back("Cache-Control", "no-store");
+    return r;
+  }
+  std::string target = req.target;
+  if (path == "/admin") target = "/admin.html";
+  const auto file = resolve_static(root_, target);
+  if (!file) return text(404, "not found\n");
+  std::ifstream in(*file, std::ios::binary);
+  if (!in) return text(404, "not found\n");
+  std::stringstream body;
+  body << in.rdbuf();
+  HttpResponse r;
+  r.content_type = std::string(mime_type(*file));
+  r.body = body.str();
+  r.headers.emplace_back("Cache-Control", "no-cache");
+  return r;
+}
+
+}  // namespace crowddrone::server

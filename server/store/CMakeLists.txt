@@ -1,0 +1,9 @@
+# The run log in SQLite: the store (writer thread), the log reader, the RAII wrapper.
+add_library(crowddrone_store
+  log_reader.cpp log_reader.hpp
+  store.cpp store.hpp)
+add_library(crowddrone::store ALIAS crowddrone_store)
+target_include_directories(crowddrone_store PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(crowddrone_store
+  PUBLIC crowddrone::sim
+  PRIVATE nlohmann_json::nlohmann_json SQLite::SQLite3 Threads::Threads crowddrone_warnings)

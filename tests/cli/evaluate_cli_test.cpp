@@ -1,0 +1,89 @@
+// `crowddrone evaluate`, `report` and `replay` through the real binary.
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "tests/support/run_binary.hpp"
+#include "tests/support/server_process.hpp"
+
+namespace fs = std::filesystem;
+
+namespace {
+fs::path fresh(const std::string& name) {
+  const fs::path d =
+      fs::temp_directory_path() / ("crowddrone-evalcli-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+}  // namespace
+
+TEST_CASE("evaluate: bad options are clear usage errors", "[cli][eval]") {
+  auto bad = [](const std::string& args, const std::string& message) {
+    const auto r = run_binary("evaluate --out /tmp/crowddrone-never " + args);
+    INFO(args << " -> " << r.err);
+    CHECK(r.status == 2);
+    CHECK_THAT(r.err, Catch::Contains(message));
+  };
+  bad("--repeats 0", "--repeats");
+  bad("--repeats 2.5", "--repeats");
+  bad("--sweep evil=0.1", "expected malicious=");
+  bad("--sweep malicious=0.1,2", "bad fraction '2'");
+  bad("--flooder", "--flooder needs --sweep");
+  bad("--aggregators mob,kemeny", "unknown aggregator 'kemeny'");
+  bad("--crowd pilots:3", "unknown crowd member kind");
+  bad("--duration forever", "bad duration");
+  CHECK(run_binary("evaluate --repeats 1").status == 2);  // --out is required
+  CHECK(!fs::exists("/tmp/crowddrone-never"));
+}
+
+TEST_CASE("evaluate writes its report, and report and replay read any log, a live one too",
+          "[cli][eval]") {
+  const fs::path dir = fresh("e2e");
+  const auto e = run_binary(
+      "evaluate --scenarios figure-of-eight --aggregators mob,majority "
+      "--repeats 2 --crowd human:3 --duration 20s --out " +
+      (dir / "out").string());
+  REQUIRE(e.status == 0);
+  CHECK_THAT(e.err, Catch::Contains("4/4 runs") && Catch::Contains("report.md"));
+  CHECK(fs::exists(dir / "out" / "report.md"));
+  CHECK(fs::exists(dir / "out" / "evaluation.db"));
+
+  const auto rep = run_binary("report --db " + (dir / "out" / "evaluation.db").string() + " --all");
+  CHECK(rep.status == 0);
+  CHECK_THAT(rep.out, Catch::Contains("## figure-of-eight") && Catch::Contains("| majority |"));
+  const auto one = run_binary("report --db " + (dir / "out" / "evaluation.db").string() +
+                              " --run 2 --out " + (dir / "one").string());
+  CHECK(one.status == 0);
+  CHECK(fs::exists(dir / "one" / "runs.csv"));
+  CHECK(
+      run_binary("report --db " + (dir / "out" / "evaluation.db").string() + " --run 99").status ==
+      1);
+  CHECK(run_binary("report --db " + (dir / "nothing.db").string()).status == 1);
+
+  const auto rp = run_binary("replay --db " + (dir / "out" / "evaluation.db").string() +
+                             " --run 1 --aggregator borda");
+  REQUIRE(rp.status == 0);
+  const auto j = nlohmann::json::parse(rp.out);
+  // Two worker processes number the runs in the order they start them.
+  const std::string original = j["original"]["aggregator"];
+  CHECK((original == "mob" || original == "majority"));
+  CHECK(j["replay"]["aggregator"] == "borda");
+  CHECK(j["replay"]["metrics"]["votes"] == j["original"]["metrics"]["votes"]);
+  CHECK(run_binary("replay --db " + (dir / "out" / "evaluation.db").string() +
+                   " --run 1 --aggregator kemeny")
+            .status == 2);
+
+  // A live log: a server with bots for two seconds, then report and replay it.
+  {
+    ServerProcess server(dir / "live.db", {"--bots", "optimal:3"});
+    std::this_thread::sleep_for(std::chrono::milliseconds(2500));
+    CHECK(server.stop(SIGTERM) == 0);
+  }
+  const auto live = run_binary("report --db " + (dir / "live.db").string());
+  CHECK(live.status == 0);
+  CHECK_THAT(live.out, Catch::Contains("| borda |"));
+  const auto lr =
+      run_binary("replay --db " + (dir / "live.db").string() + " --run 1 --aggregator leader");
+  CHECK(lr.status == 0);
+}

@@ -1,0 +1,65 @@
+// The report's statistics against textbook values and an independent integration.
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <vector>
+
+#include "server/lab/statistics.hpp"
+
+using namespace crowddrone::server::stats;
+
+namespace {
+// P(|T| > t) by Simpson integration of Student's density: independent of the code under test.
+double two_sided_by_integration(double t, double df) {
+  auto pdf = [df](double x) {
+    return std::exp(std::lgamma((df + 1) / 2) - std::lgamma(df / 2)) / std::sqrt(df * M_PI) *
+           std::pow(1 + x * x / df, -(df + 1) / 2);
+  };
+  const int n = 200000;
+  const double h = std::abs(t) / n;
+  double s = pdf(0) + pdf(std::abs(t));
+  for (int i = 1; i < n; ++i) s += (i % 2 ? 4 : 2) * pdf(i * h);
+  return 1 - 2 * (s * h / 3);
+}
+}  // namespace
+
+TEST_CASE("Student's t quantiles and tails match the tables", "[stats]") {
+  CHECK(t_quantile(0.975, 1) == Approx(12.7062).epsilon(1e-5));
+  CHECK(t_quantile(0.975, 9) == Approx(2.262157).epsilon(1e-6));
+  CHECK(t_quantile(0.975, 10) == Approx(2.228139).epsilon(1e-6));
+  CHECK(t_quantile(0.975, 30) == Approx(2.042272).epsilon(1e-6));
+  CHECK(t_quantile(0.995, 20) == Approx(2.845340).epsilon(1e-6));
+  CHECK(t_cdf(0, 7) == Approx(0.5));
+  CHECK(2 * (1 - t_cdf(2.228139, 10)) == Approx(0.05).epsilon(1e-5));
+  for (double df : {2.5, 5.882, 17.0})
+    for (double t : {0.3, 1.0, 2.0, 4.0})
+      CHECK(2 * (1 - t_cdf(t, df)) == Approx(two_sided_by_integration(t, df)).margin(1e-8));
+  CHECK(incomplete_beta(0.5, 2, 2) == Approx(0.5));
+  CHECK(incomplete_beta(0.3, 1, 1) == Approx(0.3));  // I_x(1,1) = x
+}
+
+TEST_CASE("mean and 95% confidence interval", "[stats]") {
+  const std::vector<double> x = {2, 4, 4, 4, 5, 5, 7, 9};
+  const Summary s = summarize(x);
+  CHECK(s.n == 8);
+  CHECK(s.mean == Approx(5.0));
+  CHECK(s.sd == Approx(2.138090).epsilon(1e-6));  // sqrt(32 / 7)
+  CHECK(s.ci95_half == Approx(2.364624 * 2.138090 / std::sqrt(8.0)).epsilon(1e-5));
+  CHECK(summarize(std::vector<double>{3.0}).ci95_half == 0);
+}
+
+TEST_CASE("Welch's t-test", "[stats]") {
+  const std::vector<double> a = {1, 2, 3, 4, 5}, b = {2, 4, 6, 8, 10};
+  const Welch w = welch(a, b);
+  // se^2 = 2.5/5 + 10/5 = 2.5; t = -3 / sqrt(2.5); df = 6.25 / (0.25/4 + 4/4) = 5.882353.
+  CHECK(w.t == Approx(-3 / std::sqrt(2.5)));
+  CHECK(w.df == Approx(5.882353).epsilon(1e-6));
+  CHECK(w.p == Approx(two_sided_by_integration(w.t, w.df)).margin(1e-8));
+  CHECK(w.p > 0.1);
+  CHECK(w.p < 0.12);
+  // Clearly different groups: tiny p; identical ones: p = 1.
+  const std::vector<double> lo = {1.0, 1.1, 0.9, 1.05, 0.95}, hi = {3.0, 3.1, 2.9, 3.05, 2.95};
+  CHECK(welch(lo, hi).p < 1e-6);
+  CHECK(welch(lo, lo).p == Approx(1.0));
+  const std::vector<double> same = {2, 2, 2};
+  CHECK(welch(same, same).p == 1.0);
+}

@@ -1,0 +1,66 @@
+// Configuration: the shipped file is the defaults; bad values name their key.
+#include <catch2/catch.hpp>
+#include <fstream>
+
+#include "server/live/config.hpp"
+
+using namespace crowddrone::server;
+namespace fs = std::filesystem;
+
+namespace {
+std::string error_of(const std::string& json) {
+  const fs::path f = fs::temp_directory_path() / "crowddrone-config-test.json";
+  { std::ofstream(f) << json; }
+  try {
+    load_config(f);
+    return "";
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+}
+}  // namespace
+
+TEST_CASE("config/crowddrone.json holds exactly the built-in defaults", "[config]") {
+  const Config shipped = load_config(fs::path(CROWDDRONE_CONFIG_DIR) / "crowddrone.json");
+  const Config defaults;
+  CHECK(shipped.server.port == defaults.server.port);
+  CHECK(shipped.server.bind == defaults.server.bind);
+  CHECK(shipped.server.max_ws_frame_bytes == 4096);
+  CHECK(shipped.database == "crowddrone.db");
+  CHECK(shipped.run.aggregator == defaults.run.aggregator);
+  CHECK(shipped.run.arena.hold_s == 1.0);
+  CHECK(shipped.run.params.alpha == 0.94);
+  CHECK(shipped.video.width == 640);
+  CHECK(shipped.video.fps == 30);
+  CHECK(shipped.video.jpeg_quality == 80);
+  CHECK(shipped.limits.votes_per_s == 10);
+}
+
+TEST_CASE("bad configuration values are errors naming the key", "[config]") {
+  CHECK_THAT(error_of(R"({"run": {"hold_s": -1}})"),
+             Catch::Contains("run.hold_s: expected a number in"));
+  CHECK_THAT(error_of(R"({"server": {"port": "eighty"}})"),
+             Catch::Contains("server.port: expected a whole number"));
+  CHECK_THAT(error_of(R"({"server": {"prot": 80}})"), Catch::Contains("unknown key 'server.prot'"));
+  CHECK_THAT(error_of(R"({"run": {"aggregator": "kemeny"}})"),
+             Catch::Contains("run.aggregator: unknown aggregator 'kemeny' (valid: mob"));
+  CHECK_THAT(error_of(R"({"run": {"bots": "optimal:x"}})"), Catch::Contains("run.bots: bad count"));
+  CHECK_THAT(error_of(R"({"video": {"jpeg_quality": 0}})"), Catch::Contains("video.jpeg_quality"));
+  CHECK_THAT(error_of("{oops"), Catch::Contains("not valid JSON"));
+  CHECK(error_of(R"({"video": {"fps": 15}, "database": "x.db"})").empty());
+}
+
+TEST_CASE("flags set keys from text", "[config]") {
+  Config c;
+  set_config_value(c, "server.port", "9000");
+  set_config_value(c, "run.aggregator", "leader");
+  set_config_value(c, "database", "123");  // a string key keeps digits as text
+  set_config_value(c, "run.bots", "optimal:3");
+  CHECK(c.server.port == 9000);
+  CHECK(c.run.aggregator == "leader");
+  CHECK(c.database == "123");
+  CHECK(c.run.bots == "optimal:3");
+  CHECK_THROWS_WITH(set_config_value(c, "video.fps", "fast"),
+                    Catch::Contains("video.fps: expected a number"));
+  CHECK_THROWS_WITH(set_config_value(c, "nope", "1"), Catch::Contains("unknown key 'nope'"));
+}

@@ -1,0 +1,419 @@
+// The live server over real loopback sockets, with Beast clients, against the
+// real binary: votes fly the drone and land in SQLite; bad input gets its
+// answer; video parses; a stalled viewer costs the others nothing; SIGKILL
+// and SIGTERM keep the log intact.
+#include <sqlite3.h>
+
+#include <boost/asio.hpp>
+#include <boost/beast.hpp>
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include "sim/jpeg.hpp"
+#include "tests/support/server_process.hpp"
+
+namespace net = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = net::ip::tcp;
+using namespace std::chrono_literals;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path fresh_dir(const std::string& name) {
+  const fs::path d =
+      fs::temp_directory_path() / ("crowddrone-live-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+struct Client {
+  net::io_context ioc;
+  websocket::stream<beast::tcp_stream> ws{ioc};
+  beast::flat_buffer buffer;
+
+  Client(unsigned short port, const std::string& target) {
+    beast::get_lowest_layer(ws).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
+    ws.handshake("127.0.0.1", target);
+  }
+  void send(const std::string& text) { ws.write(net::buffer(text)); }
+  // The next message, or "" on timeout / close.
+  std::string read(std::chrono::milliseconds timeout = 3000ms) {
+    beast::get_lowest_layer(ws).expires_after(timeout);
+    buffer.clear();
+    beast::error_code ec;
+    ws.read(buffer, ec);
+    if (ec) return "";
+    return beast::buffers_to_string(buffer.data());
+  }
+  // Reads until a message of `type` arrives; returns it parsed (null on timeout).
+  nlohmann::json until(const std::string& type, std::chrono::milliseconds timeout = 5000ms) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < end) {
+      const std::string m = read(std::chrono::duration_cast<std::chrono::milliseconds>(
+          end - std::chrono::steady_clock::now()));
+      if (m.empty()) return nullptr;
+      auto j = nlohmann::json::parse(m, nullptr, false);
+      if (!j.is_discarded() && j.value("type", "") == type) return j;
+    }
+    return nullptr;
+  }
+  void vote(const std::string& action) { send(R"({"type":"vote","action":")" + action + "\"}"); }
+};
+
+// Sends raw bytes and returns everything the server answers until it closes
+// or `wait` passes.
+std::string raw_http(unsigned short port, const std::string& bytes,
+                     std::chrono::milliseconds wait = 3000ms) {
+  net::io_context ioc;
+  beast::tcp_stream s(ioc);
+  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
+  net::write(s, net::buffer(bytes));
+  std::string out;
+  char buf[4096];
+  s.expires_after(wait);
+  for (;;) {
+    beast::error_code ec;
+    const std::size_t n = s.read_some(net::buffer(buf), ec);
+    out.append(buf, n);
+    if (ec) break;
+  }
+  return out;
+}
+
+int status_of(const std::string& response) {
+  if (response.rfind("HTTP/1.1 ", 0) != 0) return 0;
+  return std::stoi(response.substr(9, 3));
+}
+
+std::string get(unsigned short port, const std::string& target) {
+  return raw_http(port, "GET " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+}
+
+struct Db {
+  sqlite3* db = nullptr;
+  explicit Db(const fs::path& p) {
+    REQUIRE(sqlite3_open_v2(p.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK);
+  }
+  ~Db() { sqlite3_close(db); }
+  double scalar(const std::string& sql) {
+    sqlite3_stmt* s = nullptr;
+    REQUIRE(sqlite3_prepare_v2(db, sql.c_str(), -1, &s, nullptr) == SQLITE_OK);
+    double v = sqlite3_step(s) == SQLITE_ROW ? sqlite3_column_double(s, 0) : -1;
+    sqlite3_finalize(s);
+    return v;
+  }
+  std::string text(const std::string& sql) {
+    sqlite3_stmt* s = nullptr;
+    REQUIRE(sqlite3_prepare_v2(db, sql.c_str(), -1, &s, nullptr) == SQLITE_OK);
+    std::string v;
+    if (sqlite3_step(s) == SQLITE_ROW && sqlite3_column_text(s, 0) != nullptr)
+      v = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
+    sqlite3_finalize(s);
+    return v;
+  }
+};
+
+// Reads `frames` parts of an MJPEG stream; returns the JPEGs.
+std::vector<std::vector<std::uint8_t>> read_mjpeg(unsigned short port, int frames,
+                                                  std::chrono::milliseconds limit = 10000ms) {
+  net::io_context ioc;
+  beast::tcp_stream s(ioc);
+  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
+  const std::string req = "GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n";
+  net::write(s, net::buffer(req));
+  std::string data;
+  std::vector<std::vector<std::uint8_t>> out;
+  char buf[65536];
+  s.expires_after(limit);
+  std::size_t pos = 0;
+  while (static_cast<int>(out.size()) < frames) {
+    beast::error_code ec;
+    const std::size_t n = s.read_some(net::buffer(buf), ec);
+    data.append(buf, n);
+    if (ec) break;
+    for (;;) {
+      const auto part = data.find("--frame\r\n", pos);
+      if (part == std::string::npos) break;
+      const auto hdr_end = data.find("\r\n\r\n", part);
+      if (hdr_end == std::string::npos) break;
+      const std::string headers = data.substr(part, hdr_end - part);
+      const auto cl = headers.find("Content-Length: ");
+      if (cl == std::string::npos) break;
+      const std::size_t len = std::stoul(headers.substr(cl + 16));
+      if (data.size() < hdr_end + 4 + len) break;
+      out.emplace_back(data.begin() + static_cast<long>(hdr_end + 4),
+                       data.begin() + static_cast<long>(hdr_end + 4 + len));
+      pos = hdr_end + 4 + len;
+    }
+  }
+  CHECK(data.rfind("HTTP/1.1 200 OK\r\nContent-Type: multipart/x-mixed-replace; boundary=frame",
+                   0) == 0);
+  return out;
+}
+
+// Runs a serve that is expected to stop by itself (an error at start).
+std::pair<int, std::string> run_serve(const std::vector<std::string>& args) {
+  std::string cmd = std::string("timeout 20 ") + CROWDDRONE_BIN + " serve --port 0";
+  for (const std::string& a : args) cmd += " '" + a + "'";
+  const fs::path err =
+      fs::temp_directory_path() / ("crowddrone-serve-err-" + std::to_string(::getpid()));
+  cmd += " > /dev/null 2> " + err.string();
+  const int raw = std::system(cmd.c_str());
+  std::ifstream in(err);
+  std::stringstream text;
+  text << in.rdbuf();
+  return {WIFEXITED(raw) ? WEXITSTATUS(raw) : -1, text.str()};
+}
+
+}  // namespace
+
+TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajectory",
+          "[ws][store]") {
+  const fs::path dir = fresh_dir("votes");
+  ServerProcess server(dir / "run.db", {"--aggregator", "mob"});
+  Client c(server.port(), "/ws?workerId=TESTER&assignmentId=A1");
+  const auto welcome = c.until("welcome");
+  REQUIRE(welcome.is_object());
+  // The state published after the join counts this worker (an earlier one may not).
+  nlohmann::json first;
+  for (int i = 0; i < 30 && !(first.is_object() && first["crowd"] == 1); ++i)
+    first = c.until("state");
+  REQUIRE(first.is_object());
+  CHECK(first["crowd"] == 1);
+  CHECK(first["you"]["id"] == welcome["id"]);
+  // Let it take off, then vote forward every 0.25 s for 4 s.
+  std::this_thread::sleep_for(2500ms);
+  const auto before = c.until("state");
+  int sent = 0, acks = 0;
+  for (int i = 0; i < 16; ++i) {
+    c.vote("forward");
+    ++sent;
+    if (c.until("vote_ack", 1000ms).is_object()) ++acks;
+    std::this_thread::sleep_for(250ms);
+  }
+  const auto after = c.until("state");
+  CHECK(acks == sent);
+  CHECK(after["you"]["last_vote"] == "forward");
+  const double yaw = before["pose"]["yaw"];
+  const double dx = after["pose"]["x"].get<double>() - before["pose"]["x"].get<double>();
+  const double dy = after["pose"]["y"].get<double>() - before["pose"]["y"].get<double>();
+  const double along = dx * std::cos(yaw) + dy * std::sin(yaw);
+  INFO("moved " << along << " m along the heading");
+  CHECK(along > 2.0);  // ~4 s at up to 1 m/s
+  CHECK(server.stop(SIGTERM) == 0);
+
+  Db db(dir / "run.db");
+  CHECK(db.scalar("SELECT COUNT(*) FROM votes v JOIN workers w ON w.run = v.run AND "
+                  "w.worker = v.worker WHERE w.name = 'TESTER' AND v.accepted = 1 AND "
+                  "v.action = 'forward'") == sent);
+  CHECK(db.scalar("SELECT COUNT(*) FROM decisions") >= sent);
+  const double duration = db.scalar("SELECT duration_s FROM runs");
+  CHECK(duration > 6.0);
+  // Samples at 50 Hz, none missing, up to the end of the run.
+  const double samples = db.scalar("SELECT COUNT(*) FROM trajectory");
+  CHECK(samples >= std::floor(duration * 50));
+  CHECK(db.text("SELECT outcome FROM runs") == "stopped");
+  CHECK(db.text("SELECT mode FROM runs") == "live");
+  CHECK(db.scalar("SELECT COUNT(*) FROM workers WHERE name = 'TESTER' AND left_t IS NOT NULL") ==
+        1);
+}
+
+TEST_CASE("bad WebSocket input: errors for bad messages, 1009 for big frames, floods limited",
+          "[ws]") {
+  const fs::path dir = fresh_dir("bad");
+  ServerProcess server(dir / "run.db", {});
+  {
+    Client c(server.port(), "/ws");
+    REQUIRE(c.until("welcome").is_object());
+    c.send("{not json");
+    auto e = c.until("error");
+    REQUIRE(e.is_object());
+    CHECK(e["code"] == "bad_json");
+    c.send(R"({"type":"teleport"})");
+    e = c.until("error");
+    CHECK(e["code"] == "unknown_type");
+    c.send(R"({"type":"vote","action":"up"})");
+    CHECK(c.until("error")["code"] == "bad_vote");
+    c.send(R"({"type":"vote","action":7})");
+    CHECK(c.until("error")["code"] == "bad_vote");
+    c.send(R"({"type":"ping"})");
+    CHECK(c.until("pong").is_object());  // the connection stayed
+
+    // A flood: 60 votes at once against 10/s with a burst of 10.
+    for (int i = 0; i < 60; ++i) c.vote("left");
+    int acks = 0, limited = 0;
+    for (int i = 0; i < 200; ++i) {
+      const std::string m = c.read(500ms);
+      if (m.empty()) break;
+      const auto j = nlohmann::json::parse(m);
+      if (j["type"] == "vote_ack") ++acks;
+      if (j["type"] == "error" && j["code"] == "rate_limited") ++limited;
+    }
+    CHECK(acks >= 10);
+    CHECK(acks < 20);
+    CHECK(limited == 1);  // answered once
+  }
+  {
+    Client c(server.port(), "/ws");
+    REQUIRE(c.until("welcome").is_object());
+    c.send(std::string(5000, 'x'));
+    // The server closes with 1009 (message too big).
+    beast::error_code ec;
+    for (int i = 0; i < 50 && !ec; ++i) {
+      beast::get_lowest_layer(c.ws).expires_after(3s);
+      c.buffer.clear();
+      c.ws.read(c.buffer, ec);
+    }
+    CHECK(ec == websocket::error::closed);
+    CHECK(c.ws.reason().code == websocket::close_code::too_big);
+  }
+  CHECK(server.stop(SIGTERM) == 0);
+  Db db(dir / "run.db");
+  const double rejected =
+      db.scalar("SELECT COUNT(*) FROM votes WHERE accepted = 0 AND reason = 'rate_limited'");
+  const double accepted = db.scalar("SELECT COUNT(*) FROM votes WHERE accepted = 1");
+  CHECK(rejected >= 40);
+  CHECK(rejected + accepted == 60);  // every vote of the flood is logged
+}
+
+TEST_CASE("HTTP: static files with their types, no way out of static/, 404 and 405", "[http]") {
+  const fs::path dir = fresh_dir("http");
+  ServerProcess server(dir / "run.db", {});
+  const std::string index = get(server.port(), "/");
+  CHECK(status_of(index) == 200);
+  CHECK_THAT(index, Catch::Contains("Content-Type: text/html"));
+  CHECK_THAT(get(server.port(), "/app.js"), Catch::Contains("Content-Type: text/javascript"));
+  CHECK_THAT(get(server.port(), "/style.css"), Catch::Contains("Content-Type: text/css"));
+  CHECK(status_of(get(server.port(), "/nothing-here.html")) == 404);
+  const std::string health = get(server.port(), "/api/health");
+  CHECK(status_of(health) == 200);
+  CHECK_THAT(health, Catch::Contains("\"status\":\"ok\""));
+  CHECK_THAT(get(server.port(), "/api/state"), Catch::Contains("\"type\":\"state\""));
+  for (const char* evil : {"/../../../../etc/passwd", "/%2e%2e/%2e%2e/%2e%2e/etc/passwd",
+                           "/..%2f..%2f..%2fetc%2fpasswd", "/%2E%2E%5C%2E%2E%5Cetc%5Cpasswd",
+                           "/..\\..\\etc\\passwd", "//etc/passwd", "/static/../../etc/passwd",
+                           "/app.js%00.html", "/%", "/%zz", "/./index.html"}) {
+    const std::string r = get(server.port(), evil);
+    INFO(evil);
+    CHECK((status_of(r) == 404 || status_of(r) == 400));
+    CHECK_THAT(r, !Catch::Contains("root:"));
+  }
+  CHECK(status_of(raw_http(server.port(),
+                           "POST /api/health HTTP/1.1\r\nHost: x\r\nContent-Length: 2\r\n"
+                           "Connection: close\r\n\r\nhi")) == 405);
+  CHECK(status_of(raw_http(server.port(),
+                           "POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 100000\r\n\r\n")) == 413);
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("slow requests time out, and past the connection limit clients get 503", "[http]") {
+  const fs::path dir = fresh_dir("limits");
+  ServerProcess server(dir / "run.db",
+                       {"--set", "server.request_timeout_s=1,server.max_connections=4"});
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string partial = raw_http(server.port(), "GET / HTTP/1.1\r\nHost:", 5000ms);
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  CHECK(partial.empty());  // closed without an answer
+  CHECK(waited > 0.8);
+  CHECK(waited < 3.0);
+
+  net::io_context ioc;
+  std::vector<std::unique_ptr<tcp::socket>> idle;
+  for (int i = 0; i < 4; ++i) {
+    idle.push_back(std::make_unique<tcp::socket>(ioc));
+    idle.back()->connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()));
+  }
+  std::this_thread::sleep_for(200ms);
+  const std::string refused = get(server.port(), "/");
+  CHECK(status_of(refused) == 503);
+  idle.clear();
+  std::this_thread::sleep_for(300ms);
+  CHECK(status_of(get(server.port(), "/")) == 200);  // capacity is back
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("the MJPEG stream parses into decodable 640x480 JPEGs", "[video]") {
+  const fs::path dir = fresh_dir("mjpeg");
+  ServerProcess server(dir / "run.db", {});
+  const auto frames = read_mjpeg(server.port(), 10);
+  REQUIRE(frames.size() == 10);
+  for (const auto& f : frames) {
+    const crowddrone::sim::Image im = crowddrone::sim::decode_image(f);
+    CHECK(im.width == 640);
+    CHECK(im.height == 480);
+  }
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("a viewer that stops reading does not slow another", "[video]") {
+  const fs::path dir = fresh_dir("stall");
+  ServerProcess server(dir / "run.db", {});
+  // The stalled viewer asks for the stream, with a tiny receive buffer, and never reads.
+  net::io_context ioc;
+  tcp::socket stalled(ioc);
+  stalled.open(tcp::v4());
+  stalled.set_option(net::socket_base::receive_buffer_size(4096));
+  stalled.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()));
+  const std::string req = "GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n";
+  net::write(stalled, net::buffer(req));
+  std::this_thread::sleep_for(1500ms);  // its socket buffers fill
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto frames = read_mjpeg(server.port(), 60);
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  INFO("60 frames in " << s << " s");
+  CHECK(frames.size() == 60);
+  CHECK(s < 3.5);  // 30 fps: 2 s, with room for a loaded machine
+  const std::string health = get(server.port(), "/api/health");
+  CHECK_THAT(health, Catch::Contains("\"viewers\":2"));
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("SIGKILL mid-run leaves an intact log with every committed row", "[store]") {
+  const fs::path dir = fresh_dir("kill");
+  {
+    ServerProcess server(dir / "run.db", {"--bots", "optimal:3"});
+    std::this_thread::sleep_for(3000ms);
+    CHECK(server.stop(SIGKILL) == 128 + SIGKILL);
+  }
+  Db db(dir / "run.db");
+  CHECK(db.text("PRAGMA integrity_check") == "ok");
+  const double max_t = db.scalar("SELECT MAX(t) FROM trajectory");
+  const double count = db.scalar("SELECT COUNT(*) FROM trajectory");
+  INFO("trajectory up to " << max_t << " s, " << count << " rows");
+  CHECK(max_t > 2.0);  // commits at least every 100 ms: little is lost
+  // Every sample up to the last commit is there: 50 Hz from t = 0, no gap.
+  CHECK(count == std::round(max_t * 50) + 1);
+  CHECK(db.scalar("SELECT COUNT(*) FROM votes") > 0);
+  CHECK(db.text("SELECT outcome FROM runs").empty());  // it never got to end the run
+}
+
+TEST_CASE("serve: bad configuration and an unusable database are clear errors at start",
+          "[config]") {
+  const fs::path dir = fresh_dir("start");
+  { std::ofstream(dir / "bad.json") << R"({"run": {"hold_s": -1}})"; }
+  auto r = run_serve({"--config", (dir / "bad.json").string(), "--db", (dir / "x.db").string()});
+  CHECK(r.first == 2);
+  CHECK_THAT(r.second, Catch::Contains("run.hold_s"));
+  r = run_serve({"--set", "video.fps=fast", "--db", (dir / "x.db").string()});
+  CHECK(r.first == 2);
+  CHECK_THAT(r.second, Catch::Contains("video.fps: expected a number"));
+  r = run_serve({"--db", (dir / "missing" / "dir" / "x.db").string()});
+  CHECK(r.first == 1);
+  CHECK_THAT(r.second, Catch::Contains("cannot open the database"));
+  { std::ofstream(dir / "ro.db") << ""; }
+  fs::permissions(dir / "ro.db", fs::perms::owner_read);
+  if (::geteuid() !=
+      0) {  // root can write anything; the read-only case is tested in the store tests
+    r = run_serve({"--db", (dir / "ro.db").string()});
+    CHECK(r.first == 1);
+  }
+  { std::ofstream(dir / "junk.db") << std::string(8192, 'j'); }
+  r = run_serve({"--db", (dir / "junk.db").string()});
+  CHECK(r.first == 1);
+  CHECK_THAT(r.second, Catch::Contains("junk.db"));
+}
