@@ -7,8 +7,10 @@
 
 #include "server/cli/cli.hpp"
 #include "server/live/config.hpp"
-#include "server/live/http_server.hpp"
+#include "server/live/listener.hpp"
 #include "server/live/live_run.hpp"
+#include "server/live/log.hpp"
+#include "server/live/protocol.hpp"
 #include "server/live/router.hpp"
 #include "server/live/video.hpp"
 #include "server/store/store.hpp"
@@ -31,6 +33,7 @@ constexpr OptionSpec serve_options[] = {
     {"bots", "SPEC", "run.bots: simulated members flying along, e.g. optimal:3"},
     {"seed", "N", "run.seed"},
     {"static-dir", "DIR", "server.static_dir"},
+    {"log-level", "LEVEL", "server.log_level: trace, debug, info (default), warn, error, off"},
     {"config-dir", "DIR", "where crowddrone.json and scenarios/ are"},
     {"help", "", "this text"},
 };
@@ -52,10 +55,16 @@ int serve_command(std::span<const std::string> args) {
   try {
     config = load_config(cdir / "crowddrone.json");
     if (auto file = opts.get("config")) config = load_config(*file, config);
-    const std::pair<const char*, const char*> flags[] = {
-        {"port", "server.port"}, {"bind", "server.bind"},      {"threads", "server.threads"},
-        {"db", "database"},      {"scenario", "run.scenario"}, {"aggregator", "run.aggregator"},
-        {"bots", "run.bots"},    {"seed", "run.seed"},         {"static-dir", "server.static_dir"}};
+    const std::pair<const char*, const char*> flags[] = {{"port", "server.port"},
+                                                         {"bind", "server.bind"},
+                                                         {"threads", "server.threads"},
+                                                         {"db", "database"},
+                                                         {"scenario", "run.scenario"},
+                                                         {"aggregator", "run.aggregator"},
+                                                         {"bots", "run.bots"},
+                                                         {"seed", "run.seed"},
+                                                         {"static-dir", "server.static_dir"},
+                                                         {"log-level", "server.log_level"}};
     for (const auto& [flag, key] : flags)
       if (auto v = opts.get(flag)) set_config_value(config, key, *v);
     if (auto sets = opts.get("set")) {
@@ -92,17 +101,23 @@ int serve_command(std::span<const std::string> args) {
     return 1;
   }
 
-  // Thousands of workers and viewers need as many descriptors: take the hard limit.
+  set_log_level(config.server.log_level);
+  // Thousands of workers and viewers need as many descriptors: take the hard
+  // limit, and never admit more connections than it leaves room for (the
+  // store, the listener and the refusals need some too).
+  constexpr rlim_t reserve = 64;
   rlimit files{};
   if (getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur < files.rlim_max) {
     files.rlim_cur = files.rlim_max;
     setrlimit(RLIMIT_NOFILE, &files);
   }
   getrlimit(RLIMIT_NOFILE, &files);
-  if (files.rlim_cur < static_cast<rlim_t>(config.server.max_connections) + 64)
-    std::cerr << "crowddrone serve: warning: only " << files.rlim_cur
-              << " file descriptors for server.max_connections = " << config.server.max_connections
-              << "\n";
+  if (files.rlim_cur < static_cast<rlim_t>(config.server.max_connections) + reserve) {
+    const auto room = files.rlim_cur > 2 * reserve ? files.rlim_cur - reserve : files.rlim_cur / 2;
+    log().warn("only {} file descriptors: server.max_connections lowered from {} to {}",
+               files.rlim_cur, config.server.max_connections, room);
+    config.server.max_connections = static_cast<int>(room);
+  }
 
   ServerCounters counters;
   FrameHub frames;
@@ -121,6 +136,7 @@ int serve_command(std::span<const std::string> args) {
             {"aggregator", config.run.aggregator},
             {"connections", counters.connections.load()},
             {"workers", counters.ws_sessions.load()},
+            {"members", {{"connected", rs.humans_connected}, {"tracked", rs.members_tracked}}},
             {"viewers", frames.viewers()},
             {"votes", {{"accepted", rs.votes_accepted}, {"rejected", rs.votes_rejected}}},
             {"latency_us",
@@ -143,14 +159,16 @@ int serve_command(std::span<const std::string> args) {
             {"bad_messages", counters.bad_messages.load()},
             {"oversized_frames", counters.oversized.load()},
             {"timeouts", counters.timeouts.load()},
-            {"refused", counters.refused.load()}};
+            {"refused", counters.refused.load()},
+            {"accept_errors", counters.accept_errors.load()},
+            {"replies_dropped", counters.replies_dropped.load()}};
         return j.dump();
       },
-      [&] { return run.state()->common_json + "null}"; });
+      [&] { return protocol::StateEncoder(run.state()->shared).encode(std::nullopt); });
 
-  std::unique_ptr<HttpServer> http;
+  std::unique_ptr<Listener> http;
   try {
-    http = std::make_unique<HttpServer>(config, run, frames, router, counters);
+    http = std::make_unique<Listener>(config, run, frames, router, counters);
   } catch (const std::exception& e) {
     std::cerr << "crowddrone serve: " << e.what() << "\n";
     return 1;
@@ -161,16 +179,24 @@ int serve_command(std::span<const std::string> args) {
             << config.database << " (run " << run.run_id() << ")\n"
             << "Open http://" << host << ":" << http->port() << "/ (Ctrl-C stops)\n"
             << std::flush;
+  log().info(
+      "serving {} with {} on {}:{} (run {}, database {}, {} io threads, limit {} connections)",
+      scenario.name, config.run.aggregator, config.server.bind, http->port(), run.run_id(),
+      config.database, config.server.threads, config.server.max_connections);
   http->run(/*handle_signals=*/true);
 
   video.stop();
   run.stop();
   const bool flushed = store->flush();
   const StoreStats ss = store->stats();
-  std::cerr << "serve: stopped; " << ss.rows_written << " rows logged, " << ss.rows_dropped
-            << " dropped" << (flushed ? "" : ", some rows could not be written: " + ss.last_error)
-            << "\n";
-  return flushed && ss.rows_dropped == 0 ? 0 : 1;
+  const bool clean = flushed && ss.rows_dropped == 0;
+  (clean
+       ? log().info("serve: stopped; {} rows logged, {} dropped", ss.rows_written, ss.rows_dropped)
+       : log().error("serve: stopped; {} rows logged, {} dropped{}", ss.rows_written,
+                     ss.rows_dropped,
+                     flushed ? "" : ", some rows could not be written: " + ss.last_error));
+  log().flush();
+  return clean ? 0 : 1;
 }
 
 }  // namespace crowddrone::server

@@ -1,14 +1,21 @@
-# The live process: listener and sessions (all of Beast), protocol, router,
-# video, the control loop and the configuration.
+# The live process: listener and sessions (all of Beast, in the *session.cpp,
+# viewer.cpp and listener.cpp files), protocol, router, video, the control
+# loop, the configuration and the log.
 add_library(crowddrone_live
   config.cpp config.hpp
-  http_server.cpp http_server.hpp
+  counters.hpp
+  http_session.cpp
+  listener.cpp listener.hpp
   live_run.cpp live_run.hpp
+  log.cpp log.hpp
+  protocol.cpp protocol.hpp
   router.cpp router.hpp
-  video.cpp video.hpp)
+  session.hpp
+  video.cpp video.hpp
+  viewer.cpp
+  worker_session.cpp)
 add_library(crowddrone::live ALIAS crowddrone_live)
 target_include_directories(crowddrone_live PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_live
-  PUBLIC crowddrone::store crowddrone::sim
-  PRIVATE nlohmann_json::nlohmann_json Boost::system spdlog::spdlog Threads::Threads
-          crowddrone_warnings)
+  PUBLIC crowddrone::store crowddrone::sim nlohmann_json::nlohmann_json spdlog::spdlog
+  PRIVATE Boost::system Threads::Threads crowddrone_warnings)

@@ -81,6 +81,16 @@ const std::vector<Key>& keys() {
        }},
       {"server.state_hz",
        [](Config& c, const json& v) { c.server.state_hz = as_number(v, 0.1, 100); }},
+      {"server.log_level",
+       [](Config& c, const json& v) {
+         const std::string level = as_string(v);
+         for (const char* l : {"trace", "debug", "info", "warn", "error", "critical", "off"})
+           if (level == l) {
+             c.server.log_level = level;
+             return;
+           }
+         throw std::invalid_argument("expected trace, debug, info, warn, error, critical or off");
+       }},
       {"database", [](Config& c, const json& v) { c.database = as_string(v); }},
       {"run.scenario", [](Config& c, const json& v) { c.run.scenario = as_string(v); }},
       {"run.aggregator",
@@ -187,8 +197,8 @@ void set_config_value(Config& config, const std::string& key, const std::string&
   if (v.is_discarded() || v.is_object() || v.is_array()) v = value;
   if (v.is_number() || v.is_boolean()) {
     // A key that wants a string takes the text as given ("seed" excepted).
-    for (const char* s : {"server.bind", "server.static_dir", "database", "run.scenario",
-                          "run.aggregator", "run.bots"})
+    for (const char* s : {"server.bind", "server.static_dir", "server.log_level", "database",
+                          "run.scenario", "run.aggregator", "run.bots"})
       if (key == s) v = value;
   }
   apply(config, key, v, "");

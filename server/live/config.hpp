@@ -27,6 +27,7 @@ struct Config {
     int max_request_body_bytes = 8192;
     int max_ws_frame_bytes = 4096;  ///< a larger frame closes with 1009
     double state_hz = 10;
+    std::string log_level = "info";  ///< trace, debug, info, warn, error, critical, off
   } server;
   std::string database = "crowddrone.db";
   /// The run: the aggregator's parameters and the arena's settings are the

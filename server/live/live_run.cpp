@@ -1,14 +1,9 @@
 #include "server/live/live_run.hpp"
 
+#include <algorithm>
 #include <cmath>
-#include <nlohmann/json.hpp>
 
 namespace crowddrone::server {
-
-namespace {
-using Clock = std::chrono::steady_clock;
-
-}  // namespace
 
 void LatencyHistogram::add(double us) {
   const auto bin = static_cast<std::size_t>(std::max(0.0, us) / 10.0);
@@ -25,6 +20,20 @@ double LatencyHistogram::percentile(double p) const {
     if (seen >= rank) return (static_cast<double>(i) + 1) * 10.0;  // the bin's upper edge
   }
   return static_cast<double>(bins_.size()) * 10.0;
+}
+
+LiveRun::Lease& LiveRun::Lease::operator=(Lease&& other) noexcept {
+  if (this != &other) {
+    release();
+    run_ = std::exchange(other.run_, nullptr);
+    member_ = other.member_;
+    generation_ = other.generation_;
+  }
+  return *this;
+}
+
+void LiveRun::Lease::release() {
+  if (run_ != nullptr) std::exchange(run_, nullptr)->leave(member_, generation_);
 }
 
 LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* store)
@@ -44,6 +53,7 @@ LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* sto
                      std::string(sim::to_string(bot_kinds_[i])), 0.0);
   }
   state_ = std::make_shared<const LiveState>();
+  pose_ = {0, {scenario.start.x, scenario.start.y, 0}, scenario.start_yaw_rad};
   thread_ = std::thread([this] { loop(); });
 }
 
@@ -54,40 +64,79 @@ void LiveRun::stop() {
   if (thread_.joinable()) thread_.join();
 }
 
-agg::MemberId LiveRun::join(const std::string& name) {
+LiveRun::Lease LiveRun::join(const std::string& name) {
+  const auto now = Clock::now();
   std::lock_guard lock(inputs_mutex_);
-  auto [it, fresh] = names_.try_emplace(name, next_member_);
+  // Anonymous visitors get a fresh member that no name leads back to.
+  const bool anonymous = name.empty();
+  agg::MemberId id = next_member_;
+  bool fresh = true;
+  if (!anonymous) {
+    auto [it, inserted] = names_.try_emplace(name, next_member_);
+    id = it->second;
+    fresh = inserted;
+  }
   if (fresh) ++next_member_;
-  buckets_[it->second] = {static_cast<double>(config_.limits.vote_burst), Clock::now(), true};
-  if (store_ != nullptr && fresh) store_->worker(run_id_, it->second, name, "human", time_s());
-  return it->second;
+  const std::string key = anonymous ? "anonymous-" + std::to_string(id) : name;
+  Member& m = members_[id];
+  if (m.generation == 0) {  // new, or pruned after it left: a full bucket
+    m.tokens = static_cast<double>(config_.limits.vote_burst);
+    m.last = now;
+  }
+  if (!m.connected) ++humans_connected_;
+  m.connected = true;
+  m.generation = ++next_generation_;
+  if (store_ != nullptr && fresh) store_->worker(run_id_, id, key, "human", time_s());
+  return Lease(this, id, m.generation);
 }
 
-void LiveRun::leave(agg::MemberId member) {
+void LiveRun::leave(agg::MemberId member, std::uint64_t generation) {
   std::lock_guard lock(inputs_mutex_);
-  auto it = buckets_.find(member);
-  if (it == buckets_.end() || !it->second.connected) return;
+  auto it = members_.find(member);
+  // Only the member's newest lease ends it; and after the run, nothing does.
+  if (ended_ || it == members_.end() || !it->second.connected ||
+      it->second.generation != generation)
+    return;
   it->second.connected = false;
-  inputs_.push_back({member, agg::Action::forward, true, Clock::now()});
+  --humans_connected_;
+  const auto now = Clock::now();
+  departures_.push_back({member, generation, now});
+  inputs_.push_back({member, agg::Action::forward, true, now});
   if (store_ != nullptr) store_->worker_left(run_id_, member, time_s());
+}
+
+void LiveRun::prune(Clock::time_point now) {
+  const auto window = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(config_.run.params.window_s));
+  while (!departures_.empty() && now - departures_.front().at > window) {
+    const Departure d = departures_.front();
+    departures_.pop_front();
+    auto it = members_.find(d.member);
+    if (it == members_.end() || it->second.connected || it->second.generation != d.generation)
+      continue;  // came back since
+    // The aggregator keeps a returning worker's weight (its own compact
+    // table) and names_ keeps a named worker's member id.
+    members_.erase(it);
+  }
 }
 
 VoteResult LiveRun::vote(agg::MemberId member, agg::Action action) {
   const auto now = Clock::now();
   std::lock_guard lock(inputs_mutex_);
-  auto it = buckets_.find(member);
-  if (it == buckets_.end() || !it->second.connected) return VoteResult::not_joined;
-  Bucket& b = it->second;
-  const double dt = std::chrono::duration<double>(now - b.last).count();
-  b.tokens =
-      std::min<double>(config_.limits.vote_burst, b.tokens + dt * config_.limits.votes_per_s);
-  b.last = now;
-  if (b.tokens < 1.0) {
+  if (ended_) return VoteResult::finished;
+  auto it = members_.find(member);
+  if (it == members_.end() || !it->second.connected) return VoteResult::not_joined;
+  Member& m = it->second;
+  const double dt = std::chrono::duration<double>(now - m.last).count();
+  m.tokens =
+      std::min<double>(config_.limits.vote_burst, m.tokens + dt * config_.limits.votes_per_s);
+  m.last = now;
+  if (m.tokens < 1.0) {
     ++rejected_;
     if (store_ != nullptr) store_->vote(run_id_, time_s(), member, action, false, "rate_limited");
     return VoteResult::rate_limited;
   }
-  b.tokens -= 1.0;
+  m.tokens -= 1.0;
   ++accepted_;
   inputs_.push_back({member, action, false, now});
   return VoteResult::accepted;
@@ -98,12 +147,19 @@ std::shared_ptr<const LiveState> LiveRun::state() const {
   return state_;
 }
 
+LivePose LiveRun::pose() const {
+  std::lock_guard lock(pose_mutex_);
+  return pose_;
+}
+
 LiveRun::Stats LiveRun::stats() const {
   Stats s;
   {
     std::lock_guard lock(inputs_mutex_);
     s.votes_accepted = accepted_;
     s.votes_rejected = rejected_;
+    s.humans_connected = humans_connected_;
+    s.members_tracked = members_.size();
   }
   std::lock_guard lock(state_mutex_);
   s.latency_p50_us = latency_.percentile(50);
@@ -117,69 +173,47 @@ LiveRun::Stats LiveRun::stats() const {
 void LiveRun::publish(const sim::Arena& arena) {
   auto st = std::make_shared<LiveState>();
   const sim::DroneState& d = arena.drone();
-  st->t_s = arena.time_s();
-  st->position_m = d.position_m;
-  st->yaw_rad = d.yaw_rad();
-  st->executing = arena.executing();
-  st->progress = arena.progress();
-  st->distance_m = arena.distance_to_target_m();
-  st->finished = arena.finished();
+  const sim::Progress& p = arena.progress();
+  protocol::State& s = st->shared;
+  s.t_s = arena.time_s();
+  s.position_m = d.position_m;
+  s.yaw_rad = d.yaw_rad();
+  s.executing = arena.executing();
+  s.scenario = scenario_.name;
+  s.rings_passed = p.rings_passed;
+  if (!scenario_.rings.empty() && p.next_ring < scenario_.path.size())
+    s.next_ring = scenario_.rings[static_cast<std::size_t>(scenario_.path[p.next_ring])].id;
+  s.distance_m = arena.distance_to_target_m();
+  s.walls = static_cast<int>(std::count(p.fired.begin(), p.fired.end(), true));
+  s.collisions = p.collisions;
+  s.finished = arena.finished();
+  st->progress = p;
   const agg::Snapshot snap = arena.aggregator().snapshot();
-  st->tallies = snap.counts;
-  st->leader = snap.leader;
+  s.tallies = snap.counts;
+  s.leader = snap.leader;
   {
     std::lock_guard lock(inputs_mutex_);
-    int humans = 0;
-    for (const auto& [id, b] : buckets_) humans += b.connected ? 1 : 0;
-    st->crowd = humans + static_cast<int>(bot_kinds_.size());
+    prune(Clock::now());
+    s.crowd = static_cast<int>(humans_connected_ + bot_kinds_.size());
   }
-  for (const auto& m : snap.members) st->members[m.id].weight = m.weight;
+  for (const auto& m : snap.members)
+    if (m.connected) st->members[m.id].weight = m.weight;
   for (const auto& [id, a] : last_votes_) st->members[id].last_vote = a;
-
-  nlohmann::ordered_json j;
-  j["type"] = "state";
-  j["t"] = std::round(st->t_s * 1000) / 1000;
-  j["pose"] = {
-      {"x", d.position_m.x}, {"y", d.position_m.y}, {"z", d.position_m.z}, {"yaw", st->yaw_rad}};
-  j["executing"] = st->executing ? nlohmann::ordered_json{{"linear", st->executing->linear},
-                                                          {"angular", st->executing->angular}}
-                                 : nlohmann::ordered_json(nullptr);
-  j["crowd"] = st->crowd;
-  j["tallies"] = {{"forward", st->tallies[0]},
-                  {"backward", st->tallies[1]},
-                  {"left", st->tallies[2]},
-                  {"right", st->tallies[3]}};
-  j["leader"] = st->leader ? nlohmann::ordered_json(*st->leader) : nlohmann::ordered_json(nullptr);
-  const sim::Progress& p = st->progress;
-  nlohmann::ordered_json progress = {{"scenario", scenario_.name},
-                                     {"rings_passed", p.rings_passed},
-                                     {"distance_m", std::round(st->distance_m * 100) / 100},
-                                     {"walls", p.walls.size() / 3},
-                                     {"collisions", p.collisions},
-                                     {"finished", st->finished}};
-  if (scenario_.kind == sim::ScenarioKind::figure_of_eight)
-    progress["next_ring"] =
-        scenario_.rings[static_cast<std::size_t>(scenario_.path[p.next_ring])].id;
-  j["progress"] = progress;
-  std::string text = j.dump();
-  text.pop_back();  // the closing brace: each session appends ,"you":{...}}
-  text += ",\"you\":";
-  st->common_json = std::move(text);
   std::lock_guard lock(state_mutex_);
   state_ = std::move(st);
 }
 
 void LiveRun::loop() {
-  const sim::ArenaConfig a = config_.run.arena;
+  const sim::ArenaConfig& a = config_.run.arena;
   sim::Arena arena(scenario_, agg::make_aggregator(config_.run.aggregator, config_.run.params), a,
                    recorder_.get());
   sim::Crowd crowd(bot_kinds_, a.seed, 0);
-  const auto publish_every = std::max<std::int64_t>(
-      1, std::llround(1.0 / (config_.server.state_hz * config_.run.arena.dt_s)));
+  const auto publish_every =
+      std::max<std::int64_t>(1, std::llround(1.0 / (config_.server.state_hz * a.dt_s)));
   std::vector<Input> batch;
   batch.reserve(4096);
   const auto start = Clock::now();
-  const auto dt = std::chrono::duration<double>(config_.run.arena.dt_s);
+  const auto dt = std::chrono::duration<double>(a.dt_s);
   for (std::int64_t k = 0; !stop_.load(std::memory_order_relaxed); ++k) {
     const auto due = start + std::chrono::duration_cast<Clock::duration>(k * dt);
     const auto now = Clock::now();
@@ -216,17 +250,21 @@ void LiveRun::loop() {
     }
     batch.clear();
     t_.store(arena.time_s(), std::memory_order_relaxed);
+    {
+      std::lock_guard lock(pose_mutex_);
+      pose_ = {arena.time_s(), arena.drone().position_m, arena.drone().yaw_rad()};
+    }
     if (k % publish_every == 0) publish(arena);
   }
   publish(arena);
+  std::lock_guard lock(inputs_mutex_);
+  ended_ = true;
   if (store_ != nullptr) {
     // Workers still connected when the run ends leave with it.
-    std::lock_guard lock(inputs_mutex_);
-    for (auto& [id, b] : buckets_)
-      if (b.connected) store_->worker_left(run_id_, id, arena.time_s());
-  }
-  if (store_ != nullptr)
+    for (auto& [id, m] : members_)
+      if (m.connected) store_->worker_left(run_id_, id, arena.time_s());
     store_->end_run(run_id_, arena.time_s(), arena.finished() ? "goal" : "stopped");
+  }
 }
 
 }  // namespace crowddrone::server

@@ -1,18 +1,27 @@
 // The live control loop: one thread owns the arena (and the in-process bots)
 // and steps it at dt against the wall clock. Sessions on the network threads
-// only queue votes here, under a mutex, and read the latest published state;
-// the render thread reads the same state for the camera.
+// only queue votes here, under a mutex, and read what the loop publishes: the
+// state every worker sees (10 Hz) and the drone's pose (every step, latest
+// wins, for the camera).
 //
 // Votes are stamped with run time when the control loop takes them (at the
 // next step, <= 1 ms later). A per-worker token bucket (limits.votes_per_s,
 // limits.vote_burst) rejects floods; rejected votes are logged with their
 // reason and never reach the aggregator.
+//
+// Membership: join() hands a session a Lease; the member stays connected for
+// as long as its newest lease lives. Only that lease's end disconnects the
+// member, so a stale socket timing out never locks out the worker's new one,
+// and a second join keeps the rate-limit bucket it had. State of members gone
+// longer than the window is pruned, so a server that has seen many visitors
+// costs no more than one that has seen few.
 #pragma once
 
 #include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <deque>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -22,30 +31,29 @@
 #include <vector>
 
 #include "server/live/config.hpp"
+#include "server/live/protocol.hpp"
 #include "server/store/store.hpp"
 #include "sim/arena.hpp"
 #include "sim/bots.hpp"
 
 namespace crowddrone::server {
 
-/// What every worker sees, published by the control loop at state_hz.
+/// What the control loop publishes at state_hz.
 struct LiveState {
-  double t_s = 0;
-  sim::Vec3 position_m;
-  double yaw_rad = 0;
-  std::optional<agg::Decision> executing;
-  int crowd = 0;  ///< connected members, humans and bots
-  std::array<int, agg::action_count> tallies{};
-  std::optional<agg::MemberId> leader;
-  sim::Progress progress;
-  double distance_m = 0;  ///< to the next ring or the goal
-  bool finished = false;
+  protocol::State shared;  ///< what every worker sees
+  sim::Progress progress;  ///< the scenario's state, for the camera
   struct Member {
     double weight = 0;
     std::optional<agg::Action> last_vote;
   };
-  std::unordered_map<agg::MemberId, Member> members;
-  std::string common_json;  ///< the state message up to ,"you":
+  std::unordered_map<agg::MemberId, Member> members;  ///< connected members only
+};
+
+/// The drone's pose, published every step (latest wins).
+struct LivePose {
+  double t_s = 0;
+  sim::Vec3 position_m;
+  double yaw_rad = 0;
 };
 
 enum class VoteResult { accepted, rate_limited, not_joined, finished };
@@ -71,12 +79,37 @@ class LiveRun {
   LiveRun(const LiveRun&) = delete;
   LiveRun& operator=(const LiveRun&) = delete;
 
-  /// A worker connects; the same name (an MTurk workerId) gets the same member back.
-  agg::MemberId join(const std::string& name);
-  void leave(agg::MemberId member);
+  /// A session's hold on its member: the member is connected while its newest
+  /// lease lives; destroying that lease disconnects it. Move-only.
+  class Lease {
+   public:
+    Lease() = default;
+    Lease(Lease&& other) noexcept { *this = std::move(other); }
+    Lease& operator=(Lease&& other) noexcept;
+    ~Lease() { release(); }
+    Lease(const Lease&) = delete;
+    Lease& operator=(const Lease&) = delete;
+    agg::MemberId member() const { return member_; }
+    explicit operator bool() const { return run_ != nullptr; }
+    void release();
+
+   private:
+    friend class LiveRun;
+    Lease(LiveRun* run, agg::MemberId member, std::uint64_t generation)
+        : run_(run), member_(member), generation_(generation) {}
+    LiveRun* run_ = nullptr;
+    agg::MemberId member_ = 0;
+    std::uint64_t generation_ = 0;
+  };
+
+  /// A worker connects; the same name (an MTurk workerId) gets the same
+  /// member back, an empty name a fresh anonymous member. The LiveRun must
+  /// outlive the lease.
+  Lease join(const std::string& name);
   VoteResult vote(agg::MemberId member, agg::Action action);
 
   std::shared_ptr<const LiveState> state() const;
+  LivePose pose() const;
   std::int64_t run_id() const { return run_id_; }
   const sim::Scenario& scenario() const { return scenario_; }
   double time_s() const { return t_.load(std::memory_order_relaxed); }
@@ -86,6 +119,8 @@ class LiveRun {
     double latency_p50_us = 0, latency_p99_us = 0;
     std::uint64_t latency_samples = 0;
     std::uint64_t steps = 0, late_steps = 0;  ///< steps that started > 1 ms behind the clock
+    std::size_t humans_connected = 0;
+    std::size_t members_tracked = 0;  ///< connected, or gone less than a window ago
   };
   Stats stats() const;
 
@@ -93,18 +128,27 @@ class LiveRun {
   void stop();
 
  private:
+  using Clock = std::chrono::steady_clock;
   struct Input {
     agg::MemberId member;
     agg::Action action;
     bool leave;
-    std::chrono::steady_clock::time_point arrived;
+    Clock::time_point arrived;
   };
-  struct Bucket {
-    double tokens;
-    std::chrono::steady_clock::time_point last;
-    bool connected = true;
+  struct Member {
+    double tokens = 0;  ///< the rate limit's bucket
+    Clock::time_point last;
+    std::uint64_t generation = 0;  ///< of the newest lease
+    bool connected = false;
+  };
+  struct Departure {
+    agg::MemberId member;
+    std::uint64_t generation;
+    Clock::time_point at;
   };
 
+  void leave(agg::MemberId member, std::uint64_t generation);
+  void prune(Clock::time_point now);  // under inputs_mutex_
   void loop();
   void publish(const sim::Arena& arena);
 
@@ -119,15 +163,22 @@ class LiveRun {
 
   mutable std::mutex inputs_mutex_;
   std::vector<Input> inputs_;
-  std::unordered_map<std::string, agg::MemberId> names_;
-  std::unordered_map<agg::MemberId, Bucket> buckets_;
+  std::unordered_map<std::string, agg::MemberId> names_;  // named workers only
+  std::unordered_map<agg::MemberId, Member> members_;
+  std::deque<Departure> departures_;  // in time order, for pruning
+  std::size_t humans_connected_ = 0;
   agg::MemberId next_member_ = 0;
+  std::uint64_t next_generation_ = 0;
   std::uint64_t accepted_ = 0, rejected_ = 0;
+  bool ended_ = false;  // the loop has stopped: leases end quietly
 
   mutable std::mutex state_mutex_;
   std::shared_ptr<const LiveState> state_;
   LatencyHistogram latency_;  // guarded by state_mutex_
   std::uint64_t steps_ = 0, late_steps_ = 0;
+
+  mutable std::mutex pose_mutex_;
+  LivePose pose_;
 
   std::atomic<double> t_{0.0};
   std::atomic<bool> stop_{false};

@@ -68,6 +68,14 @@ std::optional<std::filesystem::path> resolve_static(const std::filesystem::path&
   return file;
 }
 
+std::string worker_id_from_target(std::string_view target) {
+  const auto q = target.find("workerId=");
+  if (q == std::string_view::npos) return {};
+  const std::string_view rest = target.substr(q + 9);
+  const std::string_view id = rest.substr(0, rest.find('&'));
+  return id.size() <= 64 ? std::string(id) : std::string();
+}
+
 std::string_view mime_type(const std::filesystem::path& file) {
   const std::string ext = file.extension().string();
   if (ext == ".html") return "text/html; charset=utf-8";
@@ -103,9 +111,7 @@ HttpResponse Router::handle(const HttpRequest& req) const {
     r.headers.emplace_back("Cache-Control", "no-store");
     return r;
   }
-  std::string target = req.target;
-  if (path == "/admin") target = "/admin.html";
-  const auto file = resolve_static(root_, target);
+  const auto file = resolve_static(root_, req.target);
   if (!file) return text(404, "not found\n");
   std::ifstream in(*file, std::ios::binary);
   if (!in) return text(404, "not found\n");

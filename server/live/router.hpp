@@ -1,10 +1,10 @@
 // HTTP routing without sockets: a request's method and target in, a response
 // out, so that tests call it directly (as Crow's handle_full). The socket
-// side (http_server.cpp) only converts to and from Beast.
+// side (http_session.cpp) only converts to and from Beast.
 //
-// Routes: GET / (worker page), GET /admin, static files from the static
-// directory (never outside it), GET /api/health, GET /api/state. /ws and
-// /stream.mjpg are taken by the socket side before routing.
+// Routes: GET / (worker page), static files from the static directory (never
+// outside it), GET /api/health, GET /api/state. /ws and /stream.mjpg are taken
+// by the socket side (http_session.cpp) before routing.
 #pragma once
 
 #include <filesystem>
@@ -33,6 +33,10 @@ struct HttpResponse {
 /// or would leave root (`..` in any spelling, backslashes, NUL, bad escapes).
 std::optional<std::filesystem::path> resolve_static(const std::filesystem::path& root,
                                                     std::string_view target);
+
+/// The worker a page names in its URL (?workerId=..., as MTurk passes it), or
+/// "" for an anonymous visitor (none given, empty, or longer than 64 bytes).
+std::string worker_id_from_target(std::string_view target);
 
 /// Content-Type by extension; application/octet-stream for unknown ones.
 std::string_view mime_type(const std::filesystem::path& file);

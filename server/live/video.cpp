@@ -73,10 +73,12 @@ void VideoPipeline::loop() {
   auto next = Clock::now();
   while (!stop_.load()) {
     const auto t0 = Clock::now();
+    // The pose of the latest step (the state's 10 Hz would repeat frames).
+    const LivePose pose = run_.pose();
     const std::shared_ptr<const LiveState> st = run_.state();
     try {
       renderer->render(run_.scenario(), st->progress,
-                       sim::onboard_camera(st->position_m, st->yaw_rad), image);
+                       sim::onboard_camera(pose.position_m, pose.yaw_rad), image);
       const std::vector<std::uint8_t>& bytes = jpeg.encode(image);
       hub_.publish(std::make_shared<const std::string>(bytes.begin(), bytes.end()));
     } catch (const std::exception& e) {

@@ -1,0 +1,89 @@
+#include "server/live/protocol.hpp"
+
+#include <cmath>
+
+namespace crowddrone::server::protocol {
+
+namespace {
+
+using nlohmann::ordered_json;
+
+Error error(std::string code, std::string message) { return {std::move(code), std::move(message)}; }
+
+}  // namespace
+
+std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool is_text) {
+  if (!is_text) return error("bad_message", "messages are JSON text");
+  const nlohmann::json j = nlohmann::json::parse(payload, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) return error("bad_json", "not a JSON object");
+  const auto type = j.find("type");
+  if (type == j.end() || !type->is_string()) return error("bad_message", "missing field 'type'");
+  const auto& name = type->get_ref<const std::string&>();
+  if (name == "ping") return Ping{};
+  if (name != "vote")
+    return error("unknown_type", "unknown message type '" + name + "' (expected vote or ping)");
+  const auto action = j.find("action");
+  if (action != j.end() && action->is_string())
+    if (auto a = agg::parse_action(action->get_ref<const std::string&>())) return Vote{*a};
+  return error("bad_vote", "action must be forward, backward, left or right");
+}
+
+Error rate_limited() { return error("rate_limited", "too many votes: they are dropped"); }
+Error not_joined() { return error("not_joined", "this worker is not in the run"); }
+
+std::string encode(const Welcome& m) {
+  return ordered_json{
+      {"type", "welcome"}, {"id", m.id}, {"scenario", m.scenario}, {"stream", m.stream}}
+      .dump();
+}
+
+std::string encode(const VoteAck& m) {
+  return ordered_json{{"type", "vote_ack"}, {"action", agg::to_string(m.action)}}.dump();
+}
+
+std::string encode(const Pong&) { return ordered_json{{"type", "pong"}}.dump(); }
+
+std::string encode(const Error& m) {
+  return ordered_json{{"type", "error"}, {"code", m.code}, {"message", m.message}}.dump();
+}
+
+StateEncoder::StateEncoder(const State& s) {
+  ordered_json& j = message_;
+  j["type"] = "state";
+  j["t"] = std::round(s.t_s * 1000) / 1000;
+  j["pose"] = {
+      {"x", s.position_m.x}, {"y", s.position_m.y}, {"z", s.position_m.z}, {"yaw", s.yaw_rad}};
+  j["executing"] =
+      s.executing ? ordered_json{{"linear", s.executing->linear}, {"angular", s.executing->angular}}
+                  : ordered_json(nullptr);
+  j["crowd"] = s.crowd;
+  ordered_json tallies = ordered_json::object();
+  for (std::size_t i = 0; i < agg::action_count; ++i)
+    tallies[std::string(agg::to_string(static_cast<agg::Action>(i)))] = s.tallies[i];
+  j["tallies"] = std::move(tallies);
+  j["leader"] = s.leader ? ordered_json(*s.leader) : ordered_json(nullptr);
+  ordered_json progress = {{"scenario", s.scenario},
+                           {"rings_passed", s.rings_passed},
+                           {"distance_m", std::round(s.distance_m * 100) / 100},
+                           {"walls", s.walls},
+                           {"collisions", s.collisions},
+                           {"finished", s.finished}};
+  if (s.next_ring) progress["next_ring"] = *s.next_ring;
+  j["progress"] = std::move(progress);
+  j["you"] = nullptr;
+}
+
+std::string StateEncoder::encode(const std::optional<You>& you) {
+  ordered_json& slot = message_["you"];
+  if (you)
+    slot = ordered_json{{"id", you->id},
+                        {"last_vote", you->last_vote ? ordered_json(agg::to_string(*you->last_vote))
+                                                     : ordered_json(nullptr)},
+                        {"weight", std::round(you->weight * 1e4) / 1e4},
+                        {"leader", you->leader}};
+  else
+    slot = nullptr;
+  return message_.dump();
+}
+
+}  // namespace crowddrone::server::protocol

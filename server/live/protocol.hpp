@@ -1,0 +1,108 @@
+// The worker WebSocket protocol (/ws): every message a worker's page sends or
+// receives, as one typed definition each, encoded and parsed here alone with
+// nlohmann-json. Pure functions, no sockets, so tests check every message and
+// every error reply directly.
+//
+//   client -> server   {"type":"vote","action":"forward"}   {"type":"ping"}
+//   server -> client   {"type":"welcome","id":..,"scenario":..,"stream":..}
+//                      {"type":"state",...,"you":{...}}   (10 Hz)
+//                      {"type":"vote_ack","action":..}    {"type":"pong"}
+//                      {"type":"error","code":..,"message":..}
+#pragma once
+
+#include <array>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <variant>
+
+#include "aggregators/aggregator.hpp"
+#include "sim/geometry.hpp"
+
+namespace crowddrone::server::protocol {
+
+// ---- client -> server ----
+
+struct Vote {
+  agg::Action action = agg::Action::forward;
+};
+struct Ping {};
+using ClientMessage = std::variant<Vote, Ping>;
+
+/// An error reply. The codes a worker can receive:
+///   bad_message   not a text frame, or no string field 'type'
+///   bad_json      not a JSON object
+///   unknown_type  a 'type' other than vote or ping
+///   bad_vote      a vote whose action is not forward, backward, left or right
+///   rate_limited  votes beyond the per-worker limit (told once per flood)
+///   not_joined    the worker is not in the run (it ended)
+struct Error {
+  std::string code;
+  std::string message;
+};
+
+/// Parses one WebSocket message (`is_text`: a text frame). Returns the
+/// message, or the error reply to send back.
+std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool is_text);
+
+/// The error replies the server sends on its own account.
+Error rate_limited();
+Error not_joined();
+
+// ---- server -> client ----
+
+struct Welcome {
+  agg::MemberId id = 0;
+  std::string scenario;
+  std::string stream = "/stream.mjpg";
+};
+struct VoteAck {
+  agg::Action action = agg::Action::forward;
+};
+struct Pong {};
+
+/// What every worker sees at 10 Hz (the shared part of a state message).
+struct State {
+  double t_s = 0;
+  sim::Vec3 position_m;
+  double yaw_rad = 0;
+  std::optional<agg::Decision> executing;
+  int crowd = 0;  ///< connected members, humans and bots
+  std::array<int, agg::action_count> tallies{};
+  std::optional<agg::MemberId> leader;
+  std::string scenario;
+  int rings_passed = 0;
+  std::optional<int> next_ring;  ///< the id of the ring to fly through next, if the kind has rings
+  double distance_m = 0;         ///< to the next ring or the goal
+  int walls = 0;                 ///< blocked-path walls that have appeared
+  int collisions = 0;
+  bool finished = false;
+};
+
+/// The personal part: the worker's own last vote, weight and leader flag.
+struct You {
+  agg::MemberId id = 0;
+  std::optional<agg::Action> last_vote;
+  double weight = 0;
+  bool leader = false;
+};
+
+std::string encode(const Welcome& m);
+std::string encode(const VoteAck& m);
+std::string encode(const Pong& m);
+std::string encode(const Error& m);
+
+/// Encodes one state for many workers: the shared part is built once, and
+/// each call sets only "you" (null for /api/state) and serializes. Not
+/// thread-safe: one encoder per broadcast.
+class StateEncoder {
+ public:
+  explicit StateEncoder(const State& state);
+  std::string encode(const std::optional<You>& you);
+
+ private:
+  nlohmann::ordered_json message_;
+};
+
+}  // namespace crowddrone::server::protocol
