@@ -417,3 +417,85 @@ TEST_CASE("serve: bad configuration and an unusable database are clear errors at
   CHECK(r.first == 1);
   CHECK_THAT(r.second, Catch::Contains("junk.db"));
 }
+
+TEST_CASE("the 503 past the connection limit is a complete HTTP response", "[http]") {
+  const fs::path dir = fresh_dir("busy");
+  ServerProcess server(dir / "run.db", {"--set", "server.max_connections=1"});
+  net::io_context ioc;
+  tcp::socket holder(ioc);
+  holder.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()));
+  std::this_thread::sleep_for(200ms);
+  // A real HTTP client reads it: the body must be exactly as long as announced.
+  beast::tcp_stream s(ioc);
+  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()));
+  http::request<http::empty_body> req{http::verb::get, "/", 11};
+  req.set(http::field::host, "x");
+  http::write(s, req);
+  beast::flat_buffer buffer;
+  http::response<http::string_body> res;
+  beast::error_code ec;
+  s.expires_after(3s);
+  http::read(s, buffer, res, ec);
+  REQUIRE_FALSE(ec);
+  CHECK(res.result_int() == 503);
+  CHECK(res.body() == "server is at capacity\n");
+  CHECK(res[http::field::retry_after] == "5");
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("consecutive frames of a moving drone differ", "[video]") {
+  const fs::path dir = fresh_dir("moving");
+  ServerProcess server(dir / "run.db", {"--bots", "optimal:5"});
+  std::this_thread::sleep_for(1500ms);  // off the ground and under way
+  const auto frames = read_mjpeg(server.port(), 31);
+  REQUIRE(frames.size() == 31);
+  int differ = 0;
+  for (std::size_t i = 1; i < frames.size(); ++i) differ += frames[i] != frames[i - 1] ? 1 : 0;
+  INFO(differ << " of 30 consecutive pairs differ");
+  CHECK(differ >= 27);  // at 10 Hz poses two frames in three repeated
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("closing one of a worker's two sockets leaves the other in the run", "[ws]") {
+  const fs::path dir = fresh_dir("two-sockets");
+  ServerProcess server(dir / "run.db", {});
+  auto old_socket = std::make_unique<Client>(server.port(), "/ws?workerId=W2");
+  REQUIRE(old_socket->until("welcome") != nullptr);
+  Client fresh(server.port(), "/ws?workerId=W2");  // the page reconnected
+  REQUIRE(fresh.until("welcome") != nullptr);
+  old_socket->ws.close(websocket::close_code::normal);
+  old_socket.reset();
+  std::this_thread::sleep_for(300ms);
+  fresh.vote("left");
+  const nlohmann::json reply = fresh.until("vote_ack", 3000ms);
+  CHECK(reply != nullptr);
+  const std::string health = get(server.port(), "/api/health");
+  CHECK_THAT(health, Catch::Contains("\"connected\":1"));
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("the accept loop survives running out of descriptors", "[http]") {
+  const fs::path dir = fresh_dir("emfile");
+  // 128 descriptors: max_connections is clamped to what they leave room for.
+  ServerProcess server(dir / "run.db", {"--set", "server.request_timeout_s=2"},
+                       {"prlimit", "--nofile=128:128"});
+  CHECK_THAT(server.stderr_text(), Catch::Contains("server.max_connections lowered"));
+  {
+    net::io_context ioc;
+    std::vector<std::unique_ptr<tcp::socket>> crowd;
+    for (int i = 0; i < 200; ++i) {
+      crowd.push_back(std::make_unique<tcp::socket>(ioc));
+      beast::error_code ec;
+      crowd.back()->connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()), ec);
+    }
+    std::this_thread::sleep_for(1000ms);
+  }  // every client leaves
+  // The server answers again within a few seconds.
+  bool answered = false;
+  for (int i = 0; i < 50 && !answered; ++i) {
+    answered = status_of(get(server.port(), "/api/health")) == 200;
+    if (!answered) std::this_thread::sleep_for(100ms);
+  }
+  CHECK(answered);
+  CHECK(server.stop(SIGTERM) == 0);
+}

@@ -40,3 +40,12 @@ TEST_CASE("static paths never leave the static directory", "[http]") {
   CHECK(mime_type("a.png") == "image/png");
   CHECK(mime_type("a.unknown") == "application/octet-stream");
 }
+
+TEST_CASE("the worker is named by the page's workerId, or is anonymous", "[http]") {
+  CHECK(worker_id_from_target("/ws?workerId=A1B2&assignmentId=X") == "A1B2");
+  CHECK(worker_id_from_target("/ws?assignmentId=X&workerId=W9") == "W9");
+  CHECK(worker_id_from_target("/ws") == "");
+  CHECK(worker_id_from_target("/ws?workerId=") == "");
+  CHECK(worker_id_from_target("/ws?workerId=" + std::string(65, 'x')) == "");
+  CHECK(worker_id_from_target("/ws?workerId=" + std::string(64, 'x')) == std::string(64, 'x'));
+}

@@ -21,10 +21,15 @@ extern char** environ;
 
 class ServerProcess {
  public:
-  /// Starts the server with `--port 0 --db DB` and the extra arguments.
-  ServerProcess(const std::filesystem::path& db, const std::vector<std::string>& extra) {
+  /// Starts the server with `--port 0 --db DB` and the extra arguments,
+  /// behind `wrapper` (a command such as {"prlimit", "--nofile=128:128"}) if given.
+  ServerProcess(const std::filesystem::path& db, const std::vector<std::string>& extra,
+                const std::vector<std::string>& wrapper = {}) {
     out_ = db.string() + ".out";
-    std::vector<std::string> args = {CROWDDRONE_BIN, "serve", "--port", "0", "--db", db.string()};
+    std::vector<std::string> args = wrapper;
+    for (const std::string& a :
+         std::vector<std::string>{CROWDDRONE_BIN, "serve", "--port", "0", "--db", db.string()})
+      args.push_back(a);
     args.insert(args.end(), extra.begin(), extra.end());
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
@@ -34,7 +39,7 @@ class ServerProcess {
     posix_spawn_file_actions_addopen(&fa, 1, out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     posix_spawn_file_actions_addopen(&fa, 2, (out_ + ".err").c_str(), O_WRONLY | O_CREAT | O_TRUNC,
                                      0644);
-    if (posix_spawn(&pid_, args[0].c_str(), &fa, nullptr, argv.data(), environ) != 0)
+    if (posix_spawnp(&pid_, args[0].c_str(), &fa, nullptr, argv.data(), environ) != 0)
       throw std::runtime_error("cannot start the server");
     posix_spawn_file_actions_destroy(&fa);
     const std::string open = "Open http://127.0.0.1:";

@@ -1,0 +1,109 @@
+// The live control loop without sockets: who holds a member, the rate limit
+// across sessions, pruning of departed members, the pose for the camera.
+#include <catch2/catch.hpp>
+#include <chrono>
+#include <thread>
+
+#include "server/live/live_run.hpp"
+#include "sim/scenario.hpp"
+
+using namespace crowddrone;
+using namespace crowddrone::server;
+using namespace std::chrono_literals;
+
+namespace {
+const sim::Scenario& figure_of_eight() {
+  static const sim::Scenario s = sim::find_scenario("figure-of-eight", CROWDDRONE_CONFIG_DIR);
+  return s;
+}
+// Waits up to `limit` for `ok`.
+template <class F>
+bool eventually(F ok, std::chrono::milliseconds limit = 5000ms) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (!ok()) {
+    if (std::chrono::steady_clock::now() > end) return false;
+    std::this_thread::sleep_for(5ms);
+  }
+  return true;
+}
+}  // namespace
+
+TEST_CASE("only a member's newest session ends it", "[live]") {
+  LiveRun run(Config{}, figure_of_eight(), nullptr);
+  LiveRun::Lease first = run.join("W1");
+  LiveRun::Lease second = run.join("W1");  // the page reconnected; the old socket lingers
+  REQUIRE(first.member() == second.member());
+  CHECK(run.stats().humans_connected == 1);
+  first.release();  // the dead socket times out at last
+  CHECK(run.vote(second.member(), agg::Action::forward) == VoteResult::accepted);
+  CHECK(run.stats().humans_connected == 1);
+  second.release();
+  CHECK(run.vote(second.member(), agg::Action::forward) == VoteResult::not_joined);
+  CHECK(run.stats().humans_connected == 0);
+  LiveRun::Lease back = run.join("W1");  // same worker, same member
+  CHECK(back.member() == second.member());
+}
+
+TEST_CASE("a second join does not refill the rate limit", "[live]") {
+  Config c;
+  c.limits.votes_per_s = 1;
+  c.limits.vote_burst = 10;
+  LiveRun run(c, figure_of_eight(), nullptr);
+  LiveRun::Lease a = run.join("W1");
+  int accepted = 0;
+  for (int i = 0; i < 10; ++i)
+    accepted += run.vote(a.member(), agg::Action::left) == VoteResult::accepted ? 1 : 0;
+  CHECK(accepted == 10);
+  LiveRun::Lease b = run.join("W1");
+  int more = 0;
+  for (int i = 0; i < 10; ++i)
+    more += run.vote(b.member(), agg::Action::left) == VoteResult::accepted ? 1 : 0;
+  CHECK(more <= 1);  // one token may have come back at 1/s meanwhile
+}
+
+TEST_CASE("members gone longer than the window are pruned", "[live]") {
+  Config c;
+  c.run.params.window_s = 0.1;
+  LiveRun run(c, figure_of_eight(), nullptr);
+  LiveRun::Lease stays = run.join("W-stays");
+  for (int i = 0; i < 20000; ++i) {
+    LiveRun::Lease visitor = run.join("");  // anonymous: joins and leaves at once
+  }
+  LiveRun::Lease named = run.join("W-returns");
+  const agg::MemberId returns = named.member();
+  named.release();
+  CHECK(run.stats().members_tracked >= 2);
+  // The 10 Hz publish prunes departures older than the window.
+  CHECK(eventually([&] { return run.stats().members_tracked == 1; }));
+  CHECK(run.stats().humans_connected == 1);
+  CHECK(run.vote(stays.member(), agg::Action::forward) == VoteResult::accepted);
+  // A pruned named worker comes back as the same member.
+  LiveRun::Lease again = run.join("W-returns");
+  CHECK(again.member() == returns);
+}
+
+TEST_CASE("the pose is published every step, the state at 10 Hz", "[live]") {
+  Config c;
+  c.run.bots = "optimal:3";
+  LiveRun run(c, figure_of_eight(), nullptr);
+  REQUIRE(eventually([&] { return run.pose().t_s > 0.5; }));
+  // Within one state period the pose moves on many times.
+  const double state_t = run.state()->shared.t_s;
+  std::vector<double> seen;
+  for (int i = 0; i < 20 && run.state()->shared.t_s == state_t; ++i) {
+    seen.push_back(run.pose().t_s);
+    std::this_thread::sleep_for(2ms);
+  }
+  std::sort(seen.begin(), seen.end());
+  seen.erase(std::unique(seen.begin(), seen.end()), seen.end());
+  CHECK(seen.size() >= 3);
+}
+
+TEST_CASE("after the run ends, leases end quietly and votes are refused", "[live]") {
+  LiveRun run(Config{}, figure_of_eight(), nullptr);
+  LiveRun::Lease a = run.join("W1");
+  run.stop();
+  CHECK(run.vote(a.member(), agg::Action::forward) == VoteResult::finished);
+  a.release();  // no crash, no effect
+  CHECK(run.stats().humans_connected == 1);
+}

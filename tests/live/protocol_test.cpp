@@ -1,0 +1,122 @@
+// The worker protocol without a socket: every message parsed and encoded,
+// every error reply with its code.
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+
+#include "server/live/protocol.hpp"
+
+using namespace crowddrone;
+using namespace crowddrone::server::protocol;
+using nlohmann::json;
+
+namespace {
+// The error a payload is answered with ("" when it parses).
+std::string error_code(std::string_view payload, bool is_text = true) {
+  auto r = parse_client(payload, is_text);
+  const auto* e = std::get_if<Error>(&r);
+  return e != nullptr ? e->code : "";
+}
+}  // namespace
+
+TEST_CASE("votes and pings parse", "[protocol]") {
+  for (agg::Action a : agg::all_actions) {
+    auto r =
+        parse_client(R"({"type":"vote","action":")" + std::string(agg::to_string(a)) + "\"}", true);
+    REQUIRE(std::holds_alternative<ClientMessage>(r));
+    const auto& m = std::get<ClientMessage>(r);
+    REQUIRE(std::holds_alternative<Vote>(m));
+    CHECK(std::get<Vote>(m).action == a);
+  }
+  auto p = parse_client(R"({"type":"ping","extra":[1,2]})", true);
+  REQUIRE(std::holds_alternative<ClientMessage>(p));
+  CHECK(std::holds_alternative<Ping>(std::get<ClientMessage>(p)));
+}
+
+TEST_CASE("every bad message gets its error reply", "[protocol]") {
+  CHECK(error_code(R"({"type":"vote","action":"forward"})", false) == "bad_message");
+  CHECK(error_code("not json") == "bad_json");
+  CHECK(error_code("[1,2,3]") == "bad_json");
+  CHECK(error_code("\"vote\"") == "bad_json");
+  CHECK(error_code("") == "bad_json");
+  CHECK(error_code("{}") == "bad_message");
+  CHECK(error_code(R"({"type":7})") == "bad_message");
+  CHECK(error_code(R"({"type":"dance"})") == "unknown_type");
+  CHECK(error_code(R"({"type":"vote"})") == "bad_vote");
+  CHECK(error_code(R"({"type":"vote","action":"up"})") == "bad_vote");
+  CHECK(error_code(R"({"type":"vote","action":3})") == "bad_vote");
+  CHECK(error_code(R"({"type":"vote","action":null})") == "bad_vote");
+  CHECK(error_code(R"({"type":"vote","action":"forward"})").empty());
+
+  auto unknown = std::get<Error>(parse_client(R"({"type":"dance"})", true));
+  CHECK(unknown.message == "unknown message type 'dance' (expected vote or ping)");
+  // Replies are JSON with the code and the message.
+  const json e = json::parse(encode(unknown));
+  CHECK(e == json{{"type", "error"}, {"code", "unknown_type"}, {"message", unknown.message}});
+  CHECK(json::parse(encode(rate_limited()))["code"] == "rate_limited");
+  CHECK(json::parse(encode(not_joined()))["code"] == "not_joined");
+  // A hostile type name is quoted inside valid JSON, never spliced.
+  auto quote = std::get<Error>(parse_client(R"({"type":"\"},{\"x"})", true));
+  CHECK(json::parse(encode(quote))["message"] ==
+        "unknown message type '\"},{\"x' (expected vote or ping)");
+}
+
+TEST_CASE("server messages encode as the README documents them", "[protocol]") {
+  CHECK(json::parse(encode(Welcome{7, "figure-of-eight"})) == json{{"type", "welcome"},
+                                                                   {"id", 7},
+                                                                   {"scenario", "figure-of-eight"},
+                                                                   {"stream", "/stream.mjpg"}});
+  CHECK(json::parse(encode(VoteAck{agg::Action::left})) ==
+        json{{"type", "vote_ack"}, {"action", "left"}});
+  CHECK(json::parse(encode(Pong{})) == json{{"type", "pong"}});
+}
+
+TEST_CASE("a state encodes once and differs per worker only in 'you'", "[protocol]") {
+  State s;
+  s.t_s = 12.34567;
+  s.position_m = {1.5, -2.0, 1.3};
+  s.yaw_rad = 0.25;
+  s.executing = agg::Decision{1, -1};
+  s.crowd = 3;
+  s.tallies = {2, 0, 1, 0};
+  s.leader = 4;
+  s.scenario = "figure-of-eight";
+  s.rings_passed = 2;
+  s.next_ring = 5;
+  s.distance_m = 1.23456;
+  s.walls = 0;
+  s.collisions = 1;
+  StateEncoder enc(s);
+  You a;
+  a.id = 4;
+  a.last_vote = agg::Action::forward;
+  a.weight = 0.512345;
+  a.leader = true;
+  const json ja = json::parse(enc.encode(a));
+  You b;
+  b.id = 9;
+  const json jb = json::parse(enc.encode(b));
+  const json none = json::parse(enc.encode(std::nullopt));
+
+  CHECK(ja["type"] == "state");
+  CHECK(ja["t"] == 12.346);
+  CHECK(ja["pose"] == json{{"x", 1.5}, {"y", -2.0}, {"z", 1.3}, {"yaw", 0.25}});
+  CHECK(ja["executing"] == json{{"linear", 1}, {"angular", -1}});
+  CHECK(ja["tallies"] == json{{"forward", 2}, {"backward", 0}, {"left", 1}, {"right", 0}});
+  CHECK(ja["leader"] == 4);
+  CHECK(ja["progress"]["next_ring"] == 5);
+  CHECK(ja["progress"]["distance_m"] == 1.23);
+  CHECK(ja["you"] ==
+        json{{"id", 4}, {"last_vote", "forward"}, {"weight", 0.5123}, {"leader", true}});
+  CHECK(jb["you"] == json{{"id", 9}, {"last_vote", nullptr}, {"weight", 0.0}, {"leader", false}});
+  CHECK(none["you"].is_null());
+  json ja_rest = ja, jb_rest = jb;
+  ja_rest.erase("you");
+  jb_rest.erase("you");
+  CHECK(ja_rest == jb_rest);
+
+  State empty;  // nothing executing, no leader, no rings
+  const json je = json::parse(StateEncoder(empty).encode(std::nullopt));
+  CHECK(je["executing"].is_null());
+  CHECK(je["leader"].is_null());
+  CHECK_FALSE(je["progress"].contains("next_ring"));
+}
