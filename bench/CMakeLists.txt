@@ -13,3 +13,6 @@ target_compile_definitions(render_bench PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT
 find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
 add_executable(load_bench load_bench.cpp)
 target_link_libraries(load_bench PRIVATE Boost::system crowddrone_warnings)
+
+add_executable(store_bench store_bench.cpp)
+target_link_libraries(store_bench PRIVATE crowddrone::store benchmark::benchmark crowddrone_warnings)

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "server/cli/cli.hpp"
+#include "server/store/run_params.hpp"
 #include "server/store/store.hpp"
 #include "sim/simulation.hpp"
 
@@ -108,7 +109,7 @@ int simulate_command(std::span<const std::string> args) {
     try {
       store = std::make_unique<Store>(*db);
       run_id = store->begin_run({scenario.name, spec.aggregator,
-                                 run_params_json(spec.params, spec.arena, crowd_spec),
+                                 encode({spec.params, spec.arena, crowd_spec}),
                                  static_cast<std::int64_t>(spec.arena.seed), "simulated"});
       for (std::size_t i = 0; i < spec.crowd.size(); ++i)
         store->worker(run_id, static_cast<std::int64_t>(i), "bot-" + std::to_string(i),

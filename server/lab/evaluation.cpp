@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "server/store/log_reader.hpp"
+#include "server/store/run_params.hpp"
 #include "server/store/store.hpp"
 
 namespace crowddrone::server {
@@ -121,12 +122,10 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
           s.crowd = sim::parse_crowd(j.crowd);
           s.duration_s = spec.duration_s;
           s.arena.seed = j.seed;
-          const std::int64_t id =
-              mine.begin_run({j.scenario, j.aggregator,
-                              run_params_json(s.params, s.arena, j.crowd,
-                                              "\"repeat\":" + std::to_string(j.repeat) +
-                                                  ",\"malicious\":" + std::to_string(j.malicious)),
-                              static_cast<std::int64_t>(j.seed), "simulated"});
+          const RunParams params{
+              s.params, s.arena, j.crowd, {{"repeat", j.repeat}, {"malicious", j.malicious}}};
+          const std::int64_t id = mine.begin_run({j.scenario, j.aggregator, encode(params),
+                                                  static_cast<std::int64_t>(j.seed), "simulated"});
           for (std::size_t m = 0; m < s.crowd.size(); ++m)
             mine.worker(id, static_cast<std::int64_t>(m), "bot-" + std::to_string(m),
                         std::string(sim::to_string(s.crowd[m])), 0.0);

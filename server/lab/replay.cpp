@@ -1,29 +1,19 @@
 #include "server/lab/replay.hpp"
 
 #include <cmath>
-#include <nlohmann/json.hpp>
+
+#include "server/store/run_params.hpp"
 
 namespace crowddrone::server {
 
 sim::SimulationSpec spec_of(const StoredRun& run) {
+  const RunParams p = decode(run.params_json);  // defaults for anything the run lacks
   sim::SimulationSpec s;
   s.aggregator = run.aggregator;
+  s.params = p.params;
+  s.arena = p.arena;
   s.arena.seed = static_cast<std::uint64_t>(run.seed);
   s.duration_s = run.duration_s;
-  const nlohmann::json p = nlohmann::json::parse(run.params_json, nullptr, false);
-  if (p.is_object()) {
-    auto num = [&](const char* k, double fallback) {
-      const auto it = p.find(k);
-      return it != p.end() && it->is_number() ? it->get<double>() : fallback;
-    };
-    s.params = {num("window_s", s.params.window_s), num("alpha", s.params.alpha),
-                num("w0", s.params.w0)};
-    s.arena.hold_s = num("hold_s", s.arena.hold_s);
-    s.arena.max_speed_mps = num("max_speed_mps", s.arena.max_speed_mps);
-    s.arena.max_yaw_rate_rps = num("max_yaw_rate_rps", s.arena.max_yaw_rate_rps);
-    s.arena.dt_s = num("dt_s", s.arena.dt_s);
-    s.arena.sample_hz = num("sample_hz", s.arena.sample_hz);
-  }
   return s;
 }
 

@@ -1,9 +1,13 @@
-# The run log in SQLite: the store (writer thread), the log reader, the RAII wrapper.
+# The run log in SQLite: the store (writer thread), the typed rows, the run
+# parameters, the log reader, the RAII wrapper.
 add_library(crowddrone_store
   log_reader.cpp log_reader.hpp
+  rows.cpp rows.hpp
+  run_params.cpp run_params.hpp
+  sqlite.cpp sqlite.hpp
   store.cpp store.hpp)
 add_library(crowddrone::store ALIAS crowddrone_store)
 target_include_directories(crowddrone_store PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_store
-  PUBLIC crowddrone::sim
-  PRIVATE nlohmann_json::nlohmann_json SQLite::SQLite3 Threads::Threads crowddrone_warnings)
+  PUBLIC crowddrone::sim nlohmann_json::nlohmann_json
+  PRIVATE SQLite::SQLite3 Threads::Threads crowddrone_warnings)

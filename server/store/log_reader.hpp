@@ -1,13 +1,18 @@
 // Reads runs back from a SQLite log (live or simulated) into the records the
 // metrics are computed from, so that `report` and `replay` work on any log.
+//
+// Workload: one run at a time, read once, in rowid order (the order the
+// store committed them); tens of thousands of rows a run.
 #pragma once
 
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
-#include "server/store/store.hpp"
+#include "server/store/sqlite.hpp"
+#include "server/store/store.hpp"  // callers use the store with the reader
 #include "sim/run_log.hpp"
 
 namespace crowddrone::server {
@@ -18,6 +23,9 @@ struct StoredRun {
   std::int64_t seed = 0;
   double duration_s = 0;  ///< from the run row, or the last sample when it never ended
   sim::RunLog log;
+  /// Events of kinds the simulator does not know (aggregator_switched, ...),
+  /// by kind: how many were left out of `log.events`.
+  std::map<std::string, int> skipped_events;
 };
 
 /// The ids of every run in the file, in order. Throws StoreError.

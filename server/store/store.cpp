@@ -1,12 +1,24 @@
+// The run log's writer (store.hpp): schema and migrations, the writer thread
+// and its chunked commits, and what happens when the file goes away.
 #include "server/store/store.hpp"
 
 #include <sqlite3.h>
+#include <sys/stat.h>
 
+#include <array>
+#include <cassert>
+#include <cerrno>
 #include <chrono>
 #include <ctime>
+#include <optional>
+#include <utility>
 #include <variant>
 
+#include "server/store/run_params.hpp"
+
 namespace crowddrone::server {
+
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -80,207 +92,196 @@ std::string utc_now() {
   return buf;
 }
 
-struct StmtDelete {
-  void operator()(sqlite3_stmt* s) const { sqlite3_finalize(s); }
+/// Which file a path names: (st_dev, st_ino).
+struct FileId {
+  dev_t dev = 0;
+  ino_t ino = 0;
+  friend bool operator==(const FileId&, const FileId&) = default;
 };
-using Stmt = std::unique_ptr<sqlite3_stmt, StmtDelete>;
+
+/// The file at `path`; nullopt when there is none (or it cannot be told).
+std::optional<FileId> identity(const fs::path& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return std::nullopt;
+  return FileId{st.st_dev, st.st_ino};
+}
+
+/// True when `path` names no file at all (a failing stat for another reason
+/// is no evidence that the file went away).
+bool absent(const fs::path& path) {
+  struct stat st {};
+  return ::stat(path.c_str(), &st) != 0 && (errno == ENOENT || errno == ENOTDIR);
+}
+
+fs::path sibling(const fs::path& db, const char* suffix) { return db.string() + suffix; }
+
+template <std::size_t... I>
+std::array<sqlite::Statement, sizeof...(I)> prepare_inserts(sqlite::Connection& c,
+                                                            std::index_sequence<I...> /*kinds*/) {
+  return {c.prepare(std::variant_alternative_t<I, rows::Row>::sql, /*persistent=*/true)...};
+}
 
 }  // namespace
 
 std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
                             const std::string& crowd, const std::string& extra) {
-  char buf[512];
-  std::snprintf(buf, sizeof buf,
-                "{\"window_s\":%.17g,\"alpha\":%.17g,\"w0\":%.17g,\"hold_s\":%.17g,"
-                "\"max_speed_mps\":%.17g,\"max_yaw_rate_rps\":%.17g,\"dt_s\":%.17g,"
-                "\"sample_hz\":%.17g,\"crowd\":\"",
-                p.window_s, p.alpha, p.w0, a.hold_s, a.max_speed_mps, a.max_yaw_rate_rps, a.dt_s,
-                a.sample_hz);
-  std::string out = buf;
-  for (char c : crowd)
-    if (c != '"' && c != '\\') out += c;  // crowd specs are plain words, digits, ':' and ','
-  out += "\"";
-  if (!extra.empty()) out += "," + extra;
-  return out + "}";
+  RunParams r{p, a, crowd};
+  if (!extra.empty()) {
+    const auto more = nlohmann::json::parse("{" + extra + "}", nullptr, false);
+    if (more.is_object()) r.extra = more;
+  }
+  return encode(r);
 }
 
-struct Store::Row {
-  enum class Kind { worker, worker_left, vote, decision, weight, sample, event, end_run } kind;
-  Row(Kind k, std::int64_t r, double time, std::int64_t a = 0, std::int64_t b = 0,
-      std::int64_t c = 0)
-      : kind(k), run(r), t(time), i0(a), i1(b), i2(c) {}
-  std::int64_t run = 0;
-  double t = 0;
-  std::int64_t i0 = 0, i1 = 0, i2 = 0;
-  double d[9] = {};
-  std::string s0, s1;
-};
-
+/// The open file: its connection, one prepared insert per row kind (indexed
+/// like rows::Row), and which files the database, its -wal and -shm were
+/// when opened.
 struct Store::Db {
-  struct Close {
-    void operator()(sqlite3* handle) const { sqlite3_close_v2(handle); }
-  };
-  std::unique_ptr<sqlite3, Close> db;
-  Stmt worker, worker_left, vote, decision, weight, sample, event, end_run;
-
-  void exec(const char* sql) {
-    char* err = nullptr;
-    if (sqlite3_exec(db.get(), sql, nullptr, nullptr, &err) != SQLITE_OK) {
-      std::string msg = err != nullptr ? err : sqlite3_errmsg(db.get());
-      sqlite3_free(err);
-      throw StoreError(msg);
-    }
-  }
-  Stmt prepare(const char* sql) {
-    sqlite3_stmt* s = nullptr;
-    if (sqlite3_prepare_v3(db.get(), sql, -1, SQLITE_PREPARE_PERSISTENT, &s, nullptr) != SQLITE_OK)
-      throw StoreError(sqlite3_errmsg(db.get()));
-    return Stmt(s);
-  }
+  sqlite::Connection conn;
+  std::array<sqlite::Statement, std::variant_size_v<rows::Row>> insert;
+  sqlite::Statement run_start;
+  FileId main;
+  std::optional<FileId> wal, shm;
 };
 
-Store::Store(const std::filesystem::path& file, std::size_t max_pending_rows,
-             std::int64_t max_page_count)
-    : path_(file), max_pending_(max_pending_rows), db_(std::make_unique<Db>()) {
+/// One transaction's outcome.
+struct Store::Chunk {
+  bool ok = false;
+  std::size_t refused = 0;  // rows the schema refused (dropped, the rest committed)
+  std::string error;        // why it failed, or the last refusal
+};
+
+std::unique_ptr<Store::Db> Store::open_db(const fs::path& file, std::int64_t max_page_count) {
   const std::string where = file.string() + ": ";
-  sqlite3* raw = nullptr;
-  const int rc =
-      sqlite3_open_v2(file.c_str(), &raw, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
-  db_->db.reset(raw);
-  if (rc != SQLITE_OK)
-    throw StoreError(where + "cannot open the database: " +
-                     (raw != nullptr ? sqlite3_errmsg(raw) : sqlite3_errstr(rc)));
-  sqlite3_busy_timeout(raw, 2000);
-  try {
-    if (sqlite3_db_readonly(raw, "main") == 1) throw StoreError("the file is read-only");
-    db_->exec("PRAGMA journal_mode = WAL");
-    db_->exec("PRAGMA synchronous = NORMAL");  // WAL: a commit survives a process crash
-    db_->exec("PRAGMA foreign_keys = ON");
-    if (max_page_count > 0)
-      db_->exec(("PRAGMA max_page_count = " + std::to_string(max_page_count)).c_str());
-    // Migrate by user_version.
-    Stmt v = db_->prepare("PRAGMA user_version");
-    int version = sqlite3_step(v.get()) == SQLITE_ROW ? sqlite3_column_int(v.get(), 0) : 0;
-    v.reset();
-    if (version > schema_version)
-      throw StoreError("schema version " + std::to_string(version) +
-                       " is newer than this program's " + std::to_string(schema_version));
-    for (; version < schema_version; ++version) {
-      db_->exec("BEGIN IMMEDIATE");
-      db_->exec(migrations[version]);
-      db_->exec(("PRAGMA user_version = " + std::to_string(version + 1)).c_str());
-      db_->exec("COMMIT");
-    }
-    // A real write now, so that a read-only file or a full disk shows at start.
-    db_->exec(("INSERT OR REPLACE INTO meta (key, value) VALUES ('opened_at', '" + utc_now() + "')")
-                  .c_str());
-  } catch (const StoreError& e) {
-    throw StoreError(where + e.what());
+  sqlite::Connection c = sqlite::Connection::open(file, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
+  c.busy_timeout(2000);
+  if (c.read_only()) throw StoreError(where + "the file is read-only");
+  c.exec("PRAGMA journal_mode = WAL");
+  c.exec("PRAGMA synchronous = NORMAL");  // WAL: a commit survives a process crash
+  c.exec("PRAGMA foreign_keys = ON");
+  if (max_page_count > 0) c.exec("PRAGMA max_page_count = " + std::to_string(max_page_count));
+  // Migrate by user_version.
+  int version = 0;
+  {
+    sqlite::Statement v = c.prepare("PRAGMA user_version");
+    if (v.step()) version = v.integer(0);
   }
-  db_->worker = db_->prepare(
-      "INSERT OR REPLACE INTO workers (run, worker, name, kind, joined_t) VALUES (?,?,?,?,?)");
-  db_->worker_left = db_->prepare("UPDATE workers SET left_t = ? WHERE run = ? AND worker = ?");
-  db_->vote = db_->prepare(
-      "INSERT INTO votes (run, t, worker, action, accepted, reason) VALUES (?,?,?,?,?,?)");
-  db_->decision = db_->prepare("INSERT INTO decisions (run, t, linear, angular) VALUES (?,?,?,?)");
-  db_->weight =
-      db_->prepare("INSERT INTO weights (run, t, worker, weight, leader) VALUES (?,?,?,?,?)");
-  db_->sample = db_->prepare(
-      "INSERT INTO trajectory (run, t, x, y, z, yaw, vx, vy, vz, yaw_rate, linear, angular, "
-      "executing) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)");
-  db_->event = db_->prepare("INSERT INTO events (run, t, kind, idx, data) VALUES (?,?,?,?,?)");
-  db_->end_run =
-      db_->prepare("UPDATE runs SET ended_at = ?, duration_s = ?, outcome = ? WHERE id = ?");
+  if (version > schema_version)
+    throw StoreError(where + "schema version " + std::to_string(version) +
+                     " is newer than this program's " + std::to_string(schema_version));
+  for (; version < schema_version; ++version) {
+    c.exec("BEGIN IMMEDIATE");
+    try {
+      c.exec(migrations[version]);
+      c.exec("PRAGMA user_version = " + std::to_string(version + 1));
+      c.exec("COMMIT");
+    } catch (const StoreError&) {
+      c.exec_noexcept("ROLLBACK");
+      throw;
+    }
+  }
+  // A real write now, so that a read-only file or a full disk shows at start.
+  c.exec("INSERT OR REPLACE INTO meta (key, value) VALUES ('opened_at', '" + utc_now() + "')");
+  auto inserts = prepare_inserts(c, std::make_index_sequence<std::variant_size_v<rows::Row>>{});
+  sqlite::Statement run_start = c.prepare(rows::RunStart::sql, /*persistent=*/true);
+  const std::optional<FileId> main = identity(file);
+  if (!main) throw StoreError(where + "the database file vanished while it was opened");
+  return std::unique_ptr<Db>(new Db{std::move(c), std::move(inserts), std::move(run_start), *main,
+                                    identity(sibling(file, "-wal")),
+                                    identity(sibling(file, "-shm"))});
+}
+
+Store::Store(const fs::path& file, std::size_t max_pending_rows, std::int64_t max_page_count)
+    : path_(file),
+      max_pending_(max_pending_rows),
+      db_(open_db(file, max_page_count)),
+      max_page_count_(max_page_count) {
   writer_ = std::thread([this] { writer_loop(); });
 }
 
-Store::~Store() {
-  flush();
-  {
-    std::lock_guard lock(mutex_);
-    stopping_ = true;
+Store::~Store() { close(); }
+
+StoreStats Store::close() {
+  if (writer_.joinable()) {
+    flush();
+    {
+      std::lock_guard lock(mutex_);
+      stopping_ = true;
+    }
+    wake_.notify_all();
+    writer_.join();
+    std::lock_guard db_lock(db_mutex_);
+    if (db_ && !file_is_ours()) {  // gone or replaced since the last round: counted, not recreated
+      give_up_file();
+      std::lock_guard lock(mutex_);
+      stats_.last_error = path_.string() + ": " + orphan_note_;
+    }
+    db_.reset();  // the last connection checkpoints the WAL into the file
   }
-  wake_.notify_all();
-  writer_.join();
+  return stats();
 }
 
 std::int64_t Store::begin_run(const RunInfo& info) {
-  std::lock_guard lock(db_mutex_);  // the writer uses the connection too
-  Stmt s = db_->prepare(
-      "INSERT INTO runs (scenario, aggregator, params, seed, mode, started_at) "
-      "VALUES (?,?,?,?,?,?)");
-  const std::string now = utc_now();
-  sqlite3_bind_text(s.get(), 1, info.scenario.c_str(), -1, SQLITE_TRANSIENT);
-  sqlite3_bind_text(s.get(), 2, info.aggregator.c_str(), -1, SQLITE_TRANSIENT);
-  sqlite3_bind_text(s.get(), 3, info.params_json.c_str(), -1, SQLITE_TRANSIENT);
-  sqlite3_bind_int64(s.get(), 4, info.seed);
-  sqlite3_bind_text(s.get(), 5, info.mode.c_str(), -1, SQLITE_TRANSIENT);
-  sqlite3_bind_text(s.get(), 6, now.c_str(), -1, SQLITE_TRANSIENT);
-  if (sqlite3_step(s.get()) != SQLITE_DONE)
-    throw StoreError(path_.string() + ": cannot record the run: " + sqlite3_errmsg(db_->db.get()));
-  return sqlite3_last_insert_rowid(db_->db.get());
+  std::lock_guard db_lock(db_mutex_);  // the writer uses the connection too
+  std::string error;
+  if (!ensure_file(error)) throw StoreError(error + " (cannot record the run)");
+  rows::RunStart row{std::nullopt, info.scenario, info.aggregator, info.params_json,
+                     info.seed,    info.mode,     utc_now()};
+  sqlite::Statement& s = db_->run_start;
+  try {
+    row.bind(s);
+    s.step();
+    s.reset();
+  } catch (const StoreError& e) {
+    s.reset();
+    throw StoreError(std::string("cannot record the run: ") + e.what(), e.code);
+  }
+  row.id = db_->conn.last_insert_rowid();
+  runs_.push_back(std::move(row));
+  return *runs_.back().id;
 }
 
-void Store::push(Row row) {
+void Store::append(rows::Row row) {
   bool wake = false;
   {
     std::lock_guard lock(mutex_);
-    if (queue_.size() >= max_pending_) {
-      ++stats_.rows_dropped;  // over the limit: counted, never blocking the caller
-      ++queued_seq_;
-      ++committed_seq_;
+    ++stats_.rows_queued;
+    if (stopping_ || queue_.size() + in_flight_ >= max_pending_) {
+      ++stats_.rows_dropped;  // over the limit (or closed): counted, never blocking the caller
       return;
     }
     queue_.push_back(std::move(row));
     ++queued_seq_;
-    wake = queue_.size() % 8192 == 0;  // a big backlog: commit before the 50 ms tick
+    wake = queue_.size() % chunk_rows == 0;  // a backlog: commit before the 50 ms tick
   }
   if (wake) wake_.notify_one();
 }
 
 void Store::end_run(std::int64_t run, double duration_s, const std::string& outcome) {
-  Row r{Row::Kind::end_run, run, duration_s};
-  r.s0 = outcome;
-  r.s1 = utc_now();
-  push(std::move(r));
+  append(rows::RunEnd{run, duration_s, outcome, utc_now()});
 }
 void Store::worker(std::int64_t run, std::int64_t worker, const std::string& name,
                    const std::string& kind, double joined_t) {
-  Row r{Row::Kind::worker, run, joined_t, worker};
-  r.s0 = name;
-  r.s1 = kind;
-  push(std::move(r));
+  append(rows::WorkerJoined{run, worker, name, kind, joined_t});
 }
 void Store::worker_left(std::int64_t run, std::int64_t worker, double left_t) {
-  push(Row(Row::Kind::worker_left, run, left_t, worker));
+  append(rows::WorkerLeft{run, worker, left_t});
 }
 void Store::vote(std::int64_t run, double t, std::int64_t worker, agg::Action action, bool accepted,
                  const std::string& reason) {
-  Row r{Row::Kind::vote, run, t, worker, static_cast<std::int64_t>(action), accepted ? 1 : 0};
-  r.s0 = reason;
-  push(std::move(r));
+  append(rows::Vote{run, t, worker, action, accepted, reason});
 }
 void Store::decision(std::int64_t run, double t, agg::Decision d) {
-  push(Row(Row::Kind::decision, run, t, d.linear, d.angular));
+  append(rows::Decision{run, t, d});
 }
 void Store::weight(std::int64_t run, double t, std::int64_t worker, double weight, bool leader) {
-  Row r{Row::Kind::weight, run, t, worker, leader ? 1 : 0};
-  r.d[0] = weight;
-  push(std::move(r));
+  append(rows::Weight{run, t, worker, weight, leader});
 }
 void Store::sample(std::int64_t run, const sim::Sample& s) {
-  Row r{Row::Kind::sample, run, s.t_s, s.executed.linear, s.executed.angular, s.executing ? 1 : 0};
-  const double d[9] = {s.position_m.x,   s.position_m.y,   s.position_m.z,
-                       s.yaw_rad,        s.velocity_mps.x, s.velocity_mps.y,
-                       s.velocity_mps.z, s.yaw_rate_rps,   0};
-  std::copy(std::begin(d), std::end(d), r.d);
-  push(std::move(r));
+  append(rows::TrajectorySample{run, s});
 }
 void Store::event(std::int64_t run, const sim::Event& e) {
-  Row r{Row::Kind::event, run, e.t_s, e.index};
-  r.s0 = std::string(sim::to_string(e.kind));
-  r.s1 = e.data;
-  push(std::move(r));
+  append(rows::Event{run, e.t_s, std::string(sim::to_string(e.kind)), e.index, e.data});
 }
 
 bool Store::flush() {
@@ -289,176 +290,261 @@ bool Store::flush() {
   const std::uint64_t failed_before = stats_.failed_commits;
   wake_.notify_one();
   // Wait for the rows queued so far; give up after a few failed retries.
-  flushed_.wait(
-      lock, [&] { return committed_seq_ >= target || stats_.failed_commits >= failed_before + 5; });
-  return committed_seq_ >= target;
+  flushed_.wait(lock, [&] {
+    return settled_seq_ >= target || stats_.failed_commits >= failed_before + 5 || writer_exited_;
+  });
+  return settled_seq_ >= target && stats_.rows_dropped == 0;
 }
 
 StoreStats Store::stats() const {
   std::lock_guard lock(mutex_);
+  assert(counts_hold());
   StoreStats s = stats_;
   s.pending = queue_.size() + in_flight_;
   return s;
 }
 
+bool Store::counts_hold() const {
+  const std::uint64_t pending = queue_.size() + in_flight_;
+  return stats_.rows_queued == stats_.rows_written + stats_.rows_dropped + pending &&  // 1
+         stats_.rows_lost <= stats_.rows_dropped &&                                    // 2
+         stats_.degraded == !stats_.error_now.empty() &&                               // 3
+         queued_seq_ - settled_seq_ == pending;
+}
+
+void Store::set_max_page_count(std::int64_t pages) {
+  std::lock_guard db_lock(db_mutex_);
+  max_page_count_ = pages;
+  // SQLite's largest page count: "no limit".
+  if (db_)
+    db_->conn.exec("PRAGMA max_page_count = " + std::to_string(pages > 0 ? pages : 4294967294));
+}
+
+// What happens when the file at path_ is no longer the one we opened.
+//
+// Decision: when the path is gone (deleted, or moved away), the store
+// recreates the file there: the schema and this store's run rows (same ids),
+// then it goes on committing. The rest of a live run is worth keeping, and
+// the loss is exact and visible: every row this store had committed to the
+// old file is counted in rows_lost (and rows_dropped), last_error says what
+// happened and files_recreated counts it. When the path names another file
+// (replaced), the store never writes into it: it stays degraded, keeping its
+// rows pending (dropped, counted, past max_pending_rows or at close()),
+// until the path is gone again. It does not recreate either when a -wal or
+// -shm that is not ours sits at the path (another process still using the
+// old file): SQLite would read that WAL into the new file.
+//
+// Returns true when db_ is open on the file at path_; else false with `error`.
+// The caller holds db_mutex_.
+bool Store::ensure_file(std::string& error) {
+  if (db_) {
+    if (file_is_ours()) return true;
+    give_up_file();
+  }
+  if (!absent(path_)) {
+    error = path_.string() + ": " + orphan_note_ + "; not writing into the file now at this path";
+    return false;
+  }
+  for (const char* suffix : {"-wal", "-shm"})
+    if (!absent(sibling(path_, suffix))) {
+      error = path_.string() + ": " + orphan_note_ +
+              "; cannot recreate it: " + sibling(path_, suffix).string() +
+              " belongs to the old file";
+      return false;
+    }
+  try {
+    auto db = open_db(path_, max_page_count_);
+    for (const rows::RunStart& run : runs_) {
+      run.bind(db->run_start);
+      db->run_start.step();
+      db->run_start.reset();
+    }
+    db_ = std::move(db);
+  } catch (const StoreError& e) {
+    std::error_code ignored;  // a half-made file would only be mistaken for the log
+    fs::remove(path_, ignored);
+    fs::remove(sibling(path_, "-wal"), ignored);
+    fs::remove(sibling(path_, "-shm"), ignored);
+    error = path_.string() + ": " + orphan_note_ + "; cannot recreate it: " + e.what();
+    return false;
+  }
+  std::lock_guard lock(mutex_);
+  ++stats_.files_recreated;
+  stats_.last_error = path_.string() + ": " + orphan_note_ + "; recreated it with " +
+                      std::to_string(runs_.size()) + " run rows";
+  return true;
+}
+
+// True when db_'s file is still the one at path_ (or nothing shows it is
+// not); else false, with orphan_note_ saying what became of it.
+bool Store::file_is_ours() {
+  if (absent(path_)) {
+    orphan_note_ = "the database file was deleted (or moved away)";
+    return false;
+  }
+  const std::optional<FileId> now = identity(path_);
+  if (!now || *now == db_->main) return true;
+  orphan_note_ = "the database file was replaced by another file";
+  return false;
+}
+
+// Counts every row this store wrote as lost (they went with db_'s file) and
+// closes db_.
+void Store::give_up_file() {
+  std::uint64_t lost = 0;
+  {
+    std::lock_guard lock(mutex_);
+    lost = stats_.rows_written;
+    stats_.rows_written = 0;
+    stats_.rows_dropped += lost;
+    stats_.rows_lost += lost;
+  }
+  orphan_note_ += " (" + std::to_string(lost) + " rows of this store went with it)";
+  close_orphan();
+}
+
+// Closes a connection whose file is no longer at path_. What the WAL holds
+// is checkpointed into that file first (it may live on under another name).
+// SQLite does not checkpoint or delete the -wal and -shm of a moved file on
+// close, so ours would stay at path_-wal: whatever file gets the name next
+// would have our WAL replayed into it. They are removed, but only when they
+// are still the files we opened. The caller holds db_mutex_.
+void Store::close_orphan() {
+  db_->conn.exec_noexcept("PRAGMA wal_checkpoint(TRUNCATE)");
+  db_->conn.no_checkpoint_on_close();
+  const std::optional<FileId> wal = db_->wal, shm = db_->shm;
+  db_.reset();
+  for (const auto& [suffix, at_open] : {std::pair{"-wal", wal}, std::pair{"-shm", shm}}) {
+    const fs::path p = sibling(path_, suffix);
+    std::error_code ignored;
+    if (at_open && identity(p) == at_open) fs::remove(p, ignored);
+  }
+}
+
+Store::Chunk Store::commit(const rows::Row* first, std::size_t count) {
+  sqlite::Connection& c = db_->conn;
+  Chunk out;
+  try {
+    c.exec("BEGIN IMMEDIATE");
+  } catch (const StoreError& e) {
+    out.error = e.what();
+    return out;
+  }
+  for (std::size_t i = 0; i < count; ++i) {
+    const rows::Row& row = first[i];
+    sqlite::Statement& s = db_->insert[row.index()];
+    try {
+      std::visit([&](const auto& r) { r.bind(s); }, row);
+      s.step();
+      s.reset();
+    } catch (const StoreError& e) {
+      s.reset();
+      if (sqlite::is_constraint(e.code)) {  // this row can never be written; the others can
+        ++out.refused;
+        out.error = std::string("a row was refused: ") + e.what();
+        continue;
+      }
+      c.exec_noexcept("ROLLBACK");
+      out.refused = 0;
+      out.error = e.what();
+      return out;
+    }
+  }
+  try {
+    c.exec("COMMIT");
+  } catch (const StoreError& e) {
+    c.exec_noexcept("ROLLBACK");
+    out.refused = 0;
+    out.error = e.what();
+    return out;
+  }
+  out.ok = true;
+  return out;
+}
+
 void Store::writer_loop() {
   using namespace std::chrono_literals;
-  std::vector<Row> batch;
-  int retries_while_stopping = 0;
+  std::vector<rows::Row> batch;  // taken from the queue, oldest first
+  std::size_t done = 0;          // batch[0, done) is committed
+  int failures_while_stopping = 0;
   std::unique_lock lock(mutex_);
   for (;;) {
     wake_.wait_for(lock, 50ms, [&] { return stopping_ || !queue_.empty(); });
-    if (queue_.empty() && batch.empty()) {
-      if (stopping_) return;
-      continue;
+    // Take the queue, after whatever failed before (which goes first).
+    if (done > 0) {
+      batch.erase(batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(done));
+      done = 0;
     }
-    // Take the queue (after any batch that failed before, which goes first).
-    if (batch.empty())
+    if (batch.empty()) {
       batch.swap(queue_);
-    else {
+    } else {
       batch.insert(batch.end(), std::make_move_iterator(queue_.begin()),
                    std::make_move_iterator(queue_.end()));
       queue_.clear();
     }
-    const std::size_t n = batch.size();
-    in_flight_ = n;
-    bool ok;
+    in_flight_ = batch.size();
+    lock.unlock();
+
+    // Commit outside the queue's lock: producers keep appending meanwhile.
+    bool ok = false;
     std::string error;
     {
-      // Commit outside the queue's lock: producers keep appending meanwhile.
-      lock.unlock();
       std::lock_guard db_lock(db_mutex_);
-      ok = commit(batch);
-      if (!ok) error = commit_error_;
-      lock.lock();
-    }
-    if (ok) {
-      stats_.rows_written += n;
-      ++stats_.commits;
-      committed_seq_ += n;
-      batch.clear();
-      in_flight_ = 0;
-    } else {
-      ++stats_.failed_commits;
-      stats_.last_error = error;
-      if (batch.size() > max_pending_) {  // cannot keep it all: drop the oldest
-        const std::size_t drop = batch.size() - max_pending_;
-        batch.erase(batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(drop));
-        stats_.rows_dropped += drop;
-        committed_seq_ += drop;
-      }
-      if (stopping_ && ++retries_while_stopping >= 3) {  // shutting down: give up, counted
-        stats_.rows_dropped += batch.size() + queue_.size();
-        committed_seq_ += batch.size() + queue_.size();
-        batch.clear();
-        queue_.clear();
-        in_flight_ = 0;
+      ok = ensure_file(error);  // every round, idle or not: a vanished file shows within 50 ms
+      while (ok && done < batch.size()) {
+        const std::size_t n = std::min(chunk_rows, batch.size() - done);
+        Chunk chunk = commit(batch.data() + done, n);
+        if (!chunk.ok) {
+          ok = false;
+          error = std::move(chunk.error);
+          break;
+        }
+        done += n;
+        std::lock_guard count(mutex_);
+        stats_.rows_written += n - chunk.refused;
+        stats_.rows_dropped += chunk.refused;
+        if (chunk.refused > 0) stats_.last_error = std::move(chunk.error);
+        ++stats_.commits;
+        settled_seq_ += n;
+        in_flight_ = batch.size() - done;
+        stats_.degraded = false;
+        stats_.error_now.clear();
         flushed_.notify_all();
-        return;
       }
-      in_flight_ = batch.size();
+    }
+
+    lock.lock();
+    if (done == batch.size()) {
+      batch.clear();
+      done = 0;
+    }
+    if (!ok) {
+      ++stats_.failed_commits;
+      stats_.degraded = true;
+      stats_.error_now = error;
+      stats_.last_error = error;
+    }
+    assert(counts_hold());
+    const bool idle = batch.empty() && queue_.empty();
+    if (stopping_ && (idle || (!ok && ++failures_while_stopping >= 3))) {
+      // Shutting down: what is still pending now cannot be written. Counted.
+      const std::size_t left = (batch.size() - done) + queue_.size();
+      stats_.rows_dropped += left;
+      settled_seq_ += left;
+      batch.clear();
+      queue_.clear();
+      in_flight_ = 0;
+      writer_exited_ = true;
       flushed_.notify_all();
-      lock.unlock();
-      std::this_thread::sleep_for(100ms);  // then retry the same rows
-      lock.lock();
-      continue;
+      return;
     }
     flushed_.notify_all();
-    if (stopping_ && queue_.empty()) return;
-  }
-}
-
-bool Store::commit(std::vector<Row>& batch) {
-  sqlite3* db = db_->db.get();
-  if (sqlite3_exec(db, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr) != SQLITE_OK) {
-    commit_error_ = sqlite3_errmsg(db);
-    return false;
-  }
-  auto run = [&](sqlite3_stmt* s) {
-    const int rc = sqlite3_step(s);
-    sqlite3_reset(s);
-    return rc == SQLITE_DONE;
-  };
-  bool ok = true;
-  for (const Row& r : batch) {
-    sqlite3_stmt* s = nullptr;
-    switch (r.kind) {
-      case Row::Kind::worker:
-        s = db_->worker.get();
-        sqlite3_bind_int64(s, 1, r.run);
-        sqlite3_bind_int64(s, 2, r.i0);
-        sqlite3_bind_text(s, 3, r.s0.c_str(), -1, SQLITE_STATIC);
-        sqlite3_bind_text(s, 4, r.s1.c_str(), -1, SQLITE_STATIC);
-        sqlite3_bind_double(s, 5, r.t);
-        break;
-      case Row::Kind::worker_left:
-        s = db_->worker_left.get();
-        sqlite3_bind_double(s, 1, r.t);
-        sqlite3_bind_int64(s, 2, r.run);
-        sqlite3_bind_int64(s, 3, r.i0);
-        break;
-      case Row::Kind::vote:
-        s = db_->vote.get();
-        sqlite3_bind_int64(s, 1, r.run);
-        sqlite3_bind_double(s, 2, r.t);
-        sqlite3_bind_int64(s, 3, r.i0);
-        sqlite3_bind_text(s, 4, agg::to_string(static_cast<agg::Action>(r.i1)).data(), -1,
-                          SQLITE_STATIC);
-        sqlite3_bind_int64(s, 5, r.i2);
-        if (r.s0.empty())
-          sqlite3_bind_null(s, 6);
-        else
-          sqlite3_bind_text(s, 6, r.s0.c_str(), -1, SQLITE_STATIC);
-        break;
-      case Row::Kind::decision:
-        s = db_->decision.get();
-        sqlite3_bind_int64(s, 1, r.run);
-        sqlite3_bind_double(s, 2, r.t);
-        sqlite3_bind_int64(s, 3, r.i0);
-        sqlite3_bind_int64(s, 4, r.i1);
-        break;
-      case Row::Kind::weight:
-        s = db_->weight.get();
-        sqlite3_bind_int64(s, 1, r.run);
-        sqlite3_bind_double(s, 2, r.t);
-        sqlite3_bind_int64(s, 3, r.i0);
-        sqlite3_bind_double(s, 4, r.d[0]);
-        sqlite3_bind_int64(s, 5, r.i1);
-        break;
-      case Row::Kind::sample:
-        s = db_->sample.get();
-        sqlite3_bind_int64(s, 1, r.run);
-        sqlite3_bind_double(s, 2, r.t);
-        for (int k = 0; k < 8; ++k) sqlite3_bind_double(s, 3 + k, r.d[k]);
-        sqlite3_bind_int64(s, 11, r.i0);
-        sqlite3_bind_int64(s, 12, r.i1);
-        sqlite3_bind_int64(s, 13, r.i2);
-        break;
-      case Row::Kind::event:
-        s = db_->event.get();
-        sqlite3_bind_int64(s, 1, r.run);
-        sqlite3_bind_double(s, 2, r.t);
-        sqlite3_bind_text(s, 3, r.s0.c_str(), -1, SQLITE_STATIC);
-        sqlite3_bind_int64(s, 4, r.i0);
-        sqlite3_bind_text(s, 5, r.s1.c_str(), -1, SQLITE_STATIC);
-        break;
-      case Row::Kind::end_run:
-        s = db_->end_run.get();
-        sqlite3_bind_text(s, 1, r.s1.c_str(), -1, SQLITE_STATIC);
-        sqlite3_bind_double(s, 2, r.t);
-        sqlite3_bind_text(s, 3, r.s0.c_str(), -1, SQLITE_STATIC);
-        sqlite3_bind_int64(s, 4, r.run);
-        break;
-    }
-    if (!run(s)) {
-      ok = false;
-      break;
+    if (!ok) {
+      lock.unlock();
+      std::this_thread::sleep_for(100ms);  // then retry the same rows, oldest first
+      lock.lock();
     }
   }
-  if (ok && sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr) == SQLITE_OK) return true;
-  commit_error_ = sqlite3_errmsg(db);
-  sqlite3_exec(db, "ROLLBACK", nullptr, nullptr, nullptr);
-  return false;
 }
 
 void StoreObserver::on_vote(const sim::VoteRecord& v) {

@@ -4,34 +4,41 @@
 //
 // Workload: a live run appends ~100-20,000 rows a second from the control
 // loop and the sessions; nothing reads while it runs. Producers only append
-// to an in-memory queue under a mutex; one writer thread commits the queue in
-// batched transactions (WAL, prepared statements) at least every 100 ms. A
-// failed commit (disk full, I/O error) keeps its rows and retries; only past
+// a typed row (rows.hpp) to an in-memory queue under a mutex; one writer
+// thread commits the queue in transactions of at most `chunk_rows` rows
+// (WAL, synchronous=NORMAL, prepared statements), at least every 100 ms. A
+// failed commit (disk full, I/O error) keeps its rows and retries them, oldest
+// first, never redoing a chunk that was committed; only past
 // `max_pending_rows` are rows dropped, and every dropped row is counted. So a
 // database problem never blocks or stops the drone.
+//
+// The writer also checks, before every round, that the file at the path is
+// still the one it opened (st_dev, st_ino). When it was deleted or replaced,
+// every row this store had written is gone from the log at that path: they
+// are counted as lost, and the store is degraded until it writes to the right
+// file again (see ensure_file() in store.cpp for what it does about it).
+//
+// Invariants, checked by counts_hold() under the queue's lock:
+//   1. rows_queued == rows_written + rows_dropped + pending
+//   2. rows_lost <= rows_dropped
+//   3. degraded == !error_now.empty()
 #pragma once
 
-#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
 #include <mutex>
-#include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "server/store/rows.hpp"
+#include "server/store/sqlite.hpp"
 #include "sim/arena.hpp"
 #include "sim/run_log.hpp"
 
-struct sqlite3;
-
 namespace crowddrone::server {
-
-struct StoreError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
 
 /// The schema version this program writes (PRAGMA user_version).
 inline constexpr int schema_version = 1;
@@ -39,28 +46,39 @@ inline constexpr int schema_version = 1;
 struct RunInfo {
   std::string scenario;
   std::string aggregator;
-  std::string params_json;  ///< window, alpha, w0, hold, speeds, dt, crowd...
+  std::string params_json;  ///< run_params.hpp's encode(): window, alpha, w0, hold, speeds, ...
   std::int64_t seed = 0;
   std::string mode = "live";  ///< "live" or "simulated"
 };
 
-/// A run's parameters as runs.params stores them (what replay reads back):
-/// window, alpha, w0, hold, speeds, dt, sample rate and the crowd, plus
-/// `extra` fields (already JSON: "\"repeat\":3").
+/// Kept for the callers not yet on run_params.hpp: encode({p, a, crowd,
+/// extra}), where `extra` is JSON object members without the braces
+/// ("\"repeat\":3"); members that do not parse are left out.
 std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
                             const std::string& crowd, const std::string& extra = {});
 
 struct StoreStats {
-  std::uint64_t rows_written = 0;
-  std::uint64_t rows_dropped = 0;  ///< lost for good (queue over its limit)
-  std::uint64_t failed_commits = 0;
-  std::uint64_t commits = 0;
-  std::size_t pending = 0;  ///< queued or being retried
-  std::string last_error;
+  std::uint64_t rows_queued = 0;   ///< rows handed to the store (every append)
+  std::uint64_t rows_written = 0;  ///< rows committed to the file now at path()
+  /// Rows that are not in the log for good: over the pending limit, refused
+  /// by the schema, given up on at close(), or lost with the file (rows_lost).
+  std::uint64_t rows_dropped = 0;
+  std::uint64_t rows_lost = 0;  ///< of rows_dropped: committed to a file later deleted or replaced
+  std::uint64_t failed_commits = 0;   ///< rounds that failed (one per retry, 100 ms apart)
+  std::uint64_t commits = 0;          ///< transactions committed
+  std::uint64_t files_recreated = 0;  ///< times the file was recreated after it was deleted
+  std::size_t pending = 0;            ///< queued or being retried
+  bool degraded = false;   ///< true while commits fail or the file is not ours; false after a
+                           ///< successful commit to the file at path()
+  std::string error_now;   ///< why the store is degraded; empty when healthy
+  std::string last_error;  ///< the last failure, kept after recovery (also refused rows)
 };
 
 class Store {
  public:
+  /// Rows per transaction: a retry redoes at most this many rows.
+  static constexpr std::size_t chunk_rows = 4096;
+
   /// Opens (creating or migrating) the database. Throws StoreError with a
   /// clear reason when it cannot be opened or written (read-only path,
   /// missing directory, not a database, full disk).
@@ -68,16 +86,22 @@ class Store {
   /// max_page_count): past it writes fail as on a full disk.
   explicit Store(const std::filesystem::path& file, std::size_t max_pending_rows = 4'000'000,
                  std::int64_t max_page_count = 0);
-  ~Store();  // flushes everything queued, then stops the writer
+  ~Store();  // close()
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
 
-  /// Inserts a run row at once and returns its id.
+  /// Inserts a run row at once and returns its id. Throws StoreError when it
+  /// cannot (full disk, the file replaced under the store).
   std::int64_t begin_run(const RunInfo& info);
+
+  /// Queues a row, from any thread, without blocking on the database;
+  /// committed within ~100 ms. Past max_pending_rows pending, or after
+  /// close(), the row is dropped and counted.
+  void append(rows::Row row);
+
+  // Thin wrappers over append(), building the typed row.
   /// Queues the run's end: duration and outcome ("completed", "goal", "stopped", ...).
   void end_run(std::int64_t run, double duration_s, const std::string& outcome);
-
-  // Appends, from any thread; committed within ~100 ms.
   void worker(std::int64_t run, std::int64_t worker, const std::string& name,
               const std::string& kind, double joined_t);
   void worker_left(std::int64_t run, std::int64_t worker, double left_t);
@@ -88,32 +112,52 @@ class Store {
   void sample(std::int64_t run, const sim::Sample& s);
   void event(std::int64_t run, const sim::Event& e);
 
-  /// Blocks until every row queued before the call is committed (or failed
-  /// for good). Returns false when some could not be written.
+  /// Blocks until every row queued before the call is committed, or until
+  /// five rounds in a row have failed. Returns true only when every row
+  /// queued so far is in the file (none pending, dropped or lost).
   bool flush();
+  /// Flushes, stops the writer (after three more failed rounds, the rows
+  /// still pending are dropped, counted) and closes the file. Returns the
+  /// final counts; later appends are dropped, counted. Idempotent.
+  StoreStats close();
   StoreStats stats() const;
+  /// Changes the file's size limit in pages (<= 0: no limit). For tests: a
+  /// full disk that frees up.
+  void set_max_page_count(std::int64_t pages);
   const std::filesystem::path& path() const { return path_; }
 
  private:
-  struct Row;
-  void push(Row row);
-  void writer_loop();
-  bool commit(std::vector<Row>& batch);
-
-  std::filesystem::path path_;
-  std::size_t max_pending_;
   struct Db;
-  std::unique_ptr<Db> db_;
+  struct Chunk;
+  static std::unique_ptr<Db> open_db(const std::filesystem::path& file,
+                                     std::int64_t max_page_count);
+  void writer_loop();
+  Chunk commit(const rows::Row* first, std::size_t count);
+  bool ensure_file(std::string& error);
+  bool file_is_ours();
+  void give_up_file();
+  void close_orphan();
+  bool counts_hold() const;
 
-  std::mutex db_mutex_;       // one user of the connection at a time (writer, begin_run)
-  std::string commit_error_;  // guarded by db_mutex_
-  mutable std::mutex mutex_;  // the queue and the counters
+  const std::filesystem::path path_;
+  const std::size_t max_pending_;
+
+  // The connection's side, guarded by db_mutex_ (writer, begin_run, close).
+  std::mutex db_mutex_;
+  std::unique_ptr<Db> db_;            // null while the file at path_ is not ours
+  std::vector<rows::RunStart> runs_;  // this store's runs, for a recreated file
+  std::int64_t max_page_count_;
+  std::string orphan_note_;  // what happened to the file we had open
+
+  // The queue's side, guarded by mutex_. Lock order: db_mutex_, then mutex_.
+  mutable std::mutex mutex_;
   std::condition_variable wake_, flushed_;
-  std::vector<Row> queue_;
-  std::uint64_t queued_seq_ = 0;     // rows ever queued
-  std::uint64_t committed_seq_ = 0;  // rows committed or dropped
+  std::vector<rows::Row> queue_;
+  std::uint64_t queued_seq_ = 0;   // rows that entered the queue
+  std::uint64_t settled_seq_ = 0;  // of those, committed or dropped by the writer (in order)
+  std::size_t in_flight_ = 0;      // rows the writer holds (committing, or retrying)
   bool stopping_ = false;
-  std::size_t in_flight_ = 0;  // rows the writer holds (committing, or retrying after a failure)
+  bool writer_exited_ = false;
   StoreStats stats_;
   std::thread writer_;
 };

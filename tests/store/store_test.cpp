@@ -78,6 +78,7 @@ TEST_CASE("rows from many threads are committed in batches without a flush", "[s
   Store store(file);
   const std::int64_t run = store.begin_run({"s", "a", "{}", 1, "live"});
   std::vector<std::thread> producers;
+  producers.reserve(4);
   for (int p = 0; p < 4; ++p)
     producers.emplace_back([&, p] {
       for (int i = 0; i < 25'000; ++i) store.decision(run, i * 0.001, {p % 2, 0});

@@ -1,0 +1,93 @@
+// Binding each row kind to its statement (rows.hpp): parameter i here is the
+// i-th `?` of the struct's `sql`.
+#include "server/store/rows.hpp"
+
+namespace crowddrone::server::rows {
+
+namespace {
+std::int64_t flag(bool b) { return b ? 1 : 0; }
+}  // namespace
+
+void RunStart::bind(sqlite::Statement& s) const {
+  s.bind(1, id);
+  s.bind(2, scenario);
+  s.bind(3, aggregator);
+  s.bind(4, params_json);
+  s.bind(5, seed);
+  s.bind(6, mode);
+  s.bind(7, started_at_utc);
+}
+
+void WorkerJoined::bind(sqlite::Statement& s) const {
+  s.bind(1, run);
+  s.bind(2, worker);
+  s.bind(3, name);
+  s.bind(4, kind);
+  s.bind(5, joined_t_s);
+}
+
+void WorkerLeft::bind(sqlite::Statement& s) const {
+  s.bind(1, left_t_s);
+  s.bind(2, run);
+  s.bind(3, worker);
+}
+
+void Vote::bind(sqlite::Statement& s) const {
+  s.bind(1, run);
+  s.bind(2, t_s);
+  s.bind(3, worker);
+  s.bind(4, agg::to_string(action));
+  s.bind(5, flag(accepted));
+  if (reason.empty())
+    s.bind(6, std::nullopt);
+  else
+    s.bind(6, reason);
+}
+
+void Decision::bind(sqlite::Statement& s) const {
+  s.bind(1, run);
+  s.bind(2, t_s);
+  s.bind(3, decision.linear);
+  s.bind(4, decision.angular);
+}
+
+void Weight::bind(sqlite::Statement& s) const {
+  s.bind(1, run);
+  s.bind(2, t_s);
+  s.bind(3, worker);
+  s.bind(4, weight);
+  s.bind(5, flag(leader));
+}
+
+void TrajectorySample::bind(sqlite::Statement& s) const {
+  s.bind(1, run);
+  s.bind(2, sample.t_s);
+  s.bind(3, sample.position_m.x);
+  s.bind(4, sample.position_m.y);
+  s.bind(5, sample.position_m.z);
+  s.bind(6, sample.yaw_rad);
+  s.bind(7, sample.velocity_mps.x);
+  s.bind(8, sample.velocity_mps.y);
+  s.bind(9, sample.velocity_mps.z);
+  s.bind(10, sample.yaw_rate_rps);
+  s.bind(11, sample.executed.linear);
+  s.bind(12, sample.executed.angular);
+  s.bind(13, flag(sample.executing));
+}
+
+void Event::bind(sqlite::Statement& s) const {
+  s.bind(1, run);
+  s.bind(2, t_s);
+  s.bind(3, kind);
+  s.bind(4, index);
+  s.bind(5, data_json);
+}
+
+void RunEnd::bind(sqlite::Statement& s) const {
+  s.bind(1, ended_at_utc);
+  s.bind(2, duration_s);
+  s.bind(3, outcome);
+  s.bind(4, run);
+}
+
+}  // namespace crowddrone::server::rows

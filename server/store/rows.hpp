@@ -1,0 +1,140 @@
+// The rows of the run log, one struct per kind, each with the SQL that writes
+// it and the code that binds it side by side, so that a column and its value
+// cannot drift apart. The schema itself (CREATE TABLE) is in store.cpp.
+//
+// Workload: built on the producers' threads (the control loop, the sessions)
+// at up to ~20,000 a second, moved into the store's queue, bound once on the
+// writer thread. Mostly trajectory samples, votes and decisions; the others
+// are rare. Times are run time in seconds (t = 0 when the run started).
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <variant>
+
+#include "aggregators/aggregator.hpp"
+#include "server/store/sqlite.hpp"
+#include "sim/run_log.hpp"
+
+namespace crowddrone::server::rows {
+
+/// A row of `runs`, written at once by Store::begin_run (not queued).
+struct RunStart {
+  std::optional<std::int64_t> id;  ///< none: the database picks the next
+  std::string scenario;
+  std::string aggregator;
+  std::string params_json;  ///< run_params.hpp's encode()
+  std::int64_t seed = 0;
+  std::string mode = "live";   ///< "live" or "simulated"
+  std::string started_at_utc;  ///< ISO 8601
+
+  static constexpr std::string_view sql =
+      "INSERT INTO runs (id, scenario, aggregator, params, seed, mode, started_at) "
+      "VALUES (?,?,?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// A member joined a run (a human's MTurk workerId, or a bot).
+struct WorkerJoined {
+  std::int64_t run = 0;
+  std::int64_t worker = 0;  ///< the member id the aggregator knows
+  std::string name;         ///< MTurk workerId, or bot-N
+  std::string kind;         ///< "human" or the bot's kind
+  double joined_t_s = 0;
+
+  static constexpr std::string_view sql =
+      "INSERT OR REPLACE INTO workers (run, worker, name, kind, joined_t) VALUES (?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+struct WorkerLeft {
+  std::int64_t run = 0;
+  std::int64_t worker = 0;
+  double left_t_s = 0;
+
+  static constexpr std::string_view sql =
+      "UPDATE workers SET left_t = ? WHERE run = ? AND worker = ?";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// A vote as it arrived, accepted or rejected (then with the reason).
+struct Vote {
+  std::int64_t run = 0;
+  double t_s = 0;
+  std::int64_t worker = 0;
+  agg::Action action = agg::Action::forward;
+  bool accepted = true;
+  std::string reason;  ///< why it was rejected (rate_limited, ...); empty: NULL
+
+  static constexpr std::string_view sql =
+      "INSERT INTO votes (run, t, worker, action, accepted, reason) VALUES (?,?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+struct Decision {
+  std::int64_t run = 0;
+  double t_s = 0;
+  agg::Decision decision;  ///< linear, angular in {-1, 0, +1}
+
+  static constexpr std::string_view sql =
+      "INSERT INTO decisions (run, t, linear, angular) VALUES (?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// A member's weight after an election, and whether they lead.
+struct Weight {
+  std::int64_t run = 0;
+  double t_s = 0;
+  std::int64_t worker = 0;
+  double weight = 0;  ///< dimensionless, the aggregator's own scale
+  bool leader = false;
+
+  static constexpr std::string_view sql =
+      "INSERT INTO weights (run, t, worker, weight, leader) VALUES (?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// The drone at one instant (the arena's sample: metres, radians, seconds).
+struct TrajectorySample {
+  std::int64_t run = 0;
+  sim::Sample sample;
+
+  static constexpr std::string_view sql =
+      "INSERT INTO trajectory (run, t, x, y, z, yaw, vx, vy, vz, yaw_rate, linear, angular, "
+      "executing) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// A scenario or crowd event. `kind` is a name, not sim::EventKind, so that
+/// kinds the simulator does not know (aggregator_switched, ...) can be logged.
+struct Event {
+  std::int64_t run = 0;
+  double t_s = 0;
+  std::string kind;        ///< ring_passed, wall_spawned, ... (sim::to_string)
+  std::int64_t index = 0;  ///< ring id, trigger number, member id
+  std::string data_json;   ///< details, a JSON object
+
+  static constexpr std::string_view sql =
+      "INSERT INTO events (run, t, kind, idx, data) VALUES (?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+struct RunEnd {
+  std::int64_t run = 0;
+  double duration_s = 0;
+  std::string outcome;  ///< completed, goal, stopped, ...
+  std::string ended_at_utc;
+
+  static constexpr std::string_view sql =
+      "UPDATE runs SET ended_at = ?, duration_s = ?, outcome = ? WHERE id = ?";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// Every kind the store queues. The writer prepares one statement per
+/// alternative, in this order, and binds a row with std::visit.
+using Row =
+    std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event, RunEnd>;
+
+}  // namespace crowddrone::server::rows

@@ -1,0 +1,98 @@
+// The typed rows: each kind's SQL takes exactly the parameters its bind()
+// sets, and every field lands in its column.
+#include <catch2/catch.hpp>
+#include <string>
+#include <variant>
+
+#include "server/store/rows.hpp"
+#include "server/store/store.hpp"
+#include "tests/store/helpers.hpp"
+
+using namespace crowddrone;
+using namespace crowddrone::server;
+using crowddrone::test::fresh;
+using crowddrone::test::scalar;
+
+TEST_CASE("every row kind lands in its table with each field in its column", "[store][rows]") {
+  const auto file = fresh("rows");
+  std::int64_t run = 0;
+  {
+    Store store(file);
+    run = store.begin_run({"figure-of-eight", "borda", "{}", 9, "simulated"});
+    store.append(rows::WorkerJoined{run, 4, "A1B2", "human", 1.25});
+    store.append(rows::WorkerLeft{run, 4, 7.5});
+    store.append(rows::Vote{run, 2.5, 4, agg::Action::right, false, "rate_limited"});
+    store.append(rows::Decision{run, 2.75, {-1, 1}});
+    store.append(rows::Weight{run, 4.0, 4, 0.625, true});
+    sim::Sample s;
+    s.t_s = 3.0;
+    s.position_m = {1.5, -2.5, 1.3};
+    s.yaw_rad = 0.25;
+    s.velocity_mps = {0.5, 0.125, -0.0625};
+    s.yaw_rate_rps = -0.75;
+    s.executed = {1, -1};
+    s.executing = true;
+    store.append(rows::TrajectorySample{run, s});
+    store.append(rows::Event{run, 5.0, "aggregator_switched", 3, "{\"to\":\"mob\"}"});
+    store.append(rows::RunEnd{run, 9.5, "stopped", "2024-01-01T00:00:00Z"});
+    REQUIRE(store.flush());
+    CHECK(store.stats().rows_written == std::variant_size_v<rows::Row>);
+  }
+  const std::string r = " AND run = " + std::to_string(run);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM workers WHERE worker = 4 AND name = 'A1B2' AND "
+               "kind = 'human' AND joined_t = 1.25 AND left_t = 7.5" +
+                   r) == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM votes WHERE t = 2.5 AND worker = 4 AND "
+               "action = 'right' AND accepted = 0 AND reason = 'rate_limited'" +
+                   r) == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM decisions WHERE t = 2.75 AND linear = -1 AND "
+               "angular = 1" +
+                   r) == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM weights WHERE t = 4 AND worker = 4 AND "
+               "weight = 0.625 AND leader = 1" +
+                   r) == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM trajectory WHERE t = 3 AND x = 1.5 AND y = -2.5 AND "
+               "z = 1.3 AND yaw = 0.25 AND vx = 0.5 AND vy = 0.125 AND vz = -0.0625 AND "
+               "yaw_rate = -0.75 AND linear = 1 AND angular = -1 AND executing = 1" +
+                   r) == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM events WHERE t = 5 AND kind = 'aggregator_switched' "
+               "AND idx = 3 AND data = '{\"to\":\"mob\"}'" +
+                   r) == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM runs WHERE duration_s = 9.5 AND outcome = 'stopped' "
+               "AND ended_at = '2024-01-01T00:00:00Z' AND seed = 9 AND id = " +
+                   std::to_string(run)) == 1);
+  // An accepted vote has no reason: NULL, not ''.
+  {
+    Store store(file);
+    store.append(rows::Vote{run, 3.0, 4, agg::Action::forward, true, ""});
+    REQUIRE(store.flush());
+  }
+  CHECK(scalar(file, "SELECT COUNT(*) FROM votes WHERE accepted = 1 AND reason IS NULL") == 1);
+}
+
+TEST_CASE("each row kind's SQL prepares against the schema and binds", "[store][rows]") {
+  const auto file = fresh("rows-params");
+  { Store store(file); }  // the schema
+  sqlite::Connection c = sqlite::Connection::open(file, 2 /* SQLITE_OPEN_READWRITE */);
+  auto check = [&](const auto& row) {
+    sqlite::Statement s = c.prepare(std::decay_t<decltype(row)>::sql);
+    CHECK_NOTHROW(row.bind(s));  // every index bind() uses exists in the SQL
+    return s.parameter_count();
+  };
+  CHECK(check(rows::RunStart{}) == 7);
+  CHECK(check(rows::WorkerJoined{}) == 5);
+  CHECK(check(rows::WorkerLeft{}) == 3);
+  CHECK(check(rows::Vote{}) == 6);
+  CHECK(check(rows::Decision{}) == 4);
+  CHECK(check(rows::Weight{}) == 5);
+  CHECK(check(rows::TrajectorySample{}) == 13);
+  CHECK(check(rows::Event{}) == 5);
+  CHECK(check(rows::RunEnd{}) == 4);
+}
