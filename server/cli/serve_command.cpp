@@ -128,8 +128,10 @@ int serve_command(std::span<const std::string> args) {
       [&] {
         const LiveRun::Stats rs = run.stats();
         const StoreStats ss = store->stats();
+        // "degraded" while the store cannot write, and for good once a row is lost.
+        const bool degraded = ss.degraded || ss.rows_dropped > 0;
         const nlohmann::ordered_json j = {
-            {"status", "ok"},
+            {"status", degraded ? "degraded" : "ok"},
             {"run", run.run_id()},
             {"t", run.time_s()},
             {"scenario", scenario.name},
@@ -151,8 +153,13 @@ int serve_command(std::span<const std::string> args) {
               {"skipped", counters.frames_skipped.load()},
               {"error", video.error()}}},
             {"store",
-             {{"rows_written", ss.rows_written},
+             {{"degraded", ss.degraded},
+              {"error_now", ss.error_now},
+              {"rows_queued", ss.rows_queued},
+              {"rows_written", ss.rows_written},
               {"rows_dropped", ss.rows_dropped},
+              {"rows_lost", ss.rows_lost},
+              {"files_recreated", ss.files_recreated},
               {"pending", ss.pending},
               {"failed_commits", ss.failed_commits},
               {"last_error", ss.last_error}}},

@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include "server/live/log.hpp"
+#include "server/store/run_params.hpp"
+
 namespace crowddrone::server {
 
 void LatencyHistogram::add(double us) {
@@ -45,7 +48,7 @@ LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* sto
   if (store_ != nullptr) {
     run_id_ =
         store_->begin_run({scenario.name, config.run.aggregator,
-                           run_params_json(config.run.params, config.run.arena, config.run.bots),
+                           encode(RunParams{config.run.params, config.run.arena, config.run.bots}),
                            static_cast<std::int64_t>(config.run.arena.seed), "live"});
     recorder_ = std::make_unique<StoreObserver>(*store_, run_id_);
     for (std::size_t i = 0; i < bot_kinds_.size(); ++i)
@@ -203,6 +206,22 @@ void LiveRun::publish(const sim::Arena& arena) {
   state_ = std::move(st);
 }
 
+void LiveRun::watch_store() {
+  if (store_ == nullptr) return;
+  const StoreStats now = store_->stats();
+  if (now.degraded && !watched_.degraded)
+    log().error("store: cannot write ({}); {} rows pending", now.error_now, now.pending);
+  else if (!now.degraded && watched_.degraded)
+    log().warn("store: writing again ({} rows pending)", now.pending);
+  if (now.files_recreated > watched_.files_recreated)
+    log().error("store: {} was deleted; recreated it ({})", store_->path().string(),
+                now.last_error);
+  if (now.rows_dropped > watched_.rows_dropped)
+    log().error("store: {} rows lost ({} in all)", now.rows_dropped - watched_.rows_dropped,
+                now.rows_dropped);
+  watched_ = now;
+}
+
 void LiveRun::loop() {
   const sim::ArenaConfig& a = config_.run.arena;
   sim::Arena arena(scenario_, agg::make_aggregator(config_.run.aggregator, config_.run.params), a,
@@ -214,6 +233,7 @@ void LiveRun::loop() {
   batch.reserve(4096);
   const auto start = Clock::now();
   const auto dt = std::chrono::duration<double>(a.dt_s);
+  const auto watch_every = std::max<std::int64_t>(1, std::llround(1.0 / a.dt_s));  // 1 s
   for (std::int64_t k = 0; !stop_.load(std::memory_order_relaxed); ++k) {
     const auto due = start + std::chrono::duration_cast<Clock::duration>(k * dt);
     const auto now = Clock::now();
@@ -255,6 +275,7 @@ void LiveRun::loop() {
       pose_ = {arena.time_s(), arena.drone().position_m, arena.drone().yaw_rad()};
     }
     if (k % publish_every == 0) publish(arena);
+    if (k % watch_every == 0) watch_store();
   }
   publish(arena);
   std::lock_guard lock(inputs_mutex_);

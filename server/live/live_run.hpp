@@ -151,8 +151,11 @@ class LiveRun {
   void prune(Clock::time_point now);  // under inputs_mutex_
   void loop();
   void publish(const sim::Arena& arena);
+  void watch_store();  // logs the store's problems once a second (control loop)
 
   std::unordered_map<agg::MemberId, agg::Action> last_votes_;  // control loop only
+  StoreStats watched_;                                         // control loop only
+  std::uint64_t watched_failed_before_ = 0;                    // control loop only
 
   Config config_;
   const sim::Scenario& scenario_;

@@ -123,15 +123,6 @@ std::array<sqlite::Statement, sizeof...(I)> prepare_inserts(sqlite::Connection& 
 
 }  // namespace
 
-std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
-                            const std::string& crowd, const std::string& extra) {
-  RunParams r{p, a, crowd};
-  if (!extra.empty()) {
-    const auto more = nlohmann::json::parse("{" + extra + "}", nullptr, false);
-    if (more.is_object()) r.extra = more;
-  }
-  return encode(r);
-}
 
 /// The open file: its connection, one prepared insert per row kind (indexed
 /// like rows::Row), and which files the database, its -wal and -shm were

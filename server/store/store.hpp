@@ -51,12 +51,6 @@ struct RunInfo {
   std::string mode = "live";  ///< "live" or "simulated"
 };
 
-/// Kept for the callers not yet on run_params.hpp: encode({p, a, crowd,
-/// extra}), where `extra` is JSON object members without the braces
-/// ("\"repeat\":3"); members that do not parse are left out.
-std::string run_params_json(const agg::Params& p, const sim::ArenaConfig& a,
-                            const std::string& crowd, const std::string& extra = {});
-
 struct StoreStats {
   std::uint64_t rows_queued = 0;   ///< rows handed to the store (every append)
   std::uint64_t rows_written = 0;  ///< rows committed to the file now at path()

@@ -4,6 +4,9 @@
 // and SIGTERM keep the log intact.
 #include <sqlite3.h>
 
+#include <regex>
+#include <sstream>
+
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
 #include <catch2/catch.hpp>
@@ -498,4 +501,69 @@ TEST_CASE("the accept loop survives running out of descriptors", "[http]") {
   }
   CHECK(answered);
   CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("the log records the start, joins, leaves, refusals and the stop", "[log]") {
+  const fs::path dir = fresh_dir("log");
+  ServerProcess server(dir / "run.db", {"--set", "server.max_connections=2"});
+  {
+    Client w(server.port(), "/ws?workerId=LOGGED");
+    REQUIRE(w.until("welcome") != nullptr);
+    net::io_context ioc;
+    tcp::socket extra(ioc);
+    extra.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()));
+    std::this_thread::sleep_for(100ms);
+    CHECK(status_of(get(server.port(), "/")) == 503);  // the third connection
+    w.ws.close(websocket::close_code::normal);
+  }
+  std::this_thread::sleep_for(300ms);
+  CHECK(server.stop(SIGTERM) == 0);
+  const std::string log = server.stderr_text();
+  INFO(log);
+  for (const char* line :
+       {"serving figure-of-eight with borda on 127.0.0.1:", "join: member 0 (LOGGED)",
+        "leave: member 0", "refused a client", "signal 15: stopping", "serve: stopped;"})
+    CHECK_THAT(log, Catch::Contains(line));
+  // Every line has a timestamp and a level.
+  std::istringstream lines(log);
+  std::string l;
+  int n = 0;
+  while (std::getline(lines, l)) {
+    if (l.empty()) continue;
+    ++n;
+    CHECK(std::regex_search(
+        l,
+        std::regex(
+            R"(^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3} (trace|debug|info|warning|error|critical))")));
+  }
+  CHECK(n >= 6);
+}
+
+TEST_CASE("a database deleted mid-run is reported, not silently lost", "[store]") {
+  const fs::path dir = fresh_dir("deleted");
+  const fs::path db = dir / "run.db";
+  ServerProcess server(db, {"--bots", "optimal:3"});
+  std::this_thread::sleep_for(1000ms);
+  CHECK_THAT(get(server.port(), "/api/health"), Catch::Contains("\"status\":\"ok\""));
+  fs::remove(db);  // an operator's mistake, a cleanup script...
+  bool degraded = false;
+  for (int i = 0; i < 50 && !degraded; ++i) {
+    std::this_thread::sleep_for(100ms);
+    degraded =
+        get(server.port(), "/api/health").find("\"status\":\"degraded\"") != std::string::npos;
+  }
+  CHECK(degraded);
+  std::this_thread::sleep_for(500ms);
+  CHECK(server.stop(SIGTERM) != 0);  // rows were lost: the exit status says so
+  const std::string log = server.stderr_text();
+  INFO(log);
+  CHECK_THAT(log, Catch::Contains("was deleted"));
+  CHECK_THAT(log, Catch::Contains("rows lost"));
+  CHECK_THAT(log, Catch::Contains("dropped"));
+  CHECK_FALSE(log.find(" 0 dropped") != std::string::npos);
+  // The file at the path is a log again, with its run and what came after.
+  REQUIRE(fs::exists(db));
+  Db reopened(db);
+  CHECK(reopened.scalar("SELECT count(*) FROM runs") == 1);
+  CHECK(reopened.scalar("SELECT count(*) FROM trajectory") > 0);
 }

@@ -58,9 +58,6 @@ TEST_CASE("stored parameters of existing runs decode", "[store][params]") {
   CHECK(p.arena.dt_s == 0.001);
   CHECK(p.crowd == "optimal:5,malicious:1");
   CHECK(p.extra == nlohmann::json{{"repeat", 3}, {"malicious", 0.1}});
-  // The wrapper kept for old callers writes the same as encode().
-  CHECK(run_params_json(p.params, p.arena, p.crowd, "\"repeat\":3") ==
-        encode({p.params, p.arena, p.crowd, {{"repeat", 3}}}));
 }
 
 TEST_CASE("bad parameter text decodes to defaults, key by key, never a crash", "[store][params]") {
