@@ -278,6 +278,7 @@ void LiveRun::loop() {
     if (k % watch_every == 0) watch_store();
   }
   publish(arena);
+  watch_store();
   std::lock_guard lock(inputs_mutex_);
   ended_ = true;
   if (store_ != nullptr) {

@@ -553,7 +553,7 @@ TEST_CASE("a database deleted mid-run is reported, not silently lost", "[store]"
         get(server.port(), "/api/health").find("\"status\":\"degraded\"") != std::string::npos;
   }
   CHECK(degraded);
-  std::this_thread::sleep_for(500ms);
+  std::this_thread::sleep_for(1200ms);  // the control loop looks at the store once a second
   CHECK(server.stop(SIGTERM) != 0);  // rows were lost: the exit status says so
   const std::string log = server.stderr_text();
   INFO(log);
