@@ -18,3 +18,5 @@ target_compile_definitions(crowddrone_cli PRIVATE CROWDDRONE_VERSION="${PROJECT_
 
 add_executable(crowddrone main.cpp)
 target_link_libraries(crowddrone PRIVATE crowddrone::cli crowddrone_warnings)
+# The binary stays at build/<preset>/server/crowddrone, where scripts and docs look.
+set_target_properties(crowddrone PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/server)
