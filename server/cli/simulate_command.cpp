@@ -81,12 +81,9 @@ int simulate_command(std::span<const std::string> args) {
   spec.arena.hold_s = opts.number("hold", spec.arena.hold_s);
   spec.arena.max_speed_mps = opts.number("max-speed", spec.arena.max_speed_mps);
   spec.arena.max_yaw_rate_rps = opts.number("max-yaw-rate", spec.arena.max_yaw_rate_rps);
-  if (spec.arena.hold_s <= 0) throw UsageError("option '--hold' must be > 0");
-  if (spec.arena.max_speed_mps <= 0 || spec.arena.max_speed_mps > 5)
-    throw UsageError("option '--max-speed' must be in (0, 5] m/s");
-  if (spec.arena.max_yaw_rate_rps <= 0 || spec.arena.max_yaw_rate_rps > 5)
-    throw UsageError("option '--max-yaw-rate' must be in (0, 5] rad/s");
+  // The same ranges as the configuration's run section: the layers' own checks.
   if (std::string why = agg::validate(spec.params); !why.empty()) throw UsageError(why);
+  if (std::string why = sim::validate(spec.arena); !why.empty()) throw UsageError(why);
   try {
     agg::make_aggregator(spec.aggregator, spec.params);
   } catch (const std::invalid_argument& e) {

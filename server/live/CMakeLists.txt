@@ -8,6 +8,7 @@ add_library(crowddrone_live
   listener.cpp listener.hpp
   live_run.cpp live_run.hpp
   log.cpp log.hpp
+  outbound.hpp
   protocol.cpp protocol.hpp
   router.cpp router.hpp
   session.hpp

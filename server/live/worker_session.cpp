@@ -10,9 +10,9 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/use_awaitable.hpp>
 #include <boost/beast/websocket.hpp>
-#include <deque>
 
 #include "server/live/log.hpp"
+#include "server/live/outbound.hpp"
 #include "server/live/protocol.hpp"
 #include "server/live/router.hpp"
 #include "server/live/session.hpp"
@@ -25,8 +25,6 @@ using WsStream = websocket::stream<beast::tcp_stream>;
 
 class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
  public:
-  static constexpr std::size_t max_replies = 16;
-
   WorkerSession(SessionContext& ctx, beast::tcp_stream stream)
       : ws_(std::move(stream)), signal_(ws_.get_executor()), ctx_(ctx) {
     signal_.expires_at(net::steady_timer::time_point::max());
@@ -40,7 +38,7 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   // From any thread: this worker's newest state (replaces an unsent one).
   void send_state(std::shared_ptr<const std::string> msg) {
     net::post(ws_.get_executor(), [self = shared_from_this(), m = std::move(msg)]() mutable {
-      self->state_ = std::move(m);
+      self->out_.state(std::move(m));
       self->signal_.cancel();
     });
   }
@@ -96,14 +94,13 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     lease_.release();
   }
 
-  // On the strand: queue a reply; past max_replies (a worker that sends but
-  // never reads) the newest is dropped and counted.
+  // On the strand: queue a reply; past the limit (a worker that sends but
+  // never reads) it is dropped and counted.
   void reply(std::string text) {
-    if (replies_.size() >= max_replies) {
+    if (!out_.reply(std::move(text))) {
       ctx_.counters.replies_dropped.fetch_add(1);
       return;
     }
-    replies_.push_back(std::move(text));
     signal_.cancel();
   }
 
@@ -139,20 +136,17 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   static net::awaitable<void> write_loop(std::shared_ptr<WorkerSession> self) {
     boost::system::error_code ec;
     while (!self->closed_ && !ec) {
-      if (self->replies_.empty() && !self->state_) {
+      std::optional<Outbound::Message> next = self->out_.next();
+      if (!next) {
         boost::system::error_code wait_ec;
         co_await self->signal_.async_wait(net::redirect_error(use_awaitable, wait_ec));
         continue;
       }
+      const std::string& text = std::holds_alternative<std::string>(*next)
+                                    ? std::get<std::string>(*next)
+                                    : *std::get<std::shared_ptr<const std::string>>(*next);
       self->ws_.text(true);
-      if (!self->replies_.empty()) {
-        const std::string text = std::move(self->replies_.front());
-        self->replies_.pop_front();
-        co_await self->ws_.async_write(net::buffer(text), net::redirect_error(use_awaitable, ec));
-      } else {
-        const std::shared_ptr<const std::string> state = std::move(self->state_);
-        co_await self->ws_.async_write(net::buffer(*state), net::redirect_error(use_awaitable, ec));
-      }
+      co_await self->ws_.async_write(net::buffer(text), net::redirect_error(use_awaitable, ec));
     }
     if (ec && !is_ordinary_close(ec)) log().debug("worker write: {}", ec.message());
   }
@@ -164,8 +158,7 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   bool counted_ = false;
   bool closed_ = false;
   bool told_rate_limited_ = false;
-  std::deque<std::string> replies_;
-  std::shared_ptr<const std::string> state_;  // latest wins
+  Outbound out_;
 };
 
 net::awaitable<void> serve_worker(SessionContext& ctx, beast::tcp_stream stream, Request req) {

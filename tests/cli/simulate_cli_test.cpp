@@ -75,3 +75,12 @@ TEST_CASE("simulate: bad options and files are clear errors", "[cli]") {
   bad("--scenario " + broken.string(), "field 'drone_start': missing", 1);
   fs::remove(broken);
 }
+
+TEST_CASE("simulate checks the run's parameters with the configuration's ranges", "[cli]") {
+  const BinaryResult r = run_binary("simulate --scenario figure-of-eight --hold 0", "");
+  CHECK(r.status == 2);
+  CHECK_THAT(r.err, Catch::Contains("hold_s: expected a number in [0.01, 600]"));
+  const BinaryResult w = run_binary("simulate --scenario figure-of-eight --window 0.001", "");
+  CHECK(w.status == 2);
+  CHECK_THAT(w.err, Catch::Contains("window_s: expected a number in [0.01, 600]"));
+}

@@ -554,7 +554,7 @@ TEST_CASE("a database deleted mid-run is reported, not silently lost", "[store]"
   }
   CHECK(degraded);
   std::this_thread::sleep_for(1200ms);  // the control loop looks at the store once a second
-  CHECK(server.stop(SIGTERM) != 0);  // rows were lost: the exit status says so
+  CHECK(server.stop(SIGTERM) != 0);     // rows were lost: the exit status says so
   const std::string log = server.stderr_text();
   INFO(log);
   CHECK_THAT(log, Catch::Contains("was deleted"));
