@@ -20,6 +20,7 @@
 #include "sim/physics.hpp"
 #include "sim/run_log.hpp"
 #include "sim/scenario.hpp"
+#include "sim/scenario_rules.hpp"
 
 namespace crowddrone::sim {
 
@@ -38,26 +39,12 @@ struct ArenaConfig {
 /// "field: expected a number in [lo, hi]" (the field as the JSON key).
 std::string validate(const ArenaConfig& config);
 
-/// The scenario's mutable state.
-struct Progress {
-  std::size_t next_ring = 0;  ///< index into Scenario::path of the ring to fly through next
-  int rings_passed = 0;
-  std::vector<bool> fired;  ///< per trigger
-  std::vector<Box> walls;   ///< DBP wall sections that have appeared
-  bool goal_reached = false;
-  int collisions = 0;
-};
-
-/// The path index of the ring a drone at the scenario's start is heading to:
-/// the end of the nearest path segment that runs the way it faces.
-std::size_t first_ring(const Scenario& scenario);
-
-/// The DBP walls a run with `seed` made along `trail` (positions in time
-/// order), by the arena's rule: for redrawing a stored trajectory.
+/// The walls a run with `seed` made along `trail` (positions in time order,
+/// at flight altitude), by the scenario's rules: for redrawing a stored trajectory.
 std::vector<Box> walls_along(const Scenario& scenario, const std::vector<Vec2>& trail,
                              std::uint64_t seed);
 
-class Arena final : private agg::DecisionSink {
+class Arena final : private agg::DecisionSink, private StepEffects {
  public:
   /// `observer` may be null; it must outlive the arena.
   Arena(const Scenario& scenario, std::unique_ptr<agg::Aggregator> aggregator,
@@ -71,7 +58,8 @@ class Arena final : private agg::DecisionSink {
   void step();
 
   double time_s() const { return static_cast<double>(steps_) * config_.dt_s; }
-  bool finished() const { return progress_.goal_reached; }
+  /// Whether the scenario's rules have ended the run (DBP: the goal).
+  bool finished() const { return rules_->finished(scenario_, progress_); }
   const DroneState& drone() const { return physics_.state(); }
   const Progress& progress() const { return progress_; }
   const Scenario& scenario() const { return scenario_; }
@@ -79,11 +67,14 @@ class Arena final : private agg::DecisionSink {
   const agg::Aggregator& aggregator() const { return *aggregator_; }
   /// The decision the last step executed, if any was in force.
   std::optional<agg::Decision> executing() const { return executing_; }
-  /// Distance from the drone to the DBP goal, or to the next ring (figure of eight).
+  /// Distance from the drone to what it should reach next (the rules' target).
   double distance_to_target_m() const;
 
  private:
   void decide(double t_s, agg::Decision d) override;
+  void emit(EventKind kind, int index, std::string data) override;
+  void add_wall(const Box& wall) override;
+  int toss() override;
   void detect_events(Vec3 before, Vec3 after, double t_s);
   void record_sample(double t_s);
 
@@ -94,6 +85,7 @@ class Arena final : private agg::DecisionSink {
   };
 
   const Scenario& scenario_;
+  const ScenarioRules* rules_;
   std::unique_ptr<agg::Aggregator> aggregator_;
   ArenaConfig config_;
   ArenaObserver* observer_;
@@ -107,6 +99,7 @@ class Arena final : private agg::DecisionSink {
   std::int64_t sample_every_ = 20;     // steps between samples
   std::int64_t weights_every_ = 2000;  // steps between weight reports
   double last_touch_s_ = -1e9;
+  double event_t_s_ = 0;  // the time of the events the rules emit during a step
 };
 
 }  // namespace crowddrone::sim

@@ -2,6 +2,8 @@
 
 #include <charconv>
 #include <cmath>
+#include <initializer_list>
+#include <string_view>
 
 namespace crowddrone::sim {
 
@@ -17,40 +19,11 @@ std::uint64_t mix(std::uint64_t x) {
   return x ^ (x >> 31);
 }
 
-// The point `dist` metres along an open polyline from its first point (its
-// last point when the polyline is shorter).
-Vec2 walk(const std::vector<Vec2>& pts, double dist) {
-  for (std::size_t i = 0; i + 1 < pts.size(); ++i) {
-    const double len = norm(pts[i + 1] - pts[i]);
-    if (len >= dist) return pts[i] + (len > 0 ? dist / len : 0.0) * (pts[i + 1] - pts[i]);
-    dist -= len;
-  }
-  return pts.back();
-}
-
-// The middle of the widest free interval of the corridor at a wall.
-double gap_centre(const Scenario& s, const std::vector<Box>& walls, double wall_x, double drone_y) {
-  std::vector<std::pair<double, double>> blocked;
-  for (const Box& b : walls)
-    if (std::abs(b.centre.x - wall_x) < 1e-9)
-      blocked.push_back({b.centre.y - b.size.y / 2, b.centre.y + b.size.y / 2});
-  std::sort(blocked.begin(), blocked.end());
-  double best_width = -1, best = drone_y, y = s.interior.y0;
-  auto consider = [&](double lo, double hi) {
-    const double w = hi - lo;
-    const double c = (lo + hi) / 2;
-    if (w > best_width + 1e-9 ||
-        (std::abs(w - best_width) <= 1e-9 && std::abs(c - drone_y) < std::abs(best - drone_y))) {
-      best_width = w;
-      best = c;
-    }
-  };
-  for (auto [lo, hi] : blocked) {
-    if (lo > y) consider(y, lo);
-    y = std::max(y, hi);
-  }
-  if (y < s.interior.y1) consider(y, s.interior.y1);
-  return best;
+// The parts joined, as one error (one allocation, not a temporary per `+`).
+std::invalid_argument parse_error(std::initializer_list<std::string_view> parts) {
+  std::string what;
+  for (std::string_view p : parts) what += p;
+  return std::invalid_argument(what);
 }
 
 }  // namespace
@@ -93,14 +66,14 @@ std::vector<BotKind> parse_crowd(const std::string& spec) {
     else if (name == "flooder")
       kind = BotKind::flooder;
     else
-      throw std::invalid_argument("unknown crowd member kind '" + name + "'" + valid);
+      throw parse_error({"unknown crowd member kind '", name, "'", valid});
     int count = 1;
     if (colon != std::string::npos) {
       const std::string n = item.substr(colon + 1);
       auto [ptr, ec] = std::from_chars(n.data(), n.data() + n.size(), count);
       if (ec != std::errc{} || ptr != n.data() + n.size() || count < 0 || count > 100000)
-        throw std::invalid_argument("bad count '" + n + "' for '" + name +
-                                    "' (expected a whole number 0..100000)");
+        throw parse_error(
+            {"bad count '", n, "' for '", name, "' (expected a whole number 0..100000)"});
     }
     out.insert(out.end(), static_cast<std::size_t>(count), kind);
     pos = comma + 1;
@@ -109,39 +82,8 @@ std::vector<BotKind> parse_crowd(const std::string& spec) {
 }
 
 Vec2 pursuit_target(const Observation& o, double lookahead_m) {
-  const Vec2 p = o.drone.position_m.xy();
-  const Scenario& s = o.scenario;
-  if (s.kind == ScenarioKind::figure_of_eight) {
-    // Follow the path segment that leads to the next ring (so the crossing
-    // in the middle of the eight never confuses the two loops), and never aim
-    // past that ring before it has been flown through.
-    const std::size_t n = s.path.size();
-    const std::size_t to = o.progress.next_ring;
-    const Vec2 a = s.rings[static_cast<std::size_t>(s.path[(to + n - 1) % n])].centre.xy();
-    const Vec2 b = s.rings[static_cast<std::size_t>(s.path[to])].centre.xy();
-    double along = 0;
-    distance_to_segment(p, a, b, &along);
-    const double length = norm(b - a);
-    const double ahead = std::min(1.0, along + (length > 0 ? lookahead_m / length : 1.0));
-    return a + ahead * (b - a);
-  }
-  // Blocked path: through the gap of every wall ahead, then the goal.
-  std::vector<Vec2> pts{p};
-  std::vector<double> done;
-  for (const Box& b : o.progress.walls) {
-    const double x = b.centre.x;
-    bool seen = false;
-    for (double d : done) seen = seen || d == x;
-    if (seen) continue;
-    done.push_back(x);
-    const double half = b.size.x / 2;
-    if (p.x > x + half + 0.5) continue;  // behind us
-    const double y = gap_centre(s, o.progress.walls, x, p.y);
-    if (p.x < x - half - 1.0) pts.push_back({x - half - 1.0, y});
-    pts.push_back({x + half + 1.0, y});
-  }
-  pts.push_back(s.goal);
-  return walk(pts, lookahead_m);
+  return o.scenario.rules().pursuit_target(o.scenario, o.progress, o.drone.position_m.xy(),
+                                           lookahead_m);
 }
 
 Bot::Bot(BotKind kind, std::uint64_t seed) : kind_(kind), rng_(seed) {
@@ -222,14 +164,23 @@ Crowd::Crowd(const std::vector<BotKind>& kinds, std::uint64_t seed, agg::MemberI
   bots_.reserve(kinds.size());
   for (std::size_t i = 0; i < kinds.size(); ++i)
     bots_.emplace_back(kinds[i], mix(seed * 1000003 + i));
+  was_present_.reserve(bots_.size());
+  for (const Bot& b : bots_) was_present_.push_back(b.present());
 }
 
 void Crowd::poll(Arena& arena) {
   const Observation o{arena.scenario(), arena.progress(), arena.drone()};
   const double t = arena.time_s();
-  for (std::size_t i = 0; i < bots_.size(); ++i)
-    if (auto a = bots_[i].poll(t, o))
-      arena.submit_vote(first_id_ + static_cast<agg::MemberId>(i), *a);
+  for (std::size_t i = 0; i < bots_.size(); ++i) {
+    const auto id = first_id_ + static_cast<agg::MemberId>(i);
+    const std::optional<agg::Action> a = bots_[i].poll(t, o);
+    // A member who was present and is not now has disconnected; one who comes
+    // back simply votes again (the aggregators take that vote as the return).
+    const bool present = bots_[i].present();
+    if (was_present_[i] && !present) arena.member_left(id);
+    was_present_[i] = present;
+    if (a) arena.submit_vote(id, *a);
+  }
 }
 
 }  // namespace crowddrone::sim

@@ -5,13 +5,16 @@
 // seconds between votes:
 //  - optimal: pure pursuit of the optimal path (look-ahead 1.5 m); votes a turn
 //    when the heading error times a personal multiplier drawn from U(1, 3)
-//    exceeds 0.8 rad, otherwise forward. In the blocked path it aims for the
+//    exceeds 0.8 rad, otherwise forward. What it pursues is the scenario
+//    kind's rule (ScenarioRules::pursuit_target): in the blocked path, the
 //    gap of every wall that has appeared ahead, then the goal.
 //  - malicious: the same pursuit of the point opposite the optimal one, so it
 //    steers away from the path.
 //  - random: one of the four actions, uniformly.
 //  - idle: never votes.
-//  - human: the optimal member's judgement with a human's timing and errors,
+//  - human: the optimal member's judgement with a human's timing and errors
+//    (a pause longer than leave_after_s is a departure, which Crowd::poll
+//    reports to the arena; the next vote is the return),
 //    so that a crowd reproduces the rates the paper observed (see
 //    HumanModel below and the README for where each number comes from).
 //  - flooder: a malicious member voting at the rate limit (10 votes/s),
@@ -59,7 +62,8 @@ struct Observation {
   const DroneState& drone;
 };
 
-/// The point 1.5 m ahead on the optimal path from the drone (pure pursuit).
+/// The point 1.5 m ahead on the optimal path from the drone (pure pursuit), by
+/// the scenario's rules.
 Vec2 pursuit_target(const Observation& o, double lookahead_m = 1.5);
 
 class Bot {
@@ -94,12 +98,14 @@ class Crowd {
  public:
   Crowd(const std::vector<BotKind>& kinds, std::uint64_t seed, agg::MemberId first_id = 0);
 
-  /// Submits to the arena every vote due at the arena's current time.
+  /// Submits to the arena every vote due at the arena's current time, and
+  /// tells it of every member who has left since the last poll (Arena::member_left).
   void poll(Arena& arena);
   std::size_t size() const { return bots_.size(); }
 
  private:
   std::vector<Bot> bots_;
+  std::vector<bool> was_present_;  // by bot, at the last poll
   agg::MemberId first_id_;
 };
 

@@ -15,7 +15,7 @@ cv::Mat wrap(const Image& image) {
 JpegEncoder::JpegEncoder(int quality) : quality_(quality) {
   if (quality < 1 || quality > 100) throw std::invalid_argument("JPEG quality must be 1..100");
   params_ = {cv::IMWRITE_JPEG_QUALITY, quality};
-  out_.reserve(256 * 1024);
+  out_.reserve(std::size_t{256} * 1024);
 }
 
 const std::vector<std::uint8_t>& JpegEncoder::encode(const Image& image) {

@@ -5,6 +5,8 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "sim/scenario_rules.hpp"
+
 namespace crowddrone::sim {
 
 namespace {
@@ -31,12 +33,13 @@ void executed_time(const RunLog& log, double hold_s, double duration_s, double& 
 
 // Time-weighted mean of the distance to the path (trapezoid over the samples).
 std::optional<double> positional_error(const Scenario& s, const RunLog& log) {
-  if (s.kind != ScenarioKind::figure_of_eight || log.samples.size() < 2) return std::nullopt;
+  if (log.samples.size() < 2) return std::nullopt;
   const std::vector<Vec2> path = s.optimal_path();
+  const bool closed = s.optimal_path_closed();
   double area = 0, span = 0;
-  double prev = distance_to_polyline(log.samples[0].position_m.xy(), path, true);
+  double prev = distance_to_polyline(log.samples[0].position_m.xy(), path, closed);
   for (std::size_t i = 1; i < log.samples.size(); ++i) {
-    const double d = distance_to_polyline(log.samples[i].position_m.xy(), path, true);
+    const double d = distance_to_polyline(log.samples[i].position_m.xy(), path, closed);
     const double dt = log.samples[i].t_s - log.samples[i - 1].t_s;
     area += 0.5 * (prev + d) * dt;
     span += dt;
@@ -72,7 +75,10 @@ Metrics compute_metrics(const Scenario& scenario, double hold_s, double duration
   m.rings_passed = static_cast<int>(rings.size());
   if (rings.size() >= 2)
     m.time_between_rings_s = (rings.back() - rings.front()) / static_cast<double>(rings.size() - 1);
-  m.positional_error_m = positional_error(scenario, log);
+  const ScenarioRules& rules = scenario.rules();
+  if (rules.metric_applies("positional_error_m"))
+    m.positional_error_m = positional_error(scenario, log);
+  if (!rules.metric_applies("time_between_rings_s")) m.time_between_rings_s.reset();
 
   if (minutes > 0) {
     double stationary = 0, inaction = 0;
@@ -111,6 +117,7 @@ Metrics compute_metrics(const Scenario& scenario, double hold_s, double duration
     for (double r : reactions) sum += r;
     m.reaction_time_s = sum / static_cast<double>(reactions.size());
   }
+  if (!rules.metric_applies("reaction_time_s")) m.reaction_time_s.reset();
   return m;
 }
 

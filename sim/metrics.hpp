@@ -5,6 +5,7 @@
 
 #include <optional>
 #include <string>
+#include <string_view>
 
 #include "sim/run_log.hpp"
 #include "sim/scenario.hpp"
@@ -33,8 +34,14 @@ struct Metrics {
   std::optional<double> time_to_goal_s;
 };
 
+/// The metrics that apply to some scenario kinds only (ScenarioRules::metric_applies);
+/// every other metric applies to every kind.
+inline constexpr std::string_view kind_metric_keys[] = {"time_between_rings_s",
+                                                        "positional_error_m", "reaction_time_s"};
+
 /// Computes every metric from the records of a run of `duration_s` seconds
-/// executed with `hold_s`. Metrics that do not apply (or lack data) are empty.
+/// executed with `hold_s`. Metrics that do not apply to the scenario's kind
+/// (or lack data) are empty.
 Metrics compute_metrics(const Scenario& scenario, double hold_s, double duration_s,
                         const RunLog& log);
 

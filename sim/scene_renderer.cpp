@@ -1,7 +1,9 @@
-// Draws a scenario with OpenGL 3.3 core: flat-shaded boxes (walls, DBP wall
-// sections, the goal), tori (rings, the next one lit), a floor with a 1 m grid.
-// Meshes are built once per scenario; a frame is a handful of draw calls, a
-// glFinish and a colour conversion into the caller's image.
+// Draws a scenario with OpenGL 3.3 core: flat-shaded boxes (walls, wall
+// sections that have appeared, the kind's floor areas and posts), tori (the
+// kind's rings, the next one lit), a floor with a 1 m grid. What a kind adds
+// comes from its rules (ScenarioRules::scene). The grid is built once per
+// scenario and the torus once per ring size; a frame is a handful of draw
+// calls, a glFinish and a colour conversion into the caller's image.
 #define GL_GLEXT_PROTOTYPES 1
 #include <GL/glcorearb.h>
 
@@ -14,6 +16,7 @@
 
 #include "sim/gl_context.hpp"
 #include "sim/render.hpp"
+#include "sim/scenario_rules.hpp"
 
 namespace crowddrone::sim {
 
@@ -113,32 +116,41 @@ void main() {
 )";
 
 struct Mesh {
-  GLuint vao = 0, vbo = 0;
+  GLuint vao = 0;
+  GLuint vbo[2] = {0, 0};  // positions, normals
   GLsizei count = 0;
   GLenum mode = GL_TRIANGLES;
 };
 
-// Interleaved position + normal.
+// From interleaved position + normal; each attribute gets its own buffer, so
+// that both start at offset 0 (no integer offsets cast to pointers).
 Mesh upload(const std::vector<float>& data, GLenum mode) {
   Mesh m;
   m.mode = mode;
   m.count = static_cast<GLsizei>(data.size() / 6);
+  std::vector<float> attribute[2];
+  for (auto& a : attribute) a.reserve(data.size() / 2);
+  for (std::size_t i = 0; i + 6 <= data.size(); i += 6) {
+    attribute[0].insert(attribute[0].end(), data.begin() + static_cast<std::ptrdiff_t>(i),
+                        data.begin() + static_cast<std::ptrdiff_t>(i + 3));
+    attribute[1].insert(attribute[1].end(), data.begin() + static_cast<std::ptrdiff_t>(i + 3),
+                        data.begin() + static_cast<std::ptrdiff_t>(i + 6));
+  }
   glGenVertexArrays(1, &m.vao);
   glBindVertexArray(m.vao);
-  glGenBuffers(1, &m.vbo);
-  glBindBuffer(GL_ARRAY_BUFFER, m.vbo);
-  glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(data.size() * sizeof(float)), data.data(),
-               GL_STATIC_DRAW);
-  glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 6 * sizeof(float), nullptr);
-  glEnableVertexAttribArray(0);
-  glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, 6 * sizeof(float),
-                        reinterpret_cast<void*>(3 * sizeof(float)));
-  glEnableVertexAttribArray(1);
+  glGenBuffers(2, m.vbo);
+  for (GLuint k = 0; k < 2; ++k) {
+    glBindBuffer(GL_ARRAY_BUFFER, m.vbo[k]);
+    glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(attribute[k].size() * sizeof(float)),
+                 attribute[k].data(), GL_STATIC_DRAW);
+    glVertexAttribPointer(k, 3, GL_FLOAT, GL_FALSE, 3 * sizeof(float), nullptr);
+    glEnableVertexAttribArray(k);
+  }
   return m;
 }
 
 void release(Mesh& m) {
-  if (m.vbo) glDeleteBuffers(1, &m.vbo);
+  if (m.vbo[0]) glDeleteBuffers(2, m.vbo);
   if (m.vao) glDeleteVertexArrays(1, &m.vao);
   m = {};
 }
@@ -243,18 +255,22 @@ class SceneRenderer final : public Renderer {
     for (std::size_t i = 0; i < walls.size(); ++i) draw_box(walls[i], palette::walls[i], 1.0f);
     for (const Box& b : progress.walls) draw_box(b, palette::dbp_wall, 1.0f);
 
-    if (s.kind == ScenarioKind::dynamic_blocked_path) {
-      const Rect& g = s.goal_region;
+    // What the scenario's kind adds: floor areas, posts, then the rings.
+    items_.areas.clear();
+    items_.posts.clear();
+    items_.hoops.clear();
+    s.rules().scene(s, progress, items_);
+    for (const SceneItems::Area& area : items_.areas) {
+      if (!area.on_camera) continue;
+      const Rect& g = area.rect;
       draw_box({{(g.x0 + g.x1) / 2, (g.y0 + g.y1) / 2, 0.01}, {g.x1 - g.x0, g.y1 - g.y0, 0.02}},
-               palette::goal, 0.5f);
-      draw_box({{s.goal.x, s.goal.y, 1.0}, {0.3, 0.3, 2.0}}, palette::goal, 1.0f);
+               area.colour, 0.5f);
     }
-    for (std::size_t i = 0; i < s.rings.size(); ++i) {
-      const Ring& ring = s.rings[i];
-      const bool next = !s.path.empty() &&
-                        static_cast<std::size_t>(s.path[progress.next_ring % s.path.size()]) == i;
-      draw(ring_, translate_scale_rotz(ring.centre, {1, 1, 1}, ring.yaw_rad),
-           next ? palette::next_ring : palette::ring, next ? 0.25f : 1.0f);
+    for (const SceneItems::Post& post : items_.posts) draw_box(post.box, post.colour, 1.0f);
+    for (const SceneItems::Hoop& hoop : items_.hoops) {
+      draw(torus_mesh(hoop.radius_m, hoop.tube_m),
+           translate_scale_rotz(hoop.centre, {1, 1, 1}, hoop.yaw_rad),
+           hoop.lit ? palette::next_ring : palette::ring, hoop.lit ? 0.25f : 1.0f);
     }
     glFinish();
 
@@ -272,15 +288,24 @@ class SceneRenderer final : public Renderer {
   }
 
  private:
-  // Builds the scenario's meshes the first time it is drawn.
+  // Builds the scenario's floor grid the first time it is drawn.
   void prepare(const Scenario& s) {
     if (prepared_for_ == &s && prepared_name_ == s.name) return;
-    release(ring_);
     release(grid_);
-    ring_ = upload(torus(s.ring_radius_m, s.ring_tube_m), GL_TRIANGLES);
     grid_ = upload(grid(s.interior), GL_LINES);
     prepared_for_ = &s;
     prepared_name_ = s.name;
+  }
+
+  // The torus of a ring size, built when a size is first drawn.
+  const Mesh& torus_mesh(double radius_m, double tube_m) {
+    if (ring_.vao == 0 || ring_radius_m_ != radius_m || ring_tube_m_ != tube_m) {
+      release(ring_);
+      ring_ = upload(torus(radius_m, tube_m), GL_TRIANGLES);
+      ring_radius_m_ = radius_m;
+      ring_tube_m_ = tube_m;
+    }
+    return ring_;
   }
 
   void draw(const Mesh& m, const Mat4& model, palette::Rgb c, float shading) {
@@ -328,8 +353,10 @@ class SceneRenderer final : public Renderer {
   GLuint program_ = 0;
   Mesh cube_, ring_, grid_;
   GLint u_vp_ = -1, u_model_ = -1, u_colour_ = -1, u_shading_ = -1;
+  double ring_radius_m_ = 0, ring_tube_m_ = 0;  // the size ring_ was built for
   const Scenario* prepared_for_ = nullptr;
   std::string prepared_name_;
+  SceneItems items_;  // reused every frame
 };
 
 }  // namespace

@@ -1,5 +1,6 @@
 // A headless run: an arena and a crowd of bots stepped as fast as the machine
-// allows, until the duration has passed or the scenario has ended (DBP goal).
+// allows, until the duration has passed or the scenario's rules end the run
+// (the blocked path's goal).
 #pragma once
 
 #include <string>
@@ -23,7 +24,7 @@ struct SimulationResult {
   RunLog log;
   Metrics metrics;
   double simulated_s = 0;  ///< run time reached (less than the duration if the goal ended it)
-  bool finished = false;   ///< the scenario ended the run (DBP goal)
+  bool finished = false;   ///< the scenario's rules ended the run (DBP goal)
 };
 
 /// Runs one simulation. `also`, if given, sees every record as it happens.

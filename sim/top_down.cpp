@@ -3,6 +3,8 @@
 #include <opencv2/imgproc.hpp>
 #include <string>
 
+#include "sim/scenario_rules.hpp"
+
 namespace crowddrone::sim {
 
 namespace {
@@ -52,14 +54,15 @@ void TopDownMap::draw(const Progress& progress, const std::vector<Vec2>& trail,
   cv::line(m, px({r.x0, r.y0}), px({r.x1, r.y0}), bgr(palette::walls[2]), wall_px);
   cv::line(m, px({r.x0, r.y1}), px({r.x1, r.y1}), bgr(palette::walls[3]), wall_px);
 
-  if (s.kind == ScenarioKind::dynamic_blocked_path) {
-    for (const Trigger& t : s.triggers)
-      cv::rectangle(m, px({t.x0_m, r.y1}), px({t.x1_m, r.y0}), cv::Scalar(226, 232, 238),
-                    cv::FILLED);
-    cv::rectangle(m, px({s.goal_region.x0, s.goal_region.y1}),
-                  px({s.goal_region.x1, s.goal_region.y0}), bgr(palette::goal), cv::FILLED);
-    cv::putText(m, "goal", px({s.goal_region.x0, s.goal_region.y1 + 0.3}), cv::FONT_HERSHEY_SIMPLEX,
-                0.5, cv::Scalar(40, 40, 40), 1, cv::LINE_AA);
+  // What the scenario's kind adds: floor areas under the path, rings over it.
+  SceneItems items;
+  s.rules().scene(s, progress, items);
+  for (const SceneItems::Area& area : items.areas) {
+    const Rect& a = area.rect;
+    cv::rectangle(m, px({a.x0, a.y1}), px({a.x1, a.y0}), bgr(area.colour), cv::FILLED);
+    if (!area.label.empty())
+      cv::putText(m, area.label, px({a.x0, a.y1 + 0.3}), cv::FONT_HERSHEY_SIMPLEX, 0.5,
+                  cv::Scalar(40, 40, 40), 1, cv::LINE_AA);
   }
 
   // The optimal path, dashed.
@@ -76,16 +79,14 @@ void TopDownMap::draw(const Progress& progress, const std::vector<Vec2>& trail,
   }
 
   // Rings: the hoop seen from above is a bar across its flight direction.
-  for (std::size_t i = 0; i < s.rings.size(); ++i) {
-    const Ring& ring = s.rings[i];
-    const bool next = !s.path.empty() &&
-                      static_cast<std::size_t>(s.path[progress.next_ring % s.path.size()]) == i;
-    const Vec2 along{std::cos(ring.yaw_rad), std::sin(ring.yaw_rad)};
-    const Vec2 c = ring.centre.xy();
-    cv::line(m, px(c - s.ring_radius_m * along), px(c + s.ring_radius_m * along),
-             bgr(next ? palette::next_ring : palette::ring), 4, cv::LINE_AA);
-    const Vec2 label = c + 0.45 * ring.normal() + Vec2{-0.15, -0.1};
-    cv::putText(m, std::to_string(ring.id), px(label), cv::FONT_HERSHEY_SIMPLEX, 0.45,
+  for (const SceneItems::Hoop& hoop : items.hoops) {
+    const Vec2 along{std::cos(hoop.yaw_rad), std::sin(hoop.yaw_rad)};
+    const Vec2 normal{-std::sin(hoop.yaw_rad), std::cos(hoop.yaw_rad)};
+    const Vec2 c = hoop.centre.xy();
+    cv::line(m, px(c - hoop.radius_m * along), px(c + hoop.radius_m * along),
+             bgr(hoop.lit ? palette::next_ring : palette::ring), 4, cv::LINE_AA);
+    const Vec2 label = c + 0.45 * normal + Vec2{-0.15, -0.1};
+    cv::putText(m, std::to_string(hoop.label), px(label), cv::FONT_HERSHEY_SIMPLEX, 0.45,
                 cv::Scalar(60, 60, 60), 1, cv::LINE_AA);
   }
 

@@ -1,14 +1,15 @@
 // The top-down map for the dashboard and reports, drawn with OpenCV: walls
-// in their colours, rings with their numbers (the next one lit), the optimal
-// path, the drone's trail, the drone with its heading, DBP walls and the goal,
-// as the paper's Figure 2 shows them.
+// in their colours, the optimal path, the drone's trail, the drone with its
+// heading, walls that have appeared, and what the scenario's kind adds (its
+// rules' scene: rings with their numbers, the next one lit; trigger bands
+// and the goal), as the paper's Figure 2 shows them.
 #pragma once
 
 #include <optional>
 #include <vector>
 
-#include "sim/arena.hpp"
 #include "sim/render.hpp"
+#include "sim/scenario.hpp"
 
 namespace crowddrone::sim {
 

@@ -26,7 +26,7 @@ std::vector<std::string> split(const std::string& s) {
 }
 
 constexpr OptionSpec evaluate_options[] = {
-    {"scenarios", "LIST", "default figure-of-eight,dynamic-blocked-path"},
+    {"scenarios", "LIST", "names or files (default: every scenario in config/scenarios)"},
     {"aggregators", "LIST", "default mob,leader,majority,borda,weighted-borda"},
     {"repeats", "N",
      "runs per scenario and aggregator, same seeds across aggregators (default 10)"},
@@ -55,7 +55,10 @@ int evaluate_command(std::span<const std::string> args) {
     return 0;
   }
   EvalSpec spec;
-  if (auto v = opts.get("scenarios")) spec.scenarios = split(*v);
+  if (auto v = opts.get("scenarios")) {
+    spec.scenarios = split(*v);
+    if (spec.scenarios.empty()) throw UsageError("--scenarios needs at least one name");
+  }
   if (auto v = opts.get("aggregators")) spec.aggregators = split(*v);
   for (const std::string& a : spec.aggregators) {
     try {
@@ -64,8 +67,7 @@ int evaluate_command(std::span<const std::string> args) {
       throw UsageError(std::string("--aggregators: ") + e.what());
     }
   }
-  if (spec.scenarios.empty() || spec.aggregators.empty())
-    throw UsageError("--scenarios and --aggregators need at least one name each");
+  if (spec.aggregators.empty()) throw UsageError("--aggregators needs at least one name");
   const double repeats = opts.number("repeats", 10);
   if (repeats < 1 || repeats > 10000 || repeats != std::floor(repeats))
     throw UsageError("option '--repeats' expects a whole number 1..10000");
@@ -90,6 +92,9 @@ int evaluate_command(std::span<const std::string> args) {
   const std::filesystem::path db = opts.get("db").value_or((out / "evaluation.db").string());
   const std::filesystem::path cdir = config_dir(opts);
   try {
+    if (spec.scenarios.empty()) spec.scenarios = sim::scenario_names(cdir);
+    if (spec.scenarios.empty())
+      throw std::runtime_error("no scenarios under " + (cdir / "scenarios").string());
     for (const std::string& s : spec.scenarios) sim::find_scenario(s, cdir);
     std::filesystem::create_directories(out);
   } catch (const std::exception& e) {

@@ -4,8 +4,10 @@
 #include <sstream>
 
 #include "server/cli/cli.hpp"
+#include "sim/arena.hpp"
 #include "sim/jpeg.hpp"
 #include "sim/render.hpp"
+#include "sim/scenario_rules.hpp"
 #include "sim/top_down.hpp"
 
 namespace crowddrone::server {
@@ -13,7 +15,7 @@ namespace crowddrone::server {
 namespace {
 
 constexpr OptionSpec render_options[] = {
-    {"scenario", "S", "figure-of-eight, dynamic-blocked-path, or a scenario file (required)"},
+    {"scenario", "S", "a scenario name (config/scenarios/S.json) or file (required)"},
     {"pose", "X,Y,Z,YAW", "the drone's pose (default: the scenario's start, at flight altitude)"},
     {"top-down", "", "draw the top-down map instead of the onboard camera"},
     {"trajectory", "FILE.csv",
@@ -24,9 +26,9 @@ constexpr OptionSpec render_options[] = {
     {"height", "PX", "camera height (default 480)"},
     {"fov", "DEG", "horizontal field of view (default 90)"},
     {"quality", "Q", "JPEG quality 1..100 (default 80)"},
-    {"next-ring", "ID", "figure of eight: the ring shown lit (default: the first ahead)"},
+    {"next-ring", "ID", "scenarios with rings: the ring shown lit (default: the first ahead)"},
     {"walls", "N",
-     "dynamic blocked path: show the walls of the first N triggers (default: "
+     "scenarios with triggers: show the walls of the first N triggers (default: "
      "those the trajectory fired, or none)"},
     {"seed", "N", "the run's seed, which picks each wall's third section (default 1)"},
     {"config-dir", "DIR", "where scenarios/*.json are"},
@@ -108,24 +110,23 @@ int render_command(std::span<const std::string> args) {
   if (!trajectory.empty()) pose = {trajectory.back().position_m, trajectory.back().yaw_rad};
   if (auto p = opts.get("pose")) pose = parse_pose(*p);
 
+  // The progress of a run starting at this pose (the ring ahead, say), by the scenario's rules.
   sim::Progress progress;
-  progress.next_ring = 0;
-  if (s.kind == sim::ScenarioKind::figure_of_eight) {
-    // The ring ahead, as an arena starting at this pose would track it.
+  {
     sim::Scenario at_pose = s;
     at_pose.start = pose.position.xy();
     at_pose.start_yaw_rad = pose.yaw;
-    progress.next_ring = sim::first_ring(at_pose);
-    if (auto id = opts.get("next-ring")) {
-      const double want = opts.number("next-ring", 0);
-      bool found = false;
-      for (std::size_t i = 0; i < s.path.size() && !found; ++i)
-        if (s.rings[static_cast<std::size_t>(s.path[i])].id == want) {
-          progress.next_ring = i;
-          found = true;
-        }
-      if (!found) throw UsageError("no ring has id " + *id);
-    }
+    s.rules().start(at_pose, progress);
+  }
+  if (auto id = opts.get("next-ring")) {
+    const double want = opts.number("next-ring", 0);
+    bool found = false;
+    for (std::size_t i = 0; i < s.path.size() && !found; ++i)
+      if (s.rings[static_cast<std::size_t>(s.path[i])].id == want) {
+        progress.next_ring = i;
+        found = true;
+      }
+    if (!found) throw UsageError("no ring has id " + *id);
   }
   const auto seed = static_cast<std::uint64_t>(opts.number("seed", 1));
   std::vector<sim::Vec2> trail;

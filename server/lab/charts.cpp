@@ -23,7 +23,7 @@ Image to_image(const cv::Mat& m) {
 }
 
 void text(cv::Mat& m, const std::string& s, cv::Point p, double scale = 0.45,
-          cv::Scalar c = {30, 30, 30}) {
+          const cv::Scalar& c = {30, 30, 30}) {
   cv::putText(m, s, p, cv::FONT_HERSHEY_SIMPLEX, scale, c, 1, cv::LINE_AA);
 }
 
@@ -142,9 +142,11 @@ Image line_chart(const std::string& title, const std::string& x_label, const std
   return to_image(m);
 }
 
-Image timeline(const std::string& title, const RunLog& log, double t0, double t1, double mark_t) {
+Image timeline(const std::string& title, std::span<const sim::VoteRecord> votes,
+               std::span<const sim::DecisionRecord> decisions, double t0, double t1,
+               double mark_t) {
   std::set<agg::MemberId> members;
-  for (const sim::VoteRecord& v : log.votes)
+  for (const sim::VoteRecord& v : votes)
     if (v.t_s >= t0 && v.t_s <= t1) members.insert(v.member);
   const int rows = static_cast<int>(members.size()) + 1;
   const int W = 900, left = 110, right = 20, top = 50, row_h = 28;
@@ -154,7 +156,7 @@ Image timeline(const std::string& title, const RunLog& log, double t0, double t1
   auto x_of = [&](double t) {
     return left + static_cast<int>((t - t0) / (t1 - t0) * (W - left - right));
   };
-  auto arrow = [&](int x, int y, int linear, int angular, cv::Scalar c) {
+  auto arrow = [&](int x, int y, int linear, int angular, const cv::Scalar& c) {
     // A small arrow for the action: up, down, left, right (and diagonals for Borda).
     const cv::Point from(x, y), to(x - 8 * angular, y - 8 * linear);
     if (linear == 0 && angular == 0)
@@ -167,7 +169,7 @@ Image timeline(const std::string& title, const RunLog& log, double t0, double t1
     const int y = top + r * row_h + row_h / 2;
     text(m, "member " + std::to_string(id), {10, y + 4}, 0.42);
     cv::line(m, {left, y}, {W - right, y}, cv::Scalar(235, 235, 235), 1);
-    for (const sim::VoteRecord& v : log.votes) {
+    for (const sim::VoteRecord& v : votes) {
       if (v.member != id || v.t_s < t0 || v.t_s > t1) continue;
       const agg::Decision d = agg::decision_of(v.action);
       arrow(x_of(v.t_s), y, d.linear, d.angular, series_colours[r % 8]);
@@ -177,7 +179,7 @@ Image timeline(const std::string& title, const RunLog& log, double t0, double t1
   const int y = top + r * row_h + row_h / 2;
   text(m, "decision", {10, y + 4}, 0.45, {0, 0, 0});
   cv::line(m, {left, y}, {W - right, y}, cv::Scalar(200, 200, 200), 1);
-  for (const sim::DecisionRecord& d : log.decisions)
+  for (const sim::DecisionRecord& d : decisions)
     if (d.t_s >= t0 && d.t_s <= t1)
       arrow(x_of(d.t_s), y, d.decision.linear, d.decision.angular, {0, 0, 0});
   const int mx = x_of(mark_t);

@@ -4,16 +4,16 @@
 #pragma once
 
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
 #include "sim/render.hpp"
-#include "sim/run_log.hpp"
+#include "sim/run_records.hpp"
 
 namespace crowddrone::server {
 
 using sim::Image;
-using sim::RunLog;
 
 struct Bar {
   std::string group;   ///< one cluster per group (a scenario)
@@ -35,6 +35,7 @@ Image line_chart(const std::string& title, const std::string& x_label, const std
 
 /// Votes per member (one row each) and the decisions, from t0 to t1, with a
 /// marker at `mark_t` (a wall appearing).
-Image timeline(const std::string& title, const RunLog& log, double t0, double t1, double mark_t);
+Image timeline(const std::string& title, std::span<const sim::VoteRecord> votes,
+               std::span<const sim::DecisionRecord> decisions, double t0, double t1, double mark_t);
 
 }  // namespace crowddrone::server

@@ -79,14 +79,18 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
                               const std::filesystem::path& db,
                               const std::function<void(int, int, double)>& progress) {
   { Store schema(db); }  // create or migrate it now; its writer thread ends here, before fork()
+  const std::vector<std::string> names =
+      spec.scenarios.empty() ? sim::scenario_names(config_dir) : spec.scenarios;
+  if (names.empty())
+    throw std::runtime_error("evaluate: no scenarios under " + (config_dir / "scenarios").string());
   std::vector<sim::Scenario> scenarios;
-  for (const std::string& name : spec.scenarios)
-    scenarios.push_back(sim::find_scenario(name, config_dir));
+  scenarios.reserve(names.size());
+  for (const std::string& name : names) scenarios.push_back(sim::find_scenario(name, config_dir));
   std::vector<double> points = spec.malicious;
   if (points.empty()) points = {-1};
   std::vector<Job> jobs;
   for (double f : points)
-    for (const std::string& s : spec.scenarios)
+    for (const std::string& s : names)
       for (int r = 0; r < spec.repeats; ++r)
         for (const std::string& a : spec.aggregators)
           jobs.push_back({s, a, f < 0 ? spec.crowd : sweep_crowd(spec.crowd, f, spec.flooder), r,
@@ -115,8 +119,7 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
              i += static_cast<std::size_t>(workers)) {
           const Job& j = jobs[i];
           const auto sc = static_cast<std::size_t>(
-              std::find(spec.scenarios.begin(), spec.scenarios.end(), j.scenario) -
-              spec.scenarios.begin());
+              std::find(names.begin(), names.end(), j.scenario) - names.begin());
           sim::SimulationSpec s = spec.base;
           s.aggregator = j.aggregator;
           s.crowd = sim::parse_crowd(j.crowd);
@@ -187,9 +190,8 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
   // Metrics from the stored logs: the same numbers `report` computes later.
   for (EvalRun& r : runs) {
     StoredRun s = load_run(db, r.run_id);
-    const auto sc = static_cast<std::size_t>(
-        std::find(spec.scenarios.begin(), spec.scenarios.end(), r.scenario) -
-        spec.scenarios.begin());
+    const auto sc =
+        static_cast<std::size_t>(std::find(names.begin(), names.end(), r.scenario) - names.begin());
     r.metrics = sim::compute_metrics(scenarios[sc], spec.base.arena.hold_s, s.duration_s, s.log);
     if (r.repeat == 0) r.log = std::move(s.log);
   }

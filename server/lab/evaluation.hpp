@@ -1,8 +1,8 @@
-// Batch evaluation: scenarios x aggregators x repeats of headless runs on a
-// pool of threads, with the same seed per repeat across aggregators (a paired
-// design), optionally swept over the fraction of malicious members; and the
-// report: tables of means with 95% intervals, pairwise Welch t-tests at a
-// Bonferroni-corrected level, runs.csv and PNG charts.
+// Batch evaluation: scenarios x aggregators x repeats of headless runs in
+// forked worker processes (ODE keeps global state, so threads would not be
+// deterministic), with the same seed per repeat across aggregators (a paired
+// design), optionally swept over the fraction of malicious members. The
+// report (report.hpp) turns the runs into tables, tests and charts.
 #pragma once
 
 #include <cstdint>
@@ -17,7 +17,7 @@
 namespace crowddrone::server {
 
 struct EvalSpec {
-  std::vector<std::string> scenarios = {"figure-of-eight", "dynamic-blocked-path"};
+  std::vector<std::string> scenarios;  ///< names or files; empty: every config/scenarios/*.json
   std::vector<std::string> aggregators = {"mob", "leader", "majority", "borda", "weighted-borda"};
   int repeats = 10;
   std::string crowd = "human:8";
@@ -25,8 +25,8 @@ struct EvalSpec {
   std::uint64_t seed = 1;
   std::vector<double> malicious;  ///< a sweep: fractions of the crowd made malicious (empty: none)
   bool flooder = false;           ///< the sweep adds one member voting at the rate limit
-  int jobs = 2;
-  sim::SimulationSpec base;  ///< params and arena settings shared by every run
+  int jobs = 2;                   ///< worker processes
+  sim::SimulationSpec base;       ///< params and arena settings shared by every run
 };
 
 /// One finished run.

@@ -5,12 +5,15 @@
 #include <cstdio>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <sstream>
 #include <stdexcept>
 
 #include "server/lab/charts.hpp"
 #include "server/lab/statistics.hpp"
+#include "sim/arena.hpp"
 #include "sim/jpeg.hpp"
+#include "sim/scenario_rules.hpp"
 #include "sim/top_down.hpp"
 
 namespace crowddrone::server {
@@ -51,6 +54,12 @@ const std::vector<MetricInfo>& paper_metrics() {
   return m;
 }
 
+const MetricInfo& paper_metric(std::string_view key) {
+  for (const MetricInfo& m : paper_metrics())
+    if (key == m.key) return m;
+  throw std::out_of_range("no paper metric '" + std::string(key) + "'");
+}
+
 void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path& dir,
                   const std::string& title, const std::filesystem::path& config_dir) {
   std::filesystem::create_directories(dir);
@@ -65,6 +74,18 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
     if (std::find(fractions.begin(), fractions.end(), r.malicious) == fractions.end())
       fractions.push_back(r.malicious);
   }
+  // Each scenario's rules, for what applies and what completion means.
+  std::map<std::string, sim::Scenario> loaded;
+  for (const std::string& s : scenarios) loaded.emplace(s, sim::find_scenario(s, config_dir));
+  auto rules = [&](const std::string& s) -> const sim::ScenarioRules& {
+    return loaded.at(s).rules();
+  };
+  auto group = [&](const std::string& s, const std::string& a, double f) {
+    std::vector<sim::Metrics> out;
+    for (const EvalRun& r : runs)
+      if (r.scenario == s && r.aggregator == a && r.malicious == f) out.push_back(r.metrics);
+    return out;
+  };
   auto values = [&](const std::string& s, const std::string& a, double f, const MetricInfo& m) {
     std::vector<double> v;
     for (const EvalRun& r : runs)
@@ -103,8 +124,7 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
   md << "Means with 95% confidence intervals (Student's t) over the repeats; pairwise Welch "
         "t-tests, significant (*) at the Bonferroni-corrected level p < 0.05 / "
      << pairs << " = " << alpha
-     << ". `n/a`: the metric does not apply (positional error and "
-        "time between rings are figure-of-eight metrics, reaction time a blocked-path one).\n\n";
+     << ". `n/a`: the metric does not apply to the scenario (or no run had a value).\n\n";
   for (double f : fractions) {
     for (const std::string& s : scenarios) {
       md << "## " << s;
@@ -118,20 +138,12 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
         md << "| " << a << " |";
         for (const MetricInfo& m : metrics)
           md << " " << mean_ci(stats::summarize(values(s, a, f, m))) << " |";
-        int n = 0, goals = 0, rings = 0;
+        const std::vector<sim::Metrics> in_group = group(s, a, f);
         std::vector<double> coll;
-        for (const EvalRun& r : runs)
-          if (r.scenario == s && r.aggregator == a && r.malicious == f) {
-            ++n;
-            goals += r.metrics.goal_reached ? 1 : 0;
-            rings += r.metrics.rings_passed;
-            coll.push_back(r.metrics.collisions);
-          }
-        if (s == "dynamic-blocked-path")
-          md << " " << goals << "/" << n << " |";
-        else
-          md << " " << rings << " rings |";
-        md << " " << mean_ci(stats::summarize(coll)) << " |\n";
+        coll.reserve(in_group.size());
+        for (const sim::Metrics& m : in_group) coll.push_back(m.collisions);
+        md << " " << rules(s).completion(in_group) << " | " << mean_ci(stats::summarize(coll))
+           << " |\n";
       }
       md << "\nSignificant differences (Welch, p < " << alpha << "):\n\n";
       bool any = false;
@@ -158,41 +170,34 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
 
   // The sweep: each aggregator against the fraction of malicious members.
   if (fractions.size() > 1) {
+    // Rows the scenarios' rules ask for: their sweep metrics, then their completion share.
     struct Row {
-      const char* title;
-      const char* scenario;
-      const char* file;
+      std::string title, file;
       std::function<std::optional<double>(const std::string&, double)> value;
     };
-    auto mean_of = [&](const std::string& sc, const std::string& a, double f, const MetricInfo& m) {
-      const auto v = values(sc, a, f, m);
-      return v.empty() ? std::optional<double>() : std::optional<double>(stats::summarize(v).mean);
-    };
-    auto completion = [&](const std::string& a, double f) -> std::optional<double> {
-      int n = 0, goals = 0;
-      for (const EvalRun& r : runs)
-        if (r.scenario == "dynamic-blocked-path" && r.aggregator == a && r.malicious == f) {
-          ++n;
-          goals += r.metrics.goal_reached ? 1 : 0;
-        }
-      return n > 0 ? std::optional<double>(static_cast<double>(goals) / n) : std::nullopt;
-    };
-    const std::vector<Row> rows = {
-        {"Positional error (m), figure of eight", "figure-of-eight", "sweep_positional_error.png",
-         [&](const std::string& a, double f) {
-           return mean_of("figure-of-eight", a, f, metrics[1]);
-         }},
-        {"Time between rings (s), figure of eight", "figure-of-eight",
-         "sweep_time_between_rings.png",
-         [&](const std::string& a, double f) {
-           return mean_of("figure-of-eight", a, f, metrics[0]);
-         }},
-        {"Completion (share of runs reaching the goal), blocked path", "dynamic-blocked-path",
-         "sweep_completion.png", completion},
-    };
+    std::vector<Row> rows;
+    for (const std::string& sc : scenarios) {
+      for (std::string_view key : rules(sc).sweep_metrics()) {
+        const MetricInfo* m = &paper_metric(key);
+        rows.push_back({std::string(m->title) + " (" + m->unit + "), " + sc,
+                        "sweep_" + sc + "_" + m->key + ".png",
+                        [&, sc, m](const std::string& a, double f) -> std::optional<double> {
+                          const auto v = values(sc, a, f, *m);
+                          if (v.empty()) return std::nullopt;
+                          return stats::summarize(v).mean;
+                        }});
+      }
+      rows.push_back({"Completion (share of runs that completed), " + sc,
+                      "sweep_" + sc + "_completion.png", [&, sc](const std::string& a, double f) {
+                        return rules(sc).completion_share(group(sc, a, f));
+                      }});
+    }
     md << "## Sweep: malicious fraction\n\n";
     for (const Row& row : rows) {
-      if (std::find(scenarios.begin(), scenarios.end(), row.scenario) == scenarios.end()) continue;
+      bool any = false;  // a row of n/a only (a kind no run can complete) is left out
+      for (const std::string& a : aggregators)
+        for (double f : fractions) any = any || row.value(a, f).has_value();
+      if (!any) continue;
       md << "### " << row.title << "\n\n| aggregator |";
       for (double f : fractions) md << " " << f << " |";
       md << "\n|---|";
@@ -217,7 +222,7 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
   }
 
   // Charts: one bar chart per metric (Figure 3), top-down trajectories, and
-  // the votes around the first DBP wall (Figure 4).
+  // the votes around the first wall that appeared (Figure 4).
   md << "## Charts\n\n";
   for (const MetricInfo& m : metrics) {
     for (double f : fractions) {
@@ -237,27 +242,26 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
     if (r.repeat != 0 || r.log.samples.empty() ||
         (r.malicious >= 0 && r.malicious != fractions.front()))
       continue;
-    const sim::Scenario sc = sim::find_scenario(r.scenario, config_dir);
+    const sim::Scenario& sc = loaded.at(r.scenario);
     std::vector<sim::Vec2> trail;
     for (const sim::Sample& x : r.log.samples) trail.push_back(x.position_m.xy());
     sim::Progress p;
     p.walls = sim::walls_along(sc, trail, r.seed);
     sim::Image im;
-    sim::TopDownMap(sc, sc.kind == sim::ScenarioKind::figure_of_eight ? 40 : 20)
+    sim::TopDownMap(sc, sc.rules().map_px_per_m())
         .draw(p, trail, sim::TopDownMap::DronePose{trail.back(), r.log.samples.back().yaw_rad}, im);
     const std::string name = "trajectory_" + r.scenario + "_" + r.aggregator + ".png";
     sim::write_image((dir / name).string(), im);
     md << "![" << r.scenario << " " << r.aggregator << "](" << name << ")\n";
-    if (sc.kind == sim::ScenarioKind::dynamic_blocked_path)
-      for (const sim::Event& e : r.log.events)
-        if (e.kind == sim::EventKind::wall_spawned) {
-          const std::string tl = "timeline_" + r.aggregator + ".png";
-          sim::write_image((dir / tl).string(),
-                           timeline(r.aggregator + ": votes and decisions around a wall", r.log,
-                                    e.t_s - 4, e.t_s + 6, e.t_s));
-          md << "![timeline " << r.aggregator << "](" << tl << ")\n";
-          break;
-        }
+    for (const sim::Event& e : r.log.events)
+      if (e.kind == sim::EventKind::wall_spawned) {
+        const std::string tl = "timeline_" + r.aggregator + ".png";
+        sim::write_image((dir / tl).string(),
+                         timeline(r.aggregator + ": votes and decisions around a wall", r.log.votes,
+                                  r.log.decisions, e.t_s - 4, e.t_s + 6, e.t_s));
+        md << "![timeline " << r.aggregator << "](" << tl << ")\n";
+        break;
+      }
   }
   std::ofstream out(dir / "report.md");
   out << md.str();

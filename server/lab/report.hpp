@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "server/lab/evaluation.hpp"
@@ -21,6 +22,8 @@ struct MetricInfo {
   std::optional<double> (*get)(const sim::Metrics&);
 };
 const std::vector<MetricInfo>& paper_metrics();
+/// The paper metric with this key. Throws std::out_of_range for an unknown key.
+const MetricInfo& paper_metric(std::string_view key);
 
 /// Writes report.md, runs.csv and the PNG charts into `dir` (created).
 /// `title` heads the report. Throws std::runtime_error when a file cannot be written.

@@ -1,6 +1,7 @@
 // The statistics of the evaluation report: means with 95% confidence
 // intervals (Student's t), and Welch's two-sample t-test with its p-value,
-// as the paper's comparisons use. Pure functions; no I/O.
+// as the paper's comparisons use. Pure functions; no I/O. The t
+// distribution comes from Boost.Math (header-only).
 #pragma once
 
 #include <span>
@@ -26,11 +27,15 @@ struct Welch {
 /// with no variance at all, p is 1 for equal means and 0 otherwise.
 Welch welch(std::span<const double> a, std::span<const double> b);
 
-/// Student's t distribution: P(T <= t) with `df` degrees of freedom (df > 0).
+// Student's t distribution with `df` degrees of freedom, from Boost.Math.
+// Outside the domain (df <= 0 or NaN, q outside (0, 1)) Boost's default
+// policy throws (std::domain_error, std::overflow_error).
+
+/// P(T <= t).
 double t_cdf(double t, double df);
+/// P(T > t), computed as the complement so that tiny tails keep their precision.
+double t_tail(double t, double df);
 /// The q-quantile of Student's t (0 < q < 1).
 double t_quantile(double q, double df);
-/// The regularized incomplete beta function I_x(a, b).
-double incomplete_beta(double x, double a, double b);
 
 }  // namespace crowddrone::server::stats

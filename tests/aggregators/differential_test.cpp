@@ -1,7 +1,9 @@
 // Every aggregator against its naive reference over random vote streams.
 #include <catch2/catch.hpp>
 #include <cstdlib>
+#include <span>
 #include <sstream>
+#include <string_view>
 
 #include "tests/aggregators/reference.hpp"
 #include "tests/aggregators/streams.hpp"
@@ -56,16 +58,39 @@ std::uint64_t stream_count() {
   return env != nullptr ? std::strtoull(env, nullptr, 10) : 10'000;
 }
 
+// The aggregators under test: every name the registry knows, so that a new
+// aggregator cannot go untested. "" when each has a naive reference, else
+// what is missing.
+std::string missing_references(std::span<const std::string_view> names) {
+  std::string missing;
+  for (std::string_view name : names)
+    if (!ref::Reference::has_reference(name))
+      missing += (missing.empty() ? "" : ", ") + std::string(name);
+  if (missing.empty()) return {};
+  return "no naive reference in tests/aggregators/reference.cpp for the registered aggregator(s) " +
+         missing + ": write one, from the equations, before registering it";
+}
+
+TEST_CASE("every registered aggregator has a naive reference", "[aggregators]") {
+  REQUIRE(agg::aggregator_names().size() >= 5);
+  const std::string missing = missing_references(agg::aggregator_names());
+  if (!missing.empty()) FAIL(missing);
+  // The check itself can fail: a name without a reference is reported.
+  const std::string_view with_new[] = {"mob", "kemeny"};
+  CHECK_THAT(missing_references(with_new), Catch::Contains("aggregator(s) kemeny"));
+}
+
 TEST_CASE("every aggregator matches its naive reference on 10,000 random streams",
           "[aggregators]") {
-  const char* names[] = {"mob", "leader", "majority", "borda", "weighted-borda"};
+  const std::span<const std::string_view> names = agg::aggregator_names();
+  if (const std::string missing = missing_references(names); !missing.empty()) FAIL(missing);
   const std::uint64_t streams = stream_count();
   REQUIRE(streams >= 100);
   std::size_t events = 0;
   for (std::uint64_t seed = 1; seed <= streams; ++seed) {
     const ref::Stream s = ref::random_stream(seed);
     events += s.events.size();
-    for (const char* name : names) {
+    for (std::string_view name : names) {
       const std::string diff = compare(name, s);
       if (!diff.empty()) {
         INFO("seed " << seed << ", crowd " << s.crowd << ", window " << s.params.window_s

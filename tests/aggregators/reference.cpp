@@ -38,19 +38,22 @@ int component(const double score[3]) {
 
 }  // namespace
 
+std::optional<Reference::Kind> Reference::kind_of(std::string_view name) {
+  if (name == "mob") return Kind::mob;
+  if (name == "leader") return Kind::leader;
+  if (name == "majority") return Kind::majority;
+  if (name == "borda") return Kind::borda;
+  if (name == "weighted-borda") return Kind::weighted_borda;
+  return std::nullopt;
+}
+
+bool Reference::has_reference(std::string_view name) { return kind_of(name).has_value(); }
+
 Reference::Reference(std::string_view name, agg::Params p) : p_(p) {
-  if (name == "mob")
-    kind_ = Kind::mob;
-  else if (name == "leader")
-    kind_ = Kind::leader;
-  else if (name == "majority")
-    kind_ = Kind::majority;
-  else if (name == "borda")
-    kind_ = Kind::borda;
-  else if (name == "weighted-borda")
-    kind_ = Kind::weighted_borda;
-  else
-    throw std::invalid_argument("reference: unknown aggregator");
+  const std::optional<Kind> k = kind_of(name);
+  if (!k)
+    throw std::invalid_argument("reference: no naive reference for '" + std::string(name) + "'");
+  kind_ = *k;
 }
 
 std::optional<double> Reference::weight(MemberId m) const {

@@ -28,8 +28,12 @@ struct TimedDecision {
 
 class Reference {
  public:
-  /// name: mob, leader, majority, borda or weighted-borda.
+  /// name: mob, leader, majority, borda or weighted-borda (those of has_reference).
+  /// Throws std::invalid_argument for another name.
   Reference(std::string_view name, agg::Params p);
+
+  /// Whether a naive reference exists for the aggregator called `name`.
+  static bool has_reference(std::string_view name);
 
   void vote(double t_s, MemberId m, Action a, std::vector<TimedDecision>& out);
   void leave(double t_s, MemberId m, std::vector<TimedDecision>& out);
@@ -47,6 +51,7 @@ class Reference {
     bool leave;
   };
   enum class Kind { mob, leader, majority, borda, weighted_borda };
+  static std::optional<Kind> kind_of(std::string_view name);
 
   void boundary(double T_s, std::vector<TimedDecision>& out);
   void majority_boundary(double T_s);

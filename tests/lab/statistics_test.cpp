@@ -33,8 +33,16 @@ TEST_CASE("Student's t quantiles and tails match the tables", "[stats]") {
   for (double df : {2.5, 5.882, 17.0})
     for (double t : {0.3, 1.0, 2.0, 4.0})
       CHECK(2 * (1 - t_cdf(t, df)) == Approx(two_sided_by_integration(t, df)).margin(1e-8));
-  CHECK(incomplete_beta(0.5, 2, 2) == Approx(0.5));
-  CHECK(incomplete_beta(0.3, 1, 1) == Approx(0.3));  // I_x(1,1) = x
+  // Closed forms: df = 1 is Cauchy, P(T <= t) = 1/2 + atan(t)/pi; df = 2 has
+  // P(T <= t) = 1/2 + t / (2 sqrt(2 + t^2)).
+  for (double t : {-3.0, -0.5, 0.7, 2.0, 10.0}) {
+    CHECK(t_cdf(t, 1) == Approx(0.5 + std::atan(t) / M_PI).margin(1e-12));
+    CHECK(t_cdf(t, 2) == Approx(0.5 + t / (2 * std::sqrt(2 + t * t))).margin(1e-12));
+    CHECK(t_tail(t, 2) == Approx(1 - t_cdf(t, 2)).margin(1e-12));
+  }
+  // The tail keeps its precision where 1 - cdf would round to 0.
+  CHECK(t_tail(40, 30) > 0);
+  CHECK(t_tail(40, 30) < 1e-25);
 }
 
 TEST_CASE("mean and 95% confidence interval", "[stats]") {

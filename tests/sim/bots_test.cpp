@@ -1,8 +1,10 @@
 // Simulated crowd members: the crowd spec, and what each kind decides.
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 
 #include "sim/bots.hpp"
+#include "sim/simulation.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::sim;
@@ -44,7 +46,7 @@ TEST_CASE("crowd specs", "[sim]") {
 
 TEST_CASE("an optimal member votes forward on course and turns towards the path", "[sim]") {
   Scenario s;
-  s.kind = ScenarioKind::dynamic_blocked_path;
+  s.kind = "dynamic-blocked-path";
   s.interior = {-2, 42, -11, 11};
   s.start = {0, 0};
   s.goal = {40, 0};
@@ -63,7 +65,7 @@ TEST_CASE("an optimal member votes forward on course and turns towards the path"
 
 TEST_CASE("an optimal member aims for the gap in a wall that has appeared", "[sim]") {
   Scenario s;
-  s.kind = ScenarioKind::dynamic_blocked_path;
+  s.kind = "dynamic-blocked-path";
   s.interior = {-2, 42, -11, 11};
   s.goal = {40, 0};
   Progress progress;
@@ -80,7 +82,7 @@ TEST_CASE("an optimal member aims for the gap in a wall that has appeared", "[si
 
 TEST_CASE("members wait U(0.2, 2.0) s between votes, and idle members never vote", "[sim]") {
   Scenario s;
-  s.kind = ScenarioKind::dynamic_blocked_path;
+  s.kind = "dynamic-blocked-path";
   s.goal = {40, 0};
   Progress progress;
   const DroneState d = facing({0, 0}, 0.0);
@@ -108,7 +110,7 @@ TEST_CASE("members wait U(0.2, 2.0) s between votes, and idle members never vote
 
 TEST_CASE("a random member votes every action about equally often", "[sim]") {
   Scenario s;
-  s.kind = ScenarioKind::dynamic_blocked_path;
+  s.kind = "dynamic-blocked-path";
   Progress progress;
   const DroneState d = facing({0, 0}, 0.0);
   Bot bot(BotKind::random, 5);
@@ -117,4 +119,59 @@ TEST_CASE("a random member votes every action about equally often", "[sim]") {
     if (auto a = bot.poll(i * 0.001, {s, progress, d})) counts[agg::index(*a)] += 1;
   const int total = counts[0] + counts[1] + counts[2] + counts[3];
   for (int c : counts) CHECK(c == Approx(total / 4.0).epsilon(0.15));
+}
+
+TEST_CASE("simulated humans who leave during a long pause reach the aggregator as departures",
+          "[sim]") {
+  // Records every departure, and each snapshot's view of the members.
+  struct Watch final : ArenaObserver {
+    std::vector<Event> left;
+    std::vector<VoteRecord> votes;
+    std::vector<std::pair<double, agg::Snapshot>> snapshots;
+    void on_event(const Event& e) override {
+      if (e.kind == EventKind::member_left) left.push_back(e);
+    }
+    void on_vote(const VoteRecord& v) override { votes.push_back(v); }
+    void on_weights(double t_s, const agg::Snapshot& s) override { snapshots.emplace_back(t_s, s); }
+  } watch;
+  const Scenario s = find_scenario("figure-of-eight", CROWDDRONE_CONFIG_DIR);
+  SimulationSpec spec;
+  spec.aggregator = "majority";
+  spec.crowd = parse_crowd("human:8");
+  spec.duration_s = 240;
+  spec.arena.seed = 3;
+  spec.arena.weights_every_s = 0.5;
+  simulate(s, spec, &watch);
+  REQUIRE_FALSE(watch.left.empty());
+
+  // While a member is away (after leaving, before voting again) every snapshot
+  // shows them disconnected; once they vote again, connected.
+  int away_seen = 0, back_seen = 0;
+  for (const Event& e : watch.left) {
+    const auto member = static_cast<agg::MemberId>(e.index);
+    double back_s = 1e9;  // their next vote
+    for (const VoteRecord& v : watch.votes)
+      if (v.member == member && v.t_s > e.t_s) {
+        back_s = v.t_s;
+        break;
+      }
+    CHECK(back_s - e.t_s > HumanModel{}.leave_after_s - 1.0);  // a long pause, not a blink
+    for (const auto& [t, snap] : watch.snapshots) {
+      if (t <= e.t_s) continue;
+      auto m = std::find_if(snap.members.begin(), snap.members.end(),
+                            [&](const agg::Snapshot::Member& x) { return x.id == member; });
+      if (m == snap.members.end()) continue;  // left before ever voting
+      const bool connected = m->connected;
+      if (t < back_s) {
+        CHECK_FALSE(connected);
+        ++away_seen;
+      } else {
+        CHECK(connected);
+        ++back_seen;
+        break;
+      }
+    }
+  }
+  CHECK(away_seen > 10);
+  CHECK(back_seen > 0);
 }

@@ -13,7 +13,7 @@ Scenario square() {
   // A figure-of-eight-kind scenario whose optimal path is the square
   // (0,0) (4,0) (4,4) (0,4), closed.
   Scenario s;
-  s.kind = ScenarioKind::figure_of_eight;
+  s.kind = "figure-of-eight";
   for (int i = 0; i < 4; ++i)
     s.rings.push_back({i + 1, {i == 1 || i == 2 ? 4.0 : 0.0, i >= 2 ? 4.0 : 0.0, 1.3}, 0});
   s.path = {0, 1, 2, 3};
@@ -44,7 +44,7 @@ TEST_CASE("positional error is the time-weighted mean distance from the path", "
   CHECK(*compute_metrics(square(), 1.0, 1, log).positional_error_m == Approx(0.5));
   // The blocked path has no positional error (its optimal path depends on the walls).
   Scenario dbp = square();
-  dbp.kind = ScenarioKind::dynamic_blocked_path;
+  dbp.kind = "dynamic-blocked-path";
   CHECK_FALSE(compute_metrics(dbp, 1.0, 1, log).positional_error_m);
 }
 
@@ -105,7 +105,7 @@ TEST_CASE("reaction time: from a wall appearing until the heading has turned 20 
                 // 0.25 rad more before the log ends.
                 {9.5, EventKind::wall_spawned, 1, "{}"}};
   Scenario dbp = square();
-  dbp.kind = ScenarioKind::dynamic_blocked_path;
+  dbp.kind = "dynamic-blocked-path";
   const Metrics m = compute_metrics(dbp, 1.0, 10, log);
   CHECK(m.walls_spawned == 2);
   CHECK(m.walls_reacted == 1);

@@ -3,6 +3,7 @@
 #include <thread>
 
 #include "sim/jpeg.hpp"
+#include "sim/kinds/dynamic_blocked_path.hpp"
 #include "sim/render.hpp"
 #include "sim/top_down.hpp"
 
@@ -117,7 +118,7 @@ TEST_CASE("after a DBP wall spawns its colour appears ahead", "[render]") {
   Image before, after;
   renderer().render(s, p, pose, before);
   CHECK(count_centre(before, 0.3, magenta) == 0);
-  for (const Box& b : s.wall_sections(s.triggers[0], 0.0, 0)) p.walls.push_back(b);
+  for (const Box& b : wall_sections(s, s.triggers[0], 0.0, 0)) p.walls.push_back(b);
   renderer().render(s, p, pose, after);
   CHECK(count_centre(after, 0.3, magenta) > 0.9 * 192 * 144);
   // The goal is visible far down the corridor before the wall hides it.
@@ -221,7 +222,7 @@ TEST_CASE("the top-down map puts the drone marker, rings and walls where they ar
   const Scenario dbp = find_scenario("dynamic-blocked-path", config);
   const TopDownMap dmap(dbp, 20);
   Progress q;
-  for (const Box& b : dbp.wall_sections(dbp.triggers[0], 0.0, 1)) q.walls.push_back(b);
+  for (const Box& b : wall_sections(dbp, dbp.triggers[0], 0.0, 1)) q.walls.push_back(b);
   dmap.draw(q, {}, std::nullopt, im);
   const MapPixel w = dmap.pixel_of({9.0, 0.0});
   CHECK(magenta(at(im, w.x, w.y)));
