@@ -27,13 +27,6 @@ struct ScenarioError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-/// Transitional, for server/live/live_run.cpp only, until it asks
-/// next_ring_id() (sim/scenario_rules.hpp) instead; nothing else may use
-/// these names. Remove them with that change.
-namespace ScenarioKind {
-inline constexpr std::string_view figure_of_eight = "figure-of-eight";
-}  // namespace ScenarioKind
-
 struct Ring {
   int id = 0;
   Vec3 centre;

@@ -5,6 +5,7 @@
 
 #include "server/live/log.hpp"
 #include "server/store/run_params.hpp"
+#include "sim/scenario_rules.hpp"
 
 namespace crowddrone::server {
 
@@ -183,12 +184,12 @@ void LiveRun::publish(const sim::Arena& arena) {
   s.yaw_rad = d.yaw_rad();
   s.executing = arena.executing();
   s.scenario = scenario_.name;
-  s.rings_passed = p.rings_passed;
-  if (!scenario_.rings.empty() && p.next_ring < scenario_.path.size())
-    s.next_ring = scenario_.rings[static_cast<std::size_t>(scenario_.path[p.next_ring])].id;
+  const sim::ProgressSummary summary = sim::summarize(scenario_, p);  // the kind's own words
+  s.rings_passed = summary.rings_passed;
+  s.next_ring = summary.next_ring_id;
   s.distance_m = arena.distance_to_target_m();
-  s.walls = static_cast<int>(std::count(p.fired.begin(), p.fired.end(), true));
-  s.collisions = p.collisions;
+  s.walls = summary.walls_spawned;
+  s.collisions = summary.collisions;
   s.finished = arena.finished();
   st->progress = p;
   const agg::Snapshot snap = arena.aggregator().snapshot();
