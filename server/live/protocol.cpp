@@ -75,14 +75,20 @@ StateEncoder::StateEncoder(const State& s) {
 
 std::string StateEncoder::encode(const std::optional<You>& you) {
   ordered_json& slot = message_["you"];
-  if (you)
-    slot = ordered_json{{"id", you->id},
-                        {"last_vote", you->last_vote ? ordered_json(agg::to_string(*you->last_vote))
-                                                     : ordered_json(nullptr)},
-                        {"weight", std::round(you->weight * 1e4) / 1e4},
-                        {"leader", you->leader}};
-  else
+  if (!you) {
     slot = nullptr;
+    return message_.dump();
+  }
+  // Set in place: the object's members stay allocated from one worker to the next.
+  if (!slot.is_object())
+    slot = ordered_json{{"id", 0}, {"last_vote", nullptr}, {"weight", 0.0}, {"leader", false}};
+  slot["id"] = you->id;
+  if (you->last_vote)
+    slot["last_vote"] = agg::to_string(*you->last_vote);
+  else
+    slot["last_vote"] = nullptr;
+  slot["weight"] = std::round(you->weight * 1e4) / 1e4;
+  slot["leader"] = you->leader;
   return message_.dump();
 }
 
