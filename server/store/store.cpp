@@ -123,7 +123,6 @@ std::array<sqlite::Statement, sizeof...(I)> prepare_inserts(sqlite::Connection& 
 
 }  // namespace
 
-
 /// The open file: its connection, one prepared insert per row kind (indexed
 /// like rows::Row), and which files the database, its -wal and -shm were
 /// when opened.
