@@ -4,6 +4,7 @@
 // pause, never the end of the loop.
 #include "server/live/listener.hpp"
 
+#include <atomic>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/redirect_error.hpp>
@@ -25,7 +26,9 @@ using tcp = net::ip::tcp;
 }  // namespace
 
 struct Listener::Impl {
+  static constexpr int max_refusing = 16;  // 503s being written at once
   Config config;
+  std::atomic<int> refusing{0};
   net::io_context ioc;
   tcp::acceptor acceptor;
   SessionContext ctx;
@@ -47,8 +50,20 @@ struct Listener::Impl {
 
   // Past the limit: a complete 503 (Beast sets its length), then a short
   // drain of what the client sent so that closing does not reset the answer.
-  static net::awaitable<void> refuse(tcp::socket socket) {
-    beast::tcp_stream stream(std::move(socket));
+  // Plain socket operations under one deadline: nothing here waits long.
+  static net::awaitable<void> refuse(tcp::socket accepted, std::atomic<int>& refusing) {
+    struct InFlight {
+      std::atomic<int>& n;
+      ~InFlight() { n.fetch_sub(1); }
+    } in_flight{refusing};
+    // Shared with the deadline's handler, which may run after this frame ends.
+    const auto socket = std::make_shared<tcp::socket>(std::move(accepted));
+    net::steady_timer deadline(socket->get_executor());
+    deadline.expires_after(std::chrono::seconds(1));
+    deadline.async_wait(
+        [weak = std::weak_ptr<tcp::socket>(socket)](const boost::system::error_code& e) {
+          if (auto s = weak.lock(); s && !e) s->cancel();
+        });
     http::response<http::string_body> res{http::status::service_unavailable, 11};
     res.set(http::field::content_type, "text/plain; charset=utf-8");
     res.set(http::field::retry_after, "5");
@@ -56,14 +71,12 @@ struct Listener::Impl {
     res.body() = "server is at capacity\n";
     res.prepare_payload();
     boost::system::error_code ec;
-    stream.expires_after(std::chrono::seconds(2));
-    co_await http::async_write(stream, res, net::redirect_error(use_awaitable, ec));
-    if (ec) co_return;
-    stream.socket().shutdown(tcp::socket::shutdown_send, ec);
+    co_await http::async_write(*socket, res, net::redirect_error(use_awaitable, ec));
+    if (!ec) socket->shutdown(tcp::socket::shutdown_send, ec);
     char sink[1024];
-    stream.expires_after(std::chrono::seconds(1));
     while (!ec)
-      co_await stream.async_read_some(net::buffer(sink), net::redirect_error(use_awaitable, ec));
+      co_await socket->async_read_some(net::buffer(sink), net::redirect_error(use_awaitable, ec));
+    deadline.cancel();
   }
 
   net::awaitable<void> listen() {
@@ -93,7 +106,16 @@ struct Listener::Impl {
         if (ctx.counters.refused.fetch_add(1) % 1000 == 0)
           log().warn("refused a client: {} connections is server.max_connections ({} refused)",
                      config.server.max_connections, ctx.counters.refused.load());
-        net::co_spawn(ex, refuse(std::move(socket)), LogCompletion{"refuse"});
+        // A few refusals at a time get their 503; past that, a flood of
+        // clients is closed at once, so that refusing cannot use up the
+        // descriptors the limit keeps in reserve.
+        if (refusing.fetch_add(1) >= max_refusing) {
+          refusing.fetch_sub(1);
+          boost::system::error_code ignored;
+          socket.close(ignored);
+          continue;
+        }
+        net::co_spawn(ex, refuse(std::move(socket), refusing), LogCompletion{"refuse"});
         continue;
       }
       net::co_spawn(ex, serve_http(ctx, beast::tcp_stream(std::move(socket))),
