@@ -158,7 +158,11 @@ void apply(Config& c, const std::string& key, const json& v, const std::string& 
       throw ConfigError(where + key + ": " + e.what());
     }
     if (key.rfind("run.", 0) == 0) {
-      if (std::string why = check_run(next); !why.empty()) throw ConfigError(where + "run." + why);
+      if (std::string why = check_run(next); !why.empty()) {
+        std::string message = where + "run.";
+        message += why;
+        throw ConfigError(message);
+      }
     }
     c = std::move(next);
     return;

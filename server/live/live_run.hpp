@@ -155,7 +155,6 @@ class LiveRun {
 
   std::unordered_map<agg::MemberId, agg::Action> last_votes_;  // control loop only
   StoreStats watched_;                                         // control loop only
-  std::uint64_t watched_failed_before_ = 0;                    // control loop only
 
   Config config_;
   const sim::Scenario& scenario_;
