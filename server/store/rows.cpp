@@ -90,4 +90,46 @@ void RunEnd::bind(sqlite::Statement& s) const {
   s.bind(4, run);
 }
 
+void AssignmentSeen::bind(sqlite::Statement& s) const {
+  s.bind(1, assignment);
+  s.bind(2, worker);
+  s.bind(3, hit);
+  s.bind(4, submit_to);
+  s.bind(5, at);
+  s.bind(6, at);
+  s.bind(7, phase);
+  s.bind(8, code);
+  s.bind(9, base_usd);
+  s.bind(10, waiting_usd_per_min);
+  s.bind(11, min_votes_per_min);
+}
+
+void PhaseChange::bind(sqlite::Statement& s) const {
+  s.bind(1, assignment);
+  s.bind(2, at);
+  s.bind(3, phase);
+  s.bind(4, reason);
+  if (exit_status.empty())
+    s.bind(5, std::nullopt);
+  else
+    s.bind(5, exit_status);
+}
+
+void Seen::bind(sqlite::Statement& s) const {
+  s.bind(1, at);
+  s.bind(2, assignment);
+}
+
+void AssignmentRun::bind(sqlite::Statement& s) const {
+  s.bind(1, assignment);
+  s.bind(2, run);
+  s.bind(3, member);
+}
+
+void Ban::bind(sqlite::Statement& s) const {
+  s.bind(1, worker);
+  s.bind(2, at);
+  s.bind(3, reason);
+}
+
 }  // namespace crowddrone::server::rows

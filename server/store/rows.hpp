@@ -5,7 +5,9 @@
 // Workload: built on the producers' threads (the control loop, the sessions)
 // at up to ~20,000 a second, moved into the store's queue, bound once on the
 // writer thread. Mostly trajectory samples, votes and decisions; the others
-// are rare. Times are run time in seconds (t = 0 when the run started).
+// are rare. Times are run time in seconds (t = 0 when the run started),
+// except in the study's rows (AssignmentSeen ... Ban), whose times are unix
+// seconds (UTC, fractional): an assignment outlives the runs it flies in.
 #pragma once
 
 #include <cstdint>
@@ -132,9 +134,84 @@ struct RunEnd {
   void bind(sqlite::Statement& s) const;
 };
 
+// The study's rows (issue 10): an assignment's life and who is banned. The
+// pay owed is computed from these by the `pay` view (store.cpp), never kept
+// in memory.
+
+/// An assignment seen for the first time; later sightings change nothing
+/// (INSERT OR IGNORE): first_seen_at and the pay rules stay those of the first.
+/// `phase` only seeds assignments.phase: every phase, the first one too, must
+/// be logged as a PhaseChange for the pay view to count its time.
+struct AssignmentSeen {
+  std::string assignment;  ///< MTurk assignmentId
+  std::string worker;      ///< MTurk workerId
+  std::string hit;         ///< MTurk hitId
+  std::string submit_to;   ///< turkSubmitTo as given (may be "")
+  double at = 0;           ///< unix seconds: first_seen_at and last_seen_at
+  std::string phase;
+  std::string code;  ///< the completion code the page submits
+  double base_usd = 0;
+  double waiting_usd_per_min = 0;
+  double min_votes_per_min = 0;  ///< accepted votes a minute of flying to earn base_usd
+
+  static constexpr std::string_view sql =
+      "INSERT OR IGNORE INTO assignments (assignment, worker, hit, submit_to, first_seen_at, "
+      "last_seen_at, phase, code, base_usd, waiting_usd_per_min, min_votes_per_min) "
+      "VALUES (?,?,?,?,?,?,?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// An assignment entered `phase` at `at` (unix seconds). A trigger keeps
+/// assignments.phase, and with an exit status also exit_status and ended_at.
+struct PhaseChange {
+  std::string assignment;
+  double at = 0;
+  std::string phase;        ///< preview, lobby, called, flying, done, away, dropped, blocked
+  std::string reason;       ///< why (accepted, call, confirmed, missed_call, ...)
+  std::string exit_status;  ///< completed, lobby_timeout, ... when it ends; empty: NULL
+
+  static constexpr std::string_view sql =
+      "INSERT INTO phases (assignment, at, phase, reason, exit_status) VALUES (?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// A heartbeat: the assignment was present at `at` (unix seconds). Never
+/// moves last_seen_at back (rows from two sessions may interleave).
+struct Seen {
+  std::string assignment;
+  double at = 0;
+
+  static constexpr std::string_view sql =
+      "UPDATE assignments SET last_seen_at = MAX(last_seen_at, ?) WHERE assignment = ?";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// The assignment flew in `run` as member `member` (the votes' worker column).
+/// Logging the same (assignment, run) again replaces the member.
+struct AssignmentRun {
+  std::string assignment;
+  std::int64_t run = 0;
+  std::int64_t member = 0;
+
+  static constexpr std::string_view sql =
+      "INSERT OR REPLACE INTO assignment_runs (assignment, run, member) VALUES (?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// A banned worker; banning again replaces the time and reason.
+struct Ban {
+  std::string worker;  ///< MTurk workerId
+  double at = 0;       ///< unix seconds
+  std::string reason;
+
+  static constexpr std::string_view sql =
+      "INSERT OR REPLACE INTO bans (worker, at, reason) VALUES (?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
 /// Every kind the store queues. The writer prepares one statement per
 /// alternative, in this order, and binds a row with std::visit.
-using Row =
-    std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event, RunEnd>;
+using Row = std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event,
+                         RunEnd, AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban>;
 
 }  // namespace crowddrone::server::rows

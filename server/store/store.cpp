@@ -2,6 +2,7 @@
 // and its chunked commits, and what happens when the file goes away.
 #include "server/store/store.hpp"
 
+#include <openssl/rand.h>
 #include <sqlite3.h>
 #include <sys/stat.h>
 
@@ -81,6 +82,95 @@ CREATE INDEX weights_run_t ON weights (run, t);
 CREATE INDEX trajectory_run_t ON trajectory (run, t);
 CREATE INDEX events_run_t ON events (run, t);
 )sql",
+    // 1 -> 2: the study (issue 10). Times are unix seconds (UTC, fractional).
+    R"sql(
+CREATE TABLE assignments (
+  assignment           TEXT PRIMARY KEY,   -- MTurk assignmentId
+  worker               TEXT NOT NULL,      -- MTurk workerId
+  hit                  TEXT NOT NULL,      -- MTurk hitId
+  submit_to            TEXT NOT NULL,      -- turkSubmitTo as given (may be '')
+  first_seen_at        REAL NOT NULL,
+  last_seen_at         REAL NOT NULL,      -- the last heartbeat
+  phase                TEXT NOT NULL,      -- the current phase (kept by phases_keep_assignment)
+  exit_status          TEXT,               -- completed, lobby_timeout, ... (by the trigger)
+  ended_at             REAL,               -- when the exit status was set (by the trigger)
+  code                 TEXT NOT NULL,      -- the completion code
+  base_usd             REAL NOT NULL,      -- the study's pay rules when first seen
+  waiting_usd_per_min  REAL NOT NULL,
+  min_votes_per_min    REAL NOT NULL
+);
+CREATE TABLE phases (
+  id           INTEGER PRIMARY KEY,
+  assignment   TEXT NOT NULL,
+  at           REAL NOT NULL,
+  phase        TEXT NOT NULL,              -- preview, lobby, called, flying, done, away, ...
+  reason       TEXT NOT NULL,              -- accepted, call, confirmed, missed_call, ...
+  exit_status  TEXT                        -- set when the phase ends the assignment
+);
+CREATE TRIGGER phases_keep_assignment AFTER INSERT ON phases
+BEGIN
+  UPDATE assignments SET phase = NEW.phase WHERE assignment = NEW.assignment;
+  UPDATE assignments SET exit_status = NEW.exit_status, ended_at = NEW.at
+    WHERE assignment = NEW.assignment AND NEW.exit_status IS NOT NULL;
+END;
+CREATE TABLE assignment_runs (
+  assignment  TEXT NOT NULL,
+  run         INTEGER NOT NULL,            -- runs.id
+  member      INTEGER NOT NULL,            -- votes.worker in that run
+  PRIMARY KEY (assignment, run)
+);
+CREATE TABLE bans (worker TEXT PRIMARY KEY, at REAL NOT NULL, reason TEXT NOT NULL);
+CREATE INDEX assignments_worker ON assignments (worker);
+CREATE INDEX phases_assignment_at ON phases (assignment, at, id);
+CREATE INDEX votes_run_worker ON votes (run, worker);
+
+-- What each assignment is owed, from the log alone. A phases row's span runs
+-- to the assignment's next phases row (ORDER BY at, id), the last one's to
+-- its last heartbeat; never negative. Waiting is time in lobby or called.
+CREATE VIEW pay AS
+WITH spans AS (
+  SELECT p.assignment, p.phase,
+         MAX(0.0, COALESCE(LEAD(p.at) OVER (PARTITION BY p.assignment ORDER BY p.at, p.id),
+                           a.last_seen_at) - p.at) AS span_s
+  FROM phases AS p JOIN assignments AS a ON a.assignment = p.assignment
+),
+times AS (
+  SELECT assignment,
+         TOTAL(CASE WHEN phase IN ('lobby', 'called') THEN span_s END) AS waiting_s,
+         TOTAL(CASE WHEN phase = 'flying' THEN span_s END) AS flying_s
+  FROM spans GROUP BY assignment
+),
+voted AS (
+  SELECT ar.assignment, COUNT(*) AS votes
+  FROM assignment_runs AS ar
+  JOIN votes AS v ON v.run = ar.run AND v.worker = ar.member AND v.accepted = 1
+  GROUP BY ar.assignment
+),
+rated AS (
+  SELECT a.assignment, a.worker, a.hit, a.phase, a.exit_status, a.code,
+         a.base_usd AS base_rule_usd, a.waiting_usd_per_min, a.min_votes_per_min,
+         IFNULL(t.waiting_s, 0.0) AS waiting_s, IFNULL(t.flying_s, 0.0) AS flying_s,
+         IFNULL(v.votes, 0) AS votes,
+         CASE WHEN IFNULL(t.flying_s, 0.0) > 0 THEN IFNULL(v.votes, 0) * 60.0 / t.flying_s
+              ELSE 0.0 END AS votes_per_min
+  FROM assignments AS a
+  LEFT JOIN times AS t ON t.assignment = a.assignment
+  LEFT JOIN voted AS v ON v.assignment = a.assignment
+),
+judged AS (
+  SELECT *,
+         CASE WHEN (exit_status = 'completed' AND votes_per_min >= min_votes_per_min)
+                   OR exit_status IN ('lobby_timeout', 'released') THEN 1 ELSE 0 END
+           AS participated,
+         ROUND(waiting_s / 60.0 * waiting_usd_per_min, 2) AS waiting_usd
+  FROM rated
+)
+SELECT assignment, worker, hit, phase, exit_status, code, waiting_s, flying_s, votes,
+       votes_per_min, participated,
+       CASE WHEN participated = 1 THEN base_rule_usd ELSE 0.0 END AS base_usd, waiting_usd,
+       CASE WHEN participated = 1 THEN base_rule_usd ELSE 0.0 END + waiting_usd AS total_usd
+FROM judged;
+)sql",
 };
 
 std::string utc_now() {
@@ -114,6 +204,39 @@ bool absent(const fs::path& path) {
 }
 
 fs::path sibling(const fs::path& db, const char* suffix) { return db.string() + suffix; }
+
+/// `bytes` random bytes from OpenSSL, as lowercase hex. Throws StoreError.
+std::string random_hex(std::size_t bytes) {
+  std::vector<unsigned char> raw(bytes);
+  if (RAND_bytes(raw.data(), static_cast<int>(raw.size())) != 1)
+    throw StoreError("the random generator failed (OpenSSL RAND_bytes)");
+  static constexpr char digits[] = "0123456789abcdef";
+  std::string hex;
+  hex.reserve(2 * bytes);
+  for (const unsigned char b : raw) {
+    hex += digits[b >> 4];
+    hex += digits[b & 0xf];
+  }
+  return hex;
+}
+
+/// meta's value for `key`, if any.
+std::optional<std::string> meta_value(sqlite::Connection& c, const std::string& key) {
+  sqlite::Statement s = c.prepare("SELECT value FROM meta WHERE key = ?");
+  s.bind(1, key);
+  if (!s.step()) return std::nullopt;
+  return s.text(0);
+}
+
+void put_meta(sqlite::Connection& c, const std::string& key, const std::string& value,
+              bool replace) {
+  sqlite::Statement s =
+      c.prepare(replace ? "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)"
+                        : "INSERT OR IGNORE INTO meta (key, value) VALUES (?, ?)");
+  s.bind(1, key);
+  s.bind(2, value);
+  s.step();
+}
 
 template <std::size_t... I>
 std::array<sqlite::Statement, sizeof...(I)> prepare_inserts(sqlite::Connection& c,
@@ -231,6 +354,25 @@ std::int64_t Store::begin_run(const RunInfo& info) {
   return *runs_.back().id;
 }
 
+std::string Store::secret(const std::string& key) {
+  std::lock_guard db_lock(db_mutex_);  // the writer uses the connection too
+  std::string error;
+  if (!ensure_file(error)) throw StoreError(error + " (cannot keep the secret '" + key + "')");
+  try {
+    std::optional<std::string> value = meta_value(db_->conn, key);
+    if (!value) {
+      // OR IGNORE, then read back: another process on the file may have made one first.
+      put_meta(db_->conn, key, random_hex(32), /*replace=*/false);
+      value = meta_value(db_->conn, key);
+      if (!value) throw StoreError(path_.string() + ": the secret was not kept");
+    }
+    secrets_[key] = *value;
+    return *value;
+  } catch (const StoreError& e) {
+    throw StoreError("cannot keep the secret '" + key + "': " + e.what(), e.code);
+  }
+}
+
 void Store::append(rows::Row row) {
   bool wake = false;
   {
@@ -314,15 +456,14 @@ void Store::set_max_page_count(std::int64_t pages) {
 //
 // Decision: when the path is gone (deleted, or moved away), the store
 // recreates the file there: the schema and this store's run rows (same ids),
-// then it goes on committing. The rest of a live run is worth keeping, and
-// the loss is exact and visible: every row this store had committed to the
-// old file is counted in rows_lost (and rows_dropped), last_error says what
-// happened and files_recreated counts it. When the path names another file
-// (replaced), the store never writes into it: it stays degraded, keeping its
-// rows pending (dropped, counted, past max_pending_rows or at close()),
-// until the path is gone again. It does not recreate either when a -wal or
-// -shm that is not ours sits at the path (another process still using the
-// old file): SQLite would read that WAL into the new file.
+// then it goes on committing (and the secrets it handed out, in meta). The rest of a live run is
+// worth keeping, and the loss is exact and visible: every row this store had committed to the old
+// file is counted in rows_lost (and rows_dropped), last_error says what happened and
+// files_recreated counts it. When the path names another file (replaced), the store never writes
+// into it: it stays degraded, keeping its rows pending (dropped, counted, past max_pending_rows or
+// at close()), until the path is gone again. It does not recreate either when a -wal or -shm that
+// is not ours sits at the path (another process still using the old file): SQLite would read that
+// WAL into the new file.
 //
 // Returns true when db_ is open on the file at path_; else false with `error`.
 // The caller holds db_mutex_.
@@ -349,6 +490,8 @@ bool Store::ensure_file(std::string& error) {
       db->run_start.step();
       db->run_start.reset();
     }
+    for (const auto& [key, value] : secrets_)  // tokens signed with them stay valid
+      put_meta(db->conn, key, value, /*replace=*/true);
     db_ = std::move(db);
   } catch (const StoreError& e) {
     std::error_code ignored;  // a half-made file would only be mistaken for the log

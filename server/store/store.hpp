@@ -18,6 +18,10 @@
 // are counted as lost, and the store is degraded until it writes to the right
 // file again (see ensure_file() in store.cpp for what it does about it).
 //
+// The same file keeps a study's log (schema version 2): assignments, their
+// phases, the runs they flew in, bans, and the `pay` view over them (see the
+// migrations in store.cpp; study_log.hpp reads them back).
+//
 // Invariants, checked by counts_hold() under the queue's lock:
 //   1. rows_queued == rows_written + rows_dropped + pending
 //   2. rows_lost <= rows_dropped
@@ -27,6 +31,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -41,7 +46,7 @@
 namespace crowddrone::server {
 
 /// The schema version this program writes (PRAGMA user_version).
-inline constexpr int schema_version = 1;
+inline constexpr int schema_version = 2;
 
 struct RunInfo {
   std::string scenario;
@@ -87,6 +92,14 @@ class Store {
   /// Inserts a run row at once and returns its id. Throws StoreError when it
   /// cannot (full disk, the file replaced under the store).
   std::int64_t begin_run(const RunInfo& info);
+
+  /// The value kept in meta for `key`; when there is none, a new random one
+  /// (32 bytes from OpenSSL's RAND_bytes, as 64 lowercase hex digits), written
+  /// at once like begin_run. Every call, and every later Store on the file,
+  /// returns the same value; a file recreated after it was deleted gets it
+  /// back. Throws StoreError when it cannot read or write it, or when the
+  /// random generator fails.
+  std::string secret(const std::string& key);
 
   /// Queues a row, from any thread, without blocking on the database;
   /// committed within ~100 ms. Past max_pending_rows pending, or after
@@ -138,8 +151,9 @@ class Store {
 
   // The connection's side, guarded by db_mutex_ (writer, begin_run, close).
   std::mutex db_mutex_;
-  std::unique_ptr<Db> db_;            // null while the file at path_ is not ours
-  std::vector<rows::RunStart> runs_;  // this store's runs, for a recreated file
+  std::unique_ptr<Db> db_;                      // null while the file at path_ is not ours
+  std::vector<rows::RunStart> runs_;            // this store's runs, for a recreated file
+  std::map<std::string, std::string> secrets_;  // secret()'s values, for a recreated file
   std::int64_t max_page_count_;
   std::string orphan_note_;  // what happened to the file we had open
 

@@ -35,6 +35,12 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
     store.append(rows::TrajectorySample{run, s});
     store.append(rows::Event{run, 5.0, "aggregator_switched", 3, "{\"to\":\"mob\"}"});
     store.append(rows::RunEnd{run, 9.5, "stopped", "2024-01-01T00:00:00Z"});
+    store.append(rows::AssignmentSeen{"AS1", "W1", "H1", "https://x.test", 1.7e9 + 0.25, "lobby",
+                                      "C0DE", 0.5, 0.125, 10});
+    store.append(rows::PhaseChange{"AS1", 1.7e9 + 1.5, "done", "plan_done", "completed"});
+    store.append(rows::Seen{"AS1", 1.7e9 + 2.75});
+    store.append(rows::AssignmentRun{"AS1", run, 4});
+    store.append(rows::Ban{"W2", 1.7e9 + 3, "repeat"});
     REQUIRE(store.flush());
     CHECK(store.stats().rows_written == std::variant_size_v<rows::Row>);
   }
@@ -68,6 +74,22 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
                "SELECT COUNT(*) FROM runs WHERE duration_s = 9.5 AND outcome = 'stopped' "
                "AND ended_at = '2024-01-01T00:00:00Z' AND seed = 9 AND id = " +
                    std::to_string(run)) == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM assignments WHERE assignment = 'AS1' AND worker = 'W1' AND "
+               "hit = 'H1' AND submit_to = 'https://x.test' AND first_seen_at = 1700000000.25 "
+               "AND last_seen_at = 1700000002.75 AND phase = 'done' AND "
+               "exit_status = 'completed' AND ended_at = 1700000001.5 AND code = 'C0DE' AND "
+               "base_usd = 0.5 AND waiting_usd_per_min = 0.125 AND min_votes_per_min = 10") == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM phases WHERE assignment = 'AS1' AND at = 1700000001.5 AND "
+               "phase = 'done' AND reason = 'plan_done' AND exit_status = 'completed'") == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM assignment_runs WHERE assignment = 'AS1' AND "
+               "member = 4" +
+                   r) == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM bans WHERE worker = 'W2' AND at = 1700000003 AND "
+               "reason = 'repeat'") == 1);
   // An accepted vote has no reason: NULL, not ''.
   {
     Store store(file);
@@ -95,4 +117,9 @@ TEST_CASE("each row kind's SQL prepares against the schema and binds", "[store][
   CHECK(check(rows::TrajectorySample{}) == 13);
   CHECK(check(rows::Event{}) == 5);
   CHECK(check(rows::RunEnd{}) == 4);
+  CHECK(check(rows::AssignmentSeen{}) == 11);
+  CHECK(check(rows::PhaseChange{}) == 5);
+  CHECK(check(rows::Seen{}) == 2);
+  CHECK(check(rows::AssignmentRun{}) == 3);
+  CHECK(check(rows::Ban{}) == 3);
 }

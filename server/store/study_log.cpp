@@ -1,0 +1,107 @@
+// The study log's reads (study_log.hpp): one read-only connection per call,
+// one query, rows by column.
+#include "server/store/study_log.hpp"
+
+#include <sqlite3.h>
+
+#include <optional>
+#include <string_view>
+
+namespace crowddrone::server {
+
+namespace {
+
+/// A read-only connection on `file` when it holds a study's tables (schema
+/// version 2 or later); nullopt when the file does not exist or is older.
+std::optional<sqlite::Connection> open_study_log(const std::filesystem::path& file) {
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) return std::nullopt;
+  sqlite::Connection c = sqlite::Connection::open(file, SQLITE_OPEN_READONLY);
+  c.busy_timeout(2000);  // a Store checkpointing the WAL at that moment
+  sqlite::Statement v = c.prepare("PRAGMA user_version");
+  if (!v.step() || v.integer(0) < 2) return std::nullopt;
+  return c;
+}
+
+/// Runs `sql` on `file` and calls `row` for each result row; nothing when
+/// the file has no study log.
+template <class F>
+void each(const std::filesystem::path& file, std::string_view sql, F&& row) {
+  std::optional<sqlite::Connection> c = open_study_log(file);
+  if (!c) return;
+  std::optional<sqlite::Statement> s;
+  try {
+    s.emplace(c->prepare(sql));
+  } catch (const StoreError& e) {
+    throw StoreError(c->file() + ": not a CrowdDrone study log (" + c->errmsg() + ")", e.code);
+  }
+  while (s->step()) row(*s);
+}
+
+}  // namespace
+
+std::vector<StoredAssignment> load_assignments(const std::filesystem::path& db) {
+  std::vector<StoredAssignment> out;
+  each(db,
+       "SELECT a.assignment, a.worker, a.hit, a.submit_to, a.phase, IFNULL(a.exit_status, ''), "
+       "a.code, a.first_seen_at, a.last_seen_at, "
+       "IFNULL((SELECT MAX(p.at) FROM phases AS p WHERE p.assignment = a.assignment), "
+       "a.first_seen_at), "
+       "(SELECT COUNT(*) FROM phases AS p WHERE p.assignment = a.assignment "
+       "AND p.reason = 'missed_call'), "
+       "IFNULL((SELECT pay.waiting_s FROM pay WHERE pay.assignment = a.assignment), 0) "
+       "FROM assignments AS a ORDER BY a.first_seen_at, a.assignment",
+       [&](const sqlite::Statement& s) {
+         StoredAssignment a;
+         a.assignment = s.text(0);
+         a.worker = s.text(1);
+         a.hit = s.text(2);
+         a.submit_to = s.text(3);
+         a.phase = s.text(4);
+         a.exit_status = s.text(5);
+         a.code = s.text(6);
+         a.first_seen_at = s.real(7);
+         a.last_seen_at = s.real(8);
+         a.last_phase_at = s.real(9);
+         a.missed_calls = s.integer(10);
+         a.waiting_s = s.real(11);
+         out.push_back(std::move(a));
+       });
+  return out;
+}
+
+std::vector<rows::Ban> load_bans(const std::filesystem::path& db) {
+  std::vector<rows::Ban> out;
+  each(db, "SELECT worker, at, reason FROM bans ORDER BY worker", [&](const sqlite::Statement& s) {
+    out.push_back({s.text(0), s.real(1), s.text(2)});
+  });
+  return out;
+}
+
+std::vector<PayRow> load_pay(const std::filesystem::path& db) {
+  std::vector<PayRow> out;
+  each(db,
+       "SELECT assignment, worker, hit, IFNULL(exit_status, ''), code, waiting_s, flying_s, "
+       "votes, votes_per_min, participated, base_usd, waiting_usd, total_usd "
+       "FROM pay ORDER BY worker, assignment",
+       [&](const sqlite::Statement& s) {
+         PayRow p;
+         p.assignment = s.text(0);
+         p.worker = s.text(1);
+         p.hit = s.text(2);
+         p.exit_status = s.text(3);
+         p.code = s.text(4);
+         p.waiting_s = s.real(5);
+         p.flying_s = s.real(6);
+         p.votes = s.int64(7);
+         p.votes_per_min = s.real(8);
+         p.participated = s.integer(9) != 0;
+         p.base_usd = s.real(10);
+         p.waiting_usd = s.real(11);
+         p.total_usd = s.real(12);
+         out.push_back(std::move(p));
+       });
+  return out;
+}
+
+}  // namespace crowddrone::server
