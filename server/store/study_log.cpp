@@ -42,15 +42,16 @@ void each(const std::filesystem::path& file, std::string_view sql, F&& row) {
 
 std::vector<StoredAssignment> load_assignments(const std::filesystem::path& db) {
   std::vector<StoredAssignment> out;
+  // One pass over phases and one over the pay view, joined (not a subquery per assignment).
   each(db,
        "SELECT a.assignment, a.worker, a.hit, a.submit_to, a.phase, IFNULL(a.exit_status, ''), "
-       "a.code, a.first_seen_at, a.last_seen_at, "
-       "IFNULL((SELECT MAX(p.at) FROM phases AS p WHERE p.assignment = a.assignment), "
-       "a.first_seen_at), "
-       "(SELECT COUNT(*) FROM phases AS p WHERE p.assignment = a.assignment "
-       "AND p.reason = 'missed_call'), "
-       "IFNULL((SELECT pay.waiting_s FROM pay WHERE pay.assignment = a.assignment), 0) "
-       "FROM assignments AS a ORDER BY a.first_seen_at, a.assignment",
+       "a.code, a.first_seen_at, a.last_seen_at, IFNULL(p.last_at, a.first_seen_at), "
+       "IFNULL(p.missed_calls, 0), IFNULL(pay.waiting_s, 0) "
+       "FROM assignments AS a "
+       "LEFT JOIN (SELECT assignment, MAX(at) AS last_at, SUM(reason = 'missed_call') AS "
+       "missed_calls FROM phases GROUP BY assignment) AS p ON p.assignment = a.assignment "
+       "LEFT JOIN pay ON pay.assignment = a.assignment "
+       "ORDER BY a.first_seen_at, a.assignment",
        [&](const sqlite::Statement& s) {
          StoredAssignment a;
          a.assignment = s.text(0);

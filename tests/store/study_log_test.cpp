@@ -6,10 +6,14 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -250,6 +254,92 @@ TEST_CASE("the pay view on a hand-built log: waiting, flying, votes and pay work
   CHECK(scalar(file, "SELECT COUNT(*) FROM pay WHERE phase = 'done'") == 1);
 }
 
+TEST_CASE("the pay view agrees with a naive recount of random logs", "[store][study]") {
+  // The view (window functions, joins) against the rules done by hand in C++:
+  // sort each assignment's phases by (at, insertion), sum the spans.
+  struct Life {
+    std::string id;
+    std::vector<rows::PhaseChange> phases;  // in insertion order
+    double last_seen = 0;
+    std::string exit;
+    std::int64_t votes = 0;
+  };
+  const fs::path file = fresh("study-naive");
+  std::mt19937 rng(20240510);
+  auto uniform = [&](int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng); };
+  const std::vector<std::string> middle = {"lobby", "called", "flying", "away", "lobby"};
+  const std::vector<std::string> exits = {"completed", "lobby_timeout", "released", "missed_calls",
+                                          "dropped",   "kicked",        "blocked"};
+  std::vector<Life> lives(60);
+  {
+    Store store(file);
+    std::vector<std::int64_t> runs(3);
+    for (std::size_t r = 0; r < runs.size(); ++r)
+      runs[r] = store.begin_run({"s", "borda", "{}", static_cast<std::int64_t>(r), "live"});
+    for (std::size_t i = 0; i < lives.size(); ++i) {
+      Life& l = lives[i];
+      l.id = "A" + std::to_string(i);
+      const double first = uniform(0, 100);
+      store.append(seen(l.id, "W" + std::to_string(i), first));
+      double at = first;
+      for (int k = uniform(0, 6); k >= 0; --k) {
+        l.phases.push_back(phase(l.id, at, middle[uniform(0, 4)], "r"));
+        at += uniform(0, 3) == 0 ? 0 : uniform(1, 90);  // some ties, ordered by insertion
+      }
+      if (uniform(0, 3) > 0) {
+        l.exit = exits[uniform(0, 6)];
+        l.phases.push_back(phase(l.id, at, uniform(0, 1) ? "done" : "dropped", "end", l.exit));
+      }
+      for (const auto& p : l.phases) store.append(p);
+      l.last_seen = at + uniform(-20, 20);  // may lie before the last phase: never negative
+      store.append(rows::Seen{l.id, l.last_seen});
+      l.last_seen = std::max(l.last_seen, first);  // Seen never moves it back
+      for (std::size_t r = 0; r < runs.size(); ++r) {
+        if (uniform(0, 1) == 0) continue;
+        const auto member = static_cast<std::int64_t>(i);
+        store.append(rows::AssignmentRun{l.id, runs[r], member});
+        const int accepted = uniform(0, 120);
+        votes(store, runs[r], member, accepted, true);
+        votes(store, runs[r], member, uniform(0, 10), false);
+        l.votes += accepted;
+      }
+      votes(store, runs[0], 1000 + static_cast<std::int64_t>(i), 5, true);  // nobody's assignment
+    }
+    REQUIRE(store.flush());
+  }
+  const std::vector<PayRow> rows = load_pay(file);
+  REQUIRE(rows.size() == lives.size());
+  for (const Life& l : lives) {
+    std::vector<rows::PhaseChange> sorted = l.phases;
+    std::stable_sort(sorted.begin(), sorted.end(),
+                     [](const auto& a, const auto& b) { return a.at < b.at; });
+    double waiting = 0, flying = 0;
+    for (std::size_t k = 0; k < sorted.size(); ++k) {
+      const double end = k + 1 < sorted.size() ? sorted[k + 1].at : l.last_seen;
+      const double span = std::max(0.0, end - sorted[k].at);
+      if (sorted[k].phase == "lobby" || sorted[k].phase == "called") waiting += span;
+      if (sorted[k].phase == "flying") flying += span;
+    }
+    const double rate = flying > 0 ? static_cast<double>(l.votes) / (flying / 60) : 0;
+    const bool participated = (l.exit == "completed" && rate >= min_rate) ||
+                              l.exit == "lobby_timeout" || l.exit == "released";
+    // SQLite's ROUND rounds the number as written in decimal: 87 s at 0.10 a minute is
+    // 0.145 (0.14499... in binary) and pays 0.15, where std::round would give 0.14.
+    const double waiting_usd = std::floor(waiting / 60 * waiting_rate * 100 + 0.5 + 1e-9) / 100;
+    const PayRow p = pay_of(file, l.id);
+    INFO(l.id << " exit '" << l.exit << "'");
+    CHECK(p.exit_status == l.exit);
+    CHECK(p.waiting_s == Approx(waiting));
+    CHECK(p.flying_s == Approx(flying));
+    CHECK(p.votes == l.votes);
+    CHECK(p.votes_per_min == Approx(rate));
+    CHECK(p.participated == participated);
+    CHECK(p.base_usd == Approx(participated ? base : 0.0));
+    CHECK(p.waiting_usd == Approx(waiting_usd));
+    CHECK(p.total_usd == Approx((participated ? base : 0.0) + waiting_usd));
+  }
+}
+
 TEST_CASE("an open last span runs to the last heartbeat, and is never negative", "[store][study]") {
   const fs::path file = fresh("study-open");
   {
@@ -280,6 +370,10 @@ TEST_CASE("an open last span runs to the last heartbeat, and is never negative",
     store.append(phase("A5", 10, "away", "no_heartbeat"));
     store.append(phase("A5", 10, "lobby", "back"));
     store.append(rows::Seen{"A5", 25});
+    // 87 s at 0.10 a minute is half a cent over 0.14: it pays 0.15.
+    store.append(seen("A6", "W6", 0));
+    store.append(phase("A6", 0, "lobby", "accepted"));
+    store.append(phase("A6", 87, "done", "overbooked", "released"));
     REQUIRE(store.flush());
   }
   CHECK(pay_of(file, "A1").waiting_s == Approx(42));
@@ -293,6 +387,7 @@ TEST_CASE("an open last span runs to the last heartbeat, and is never negative",
   CHECK(pay_of(file, "A3").flying_s == Approx(30));
   CHECK(pay_of(file, "A4").waiting_s == Approx(30));  // 0..20 and 50..60
   CHECK(pay_of(file, "A5").waiting_s == Approx(25));  // 0..10 and 10..25
+  CHECK(pay_of(file, "A6").waiting_usd == Approx(0.15));
   CHECK(scalar(file, "SELECT MIN(waiting_s) FROM pay") >= 0);
   CHECK(scalar(file, "SELECT MIN(flying_s) FROM pay") >= 0);
 }
