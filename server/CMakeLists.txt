@@ -1,5 +1,6 @@
 # The process, one folder per idea (each its own library):
 #   store/  the SQLite log: the store, the log reader, one RAII SQLite wrapper
+#   study/  the retainer lobby: phases, plan, pay rules, session tokens
 #   lab/    the evaluation: runs, report, statistics, replay, charts
 #   live/   the live server: listener, sessions, protocol, router, video, control loop
 #   cli/    main and one file per subcommand
@@ -11,6 +12,7 @@ find_package(Threads REQUIRED)
 find_package(spdlog REQUIRED)
 
 add_subdirectory(store)
+add_subdirectory(study)
 add_subdirectory(lab)
 add_subdirectory(live)
 add_subdirectory(cli)
@@ -34,4 +36,5 @@ function(crowddrone_forbid_includes target pattern)
 endfunction()
 crowddrone_forbid_includes(crowddrone_lab "server/live/")
 crowddrone_forbid_includes(crowddrone_live "server/lab/")
-crowddrone_forbid_includes(crowddrone_store "server/(live|lab|cli)/")
+crowddrone_forbid_includes(crowddrone_store "server/(live|lab|cli|study)/")
+crowddrone_forbid_includes(crowddrone_study "server/(live|lab|cli)/")

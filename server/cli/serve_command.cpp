@@ -2,8 +2,11 @@
 // config/crowddrone.json, then --config FILE, then the flags.
 #include <sys/resource.h>
 
+#include <deque>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "server/cli/cli.hpp"
 #include "server/live/config.hpp"
@@ -14,10 +17,54 @@
 #include "server/live/router.hpp"
 #include "server/live/video.hpp"
 #include "server/store/store.hpp"
+#include "server/store/study_log.hpp"
+#include "server/study/lobby.hpp"
+#include "server/study/token.hpp"
 
 namespace crowddrone::server {
 
 namespace {
+
+double unix_time() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+// --set KEY=V,KEY=V: a comma starts a new item only where KEY= follows, so a
+// value may hold commas (study.plan=a:b:1,a:c:1).
+std::vector<std::string> split_sets(const std::string& text) {
+  std::vector<std::string> items;
+  std::size_t pos = 0;
+  while (pos <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', pos), text.size());
+    std::string item = text.substr(pos, comma - pos);
+    const std::size_t eq = item.find('=');
+    const bool starts_key = eq != std::string::npos && item.find(':') > eq;
+    if (!items.empty() && !starts_key)
+      items.back() += "," + item;
+    else
+      items.push_back(std::move(item));
+    pos = comma + 1;
+  }
+  return items;
+}
+
+// The lobby flies the plan's runs on the live control loop.
+class LiveRunControl final : public study::RunControl {
+ public:
+  LiveRunControl(LiveRun& run, std::map<std::string, const sim::Scenario*> scenarios)
+      : run_(run), scenarios_(std::move(scenarios)) {}
+  std::int64_t begin(const study::PlanRun& r) override {
+    return run_.begin(*scenarios_.at(r.scenario), r.aggregator);
+  }
+  void end(const std::string& outcome) override { run_.end(outcome); }
+  double elapsed_s() const override { return run_.time_s(); }
+  bool finished() const override { return run_.finished(); }
+  agg::MemberId member_of(const std::string& worker) override { return run_.member_of(worker); }
+
+ private:
+  LiveRun& run_;
+  std::map<std::string, const sim::Scenario*> scenarios_;
+};
 
 constexpr OptionSpec serve_options[] = {
     {"config", "FILE", "a configuration file over config/crowddrone.json"},
@@ -31,6 +78,8 @@ constexpr OptionSpec serve_options[] = {
     {"scenario", "S", "run.scenario"},
     {"aggregator", "A", "run.aggregator"},
     {"bots", "SPEC", "run.bots: simulated members flying along, e.g. optimal:3"},
+    {"study", "", "study.enabled: run a study (lobby, calls, the plan, pay) instead of the demo"},
+    {"plan", "SPEC", "study.plan: the runs, e.g. figure-of-eight:mob:90,figure-of-eight:borda:90"},
     {"seed", "N", "run.seed"},
     {"static-dir", "DIR", "server.static_dir"},
     {"log-level", "LEVEL", "server.log_level: trace, debug, info (default), warn, error, off"},
@@ -64,19 +113,17 @@ int serve_command(std::span<const std::string> args) {
                                                          {"bots", "run.bots"},
                                                          {"seed", "run.seed"},
                                                          {"static-dir", "server.static_dir"},
-                                                         {"log-level", "server.log_level"}};
+                                                         {"log-level", "server.log_level"},
+                                                         {"plan", "study.plan"}};
     for (const auto& [flag, key] : flags)
       if (auto v = opts.get(flag)) set_config_value(config, key, *v);
+    if (opts.has("study")) config.study.enabled = true;
     if (auto sets = opts.get("set")) {
-      std::size_t pos = 0;
-      while (pos < sets->size()) {
-        const std::size_t comma = std::min(sets->find(',', pos), sets->size());
-        const std::string item = sets->substr(pos, comma - pos);
+      for (const std::string& item : split_sets(*sets)) {
         const std::size_t eq = item.find('=');
         if (eq == std::string::npos)
           throw ConfigError("--set: expected KEY=VALUE, got '" + item + "'");
         set_config_value(config, item.substr(0, eq), item.substr(eq + 1));
-        pos = comma + 1;
       }
     }
     validate(config);
@@ -91,15 +138,31 @@ int serve_command(std::span<const std::string> args) {
   if (static_dir.is_relative() && !std::filesystem::exists(static_dir))
     static_dir = cdir.parent_path() / static_dir;  // the project's static/ next to config/
 
-  sim::Scenario scenario;
+  // A study flies its plan's scenarios; the demo, run.scenario.
+  const bool studying = config.study.enabled;
+  if (studying && config.study.plan.empty())
+    config.study.plan.push_back({config.run.scenario, config.run.aggregator, 120});
+  std::deque<sim::Scenario> loaded;  // stable addresses
+  std::map<std::string, const sim::Scenario*> scenarios;
   std::unique_ptr<Store> store;
+  std::vector<std::size_t> order;
   try {
-    scenario = sim::find_scenario(config.run.scenario, cdir);
+    std::vector<std::string> names = {config.run.scenario};
+    if (studying) {
+      order = study::plan_order(config.study.plan.size(), config.study.shuffle,
+                                config.run.arena.seed);
+      names.clear();
+      for (std::size_t i : order) names.push_back(config.study.plan[i].scenario);
+    }
+    for (const std::string& name : names)
+      if (!scenarios.contains(name)) scenarios[name] = &loaded.emplace_back(sim::find_scenario(name, cdir));
     store = std::make_unique<Store>(config.database);
   } catch (const std::exception& e) {
     std::cerr << "crowddrone serve: " << e.what() << "\n";
     return 1;
   }
+  const sim::Scenario& scenario =
+      *scenarios.at(studying ? config.study.plan[order.front()].scenario : config.run.scenario);
 
   set_log_level(config.server.log_level);
   // Thousands of workers and viewers need as many descriptors: take the hard
@@ -121,9 +184,31 @@ int serve_command(std::span<const std::string> args) {
 
   ServerCounters counters;
   FrameHub frames;
-  LiveRun run(config, scenario, store.get());
+  LiveRun run(config, scenario, store.get(), /*start=*/!studying);
   VideoPipeline video(config, run, frames);
-  const Router router(
+
+  // The study: the lobby, its secret (kept in the database unless configured),
+  // the assignments of an earlier start, and its clock.
+  std::unique_ptr<LiveRunControl> control;
+  std::unique_ptr<study::Lobby> lobby;
+  const std::string admin_token =
+      config.admin.token.empty() ? study::random_hex(16) : config.admin.token;
+  if (studying) {
+    try {
+      const std::string secret =
+          config.study.secret.empty() ? store->secret("study_secret") : config.study.secret;
+      control = std::make_unique<LiveRunControl>(run, scenarios);
+      const int bots =
+          config.run.bots.empty() ? 0 : static_cast<int>(sim::parse_crowd(config.run.bots).size());
+      lobby = std::make_unique<study::Lobby>(config.study, secret, store.get(), *control, bots,
+                                             config.run.arena.seed);
+      lobby->restore(load_assignments(config.database), load_bans(config.database), unix_time());
+    } catch (const std::exception& e) {
+      std::cerr << "crowddrone serve: " << e.what() << "\n";
+      return 1;
+    }
+  }
+  Router router(
       static_dir,
       [&] {
         const LiveRun::Stats rs = run.stats();
@@ -132,9 +217,10 @@ int serve_command(std::span<const std::string> args) {
         const bool degraded = ss.degraded || ss.rows_dropped > 0;
         const nlohmann::ordered_json j = {
             {"status", degraded ? "degraded" : "ok"},
+            {"mode", studying ? "study" : "demo"},
             {"run", run.run_id()},
             {"t", run.time_s()},
-            {"scenario", scenario.name},
+            {"scenario", run.scenario().name},
             {"aggregator", config.run.aggregator},
             {"connections", counters.connections.load()},
             {"workers", counters.ws_sessions.load()},
@@ -169,29 +255,87 @@ int serve_command(std::span<const std::string> args) {
             {"refused", counters.refused.load()},
             {"accept_errors", counters.accept_errors.load()},
             {"replies_dropped", counters.replies_dropped.load()}};
-        return j.dump();
+        nlohmann::ordered_json out = j;
+        if (lobby) {
+          const study::Lobby::Stats ls = lobby->stats();
+          out["study"] = {{"flight", ls.flight},
+                          {"run_index", ls.run_index},
+                          {"runs", ls.runs},
+                          {"run", ls.run},
+                          {"bots", ls.bots},
+                          {"assignments", ls.phases}};
+        }
+        return out.dump();
       },
       [&] { return protocol::StateEncoder(run.state()->shared).encode(std::nullopt); });
 
+  if (lobby) {
+    router.set_admin(admin_token, [&](std::string_view action, const HttpRequest& req) {
+      HttpResponse r;
+      r.content_type = "application/json";
+      const double now = unix_time();
+      if (action == "call") {
+        const int called = lobby->call(now);
+        log().info("admin: call ({} called)", called);
+        r.status = called > 0 ? 200 : 409;
+        r.body = nlohmann::json{{"ok", called > 0},
+                                {"called", called},
+                                {"error", called > 0 ? "" : "nobody is waiting, or a flight is on"}}
+                     .dump();
+      } else if (action == "end") {
+        const nlohmann::json body = nlohmann::json::parse(req.body, nullptr, false);
+        const bool release = body.is_object() && body.value("release_lobby", false);
+        const bool ended = lobby->end_flight(now, release);
+        log().info("admin: end ({})", ended ? "ended" : "no flight");
+        r.status = ended ? 200 : 409;
+        r.body = nlohmann::json{{"ok", ended}, {"error", ended ? "" : "no flight is on"}}.dump();
+      } else {
+        r.status = 404;
+        r.body = nlohmann::json{{"ok", false}, {"error", "unknown admin action"}}.dump();
+      }
+      return r;
+    });
+  }
+
   std::unique_ptr<Listener> http;
   try {
-    http = std::make_unique<Listener>(config, run, frames, router, counters);
+    http = std::make_unique<Listener>(config, run, frames, router, counters, lobby.get());
   } catch (const std::exception& e) {
     std::cerr << "crowddrone serve: " << e.what() << "\n";
     return 1;
   }
   const std::string host = config.server.bind == "0.0.0.0" ? "127.0.0.1" : config.server.bind;
-  std::cout << "CrowdDrone: " << scenario.name << " with " << config.run.aggregator
-            << (config.run.bots.empty() ? "" : ", bots " + config.run.bots) << ", logging to "
-            << config.database << " (run " << run.run_id() << ")\n"
-            << "Open http://" << host << ":" << http->port() << "/ (Ctrl-C stops)\n"
-            << std::flush;
+  if (studying)
+    std::cout << "CrowdDrone study: " << config.study.plan.size() << " runs in the plan"
+              << (config.run.bots.empty() ? "" : ", bots " + config.run.bots) << ", logging to "
+              << config.database << "\n"
+              << "Admin: POST http://" << host << ":" << http->port()
+              << "/api/admin/call with Authorization: Bearer " << admin_token << "\n";
+  else
+    std::cout << "CrowdDrone: " << scenario.name << " with " << config.run.aggregator
+              << (config.run.bots.empty() ? "" : ", bots " + config.run.bots) << ", logging to "
+              << config.database << " (run " << run.run_id() << ")\n";
+  std::cout << "Open http://" << host << ":" << http->port() << "/ (Ctrl-C stops)\n" << std::flush;
+  // The lobby's clock: timeouts, calls, the plan's runs.
+  std::jthread ticker;
+  if (lobby)
+    ticker = std::jthread([&](const std::stop_token& stop) {
+      while (!stop.stop_requested()) {
+        lobby->tick(unix_time());
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+    });
   log().info(
       "serving {} with {} on {}:{} (run {}, database {}, {} io threads, limit {} connections)",
       scenario.name, config.run.aggregator, config.server.bind, http->port(), run.run_id(),
       config.database, config.server.threads, config.server.max_connections);
   http->run(/*handle_signals=*/true);
 
+  if (ticker.joinable()) {
+    ticker.request_stop();
+    ticker.join();
+    lobby->checkpoint(unix_time());  // who was here until now
+  }
   video.stop();
   run.stop();
   const bool flushed = store->flush();

@@ -18,5 +18,5 @@ add_library(crowddrone_live
 add_library(crowddrone::live ALIAS crowddrone_live)
 target_include_directories(crowddrone_live PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_live
-  PUBLIC crowddrone::store crowddrone::sim nlohmann_json::nlohmann_json spdlog::spdlog
+  PUBLIC crowddrone::store crowddrone::study crowddrone::sim nlohmann_json::nlohmann_json spdlog::spdlog
   PRIVATE Boost::system Threads::Threads crowddrone_warnings)

@@ -56,6 +56,45 @@ std::string as_string(const json& v) {
   if (!v.is_string()) throw std::invalid_argument("expected a string");
   return v.get<std::string>();
 }
+bool as_bool(const json& v) {
+  if (!v.is_boolean()) throw std::invalid_argument("expected true or false");
+  return v.get<bool>();
+}
+
+// study.plan: "scenario:aggregator:seconds,..." or a JSON array of
+// {"scenario":..,"aggregator":..,"duration_s":..}. Aggregators are checked
+// here, scenarios when the server loads them.
+std::vector<study::PlanRun> as_plan(const json& v) {
+  std::vector<study::PlanRun> plan;
+  if (v.is_string()) {
+    plan = study::parse_plan(v.get<std::string>());
+  } else if (v.is_array()) {
+    for (const json& r : v) {
+      if (!r.is_object()) throw std::invalid_argument("expected objects in the plan");
+      study::PlanRun run;
+      for (auto it = r.begin(); it != r.end(); ++it) {
+        if (it.key() == "scenario")
+          run.scenario = as_string(*it);
+        else if (it.key() == "aggregator")
+          run.aggregator = as_string(*it);
+        else if (it.key() == "duration_s")
+          run.duration_s = as_number(*it, 1e-3, 86400);
+        else
+          throw std::invalid_argument("unknown plan field '" + it.key() +
+                                      "' (scenario, aggregator, duration_s)");
+      }
+      plan.push_back(run);
+    }
+  } else {
+    throw std::invalid_argument("expected scenario:aggregator:seconds,... or an array of runs");
+  }
+  for (const study::PlanRun& r : plan) {
+    bool known = false;
+    for (std::string_view n : agg::aggregator_names()) known = known || n == r.aggregator;
+    if (!known) throw std::invalid_argument("unknown aggregator '" + r.aggregator + "' in the plan");
+  }
+  return plan;
+}
 
 const std::vector<Key>& keys() {
   static const std::vector<Key> table = {
@@ -138,6 +177,60 @@ const std::vector<Key>& keys() {
        [](Config& c, const json& v) {
          c.video.jpeg_quality = static_cast<int>(as_integer(v, 1, 100));
        }},
+      {"study.enabled", [](Config& c, const json& v) { c.study.enabled = as_bool(v); }},
+      {"study.plan", [](Config& c, const json& v) { c.study.plan = as_plan(v); }},
+      {"study.shuffle", [](Config& c, const json& v) { c.study.shuffle = as_bool(v); }},
+      {"study.heartbeat_timeout_s",
+       [](Config& c, const json& v) { c.study.heartbeat_timeout_s = as_number(v, 1, 3600); }},
+      {"study.away_drop_s",
+       [](Config& c, const json& v) { c.study.away_drop_s = as_number(v, 0, 86400); }},
+      {"study.call_response_s",
+       [](Config& c, const json& v) { c.study.call_response_s = as_number(v, 1, 3600); }},
+      {"study.max_missed_calls",
+       [](Config& c, const json& v) {
+         c.study.max_missed_calls = static_cast<int>(as_integer(v, 1, 100));
+       }},
+      {"study.auto_call", [](Config& c, const json& v) { c.study.auto_call = as_bool(v); }},
+      {"study.min_crowd",
+       [](Config& c, const json& v) {
+         c.study.min_crowd = static_cast<int>(as_integer(v, 1, 100000));
+       }},
+      {"study.flight_size",
+       [](Config& c, const json& v) {
+         c.study.flight_size = static_cast<int>(as_integer(v, 0, 100000));
+       }},
+      {"study.lobby_target",
+       [](Config& c, const json& v) {
+         c.study.lobby_target = static_cast<int>(as_integer(v, 0, 100000));
+       }},
+      {"study.join_mid_run", [](Config& c, const json& v) { c.study.join_mid_run = as_bool(v); }},
+      {"study.lobby_max_wait_s",
+       [](Config& c, const json& v) { c.study.lobby_max_wait_s = as_number(v, 1, 7 * 86400); }},
+      {"study.waiting_pay_usd_per_min",
+       [](Config& c, const json& v) { c.study.waiting_pay_usd_per_min = as_number(v, 0, 100); }},
+      {"study.base_reward_usd",
+       [](Config& c, const json& v) { c.study.base_reward_usd = as_number(v, 0, 1000); }},
+      {"study.min_votes_per_min",
+       [](Config& c, const json& v) { c.study.min_votes_per_min = as_number(v, 0, 600); }},
+      {"study.allow_repeat", [](Config& c, const json& v) { c.study.allow_repeat = as_bool(v); }},
+      {"study.allow_anonymous",
+       [](Config& c, const json& v) { c.study.allow_anonymous = as_bool(v); }},
+      {"study.token_ttl_s",
+       [](Config& c, const json& v) { c.study.token_ttl_s = as_number(v, 60, 365 * 86400); }},
+      {"study.secret",
+       [](Config& c, const json& v) {
+         const std::string s = as_string(v);
+         if (!s.empty() && s.size() < 16)
+           throw std::invalid_argument("expected at least 16 characters (or empty)");
+         c.study.secret = s;
+       }},
+      {"admin.token",
+       [](Config& c, const json& v) {
+         const std::string t = as_string(v);
+         if (!t.empty() && t.size() < 16)
+           throw std::invalid_argument("expected at least 16 characters (or empty: random)");
+         c.admin.token = t;
+       }},
       {"limits.votes_per_s",
        [](Config& c, const json& v) { c.limits.votes_per_s = as_number(v, 0.1, 1000); }},
       {"limits.vote_burst",
@@ -202,7 +295,8 @@ void set_config_value(Config& config, const std::string& key, const std::string&
   if (v.is_number() || v.is_boolean()) {
     // A key that wants a string takes the text as given ("seed" excepted).
     for (const char* s : {"server.bind", "server.static_dir", "server.log_level", "database",
-                          "run.scenario", "run.aggregator", "run.bots"})
+                          "run.scenario", "run.aggregator", "run.bots", "study.plan",
+                          "study.secret", "admin.token"})
       if (key == s) v = value;
   }
   apply(config, key, v, "");

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "aggregators/aggregator.hpp"
+#include "server/study/settings.hpp"
 #include "sim/arena.hpp"
 
 namespace crowddrone::server {
@@ -47,6 +48,10 @@ struct Config {
     double fps = 30;
     int jpeg_quality = 80;
   } video;
+  study::Settings study;  ///< serve --study
+  struct Admin {
+    std::string token;  ///< bearer token of /api/admin/*; empty: a random one per start
+  } admin;
   struct Limits {
     double votes_per_s = 10;  ///< per worker, sustained
     int vote_burst = 10;      ///< per worker, at once

@@ -37,6 +37,10 @@ http::response<http::string_body> plain(http::status status, unsigned version, s
 
 }  // namespace
 
+double unix_now() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
 bool is_ordinary_close(const boost::system::error_code& ec) {
   return ec == net::error::eof || ec == net::error::operation_aborted ||
          ec == net::error::connection_reset || ec == net::error::broken_pipe ||
@@ -95,7 +99,8 @@ net::awaitable<void> serve_http(SessionContext& ctx, beast::tcp_stream stream) {
       co_return;
     }
     const HttpResponse r =
-        ctx.router.handle({std::string(req.method_string()), std::string(target)});
+        ctx.router.handle({std::string(req.method_string()), std::string(target),
+                           std::string(req[http::field::authorization]), req.body()});
     http::response<http::string_body> res{static_cast<http::status>(r.status), req.version()};
     res.set(http::field::server, "crowddrone");
     res.set(http::field::content_type, r.content_type);

@@ -33,8 +33,9 @@ struct Listener::Impl {
   tcp::acceptor acceptor;
   SessionContext ctx;
 
-  Impl(const Config& c, LiveRun& r, FrameHub& f, const Router& ro, ServerCounters& co)
-      : config(c), ioc(c.server.threads), acceptor(ioc), ctx{config, r, f, ro, co, {}} {
+  Impl(const Config& c, LiveRun& r, FrameHub& f, const Router& ro, ServerCounters& co,
+       study::Lobby* lobby)
+      : config(c), ioc(c.server.threads), acceptor(ioc), ctx{config, r, f, ro, co, lobby, {}} {
     boost::system::error_code ec;
     const auto address = net::ip::make_address(c.server.bind, ec);
     if (ec) throw std::runtime_error("server.bind: bad address '" + c.server.bind + "'");
@@ -125,8 +126,8 @@ struct Listener::Impl {
 };
 
 Listener::Listener(const Config& config, LiveRun& run, FrameHub& frames, const Router& router,
-                   ServerCounters& counters)
-    : impl_(std::make_unique<Impl>(config, run, frames, router, counters)) {}
+                   ServerCounters& counters, study::Lobby* lobby)
+    : impl_(std::make_unique<Impl>(config, run, frames, router, counters, lobby)) {}
 
 Listener::~Listener() { stop(); }
 

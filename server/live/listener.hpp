@@ -10,6 +10,7 @@
 #include "server/live/live_run.hpp"
 #include "server/live/router.hpp"
 #include "server/live/video.hpp"
+#include "server/study/lobby.hpp"
 
 namespace crowddrone::server {
 
@@ -18,8 +19,9 @@ class Listener {
   /// Binds and listens (throws std::runtime_error naming the address when it
   /// cannot). `config.server.max_connections` is taken as given: the caller
   /// clamps it to the descriptors it has.
+  /// `lobby` is the study's (null in demo mode).
   Listener(const Config& config, LiveRun& run, FrameHub& frames, const Router& router,
-           ServerCounters& counters);
+           ServerCounters& counters, study::Lobby* lobby = nullptr);
   ~Listener();
   Listener(const Listener&) = delete;
   Listener& operator=(const Listener&) = delete;

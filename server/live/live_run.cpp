@@ -40,25 +40,98 @@ void LiveRun::Lease::release() {
   if (run_ != nullptr) std::exchange(run_, nullptr)->leave(member_, generation_);
 }
 
-LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* store)
-    : config_(config), scenario_(scenario), store_(store) {
+LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* store, bool start)
+    : config_(config), store_(store) {
   if (!config.run.bots.empty()) bot_kinds_ = sim::parse_crowd(config.run.bots);
   next_member_ = static_cast<agg::MemberId>(bot_kinds_.size());
+  for (std::size_t i = 0; i < bot_kinds_.size(); ++i)
+    keys_[static_cast<agg::MemberId>(i)] = "bot-" + std::to_string(i);
   // Validate the aggregator here, on the caller's thread, so errors reach it.
   agg::make_aggregator(config.run.aggregator, config.run.params);
-  if (store_ != nullptr) {
-    run_id_ =
-        store_->begin_run({scenario.name, config.run.aggregator,
-                           encode(RunParams{config.run.params, config.run.arena, config.run.bots}),
-                           static_cast<std::int64_t>(config.run.arena.seed), "live"});
-    recorder_ = std::make_unique<StoreObserver>(*store_, run_id_);
-    for (std::size_t i = 0; i < bot_kinds_.size(); ++i)
-      store_->worker(run_id_, static_cast<std::int64_t>(i), "bot-" + std::to_string(i),
-                     std::string(sim::to_string(bot_kinds_[i])), 0.0);
-  }
-  state_ = std::make_shared<const LiveState>();
+  // The idle arena: what the camera shows before the first run.
+  flight_.emplace();
+  flight_->scenario = &scenario;
+  flight_->arena = std::make_unique<sim::Arena>(
+      scenario, agg::make_aggregator(config.run.aggregator, config.run.params), config.run.arena,
+      nullptr);
+  flight_->over = true;
+  if (start) begin(scenario, config.run.aggregator);
+  publish();
   pose_ = {0, {scenario.start.x, scenario.start.y, 0}, scenario.start_yaw_rad};
   thread_ = std::thread([this] { loop(); });
+}
+
+std::int64_t LiveRun::log_run_start(const sim::Scenario& scenario, const std::string& aggregator) {
+  if (store_ == nullptr) return run_id_.load() + 1;
+  Config::Run run = config_.run;
+  run.aggregator = aggregator;
+  return store_->begin_run({scenario.name, aggregator,
+                            encode(RunParams{run.params, run.arena, run.bots}),
+                            static_cast<std::int64_t>(run.arena.seed), "live"});
+}
+
+std::int64_t LiveRun::begin(const sim::Scenario& scenario, const std::string& aggregator) {
+  agg::make_aggregator(aggregator, config_.run.params);  // throws on an unknown one
+  const std::int64_t id = log_run_start(scenario, aggregator);
+  std::lock_guard lock(inputs_mutex_);
+  commands_.push_back({&scenario, aggregator, id, {}});
+  active_ = true;
+  run_id_.store(id);
+  return id;
+}
+
+void LiveRun::end(const std::string& outcome) {
+  std::lock_guard lock(inputs_mutex_);
+  commands_.push_back({nullptr, {}, 0, outcome});
+  active_ = false;
+}
+
+agg::MemberId LiveRun::member_of(const std::string& name) {
+  std::lock_guard lock(inputs_mutex_);
+  auto [it, inserted] = names_.try_emplace(name, next_member_);
+  if (inserted) ++next_member_;
+  return it->second;
+}
+
+void LiveRun::start_flight(const Command& c) {
+  if (flight_ && !flight_->over) end_flight("completed");
+  Flight f;
+  f.scenario = c.scenario;
+  f.run = c.run;
+  if (store_ != nullptr) f.recorder = std::make_unique<StoreObserver>(*store_, c.run);
+  const sim::ArenaConfig& a = config_.run.arena;
+  f.arena = std::make_unique<sim::Arena>(*c.scenario,
+                                         agg::make_aggregator(c.aggregator, config_.run.params), a,
+                                         f.recorder.get());
+  f.crowd = std::make_unique<sim::Crowd>(bot_kinds_, a.seed + flights_++, 0);
+  flight_ = std::move(f);
+  last_votes_.clear();
+  t_.store(0, std::memory_order_relaxed);
+  finished_.store(false);
+  loop_run_.store(c.run);
+  if (store_ == nullptr) return;
+  for (std::size_t i = 0; i < bot_kinds_.size(); ++i)
+    store_->worker(c.run, static_cast<std::int64_t>(i), "bot-" + std::to_string(i),
+                   std::string(sim::to_string(bot_kinds_[i])), 0.0);
+  // The members connected now fly this run too, under the same ids.
+  std::lock_guard lock(inputs_mutex_);
+  for (const auto& [id, m] : members_)
+    if (m.connected) store_->worker(c.run, id, keys_[id], "human", 0.0);
+}
+
+void LiveRun::end_flight(const std::string& outcome) {
+  if (!flight_ || flight_->over) return;
+  Flight& f = *flight_;
+  f.over = true;
+  const double t = f.arena->time_s();
+  if (store_ == nullptr) return;
+  {
+    // Workers still connected when the run ends leave with it.
+    std::lock_guard lock(inputs_mutex_);
+    for (const auto& [id, m] : members_)
+      if (m.connected) store_->worker_left(f.run, id, t);
+  }
+  store_->end_run(f.run, t, f.arena->finished() ? "goal" : outcome);
 }
 
 LiveRun::~LiveRun() { stop(); }
@@ -88,9 +161,13 @@ LiveRun::Lease LiveRun::join(const std::string& name) {
     m.last = now;
   }
   if (!m.connected) ++humans_connected_;
+  const bool was_connected = m.connected;
   m.connected = true;
   m.generation = ++next_generation_;
-  if (store_ != nullptr && fresh) store_->worker(run_id_, id, key, "human", time_s());
+  keys_[id] = key;
+  // Logged once per run: a worker's second socket is the same member.
+  if (store_ != nullptr && active_ && (fresh || !was_connected))
+    store_->worker(run_id_.load(), id, key, "human", time_s());
   return Lease(this, id, m.generation);
 }
 
@@ -106,7 +183,7 @@ void LiveRun::leave(agg::MemberId member, std::uint64_t generation) {
   const auto now = Clock::now();
   departures_.push_back({member, generation, now});
   inputs_.push_back({member, agg::Action::forward, true, now});
-  if (store_ != nullptr) store_->worker_left(run_id_, member, time_s());
+  if (store_ != nullptr && active_) store_->worker_left(run_id_.load(), member, time_s());
 }
 
 void LiveRun::prune(Clock::time_point now) {
@@ -121,13 +198,14 @@ void LiveRun::prune(Clock::time_point now) {
     // The aggregator keeps a returning worker's weight (its own compact
     // table) and names_ keeps a named worker's member id.
     members_.erase(it);
+    keys_.erase(d.member);
   }
 }
 
 VoteResult LiveRun::vote(agg::MemberId member, agg::Action action) {
   const auto now = Clock::now();
   std::lock_guard lock(inputs_mutex_);
-  if (ended_) return VoteResult::finished;
+  if (ended_ || !active_) return VoteResult::finished;
   auto it = members_.find(member);
   if (it == members_.end() || !it->second.connected) return VoteResult::not_joined;
   Member& m = it->second;
@@ -137,7 +215,7 @@ VoteResult LiveRun::vote(agg::MemberId member, agg::Action action) {
   m.last = now;
   if (m.tokens < 1.0) {
     ++rejected_;
-    if (store_ != nullptr) store_->vote(run_id_, time_s(), member, action, false, "rate_limited");
+    if (store_ != nullptr) store_->vote(run_id_.load(), time_s(), member, action, false, "rate_limited");
     return VoteResult::rate_limited;
   }
   m.tokens -= 1.0;
@@ -174,8 +252,13 @@ LiveRun::Stats LiveRun::stats() const {
   return s;
 }
 
-void LiveRun::publish(const sim::Arena& arena) {
+void LiveRun::publish() {
+  const sim::Arena& arena = *flight_->arena;
+  const sim::Scenario& scenario = *flight_->scenario;
   auto st = std::make_shared<LiveState>();
+  st->scenario = &scenario;
+  st->run = flight_->run;
+  st->active = !flight_->over;
   const sim::DroneState& d = arena.drone();
   const sim::Progress& p = arena.progress();
   protocol::State& s = st->shared;
@@ -183,8 +266,8 @@ void LiveRun::publish(const sim::Arena& arena) {
   s.position_m = d.position_m;
   s.yaw_rad = d.yaw_rad();
   s.executing = arena.executing();
-  s.scenario = scenario_.name;
-  const sim::ProgressSummary summary = sim::summarize(scenario_, p);  // the kind's own words
+  s.scenario = scenario.name;
+  const sim::ProgressSummary summary = sim::summarize(scenario, p);  // the kind's own words
   s.rings_passed = summary.rings_passed;
   s.next_ring = summary.next_ring_id;
   s.distance_m = arena.distance_to_target_m();
@@ -198,7 +281,7 @@ void LiveRun::publish(const sim::Arena& arena) {
   {
     std::lock_guard lock(inputs_mutex_);
     prune(Clock::now());
-    s.crowd = static_cast<int>(humans_connected_ + bot_kinds_.size());
+    s.crowd = static_cast<int>(humans_connected_ + (st->active ? bot_kinds_.size() : 0));
   }
   for (const auto& m : snap.members)
     if (m.connected) st->members[m.id].weight = m.weight;
@@ -225,13 +308,11 @@ void LiveRun::watch_store() {
 
 void LiveRun::loop() {
   const sim::ArenaConfig& a = config_.run.arena;
-  sim::Arena arena(scenario_, agg::make_aggregator(config_.run.aggregator, config_.run.params), a,
-                   recorder_.get());
-  sim::Crowd crowd(bot_kinds_, a.seed, 0);
   const auto publish_every =
       std::max<std::int64_t>(1, std::llround(1.0 / (config_.server.state_hz * a.dt_s)));
   std::vector<Input> batch;
   batch.reserve(4096);
+  std::vector<Command> commands;
   const auto start = Clock::now();
   const auto dt = std::chrono::duration<double>(a.dt_s);
   const auto watch_every = std::max<std::int64_t>(1, std::llround(1.0 / a.dt_s));  // 1 s
@@ -246,25 +327,36 @@ void LiveRun::loop() {
     {
       std::lock_guard lock(inputs_mutex_);
       batch.swap(inputs_);
+      commands.swap(commands_);
     }
+    for (const Command& c : commands) {
+      if (c.scenario != nullptr)
+        start_flight(c);
+      else
+        end_flight(c.outcome);
+    }
+    commands.clear();
+    const bool flying = !flight_->over;
+    sim::Arena& arena = *flight_->arena;
     for (const Input& in : batch) {
       if (in.leave) {
-        arena.member_left(in.member);
+        if (flying) arena.member_left(in.member);
         last_votes_.erase(in.member);
-      } else {
+      } else if (flying) {
         arena.submit_vote(in.member, in.action);
         last_votes_[in.member] = in.action;
       }
     }
-    if (!arena.finished()) {
-      crowd.poll(arena);
+    if (flying && !arena.finished()) {
+      flight_->crowd->poll(arena);
       arena.step();
     }
+    finished_.store(arena.finished(), std::memory_order_relaxed);
     const auto done = Clock::now();
     {
       std::lock_guard lock(state_mutex_);
       for (const Input& in : batch)
-        if (!in.leave)
+        if (!in.leave && flying)
           latency_.add(std::chrono::duration<double, std::micro>(done - in.arrived).count());
       ++steps_;
       late_steps_ += late ? 1 : 0;
@@ -275,19 +367,14 @@ void LiveRun::loop() {
       std::lock_guard lock(pose_mutex_);
       pose_ = {arena.time_s(), arena.drone().position_m, arena.drone().yaw_rad()};
     }
-    if (k % publish_every == 0) publish(arena);
+    if (k % publish_every == 0) publish();
     if (k % watch_every == 0) watch_store();
   }
-  publish(arena);
+  end_flight("stopped");
+  publish();
   watch_store();
   std::lock_guard lock(inputs_mutex_);
   ended_ = true;
-  if (store_ != nullptr) {
-    // Workers still connected when the run ends leave with it.
-    for (auto& [id, m] : members_)
-      if (m.connected) store_->worker_left(run_id_, id, arena.time_s());
-    store_->end_run(run_id_, arena.time_s(), arena.finished() ? "goal" : "stopped");
-  }
 }
 
 }  // namespace crowddrone::server

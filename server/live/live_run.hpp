@@ -15,6 +15,12 @@
 // and a second join keeps the rate-limit bucket it had. State of members gone
 // longer than the window is pruned, so a server that has seen many visitors
 // costs no more than one that has seen few.
+//
+// Runs: in demo mode (the constructor's `start` true) one run starts at once
+// and lasts until stop(). A study flies a plan: begin() ends the current run
+// (if any) and starts the next one with the same members (same ids, so a
+// worker keeps its identity across runs), end() ends it and leaves the loop
+// idle (the drone shown where it stopped; votes refused) until the next begin().
 #pragma once
 
 #include <array>
@@ -40,8 +46,11 @@ namespace crowddrone::server {
 
 /// What the control loop publishes at state_hz.
 struct LiveState {
-  protocol::State shared;  ///< what every worker sees
-  sim::Progress progress;  ///< the scenario's state, for the camera
+  protocol::State shared;                   ///< what every worker sees
+  sim::Progress progress;                   ///< the scenario's state, for the camera
+  const sim::Scenario* scenario = nullptr;  ///< the run's (outlives the LiveRun)
+  std::int64_t run = 0;                     ///< the run's id; 0 before the first
+  bool active = false;                      ///< a run is on (false: idle between runs)
   struct Member {
     double weight = 0;
     std::optional<agg::Action> last_vote;
@@ -74,7 +83,9 @@ class LatencyHistogram {
 class LiveRun {
  public:
   /// Starts the control loop. `store` may be null (then nothing is logged).
-  LiveRun(const Config& config, const sim::Scenario& scenario, Store* store);
+  /// With `start`, the run of config.run starts at once (demo mode); without,
+  /// the loop idles on `scenario` until begin(). Scenarios outlive the LiveRun.
+  LiveRun(const Config& config, const sim::Scenario& scenario, Store* store, bool start = true);
   ~LiveRun();  // stops the loop and ends the run in the store
   LiveRun(const LiveRun&) = delete;
   LiveRun& operator=(const LiveRun&) = delete;
@@ -108,11 +119,24 @@ class LiveRun {
   Lease join(const std::string& name);
   VoteResult vote(agg::MemberId member, agg::Action action);
 
+  /// Ends the current run (logged with `outcome` "completed", or "goal") and
+  /// starts one of `scenario` with `aggregator`; returns its run id. From any
+  /// thread; the loop takes it at its next step. Throws on an unknown aggregator.
+  std::int64_t begin(const sim::Scenario& scenario, const std::string& aggregator);
+  /// Ends the current run with `outcome`; the loop idles until begin().
+  void end(const std::string& outcome);
+  /// The member id `name` has (or will get when it joins): the same in every run.
+  agg::MemberId member_of(const std::string& name);
+  /// Whether the current run's scenario reached its goal.
+  bool finished() const { return current() && finished_.load(std::memory_order_relaxed); }
+
   std::shared_ptr<const LiveState> state() const;
   LivePose pose() const;
-  std::int64_t run_id() const { return run_id_; }
-  const sim::Scenario& scenario() const { return scenario_; }
-  double time_s() const { return t_.load(std::memory_order_relaxed); }
+  std::int64_t run_id() const { return run_id_.load(); }
+  /// The current run's scenario (or the idle one).
+  const sim::Scenario& scenario() const { return *state()->scenario; }
+  /// Run time of the current run (0 from begin() until the loop starts it).
+  double time_s() const { return current() ? t_.load(std::memory_order_relaxed) : 0.0; }
 
   struct Stats {
     std::uint64_t votes_accepted = 0, votes_rejected = 0;
@@ -147,25 +171,52 @@ class LiveRun {
     Clock::time_point at;
   };
 
+  // What begin() and end() ask of the loop.
+  struct Command {
+    const sim::Scenario* scenario = nullptr;  // null: end the run
+    std::string aggregator;
+    std::int64_t run = 0;
+    std::string outcome;
+  };
+  // One run being flown (control loop only).
+  struct Flight {
+    const sim::Scenario* scenario = nullptr;
+    std::int64_t run = 0;
+    std::unique_ptr<StoreObserver> recorder;
+    std::unique_ptr<sim::Arena> arena;
+    std::unique_ptr<sim::Crowd> crowd;
+    bool over = false;  // ended: shown where it stopped, no longer stepped
+  };
+
+  // Whether the loop flies the run begin() last started (t_ is its time).
+  bool current() const { return loop_run_.load() == run_id_.load(); }
   void leave(agg::MemberId member, std::uint64_t generation);
   void prune(Clock::time_point now);  // under inputs_mutex_
+  std::int64_t log_run_start(const sim::Scenario& scenario, const std::string& aggregator);
+  void start_flight(const Command& c);  // control loop
+  void end_flight(const std::string& outcome);  // control loop
   void loop();
-  void publish(const sim::Arena& arena);
+  void publish();
   void watch_store();  // logs the store's problems once a second (control loop)
 
   std::unordered_map<agg::MemberId, agg::Action> last_votes_;  // control loop only
   StoreStats watched_;                                         // control loop only
+  std::optional<Flight> flight_;                               // control loop only
+  std::uint64_t flights_ = 0;                                  // control loop only
 
   Config config_;
-  const sim::Scenario& scenario_;
   Store* store_;
-  std::int64_t run_id_ = 0;
-  std::unique_ptr<StoreObserver> recorder_;
+  std::atomic<std::int64_t> run_id_{0};
+  std::atomic<std::int64_t> loop_run_{0};  // the run the loop flies (or last flew)
+  std::atomic<bool> finished_{false};
   std::vector<sim::BotKind> bot_kinds_;
 
   mutable std::mutex inputs_mutex_;
   std::vector<Input> inputs_;
   std::unordered_map<std::string, agg::MemberId> names_;  // named workers only
+  std::unordered_map<agg::MemberId, std::string> keys_;   // every member's name in the log
+  std::vector<Command> commands_;                          // for the loop, in order
+  bool active_ = false;                                    // a run is on (as of the last command)
   std::unordered_map<agg::MemberId, Member> members_;
   std::deque<Departure> departures_;  // in time order, for pruning
   std::size_t humans_connected_ = 0;

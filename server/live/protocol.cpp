@@ -20,8 +20,10 @@ std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool i
   if (type == j.end() || !type->is_string()) return error("bad_message", "missing field 'type'");
   const auto& name = type->get_ref<const std::string&>();
   if (name == "ping") return Ping{};
+  if (name == "ready") return Ready{};
   if (name != "vote")
-    return error("unknown_type", "unknown message type '" + name + "' (expected vote or ping)");
+    return error("unknown_type",
+                 "unknown message type '" + name + "' (expected vote, ping or ready)");
   const auto action = j.find("action");
   if (action != j.end() && action->is_string())
     if (auto a = agg::parse_action(action->get_ref<const std::string&>())) return Vote{*a};
@@ -30,11 +32,45 @@ std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool i
 
 Error rate_limited() { return error("rate_limited", "too many votes: they are dropped"); }
 Error not_joined() { return error("not_joined", "this worker is not in the run"); }
+Error not_flying() { return error("not_flying", "votes count only while flying"); }
 
 std::string encode(const Welcome& m) {
-  return ordered_json{
-      {"type", "welcome"}, {"id", m.id}, {"scenario", m.scenario}, {"stream", m.stream}}
-      .dump();
+  ordered_json j{{"type", "welcome"},
+                 {"id", m.id ? ordered_json(*m.id) : ordered_json(nullptr)},
+                 {"scenario", m.scenario},
+                 {"stream", m.stream},
+                 {"mode", m.mode}};
+  if (!m.token.empty()) j["token"] = m.token;
+  return j.dump();
+}
+
+std::string encode(const study::PhaseView& m) {
+  ordered_json j{{"type", "phase"},
+                 {"phase", study::to_string(m.phase)},
+                 {"reason", m.reason},
+                 {"waiting_s", m.waiting_s},
+                 {"waiting_pay_usd", m.waiting_pay_usd},
+                 {"waiting_pay_usd_per_min", m.waiting_pay_usd_per_min},
+                 {"base_usd", m.base_usd},
+                 {"crowd_waiting", m.crowd_waiting},
+                 {"crowd_flying", m.crowd_flying},
+                 {"ready", m.ready},
+                 {"respond_within_s", m.respond_within_s ? ordered_json(*m.respond_within_s)
+                                                         : ordered_json(nullptr)},
+                 {"run", nullptr},
+                 {"exit", m.exit ? ordered_json(study::to_string(*m.exit)) : ordered_json(nullptr)},
+                 {"earned_usd", m.earned_usd},
+                 {"code", m.code},
+                 {"submit_to", m.submit_to},
+                 {"assignment_id", m.assignment_id},
+                 {"message", m.message}};
+  if (m.run)
+    j["run"] = {{"index", m.run->index},
+                {"of", m.run->of},
+                {"scenario", m.run->scenario},
+                {"aggregator", m.run->aggregator},
+                {"remaining_s", m.run->remaining_s}};
+  return j.dump();
 }
 
 std::string encode(const VoteAck& m) {

@@ -4,8 +4,10 @@
 // every error reply directly.
 //
 //   client -> server   {"type":"vote","action":"forward"}   {"type":"ping"}
-//   server -> client   {"type":"welcome","id":..,"scenario":..,"stream":..}
-//                      {"type":"state",...,"you":{...}}   (10 Hz)
+//                      {"type":"ready"}   (study: answers a call)
+//   server -> client   {"type":"welcome","id":..,"scenario":..,"stream":..,"mode":..,"token":..}
+//                      {"type":"state",...,"you":{...}}   (10 Hz; in a study, while flying)
+//                      {"type":"phase","phase":"lobby",...}   (study: on every change, and 1/s)
 //                      {"type":"vote_ack","action":..}    {"type":"pong"}
 //                      {"type":"error","code":..,"message":..}
 #pragma once
@@ -18,6 +20,7 @@
 #include <variant>
 
 #include "aggregators/aggregator.hpp"
+#include "server/study/lobby.hpp"
 #include "sim/geometry.hpp"
 
 namespace crowddrone::server::protocol {
@@ -27,16 +30,21 @@ namespace crowddrone::server::protocol {
 struct Vote {
   agg::Action action = agg::Action::forward;
 };
-struct Ping {};
-using ClientMessage = std::variant<Vote, Ping>;
+struct Ping {};   ///< also the heartbeat
+struct Ready {};  ///< confirms a call (study)
+using ClientMessage = std::variant<Vote, Ping, Ready>;
 
 /// An error reply. The codes a worker can receive:
 ///   bad_message   not a text frame, or no string field 'type'
 ///   bad_json      not a JSON object
-///   unknown_type  a 'type' other than vote or ping
+///   unknown_type  a 'type' other than vote, ping or ready
 ///   bad_vote      a vote whose action is not forward, backward, left or right
 ///   rate_limited  votes beyond the per-worker limit (told once per flood)
 ///   not_joined    the worker is not in the run (it ended)
+///   not_flying    (study) a vote outside the flying phase
+///   bad_token     (study) a known assignment without its session token: closed
+///   taken_over    (study) the assignment was opened in another tab: this one is closed
+///   anonymous_refused  (study) a page without an assignment: closed
 struct Error {
   std::string code;
   std::string message;
@@ -49,13 +57,16 @@ std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool i
 /// The error replies the server sends on its own account.
 Error rate_limited();
 Error not_joined();
+Error not_flying();
 
 // ---- server -> client ----
 
 struct Welcome {
-  agg::MemberId id = 0;
+  std::optional<agg::MemberId> id;  ///< null in a study until the worker flies
   std::string scenario;
   std::string stream = "/stream.mjpg";
+  std::string mode = "demo";  ///< demo or study
+  std::string token;          ///< study: the session token to present on reconnects
 };
 struct VoteAck {
   agg::Action action = agg::Action::forward;
@@ -92,6 +103,7 @@ std::string encode(const Welcome& m);
 std::string encode(const VoteAck& m);
 std::string encode(const Pong& m);
 std::string encode(const Error& m);
+std::string encode(const study::PhaseView& m);
 
 /// Encodes one state for many workers: the shared part is built once, and
 /// each call sets only "you" (null for /api/state) and serializes. Not

@@ -4,6 +4,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "server/study/token.hpp"
+
 namespace crowddrone::server {
 
 namespace {
@@ -68,12 +70,42 @@ std::optional<std::filesystem::path> resolve_static(const std::filesystem::path&
   return file;
 }
 
-std::string worker_id_from_target(std::string_view target) {
-  const auto q = target.find("workerId=");
+std::string query_param(std::string_view target, std::string_view name, std::size_t max_bytes) {
+  const std::size_t q = target.find('?');
   if (q == std::string_view::npos) return {};
-  const std::string_view rest = target.substr(q + 9);
-  const std::string_view id = rest.substr(0, rest.find('&'));
-  return id.size() <= 64 ? std::string(id) : std::string();
+  std::string_view query = target.substr(q + 1);
+  query = query.substr(0, query.find('#'));
+  while (!query.empty()) {
+    const std::size_t amp = std::min(query.find('&'), query.size());
+    const std::string_view pair = query.substr(0, amp);
+    query.remove_prefix(std::min(amp + 1, query.size()));
+    const std::size_t eq = pair.find('=');
+    if (pair.substr(0, eq) != name) continue;
+    if (eq == std::string_view::npos) return {};
+    const std::string_view raw = pair.substr(eq + 1);
+    std::string value;
+    for (std::size_t i = 0; i < raw.size(); ++i) {
+      if (raw[i] == '+') {
+        value += ' ';
+      } else if (raw[i] == '%') {
+        if (i + 2 >= raw.size()) return {};  // a truncated escape
+        const int hi = hex(raw[i + 1]), lo = hex(raw[i + 2]);
+        if (hi < 0 || lo < 0) return {};
+        value += static_cast<char>(hi * 16 + lo);
+        i += 2;
+      } else {
+        value += raw[i];
+      }
+      if (value.size() > max_bytes) return {};
+    }
+    if (value.find('\0') != std::string::npos) return {};
+    return value;
+  }
+  return {};
+}
+
+std::string worker_id_from_target(std::string_view target) {
+  return query_param(target, "workerId", 64);
 }
 
 std::string_view mime_type(const std::filesystem::path& file) {
@@ -97,7 +129,37 @@ Router::Router(std::filesystem::path static_dir, std::function<std::string()> he
       health_(std::move(health_json)),
       state_(std::move(state_json)) {}
 
+void Router::set_admin(std::string token, AdminHandler handler) {
+  admin_token_ = std::move(token);
+  admin_ = std::move(handler);
+}
+
 HttpResponse Router::handle(const HttpRequest& req) const {
+  const std::string_view route = std::string_view(req.target).substr(0, req.target.find('?'));
+  if (route.rfind("/api/admin/", 0) == 0) {
+    HttpResponse r;
+    r.content_type = "application/json";
+    r.headers.emplace_back("Cache-Control", "no-store");
+    constexpr std::string_view bearer = "Bearer ";
+    const std::string_view auth = req.authorization;
+    const bool authorized = !admin_token_.empty() && auth.rfind(bearer, 0) == 0 &&
+                            study::constant_time_equal(auth.substr(bearer.size()), admin_token_);
+    if (!authorized) {
+      r.status = 401;
+      r.body = R"({"ok":false,"error":"the admin token is missing or wrong"})";
+      r.headers.emplace_back("WWW-Authenticate", "Bearer");
+      return r;
+    }
+    if (req.method != "POST") {
+      r.status = 405;
+      r.body = R"({"ok":false,"error":"use POST"})";
+      r.headers.emplace_back("Allow", "POST");
+      return r;
+    }
+    HttpResponse out = admin_(route.substr(11), req);
+    out.headers.emplace_back("Cache-Control", "no-store");
+    return out;
+  }
   if (req.method != "GET" && req.method != "HEAD") {
     HttpResponse r = text(405, "method not allowed\n");
     r.headers.emplace_back("Allow", "GET, HEAD");

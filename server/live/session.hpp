@@ -21,6 +21,7 @@
 #include "server/live/live_run.hpp"
 #include "server/live/router.hpp"
 #include "server/live/video.hpp"
+#include "server/study/lobby.hpp"
 
 namespace crowddrone::server {
 
@@ -43,6 +44,7 @@ struct SessionContext {
   FrameHub& frames;
   const Router& router;
   ServerCounters& counters;
+  study::Lobby* lobby;  ///< the study's; null in demo mode
   WorkerRegistry workers;
 };
 
@@ -57,6 +59,9 @@ net::awaitable<void> serve_worker(SessionContext& ctx, beast::tcp_stream stream,
 net::awaitable<void> serve_viewer(SessionContext& ctx, beast::tcp_stream stream);
 /// Sends every worker the state at server.state_hz (runs forever).
 net::awaitable<void> broadcast_state(SessionContext& ctx);
+
+/// Wall-clock time in unix seconds (the study's clock).
+double unix_now();
 
 /// Whether a network error is the ordinary end of a connection (closed,
 /// reset, timed out, cancelled) rather than something worth a warning.

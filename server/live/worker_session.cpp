@@ -3,9 +3,14 @@
 // path out of it (close, error, exception, shutdown) leaks a member.
 //
 // Outbound, a worker has one latest-wins state slot and a small bounded queue
-// of replies (welcome, vote_ack, pong, errors), drained by one writer
+// of replies (welcome, phase, vote_ack, pong, errors), drained by one writer
 // coroutine on the session's strand, replies first: a state message can never
 // evict an ack or an error, and a slow worker is sent the newest state only.
+//
+// In a study the session is the lobby's Connection for its assignment: it
+// sends the phase messages, takes the member's lease only while flying (so
+// only flyers vote and get the state), and reports heartbeats (any message)
+// and confirmations to the lobby.
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/use_awaitable.hpp>
@@ -23,6 +28,22 @@ namespace websocket = beast::websocket;
 using net::use_awaitable;
 using WsStream = websocket::stream<beast::tcp_stream>;
 
+class WorkerSession;
+
+// The lobby's handle on a session: posts to the session's strand (the lobby
+// calls it under its own lock).
+class StudyLink final : public study::Connection {
+ public:
+  StudyLink(std::weak_ptr<WorkerSession> session, net::any_io_executor ex)
+      : session_(std::move(session)), ex_(std::move(ex)) {}
+  void phase(const study::PhaseView& view) override;
+  void close(const std::string& code, const std::string& message) override;
+
+ private:
+  std::weak_ptr<WorkerSession> session_;
+  net::any_io_executor ex_;
+};
+
 class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
  public:
   WorkerSession(SessionContext& ctx, beast::tcp_stream stream)
@@ -33,7 +54,9 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   WorkerSession(const WorkerSession&) = delete;
   WorkerSession& operator=(const WorkerSession&) = delete;
 
-  agg::MemberId member() const { return lease_.member(); }
+  agg::MemberId member() const { return member_.load(std::memory_order_relaxed); }
+  /// Whether the broadcast sends this worker the state (demo: always; study: while flying).
+  bool wants_state() const { return wants_state_.load(std::memory_order_relaxed); }
 
   // From any thread: this worker's newest state (replaces an unsent one).
   void send_state(std::shared_ptr<const std::string> msg) {
@@ -47,20 +70,29 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
     co_await ws_.async_accept(req, use_awaitable);
-    const std::string name = worker_id_from_target(req.target());
-    lease_ = ctx_.run.join(name);
     ctx_.counters.ws_sessions.fetch_add(1);
     counted_ = true;
-    log().info("join: member {} ({}), {} workers", lease_.member(),
-               name.empty() ? "anonymous" : name, workers_now());
     {
       std::lock_guard lock(ctx_.workers.mutex);
       std::erase_if(ctx_.workers.sessions, [](const auto& w) { return w.expired(); });
       ctx_.workers.sessions.push_back(weak_from_this());
     }
-    reply(protocol::encode(protocol::Welcome{lease_.member(), ctx_.run.scenario().name}));
     net::co_spawn(ws_.get_executor(), write_loop(shared_from_this()),
                   LogCompletion{"worker write"});
+    if (ctx_.lobby == nullptr) {
+      const std::string name = worker_id_from_target(req.target());
+      lease_ = ctx_.run.join(name);
+      member_ = lease_.member();
+      wants_state_ = true;
+      log().info("join: member {} ({}), {} workers", lease_.member(),
+                 name.empty() ? "anonymous" : name, workers_now());
+      protocol::Welcome w;
+      w.id = lease_.member();
+      w.scenario = ctx_.run.scenario().name;
+      reply(protocol::encode(w));
+    } else {
+      admit(req.target());
+    }
     beast::flat_buffer buffer;
     boost::system::error_code ec;
     for (;;) {
@@ -81,7 +113,58 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     end_membership();
   }
 
+  // On the strand: a phase change from the lobby. Flying takes the lease
+  // (the member's id is the worker's in every run); any other phase ends it.
+  void on_phase(study::Phase phase, std::string text) {
+    if (closed_) return;
+    reply(std::move(text));
+    if (phase == study::Phase::flying && !lease_) {
+      lease_ = ctx_.run.join(worker_);
+      member_ = lease_.member();
+      wants_state_ = true;
+      log().info("fly: {} as member {}", assignment_, lease_.member());
+    } else if (phase != study::Phase::flying && lease_) {
+      wants_state_ = false;
+      lease_.release();
+    }
+  }
+
+  // On the strand: the lobby closes this session (taken over in another tab).
+  void on_close(const std::string& code, const std::string& message) {
+    if (closed_) return;
+    reply(protocol::encode(protocol::Error{code, message}));
+    closing_ = true;
+    signal_.cancel();
+  }
+
  private:
+  // Study: the page's MTurk parameters and token go to the lobby.
+  void admit(std::string_view target) {
+    const study::Visit visit{query_param(target, "workerId", 64),
+                             query_param(target, "assignmentId", 128),
+                             query_param(target, "hitId", 128),
+                             query_param(target, "turkSubmitTo", 256),
+                             query_param(target, "token", 128)};
+    link_ = std::make_shared<StudyLink>(weak_from_this(), ws_.get_executor());
+    const study::Admission a = ctx_.lobby->attach(visit, link_, unix_now());
+    if (!a.ok) {
+      log().info("study: refused {} / {}: {}", visit.worker, visit.assignment, a.error_code);
+      reply(protocol::encode(protocol::Error{a.error_code, a.message}));
+      closing_ = true;
+      signal_.cancel();
+      return;
+    }
+    assignment_ = a.assignment;
+    worker_ = a.worker;
+    if (!assignment_.empty())
+      log().info("study: {} ({}) connected, {} workers", assignment_, worker_, workers_now());
+    protocol::Welcome w;
+    w.scenario = ctx_.run.scenario().name;
+    w.mode = "study";
+    w.token = a.token;
+    reply(protocol::encode(w));
+  }
+
   std::uint64_t workers_now() const { return ctx_.counters.ws_sessions.load(); }
 
   // The member leaves (if this session still holds it): at the end of run(),
@@ -90,8 +173,9 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     if (!counted_) return;
     counted_ = false;
     ctx_.counters.ws_sessions.fetch_sub(1);
-    log().info("leave: member {}, {} workers", lease_.member(), workers_now());
+    if (lease_) log().info("leave: member {}, {} workers", lease_.member(), workers_now());
     lease_.release();
+    if (ctx_.lobby != nullptr && !assignment_.empty()) ctx_.lobby->detach(assignment_, link_.get());
   }
 
   // On the strand: queue a reply; past the limit (a worker that sends but
@@ -113,12 +197,21 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     auto parsed = protocol::parse_client(payload, is_text);
     if (const auto* e = std::get_if<protocol::Error>(&parsed)) return reply_error(*e);
     const auto& msg = std::get<protocol::ClientMessage>(parsed);
+    const bool study = ctx_.lobby != nullptr && !assignment_.empty();
+    if (study) ctx_.lobby->heartbeat(assignment_, unix_now());  // any message is one
     if (std::holds_alternative<protocol::Ping>(msg))
       return reply(protocol::encode(protocol::Pong{}));
+    if (std::holds_alternative<protocol::Ready>(msg)) {
+      if (!study || !ctx_.lobby->ready(assignment_, unix_now()))
+        reply_error({"no_call", "there is no call to confirm"});
+      return;
+    }
     const agg::Action action = std::get<protocol::Vote>(msg).action;
+    if (ctx_.lobby != nullptr && !lease_) return reply_error(protocol::not_flying());
     switch (ctx_.run.vote(lease_.member(), action)) {
       case VoteResult::accepted:
         told_rate_limited_ = false;
+        if (study) ctx_.lobby->voted(assignment_);
         reply(protocol::encode(protocol::VoteAck{action}));
         break;
       case VoteResult::rate_limited:
@@ -137,6 +230,11 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     boost::system::error_code ec;
     while (!self->closed_ && !ec) {
       std::optional<Outbound::Message> next = self->out_.next();
+      if (!next && self->closing_) {  // told why: now close (policy violation)
+        co_await self->ws_.async_close(websocket::close_reason(websocket::close_code::policy_error),
+                                       net::redirect_error(use_awaitable, ec));
+        break;
+      }
       if (!next) {
         boost::system::error_code wait_ec;
         co_await self->signal_.async_wait(net::redirect_error(use_awaitable, wait_ec));
@@ -158,8 +256,25 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   bool counted_ = false;
   bool closed_ = false;
   bool told_rate_limited_ = false;
+  bool closing_ = false;  // close once the replies are written
+  std::atomic<bool> wants_state_{false};
+  std::atomic<agg::MemberId> member_{0};  // read by the broadcast
+  std::string assignment_, worker_;  // study
+  std::shared_ptr<StudyLink> link_;
   Outbound out_;
 };
+
+void StudyLink::phase(const study::PhaseView& view) {
+  net::post(ex_, [s = session_, phase = view.phase, text = protocol::encode(view)]() mutable {
+    if (auto self = s.lock()) self->on_phase(phase, std::move(text));
+  });
+}
+
+void StudyLink::close(const std::string& code, const std::string& message) {
+  net::post(ex_, [s = session_, code, message] {
+    if (auto self = s.lock()) self->on_close(code, message);
+  });
+}
 
 net::awaitable<void> serve_worker(SessionContext& ctx, beast::tcp_stream stream, Request req) {
   auto session = std::make_shared<WorkerSession>(ctx, std::move(stream));
@@ -185,6 +300,7 @@ net::awaitable<void> broadcast_state(SessionContext& ctx) {
     }
     protocol::StateEncoder encoder(st->shared);
     for (const auto& s : live) {
+      if (!s->wants_state()) continue;
       protocol::You you;
       you.id = s->member();
       if (auto m = st->members.find(you.id); m != st->members.end()) {

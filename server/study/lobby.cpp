@@ -1,0 +1,535 @@
+#include "server/study/lobby.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "server/study/token.hpp"
+
+namespace crowddrone::server::study {
+
+namespace {
+
+// The reason logged with a transition: the trigger's name, except that both
+// ways of missing a call are "missed_call" (the log counts them by it).
+std::string reason_of(Trigger t) {
+  if (t == Trigger::start_not_ready || t == Trigger::too_many_missed) return "missed_call";
+  return std::string(to_string(t));
+}
+
+// MTurk's turkSubmitTo is a scheme and host ("https://www.mturk.com"); the
+// form posts to its /mturk/externalSubmit. Anything else is not a target.
+std::string submit_target(const std::string& turk_submit_to) {
+  if (turk_submit_to.rfind("https://", 0) != 0 && turk_submit_to.rfind("http://", 0) != 0)
+    return {};
+  std::string base = turk_submit_to;
+  while (!base.empty() && base.back() == '/') base.pop_back();
+  return base + "/mturk/externalSubmit";
+}
+
+// Dollars to cents as SQLite's ROUND(x, 2) does (half a cent up), so the
+// page shows what the pay view computes.
+double cents(double usd) { return std::floor(usd * 100 + 0.5 + 1e-9) / 100; }
+
+std::string message_for(Phase p, const std::optional<ExitStatus>& exit) {
+  switch (p) {
+    case Phase::preview: return "Accept the HIT to join the crowd.";
+    case Phase::lobby:
+      return "You are in the waiting room. Keep this tab open: we will alert you when the "
+             "flight is ready. Waiting is paid.";
+    case Phase::called: return "The flight is ready! Confirm now to fly.";
+    case Phase::flying: return "Fly the drone with the crowd: vote with the arrow keys.";
+    case Phase::away:
+      return "You seem to be away: come back to this tab to keep your place (waiting is "
+             "paid only while you are here).";
+    case Phase::blocked:
+      return "You have already taken part in this study (or cannot take part): please return "
+             "this HIT.";
+    case Phase::done:
+    case Phase::dropped: break;
+  }
+  if (!exit) return {};
+  switch (*exit) {
+    case ExitStatus::completed: return "Thank you for flying! Submit the HIT to be paid.";
+    case ExitStatus::lobby_timeout:
+      return "Sorry: no flight started in time. Submit the HIT to be paid for waiting.";
+    case ExitStatus::released:
+      return "The study has enough pilots. Submit the HIT to be paid for waiting.";
+    case ExitStatus::missed_calls:
+      return "You missed the calls to fly. Submit the HIT to be paid for your waiting time.";
+    case ExitStatus::dropped:
+      return "You were away too long. Submit the HIT to be paid for your waiting time.";
+    case ExitStatus::kicked: return "You have been removed from this study.";
+    case ExitStatus::blocked: return "You cannot take part in this study.";
+  }
+  return {};
+}
+
+}  // namespace
+
+Lobby::Lobby(Settings settings, std::string secret, Store* store, RunControl& runs, int bots,
+             std::uint64_t seed)
+    : settings_(std::move(settings)),
+      secret_(std::move(secret)),
+      store_(store),
+      runs_(runs),
+      bots_(bots),
+      order_(plan_order(settings_.plan.size(), settings_.shuffle, seed)) {}
+
+void Lobby::restore(const std::vector<StoredAssignment>& assignments,
+                    const std::vector<rows::Ban>& bans, double now) {
+  std::lock_guard lock(mutex_);
+  for (const rows::Ban& b : bans) banned_.insert(b.worker);
+  for (const StoredAssignment& s : assignments) {
+    Entry e;
+    e.assignment = s.assignment;
+    e.worker = s.worker;
+    e.hit = s.hit;
+    e.submit_to = s.submit_to;
+    e.code = s.code;
+    e.first_seen = s.first_seen_at;
+    e.last_beat = s.last_seen_at;
+    e.last_seen_logged = s.last_seen_at;
+    e.phase = parse_phase(s.phase).value_or(Phase::away);
+    e.reason = "server_restart";
+    e.since = s.last_phase_at;
+    e.waited_s = s.waiting_s;  // up to when it was last seen
+    e.missed = s.missed_calls;
+    if (!s.exit_status.empty()) e.exit = parse_exit(s.exit_status);
+    e.expires = static_cast<std::int64_t>(e.first_seen + settings_.token_ttl_s);
+    if (!is_terminal(e.phase)) {
+      // Away since it was last seen: the downtime is not paid, and the time
+      // to come back runs from now (the server's gap is not the worker's).
+      if (e.phase != Phase::away && store_ != nullptr)
+        store_->append(rows::PhaseChange{e.assignment, s.last_seen_at, "away", "server_restart", ""});
+      e.phase = Phase::away;
+      e.since = s.last_seen_at;
+      e.away_since = now;
+    }
+    by_worker_[e.worker].push_back(e.assignment);
+    ++counts_[static_cast<std::size_t>(e.phase)];
+    entries_[e.assignment] = std::move(e);
+  }
+}
+
+Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& connection,
+                        double now) {
+  std::lock_guard lock(mutex_);
+  Admission a;
+  if (v.assignment == preview_assignment) {
+    PhaseView pv;
+    pv.phase = Phase::preview;
+    pv.reason = "preview";
+    pv.waiting_pay_usd_per_min = settings_.waiting_pay_usd_per_min;
+    pv.base_usd = settings_.base_reward_usd;
+    pv.crowd_waiting = count(Phase::lobby) + count(Phase::called) +
+                       (flight_ == Flight::flying ? 0 : bots_);
+    pv.crowd_flying = count(Phase::flying) + (flight_ == Flight::flying ? bots_ : 0);
+    pv.message = message_for(Phase::preview, {});
+    connection->phase(pv);
+    a.ok = true;
+    return a;
+  }
+  Visit visit = v;
+  if (visit.assignment.empty() || visit.worker.empty()) {
+    if (!settings_.allow_anonymous) {
+      a.error_code = "anonymous_refused";
+      a.message = "This page must be opened from the HIT on Mechanical Turk (no assignment).";
+      return a;
+    }
+    if (visit.assignment.empty() || visit.worker.empty()) {
+      visit.worker = visit.assignment = "anonymous-" + random_hex(6);
+      visit.token.clear();
+    }
+  }
+  auto it = entries_.find(visit.assignment);
+  if (it != entries_.end()) {
+    Entry& e = it->second;
+    if (visit.worker != e.worker ||
+        !check_token(secret_, e.worker, e.assignment, visit.token,
+                     static_cast<std::int64_t>(now))) {
+      a.error_code = "bad_token";
+      a.message =
+          "This HIT is already open in another browser. Go back to the tab where you started it.";
+      return a;
+    }
+    if (e.connection && e.connection != connection)
+      e.connection->close("taken_over", "This HIT was opened in another tab; this one is closed.");
+    e.connection = connection;
+    a.ok = true;
+    a.token = visit.token;
+    a.assignment = e.assignment;
+    a.worker = e.worker;
+    e.last_beat = now;
+    if (e.phase == Phase::away) {
+      if (e.away_run != 0 && e.away_run == run_ && flight_ == Flight::flying)
+        move(e, Trigger::back_flying, now);
+      else if (move(e, Trigger::back, now) && flight_ == Flight::flying)
+        call_entry(e, now);
+    }
+    notify(e, now);
+    return a;
+  }
+  Entry e;
+  e.assignment = visit.assignment;
+  e.worker = visit.worker;
+  e.hit = visit.hit;
+  e.submit_to = visit.submit_to;
+  e.code = random_hex(8);
+  e.first_seen = e.last_beat = e.last_seen_logged = e.since = now;
+  e.expires = static_cast<std::int64_t>(now + settings_.token_ttl_s);
+  e.connection = connection;
+  const bool repeat = banned_.contains(e.worker) ||
+                      (!settings_.allow_repeat && by_worker_.contains(e.worker));
+  if (store_ != nullptr)
+    store_->append(rows::AssignmentSeen{e.assignment, e.worker, e.hit, e.submit_to, now,
+                                        "preview", e.code, settings_.base_reward_usd,
+                                        settings_.waiting_pay_usd_per_min,
+                                        settings_.min_votes_per_min});
+  by_worker_[e.worker].push_back(e.assignment);
+  ++counts_[static_cast<std::size_t>(Phase::preview)];
+  Entry& placed = entries_[e.assignment] = std::move(e);
+  a.ok = true;
+  a.token = make_token(secret_, placed.worker, placed.assignment, placed.expires);
+  a.assignment = placed.assignment;
+  a.worker = placed.worker;
+  move(placed, repeat ? Trigger::repeat : Trigger::accept, now);
+  if (!repeat && flight_ == Flight::flying) call_entry(placed, now);
+  return a;
+}
+
+void Lobby::detach(const std::string& assignment, const Connection* connection) {
+  std::lock_guard lock(mutex_);
+  auto it = entries_.find(assignment);
+  if (it != entries_.end() && it->second.connection.get() == connection)
+    it->second.connection.reset();
+}
+
+void Lobby::heartbeat(const std::string& assignment, double now) {
+  std::lock_guard lock(mutex_);
+  auto it = entries_.find(assignment);
+  if (it == entries_.end()) return;
+  Entry& e = it->second;
+  if (is_terminal(e.phase)) return;
+  e.last_beat = now;
+  if (store_ != nullptr && now - e.last_seen_logged >= 5) {
+    store_->append(rows::Seen{e.assignment, now});
+    e.last_seen_logged = now;
+  }
+  if (e.phase == Phase::away) {
+    if (e.away_run != 0 && e.away_run == run_ && flight_ == Flight::flying)
+      move(e, Trigger::back_flying, now);
+    else if (move(e, Trigger::back, now) && flight_ == Flight::flying)
+      call_entry(e, now);
+  }
+}
+
+bool Lobby::ready(const std::string& assignment, double now) {
+  std::lock_guard lock(mutex_);
+  auto it = entries_.find(assignment);
+  if (it == entries_.end() || it->second.phase != Phase::called) return false;
+  Entry& e = it->second;
+  e.last_beat = now;
+  if (e.ready) return true;
+  e.ready = true;
+  if (flight_ == Flight::flying && settings_.join_mid_run) {
+    fly(e, Trigger::join_mid_run, now);
+    return true;
+  }
+  notify(e, now);
+  if (flight_ == Flight::calling) {
+    const bool all = std::all_of(entries_.begin(), entries_.end(), [](const auto& kv) {
+      return kv.second.phase != Phase::called || kv.second.ready;
+    });
+    if (all) start_flight(now);
+  }
+  return true;
+}
+
+void Lobby::voted(const std::string& assignment) {
+  std::lock_guard lock(mutex_);
+  if (auto it = entries_.find(assignment); it != entries_.end()) ++it->second.votes;
+}
+
+int Lobby::call(double now) {
+  std::lock_guard lock(mutex_);
+  if (flight_ != Flight::idle || settings_.plan.empty()) return 0;
+  int called = 0;
+  for (auto& [key, e] : entries_)
+    if (e.phase == Phase::lobby) {
+      call_entry(e, now);
+      ++called;
+    }
+  if (called == 0 && bots_ == 0) return 0;
+  flight_ = Flight::calling;
+  call_deadline_ = now + settings_.call_response_s;
+  if (called == 0) start_flight(now);  // bots only: they are always ready
+  return called + bots_;
+}
+
+bool Lobby::end_flight(double now, bool release_lobby) {
+  std::lock_guard lock(mutex_);
+  const bool on = flight_ != Flight::idle;
+  if (on) finish_flight(now, false);
+  if (release_lobby)
+    for (auto& [key, e] : entries_)
+      if (e.phase == Phase::lobby || e.phase == Phase::away) move(e, Trigger::released, now);
+  return on || release_lobby;
+}
+
+bool Lobby::kick(const std::string& assignment, const std::string& reason, double now) {
+  std::lock_guard lock(mutex_);
+  auto it = entries_.find(assignment);
+  return it != entries_.end() && move(it->second, Trigger::kick, now, "kick: " + reason);
+}
+
+void Lobby::ban(const std::string& worker, const std::string& reason, double now) {
+  std::lock_guard lock(mutex_);
+  banned_.insert(worker);
+  if (store_ != nullptr) store_->append(rows::Ban{worker, now, reason});
+}
+
+void Lobby::tick(double now) {
+  std::lock_guard lock(mutex_);
+  for (auto& [key, e] : entries_) {
+    switch (e.phase) {
+      case Phase::lobby:
+        if (now - e.last_beat > settings_.heartbeat_timeout_s)
+          move(e, Trigger::heartbeat_lost, now);
+        else if (now - e.first_seen > settings_.lobby_max_wait_s)
+          move(e, Trigger::lobby_timeout, now);
+        break;
+      case Phase::called:
+      case Phase::flying:
+        if (now - e.last_beat > settings_.heartbeat_timeout_s) {
+          if (e.phase == Phase::flying) e.away_run = run_;
+          move(e, Trigger::heartbeat_lost, now);
+        } else if (e.phase == Phase::called && flight_ == Flight::flying && !e.ready &&
+                   now > e.call_deadline) {
+          // Called during a flight and did not confirm: back to wait (called
+          // again at the next run), or dropped after too many calls.
+          ++e.missed;
+          move(e,
+               e.missed >= settings_.max_missed_calls ? Trigger::too_many_missed
+                                                      : Trigger::start_not_ready,
+               now);
+        }
+        break;
+      case Phase::away:
+        if (now - std::max(e.since, e.away_since) > settings_.away_drop_s)
+          move(e, Trigger::away_too_long, now);
+        break;
+      default: break;
+    }
+  }
+  if (flight_ == Flight::calling && now >= call_deadline_) start_flight(now);
+  if (flight_ == Flight::flying) {
+    const PlanRun& r = settings_.plan[order_[run_index_]];
+    if (runs_.elapsed_s() >= r.duration_s || runs_.finished()) {
+      ++run_index_;
+      if (run_index_ < order_.size())
+        begin_run(now);
+      else
+        finish_flight(now, true);
+    }
+  }
+  if (settings_.auto_call && flight_ == Flight::idle && !settings_.plan.empty() &&
+      count(Phase::lobby) + bots_ >= settings_.min_crowd && count(Phase::lobby) > 0) {
+    for (auto& [key, e] : entries_)
+      if (e.phase == Phase::lobby) call_entry(e, now);
+    flight_ = Flight::calling;
+    call_deadline_ = now + settings_.call_response_s;
+  }
+  if (now - last_refresh_ >= 1) {  // the pages' clocks and counts
+    last_refresh_ = now;
+    for (auto& [key, e] : entries_)
+      if (!is_terminal(e.phase) && e.connection) notify(e, now);
+  }
+}
+
+void Lobby::checkpoint(double now) {
+  std::lock_guard lock(mutex_);
+  if (store_ == nullptr) return;
+  for (auto& [key, e] : entries_)
+    if (!is_terminal(e.phase) && e.phase != Phase::away) {
+      store_->append(rows::Seen{e.assignment, now});
+      e.last_seen_logged = now;
+    }
+}
+
+void Lobby::call_entry(Entry& e, double now) {
+  e.ready = false;
+  e.call_deadline = now + settings_.call_response_s;
+  move(e, Trigger::call, now);
+}
+
+void Lobby::start_flight(double now) {
+  // Those who confirmed fly, in the order they arrived, up to flight_size.
+  std::vector<Entry*> called;
+  for (auto& [key, e] : entries_)
+    if (e.phase == Phase::called) called.push_back(&e);
+  std::sort(called.begin(), called.end(),
+            [](const Entry* a, const Entry* b) { return a->first_seen < b->first_seen; });
+  std::vector<Entry*> flyers;
+  for (Entry* e : called) {
+    if (!e->ready) {
+      ++e->missed;
+      move(*e,
+           e->missed >= settings_.max_missed_calls ? Trigger::too_many_missed
+                                                   : Trigger::start_not_ready,
+           now);
+    } else if (settings_.flight_size > 0 &&
+               static_cast<int>(flyers.size()) >= settings_.flight_size) {
+      move(*e, Trigger::flight_full, now);
+    } else {
+      flyers.push_back(e);
+    }
+  }
+  if (flyers.empty() && bots_ == 0) {
+    flight_ = Flight::idle;
+    return;
+  }
+  flight_ = Flight::flying;
+  run_index_ = 0;
+  begin_run(now);
+}
+
+void Lobby::begin_run(double now) {
+  run_ = runs_.begin(settings_.plan[order_[run_index_]]);
+  for (auto& [key, e] : entries_) {
+    if (e.phase == Phase::flying) {
+      fly(e, Trigger::start_ready, now);  // already flying: logged in this run too
+    } else if (e.phase == Phase::called && e.ready) {
+      fly(e, Trigger::start_ready, now);  // confirmed since the last run began
+    } else if (e.phase == Phase::lobby) {
+      call_entry(e, now);  // late joiners are called at every run's start
+    }
+  }
+}
+
+void Lobby::fly(Entry& e, Trigger t, double now) {
+  if (e.phase != Phase::flying) move(e, t, now);
+  if (e.phase != Phase::flying || e.runs_flown.contains(run_)) return;
+  e.runs_flown.insert(run_);
+  if (store_ != nullptr)
+    store_->append(rows::AssignmentRun{e.assignment, run_, runs_.member_of(e.worker)});
+  notify(e, now);
+}
+
+void Lobby::finish_flight(double now, bool completed) {
+  if (flight_ == Flight::flying) runs_.end(completed ? "completed" : "ended");
+  for (auto& [key, e] : entries_) {
+    if (e.phase == Phase::flying)
+      move(e, Trigger::plan_done, now, completed ? "plan_done" : "flight_ended");
+    else if (e.phase == Phase::called)
+      move(e, Trigger::flight_ended, now);
+  }
+  flight_ = Flight::idle;
+  run_ = 0;
+}
+
+bool Lobby::move(Entry& e, Trigger t, double now, std::string reason) {
+  const std::optional<Transition> tr = next(e.phase, t);
+  if (!tr) return false;
+  --counts_[static_cast<std::size_t>(e.phase)];
+  ++counts_[static_cast<std::size_t>(tr->to)];
+  if (is_paid_waiting(e.phase)) e.waited_s += std::max(0.0, now - e.since);
+  if (e.phase == Phase::flying) e.flown_s += std::max(0.0, now - e.since);
+  e.phase = tr->to;
+  e.since = now;
+  e.reason = reason.empty() ? reason_of(t) : std::move(reason);
+  if (tr->to == Phase::away) e.away_since = now;
+  if (tr->exit) e.exit = tr->exit;
+  if (tr->to != Phase::called) e.ready = false;
+  if (store_ != nullptr)
+    store_->append(rows::PhaseChange{e.assignment, now, std::string(to_string(e.phase)), e.reason,
+                                     tr->exit ? std::string(to_string(*tr->exit)) : ""});
+  notify(e, now);
+  return true;
+}
+
+void Lobby::notify(Entry& e, double now) {
+  if (e.connection) e.connection->phase(view(e, now));
+}
+
+double Lobby::waited(const Entry& e, double now) const {
+  return e.waited_s + (is_paid_waiting(e.phase) ? std::max(0.0, now - e.since) : 0.0);
+}
+
+double Lobby::flown(const Entry& e, double now) const {
+  return e.flown_s + (e.phase == Phase::flying ? std::max(0.0, now - e.since) : 0.0);
+}
+
+double Lobby::earned(const Entry& e, double now) const {
+  const double waiting = cents(waited(e, now) / 60.0 * settings_.waiting_pay_usd_per_min);
+  const double minutes = flown(e, now) / 60.0;
+  const double rate = minutes > 0 ? static_cast<double>(e.votes) / minutes : 0.0;
+  const bool took_part =
+      (e.exit == ExitStatus::completed && rate >= settings_.min_votes_per_min) ||
+      e.exit == ExitStatus::lobby_timeout || e.exit == ExitStatus::released;
+  return waiting + (took_part ? settings_.base_reward_usd : 0.0);
+}
+
+PhaseView Lobby::view(const Entry& e, double now) const {
+  PhaseView v;
+  v.phase = e.phase;
+  v.reason = e.reason;
+  v.waiting_s = std::round(waited(e, now) * 10) / 10;
+  v.waiting_pay_usd_per_min = settings_.waiting_pay_usd_per_min;
+  v.waiting_pay_usd = cents(waited(e, now) / 60.0 * settings_.waiting_pay_usd_per_min);
+  v.base_usd = settings_.base_reward_usd;
+  v.crowd_waiting =
+      count(Phase::lobby) + count(Phase::called) + (flight_ == Flight::flying ? 0 : bots_);
+  v.crowd_flying = count(Phase::flying) + (flight_ == Flight::flying ? bots_ : 0);
+  v.ready = e.ready;
+  if (e.phase == Phase::called) {
+    const double deadline = flight_ == Flight::calling ? call_deadline_ : e.call_deadline;
+    v.respond_within_s = std::max(0.0, std::round((deadline - now) * 10) / 10);
+  }
+  if (flight_ == Flight::flying && (e.phase == Phase::flying || e.phase == Phase::called)) {
+    const PlanRun& r = settings_.plan[order_[run_index_]];
+    v.run = PhaseView::Run{static_cast<int>(run_index_), static_cast<int>(order_.size()),
+                           r.scenario, r.aggregator,
+                           std::max(0.0, std::round((r.duration_s - runs_.elapsed_s()) * 10) / 10)};
+  }
+  v.exit = e.exit;
+  v.assignment_id = e.assignment;
+  if (e.phase == Phase::done || e.phase == Phase::dropped) {
+    v.earned_usd = cents(earned(e, now));
+    if (e.exit != ExitStatus::kicked) {
+      v.code = e.code;
+      v.submit_to = submit_target(e.submit_to);
+    }
+  }
+  v.message = message_for(e.phase, e.exit);
+  return v;
+}
+
+int Lobby::count(Phase p) const { return counts_[static_cast<std::size_t>(p)]; }
+
+Lobby::Stats Lobby::stats() const {
+  std::lock_guard lock(mutex_);
+  Stats s;
+  for (const auto& [key, e] : entries_) ++s.phases[std::string(to_string(e.phase))];
+  s.flight = flight_ == Flight::idle ? "idle" : flight_ == Flight::calling ? "calling" : "flying";
+  s.run_index = flight_ == Flight::flying ? static_cast<int>(run_index_) : -1;
+  s.runs = static_cast<int>(order_.size());
+  s.run = run_;
+  s.bots = bots_;
+  return s;
+}
+
+std::optional<Phase> Lobby::phase_of(const std::string& assignment) const {
+  std::lock_guard lock(mutex_);
+  auto it = entries_.find(assignment);
+  if (it == entries_.end()) return std::nullopt;
+  return it->second.phase;
+}
+
+std::optional<PhaseView> Lobby::view_of(const std::string& assignment, double now) const {
+  std::lock_guard lock(mutex_);
+  auto it = entries_.find(assignment);
+  if (it == entries_.end()) return std::nullopt;
+  return view(it->second, now);
+}
+
+}  // namespace crowddrone::server::study

@@ -1,0 +1,201 @@
+// The retainer lobby: every assignment of a study, moved through the phases
+// of phases.hpp by what its worker does (arrive, heartbeat, confirm a call,
+// vote), by the admin (call, end, kick) and by time (tick). No sockets: a
+// session is a Connection the lobby tells of phase changes, and the runs are
+// flown through RunControl. So the tests drive it with a clock of their own.
+//
+// Workload: 1 to 10,000 assignments; a heartbeat from each every 2 s, a tick
+// every 100 ms. One mutex guards everything; a Connection's methods are
+// called under it and must only queue (post to the session's strand).
+//
+// Everything that decides pay goes to the store as it happens (assignments,
+// every phase change with its time, the runs each assignment flew in, when
+// it was last seen), so the pay view can be computed from the log alone; the
+// figures the page shows are the lobby's own copy of the same sums.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "aggregators/aggregator.hpp"
+#include "server/store/store.hpp"
+#include "server/store/study_log.hpp"
+#include "server/study/phases.hpp"
+#include "server/study/settings.hpp"
+
+namespace crowddrone::server::study {
+
+/// MTurk's assignmentId while a worker previews the HIT.
+inline constexpr std::string_view preview_assignment = "ASSIGNMENT_ID_NOT_AVAILABLE";
+
+/// What a page brings: MTurk's URL parameters and the token it was given.
+struct Visit {
+  std::string worker, assignment, hit, submit_to, token;
+};
+
+/// What a worker's page shows: the phase and its numbers.
+struct PhaseView {
+  Phase phase = Phase::preview;
+  std::string reason;  ///< the trigger that led here (accept, call, ...)
+  double waiting_s = 0, waiting_pay_usd = 0;
+  double waiting_pay_usd_per_min = 0, base_usd = 0;
+  int crowd_waiting = 0, crowd_flying = 0;
+  bool ready = false;                     ///< called: this worker confirmed
+  std::optional<double> respond_within_s; ///< called: seconds left to confirm
+  struct Run {
+    int index = 0, of = 0;
+    std::string scenario, aggregator;
+    double remaining_s = 0;
+  };
+  std::optional<Run> run;  ///< flying (and called, while a flight is on)
+  std::optional<ExitStatus> exit;
+  double earned_usd = 0;
+  std::string code, submit_to, assignment_id, message;
+};
+
+/// A worker's session as the lobby sees it.
+class Connection {
+ public:
+  virtual ~Connection() = default;
+  virtual void phase(const PhaseView& view) = 0;
+  /// Closes the session, telling the page why (an error code and a message).
+  virtual void close(const std::string& code, const std::string& message) = 0;
+};
+
+/// How the lobby flies runs (LiveRun in the server; a fake in the tests).
+class RunControl {
+ public:
+  virtual ~RunControl() = default;
+  /// Ends the current run, if any, and starts this one; returns its run id.
+  virtual std::int64_t begin(const PlanRun& run) = 0;
+  virtual void end(const std::string& outcome) = 0;
+  virtual double elapsed_s() const = 0;  ///< of the current run
+  virtual bool finished() const = 0;     ///< the current run reached its goal
+  /// The member id a worker flies as (the same in every run).
+  virtual agg::MemberId member_of(const std::string& worker) = 0;
+};
+
+/// The answer to a page's arrival.
+struct Admission {
+  bool ok = false;
+  std::string token;       ///< for the page to present on reconnects
+  std::string assignment;  ///< the lobby's key for this session ("" for a preview)
+  std::string worker;
+  std::string error_code, message;  ///< when refused: bad_token, anonymous_refused
+};
+
+class Lobby {
+ public:
+  /// `bots` in-process members wait in the lobby, answer every call and fly.
+  Lobby(Settings settings, std::string secret, Store* store, RunControl& runs, int bots,
+        std::uint64_t seed);
+
+  /// Takes back the assignments of an earlier start from the log: those that
+  /// had not ended are away since they were last seen (no pay for the gap).
+  void restore(const std::vector<StoredAssignment>& assignments,
+               const std::vector<rows::Ban>& bans, double now);
+
+  /// A page connects. A new assignment gets a token; a known one must present
+  /// its token; a second connection takes over from the first (closed).
+  Admission attach(const Visit& visit, const std::shared_ptr<Connection>& connection, double now);
+  /// The session ends (only the assignment's current connection counts).
+  void detach(const std::string& assignment, const Connection* connection);
+
+  void heartbeat(const std::string& assignment, double now);
+  /// The worker confirms a call. False when there is no call to confirm.
+  bool ready(const std::string& assignment, double now);
+  /// An accepted vote (the page's earned figure counts them).
+  void voted(const std::string& assignment);
+
+  /// Calls everyone waiting; returns how many were called (0: nobody, or a
+  /// flight already on).
+  int call(double now);
+  /// Ends the flight now: flyers are done (completed), the called go back to
+  /// the lobby; with `release_lobby`, everyone waiting is released (paid).
+  bool end_flight(double now, bool release_lobby);
+  /// The admin removes a worker.
+  bool kick(const std::string& assignment, const std::string& reason, double now);
+  void ban(const std::string& worker, const std::string& reason, double now);
+
+  /// Logs that everyone present was seen now (the server stops): their
+  /// waiting so far is in the log.
+  void checkpoint(double now);
+
+  /// Timeouts, the call's deadline, the runs' ends, the automatic call, and
+  /// the pages' figures once a second.
+  void tick(double now);
+
+  struct Stats {
+    std::map<std::string, int> phases;  ///< assignments by phase
+    std::string flight;                 ///< idle, calling or flying
+    int run_index = -1, runs = 0;
+    std::int64_t run = 0;
+    int bots = 0;
+  };
+  Stats stats() const;
+  std::optional<Phase> phase_of(const std::string& assignment) const;
+  std::optional<PhaseView> view_of(const std::string& assignment, double now) const;
+
+ private:
+  struct Entry {
+    std::string assignment, worker, hit, submit_to, code;
+    double first_seen = 0, last_beat = 0, last_seen_logged = 0;
+    Phase phase = Phase::preview;
+    std::string reason;
+    double since = 0;       // when the phase began
+    double away_since = 0;  // for away_drop_s (restart: when the server came back)
+    double waited_s = 0, flown_s = 0;  // closed spans
+    std::int64_t votes = 0;
+    int missed = 0;
+    bool ready = false;
+    double call_deadline = 0;
+    std::int64_t away_run = 0;  // the run this worker was flying when it went away
+    std::set<std::int64_t> runs_flown;
+    std::optional<ExitStatus> exit;
+    std::int64_t expires = 0;  // the token's
+    std::shared_ptr<Connection> connection;
+  };
+  enum class Flight { idle, calling, flying };
+
+  bool move(Entry& e, Trigger t, double now, std::string reason = {});
+  void notify(Entry& e, double now);
+  PhaseView view(const Entry& e, double now) const;
+  void call_entry(Entry& e, double now);
+  void start_flight(double now);
+  void begin_run(double now);
+  void fly(Entry& e, Trigger t, double now);
+  void finish_flight(double now, bool completed);
+  double waited(const Entry& e, double now) const;
+  double flown(const Entry& e, double now) const;
+  double earned(const Entry& e, double now) const;
+  int count(Phase p) const;
+
+  const Settings settings_;
+  const std::string secret_;
+  Store* store_;
+  RunControl& runs_;
+  const int bots_;
+  std::vector<std::size_t> order_;
+
+  mutable std::mutex mutex_;
+  std::unordered_map<std::string, Entry> entries_;  // by assignment
+  std::unordered_map<std::string, std::vector<std::string>> by_worker_;
+  std::set<std::string> banned_;
+  std::array<int, 8> counts_{};  // assignments by phase
+  Flight flight_ = Flight::idle;
+  double call_deadline_ = 0;
+  std::size_t run_index_ = 0;
+  std::int64_t run_ = 0;
+  double last_refresh_ = 0;
+  std::uint64_t anonymous_ = 0;
+};
+
+}  // namespace crowddrone::server::study

@@ -1,0 +1,28 @@
+// Session tokens: the first connection of an assignment is given one; a
+// reconnect must present it, so knowing a workerId is not enough to take over
+// a member and its weight. A token is "<expiry>.<hex HMAC-SHA256 over worker,
+// assignment and expiry>" under the server's secret; checked in constant time.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+namespace crowddrone::server::study {
+
+/// A token for `worker`'s `assignment`, valid until `expires_unix_s`.
+std::string make_token(std::string_view secret, std::string_view worker,
+                       std::string_view assignment, std::int64_t expires_unix_s);
+
+/// Whether `token` was made with `secret` for this worker and assignment and
+/// has not expired at `now_unix_s`. Malformed tokens are false, never thrown.
+bool check_token(std::string_view secret, std::string_view worker, std::string_view assignment,
+                 std::string_view token, std::int64_t now_unix_s);
+
+/// Equal contents, in time that depends only on the lengths.
+bool constant_time_equal(std::string_view a, std::string_view b);
+
+/// `bytes` random bytes from OpenSSL, as lowercase hex.
+std::string random_hex(std::size_t bytes);
+
+}  // namespace crowddrone::server::study
