@@ -400,8 +400,8 @@ void Lobby::begin_run(double now) {
       fly(e, Trigger::start_ready, now);  // already flying: logged in this run too
     } else if (e.phase == Phase::called && e.ready) {
       fly(e, Trigger::start_ready, now);  // confirmed since the last run began
-    } else if (e.phase == Phase::lobby) {
-      call_entry(e, now);  // late joiners are called at every run's start
+    } else if (e.phase == Phase::lobby && run_index_ > 0) {
+      call_entry(e, now);  // late joiners are called at every later run's start
     }
   }
 }

@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "sim/jpeg.hpp"
+#include "tests/support/loopback.hpp"
 #include "tests/support/server_process.hpp"
 
 namespace net = boost::asio;
@@ -22,103 +23,14 @@ namespace websocket = beast::websocket;
 using tcp = net::ip::tcp;
 using namespace std::chrono_literals;
 namespace fs = std::filesystem;
+using loopback::Client;
+using loopback::Db;
+using loopback::fresh_dir;
+using loopback::get;
+using loopback::raw_http;
+using loopback::status_of;
 
 namespace {
-
-fs::path fresh_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("crowddrone-live-" + name + "-" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
-
-struct Client {
-  net::io_context ioc;
-  websocket::stream<beast::tcp_stream> ws{ioc};
-  beast::flat_buffer buffer;
-
-  Client(unsigned short port, const std::string& target) {
-    beast::get_lowest_layer(ws).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
-    ws.handshake("127.0.0.1", target);
-  }
-  void send(const std::string& text) { ws.write(net::buffer(text)); }
-  // The next message, or "" on timeout / close.
-  std::string read(std::chrono::milliseconds timeout = 3000ms) {
-    beast::get_lowest_layer(ws).expires_after(timeout);
-    buffer.clear();
-    beast::error_code ec;
-    ws.read(buffer, ec);
-    if (ec) return "";
-    return beast::buffers_to_string(buffer.data());
-  }
-  // Reads until a message of `type` arrives; returns it parsed (null on timeout).
-  nlohmann::json until(const std::string& type, std::chrono::milliseconds timeout = 5000ms) {
-    const auto end = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < end) {
-      const std::string m = read(std::chrono::duration_cast<std::chrono::milliseconds>(
-          end - std::chrono::steady_clock::now()));
-      if (m.empty()) return nullptr;
-      auto j = nlohmann::json::parse(m, nullptr, false);
-      if (!j.is_discarded() && j.value("type", "") == type) return j;
-    }
-    return nullptr;
-  }
-  void vote(const std::string& action) { send(R"({"type":"vote","action":")" + action + "\"}"); }
-};
-
-// Sends raw bytes and returns everything the server answers until it closes
-// or `wait` passes.
-std::string raw_http(unsigned short port, const std::string& bytes,
-                     std::chrono::milliseconds wait = 3000ms) {
-  net::io_context ioc;
-  beast::tcp_stream s(ioc);
-  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
-  net::write(s, net::buffer(bytes));
-  std::string out;
-  char buf[4096];
-  s.expires_after(wait);
-  for (;;) {
-    beast::error_code ec;
-    const std::size_t n = s.read_some(net::buffer(buf), ec);
-    out.append(buf, n);
-    if (ec) break;
-  }
-  return out;
-}
-
-int status_of(const std::string& response) {
-  if (response.rfind("HTTP/1.1 ", 0) != 0) return 0;
-  return std::stoi(response.substr(9, 3));
-}
-
-std::string get(unsigned short port, const std::string& target) {
-  return raw_http(port, "GET " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
-}
-
-struct Db {
-  sqlite3* db = nullptr;
-  explicit Db(const fs::path& p) {
-    REQUIRE(sqlite3_open_v2(p.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK);
-  }
-  ~Db() { sqlite3_close(db); }
-  double scalar(const std::string& sql) {
-    sqlite3_stmt* s = nullptr;
-    REQUIRE(sqlite3_prepare_v2(db, sql.c_str(), -1, &s, nullptr) == SQLITE_OK);
-    double v = sqlite3_step(s) == SQLITE_ROW ? sqlite3_column_double(s, 0) : -1;
-    sqlite3_finalize(s);
-    return v;
-  }
-  std::string text(const std::string& sql) {
-    sqlite3_stmt* s = nullptr;
-    REQUIRE(sqlite3_prepare_v2(db, sql.c_str(), -1, &s, nullptr) == SQLITE_OK);
-    std::string v;
-    if (sqlite3_step(s) == SQLITE_ROW && sqlite3_column_text(s, 0) != nullptr)
-      v = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
-    sqlite3_finalize(s);
-    return v;
-  }
-};
 
 // Reads `frames` parts of an MJPEG stream; returns the JPEGs.
 std::vector<std::vector<std::uint8_t>> read_mjpeg(unsigned short port, int frames,

@@ -30,6 +30,9 @@ TEST_CASE("votes and pings parse", "[protocol]") {
   auto p = parse_client(R"({"type":"ping","extra":[1,2]})", true);
   REQUIRE(std::holds_alternative<ClientMessage>(p));
   CHECK(std::holds_alternative<Ping>(std::get<ClientMessage>(p)));
+  const auto ready = parse_client(R"({"type":"ready"})", true);
+  REQUIRE(std::holds_alternative<ClientMessage>(ready));
+  CHECK(std::holds_alternative<Ready>(std::get<ClientMessage>(ready)));
 }
 
 TEST_CASE("every bad message gets its error reply", "[protocol]") {
@@ -48,7 +51,7 @@ TEST_CASE("every bad message gets its error reply", "[protocol]") {
   CHECK(error_code(R"({"type":"vote","action":"forward"})").empty());
 
   auto unknown = std::get<Error>(parse_client(R"({"type":"dance"})", true));
-  CHECK(unknown.message == "unknown message type 'dance' (expected vote or ping)");
+  CHECK(unknown.message == "unknown message type 'dance' (expected vote, ping or ready)");
   // Replies are JSON with the code and the message.
   const json e = json::parse(encode(unknown));
   CHECK(e == json{{"type", "error"}, {"code", "unknown_type"}, {"message", unknown.message}});
@@ -57,14 +60,42 @@ TEST_CASE("every bad message gets its error reply", "[protocol]") {
   // A hostile type name is quoted inside valid JSON, never spliced.
   auto quote = std::get<Error>(parse_client(R"({"type":"\"},{\"x"})", true));
   CHECK(json::parse(encode(quote))["message"] ==
-        "unknown message type '\"},{\"x' (expected vote or ping)");
+        "unknown message type '\"},{\"x' (expected vote, ping or ready)");
 }
 
 TEST_CASE("server messages encode as the README documents them", "[protocol]") {
-  CHECK(json::parse(encode(Welcome{7, "figure-of-eight"})) == json{{"type", "welcome"},
-                                                                   {"id", 7},
-                                                                   {"scenario", "figure-of-eight"},
-                                                                   {"stream", "/stream.mjpg"}});
+  Welcome w;
+  w.id = 7;
+  w.scenario = "figure-of-eight";
+  CHECK(json::parse(encode(w)) == json{{"type", "welcome"},
+                                       {"id", 7},
+                                       {"scenario", "figure-of-eight"},
+                                       {"stream", "/stream.mjpg"},
+                                       {"mode", "demo"}});
+  w.id.reset();
+  w.mode = "study";
+  w.token = "123.abc";
+  CHECK(json::parse(encode(w)) == json{{"type", "welcome"},
+                                       {"id", nullptr},
+                                       {"scenario", "figure-of-eight"},
+                                       {"stream", "/stream.mjpg"},
+                                       {"mode", "study"},
+                                       {"token", "123.abc"}});
+  namespace study = crowddrone::server::study;
+  study::PhaseView pv;
+  pv.phase = study::Phase::done;
+  pv.exit = study::ExitStatus::completed;
+  pv.code = "C0DE";
+  pv.submit_to = "https://www.mturk.com/mturk/externalSubmit";
+  pv.run = study::PhaseView::Run{1, 2, "figure-of-eight", "mob", 3.5};
+  const json phase = json::parse(encode(pv));
+  CHECK(phase["type"] == "phase");
+  CHECK(phase["phase"] == "done");
+  CHECK(phase["exit"] == "completed");
+  CHECK(phase["code"] == "C0DE");
+  CHECK(phase["run"] == json{{"index", 1}, {"of", 2}, {"scenario", "figure-of-eight"},
+                             {"aggregator", "mob"}, {"remaining_s", 3.5}});
+  CHECK(phase["respond_within_s"].is_null());
   CHECK(json::parse(encode(VoteAck{agg::Action::left})) ==
         json{{"type", "vote_ack"}, {"action", "left"}});
   CHECK(json::parse(encode(Pong{})) == json{{"type", "pong"}});

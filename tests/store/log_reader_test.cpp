@@ -13,7 +13,7 @@ using crowddrone::test::exec;
 using crowddrone::test::fresh;
 namespace fs = std::filesystem;
 
-TEST_CASE("every event kind reads back as itself; unknown kinds are skipped by name", "[store]") {
+TEST_CASE("every event kind reads back as itself, unknown kinds are skipped by name", "[store]") {
   const fs::path file = fresh("reader-events");
   std::int64_t run = 0;
   {

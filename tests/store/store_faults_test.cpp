@@ -138,7 +138,7 @@ TEST_CASE("after a full disk, retries commit in chunks, oldest first, never redo
   CHECK(scalar(file, "SELECT COUNT(*) FROM votes") == 50'000);
 }
 
-TEST_CASE("degraded and error_now say the store is failing now; last_error stays after recovery",
+TEST_CASE("degraded and error_now say the store is failing now, last_error stays after recovery",
           "[store][fault]") {
   const fs::path file = fresh("degraded");
   Store store(file, 1'000'000, 40);

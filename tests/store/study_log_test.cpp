@@ -392,7 +392,7 @@ TEST_CASE("an open last span runs to the last heartbeat, and is never negative",
   CHECK(scalar(file, "SELECT MIN(flying_s) FROM pay") >= 0);
 }
 
-TEST_CASE("a worker who voted too little gets no base; a lobby timeout gets base and waiting pay",
+TEST_CASE("a worker who voted too little gets no base, a lobby timeout gets base and waiting pay",
           "[store][study]") {
   const fs::path file = fresh("study-base");
   {
@@ -450,7 +450,7 @@ TEST_CASE("a worker who voted too little gets no base; a lobby timeout gets base
 }
 
 TEST_CASE(
-    "load_assignments gives the last phase, missed calls and waiting time; load_bans the bans",
+    "load_assignments gives the last phase, missed calls and waiting time, load_bans the bans",
     "[store][study]") {
   const fs::path file = fresh("study-load");
   {

@@ -1,0 +1,335 @@
+// The phases table and the lobby without sockets: a clock of the test's own,
+// connections that record what they were told, runs flown by a stand-in for
+// the control loop.
+#include <catch2/catch.hpp>
+#include <fstream>
+#include <regex>
+#include <set>
+#include <sstream>
+
+#include "server/study/lobby.hpp"
+#include "server/study/phases.hpp"
+#include "server/study/token.hpp"
+
+using namespace crowddrone;
+using namespace crowddrone::server;
+using namespace crowddrone::server::study;
+
+namespace {
+
+struct Recorder final : Connection {
+  std::vector<PhaseView> views;
+  std::vector<std::string> closed;
+  void phase(const PhaseView& v) override { views.push_back(v); }
+  void close(const std::string& code, const std::string&) override { closed.push_back(code); }
+  Phase last() const { return views.back().phase; }
+};
+
+// Runs as the control loop would fly them: time is set by the test.
+struct Runs final : RunControl {
+  std::vector<PlanRun> begun;
+  std::vector<std::string> ended;
+  double t = 0;
+  bool goal = false;
+  std::int64_t begin(const PlanRun& r) override {
+    begun.push_back(r);
+    t = 0;
+    return static_cast<std::int64_t>(begun.size());
+  }
+  void end(const std::string& outcome) override { ended.push_back(outcome); }
+  double elapsed_s() const override { return t; }
+  bool finished() const override { return goal; }
+  agg::MemberId member_of(const std::string& w) override {
+    return static_cast<agg::MemberId>(std::hash<std::string>{}(w) % 1000);
+  }
+};
+
+Settings two_runs() {
+  Settings s;
+  s.enabled = true;
+  s.plan = {{"figure-of-eight", "mob", 30}, {"figure-of-eight", "borda", 30}};
+  return s;
+}
+
+Visit visit(const std::string& worker, const std::string& assignment,
+            const std::string& token = {}) {
+  return {worker, assignment, "H1", "https://workersandbox.mturk.com", token};
+}
+
+}  // namespace
+
+TEST_CASE("the phases table: every move leads somewhere sensible", "[study]") {
+  std::set<std::pair<Phase, Trigger>> seen;
+  for (const Transition& t : transitions()) {
+    INFO(to_string(t.from) << " --" << to_string(t.trigger) << "--> " << to_string(t.to));
+    CHECK(seen.insert({t.from, t.trigger}).second);  // one move per (phase, trigger)
+    CHECK(is_terminal(t.to) == t.exit.has_value());  // terminal exactly when it ends
+    CHECK_FALSE(is_terminal(t.from));                // nothing leaves an end
+    CHECK(next(t.from, t.trigger)->to == t.to);
+  }
+  // Moves the table does not have are refused.
+  CHECK_FALSE(next(Phase::lobby, Trigger::start_ready));
+  CHECK_FALSE(next(Phase::done, Trigger::back));
+  CHECK_FALSE(next(Phase::flying, Trigger::lobby_timeout));
+  CHECK_FALSE(next(Phase::blocked, Trigger::accept));
+  // Every non-terminal phase but preview can be left for away and kicked from.
+  for (Phase p : {Phase::lobby, Phase::called, Phase::flying}) {
+    CHECK(next(p, Trigger::heartbeat_lost)->to == Phase::away);
+    CHECK(next(p, Trigger::kick)->exit == ExitStatus::kicked);
+  }
+  for (int i = 0; i < 8; ++i) CHECK(parse_phase(to_string(static_cast<Phase>(i))));
+}
+
+TEST_CASE("the README's phases table is the code's", "[study]") {
+  std::ifstream in(std::string(CROWDDRONE_SOURCE_DIR) + "/README.md");
+  REQUIRE(in);
+  std::stringstream text;
+  text << in.rdbuf();
+  // Rows like "| lobby | call | called | |".
+  const std::regex row(R"(\|\s*`?(\w+)`?\s*\|\s*`?(\w+)`?\s*\|\s*`?(\w+)`?\s*\|\s*`?(\w*)`?\s*\|)");
+  std::set<std::string> documented;
+  const std::string s = text.str();
+  for (auto it = std::sregex_iterator(s.begin(), s.end(), row); it != std::sregex_iterator(); ++it)
+    if (parse_phase((*it)[1].str()) && parse_phase((*it)[3].str()))
+      documented.insert((*it)[1].str() + " " + (*it)[2].str() + " " + (*it)[3].str() + " " +
+                        (*it)[4].str());
+  std::set<std::string> code;
+  for (const Transition& t : transitions())
+    code.insert(std::string(to_string(t.from)) + " " + std::string(to_string(t.trigger)) + " " +
+                std::string(to_string(t.to)) + " " +
+                (t.exit ? std::string(to_string(*t.exit)) : std::string()));
+  CHECK(documented == code);
+}
+
+TEST_CASE("session tokens: made for one assignment, checked in full, expiring", "[study]") {
+  const std::string t = make_token("secret-secret-secret", "W1", "A1", 2000);
+  CHECK(check_token("secret-secret-secret", "W1", "A1", t, 1999));
+  CHECK_FALSE(check_token("secret-secret-secret", "W1", "A1", t, 2000));  // expired
+  CHECK_FALSE(check_token("secret-secret-secret", "W1", "A2", t, 1000));
+  CHECK_FALSE(check_token("secret-secret-secret", "W2", "A1", t, 1000));
+  CHECK_FALSE(check_token("another-secret-secret", "W1", "A1", t, 1000));
+  // Moving the boundary between worker and assignment changes the signature.
+  CHECK_FALSE(check_token("secret-secret-secret", "W1A", "1", t, 1000));
+  std::string forged = t;
+  forged.back() = forged.back() == '0' ? '1' : '0';
+  CHECK_FALSE(check_token("secret-secret-secret", "W1", "A1", forged, 1000));
+  // A later expiry with the old signature is refused.
+  CHECK_FALSE(check_token("secret-secret-secret", "W1", "A1", "9999" + t.substr(4), 1000));
+  for (const char* bad : {"", ".", "abc", "12.", ".ff", "-1.ff", "99999999999999999999.ff"})
+    CHECK_FALSE(check_token("secret-secret-secret", "W1", "A1", bad, 1000));
+  CHECK(random_hex(16).size() == 32);
+  CHECK(random_hex(16) != random_hex(16));
+}
+
+TEST_CASE("lobby: accept, call, confirm, two runs, done with the code", "[study]") {
+  Runs runs;
+  Lobby lobby(two_runs(), "secret-secret-secret", nullptr, runs, 0, 1);
+  auto a = std::make_shared<Recorder>();
+  auto b = std::make_shared<Recorder>();
+  const Admission in = lobby.attach(visit("W1", "A1"), a, 100);
+  REQUIRE(in.ok);
+  CHECK(check_token("secret-secret-secret", "W1", "A1", in.token, 100));
+  CHECK(a->last() == Phase::lobby);
+  REQUIRE(lobby.attach(visit("W2", "A2"), b, 101).ok);
+  CHECK(b->views.back().crowd_waiting == 2);
+
+  CHECK(lobby.call(110) == 2);
+  CHECK(a->last() == Phase::called);
+  CHECK(a->views.back().respond_within_s == Approx(10));
+  CHECK(lobby.ready("A1", 112));
+  CHECK(a->views.back().ready);
+  CHECK(runs.begun.empty());  // waits for B (or the deadline)
+  CHECK(lobby.ready("A2", 113));
+  REQUIRE(runs.begun.size() == 1);  // everyone confirmed: the flight starts at once
+  CHECK(a->last() == Phase::flying);
+  CHECK(a->views.back().run->index == 0);
+
+  // The runs' clock advances with the test's (begin() sets it back to 0).
+  auto fly_until = [&](double from, double to) {
+    for (double t = from; t < to; t += 1) {
+      runs.t += 1;
+      lobby.heartbeat("A1", t);
+      lobby.heartbeat("A2", t);
+      lobby.voted("A1");
+      lobby.tick(t);
+    }
+  };
+  fly_until(114, 150);
+  REQUIRE(runs.begun.size() == 2);
+  CHECK(runs.begun[1].aggregator == "borda");
+  CHECK(a->last() == Phase::flying);
+  fly_until(150, 180);
+  REQUIRE(runs.ended == std::vector<std::string>{"completed"});
+  const PhaseView done = a->views.back();
+  CHECK(done.phase == Phase::done);
+  CHECK(done.exit == ExitStatus::completed);
+  CHECK(done.code.size() == 16);
+  CHECK(done.submit_to == "https://workersandbox.mturk.com/mturk/externalSubmit");
+  // A1 voted about once a second (60 a minute, over the 10 needed): base and
+  // 13 s of waiting; A2 never voted: waiting pay only.
+  CHECK(done.earned_usd == Approx(0.50 + 0.02));
+  CHECK(b->views.back().earned_usd == Approx(0.02));
+}
+
+TEST_CASE("lobby: the call's deadline, missed calls, the flight's size", "[study]") {
+  Settings s = two_runs();
+  s.max_missed_calls = 2;
+  s.flight_size = 1;
+  s.heartbeat_timeout_s = 100;  // present throughout
+  Runs runs;
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0, 1);
+  auto a = std::make_shared<Recorder>(), b = std::make_shared<Recorder>(),
+       c = std::make_shared<Recorder>();
+  lobby.attach(visit("W1", "A1"), a, 0);
+  lobby.attach(visit("W2", "A2"), b, 1);
+  lobby.attach(visit("W3", "A3"), c, 2);
+  lobby.call(5);
+  lobby.ready("A1", 6);
+  lobby.ready("A2", 7);
+  lobby.tick(14);
+  CHECK(runs.begun.empty());
+  lobby.tick(15.5);  // the deadline: A1 flies, A2 confirmed past the flight's size, A3 missed
+  REQUIRE(runs.begun.size() == 1);
+  CHECK(a->last() == Phase::flying);
+  CHECK(b->last() == Phase::done);
+  CHECK(b->views.back().exit == ExitStatus::released);
+  CHECK(c->last() == Phase::lobby);
+  CHECK(c->views.back().reason == "missed_call");
+  // At the next run's start the lobby is called again; missing it twice drops.
+  lobby.heartbeat("A1", 16);
+  lobby.heartbeat("A3", 16);
+  runs.t = 30;
+  lobby.tick(16);
+  CHECK(c->last() == Phase::called);
+  lobby.heartbeat("A1", 25);
+  lobby.heartbeat("A3", 25);
+  lobby.tick(26.5);
+  CHECK(c->last() == Phase::dropped);
+  CHECK(c->views.back().exit == ExitStatus::missed_calls);
+  CHECK(!c->views.back().code.empty());
+}
+
+TEST_CASE("lobby: away, back, dropped, a lobby timeout, kicked", "[study]") {
+  Settings s = two_runs();
+  s.heartbeat_timeout_s = 10;
+  s.away_drop_s = 30;
+  s.lobby_max_wait_s = 100;
+  Runs runs;
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0, 1);
+  auto a = std::make_shared<Recorder>(), b = std::make_shared<Recorder>(),
+       c = std::make_shared<Recorder>();
+  lobby.attach(visit("W1", "A1"), a, 0);
+  lobby.attach(visit("W2", "A2"), b, 0);
+  lobby.attach(visit("W3", "A3"), c, 0);
+  lobby.tick(10.5);
+  CHECK(a->last() == Phase::away);
+  lobby.heartbeat("A1", 20);
+  CHECK(a->last() == Phase::lobby);
+  // Waiting pay counts only present time: 0..10.5 and from 20.
+  CHECK(lobby.view_of("A1", 30)->waiting_s == Approx(20.5));
+  lobby.heartbeat("A1", 44);
+  lobby.tick(45);  // B away since 10.5, 34.5 s > 30: dropped
+  CHECK(b->last() == Phase::dropped);
+  CHECK(b->views.back().exit == ExitStatus::dropped);
+  for (double t = 50; t <= 106; t += 5) {
+    lobby.heartbeat("A1", t);
+    lobby.tick(t);
+  }
+  CHECK(a->last() == Phase::done);
+  CHECK(a->views.back().exit == ExitStatus::lobby_timeout);
+  CHECK(lobby.kick("A3", "testing", 102) == false);  // already dropped (away too long)
+  auto d = std::make_shared<Recorder>();
+  lobby.attach(visit("W4", "A4"), d, 103);
+  CHECK(lobby.kick("A4", "testing", 104));
+  CHECK(d->last() == Phase::dropped);
+  CHECK(d->views.back().exit == ExitStatus::kicked);
+  CHECK(d->views.back().code.empty());  // no code to submit for a kicked worker
+}
+
+TEST_CASE("lobby: tokens on reconnect, a second tab, repeats, bans, anonymous pages", "[study]") {
+  Settings s = two_runs();
+  Runs runs;
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0, 1);
+  auto first = std::make_shared<Recorder>();
+  const Admission in = lobby.attach(visit("W1", "A1"), first, 0);
+  auto thief = std::make_shared<Recorder>();
+  CHECK(lobby.attach(visit("W1", "A1"), thief, 1).error_code == "bad_token");
+  CHECK(lobby.attach(visit("W9", "A1", in.token), thief, 1).error_code == "bad_token");
+  CHECK(thief->views.empty());
+  auto second = std::make_shared<Recorder>();
+  CHECK(lobby.attach(visit("W1", "A1", in.token), second, 2).ok);
+  CHECK(first->closed == std::vector<std::string>{"taken_over"});
+  CHECK(second->last() == Phase::lobby);
+  lobby.detach("A1", first.get());  // the old tab's end does not detach the new one
+  lobby.call(3);
+  CHECK(second->last() == Phase::called);
+
+  auto again = std::make_shared<Recorder>();
+  lobby.attach(visit("W1", "A7"), again, 4);
+  CHECK(again->last() == Phase::blocked);
+  lobby.ban("W5", "spam", 5);
+  auto banned = std::make_shared<Recorder>();
+  lobby.attach(visit("W5", "A5"), banned, 6);
+  CHECK(banned->last() == Phase::blocked);
+  auto anon = std::make_shared<Recorder>();
+  CHECK(lobby.attach(visit("", ""), anon, 7).error_code == "anonymous_refused");
+  auto preview = std::make_shared<Recorder>();
+  const Admission p = lobby.attach(visit("", std::string(preview_assignment)), preview, 8);
+  CHECK(p.ok);
+  CHECK(p.token.empty());
+  CHECK(preview->last() == Phase::preview);
+  CHECK(lobby.stats().phases.count("preview") == 0);  // a preview is not an assignment
+
+  Settings open = s;
+  open.allow_repeat = true;
+  open.allow_anonymous = true;
+  Lobby lenient(open, "secret-secret-secret", nullptr, runs, 0, 1);
+  lenient.attach(visit("W1", "A1"), std::make_shared<Recorder>(), 0);
+  auto repeat = std::make_shared<Recorder>();
+  lenient.attach(visit("W1", "A2"), repeat, 1);
+  CHECK(repeat->last() == Phase::lobby);
+  auto visitor = std::make_shared<Recorder>();
+  const Admission anonymous = lenient.attach(visit("", ""), visitor, 2);
+  CHECK(anonymous.ok);
+  CHECK(anonymous.assignment.rfind("anonymous-", 0) == 0);
+  CHECK(visitor->last() == Phase::lobby);
+}
+
+TEST_CASE("lobby: late joiners fly at the next run, or at once with join_mid_run, bots fly",
+          "[study]") {
+  for (const bool mid_run : {false, true}) {
+    Settings s = two_runs();
+    s.join_mid_run = mid_run;
+    Runs runs;
+    Lobby lobby(s, "secret-secret-secret", nullptr, runs, 2, 1);
+    CHECK(lobby.call(0) == 2);  // bots only: they always confirm, the flight starts
+    REQUIRE(runs.begun.size() == 1);
+    auto late = std::make_shared<Recorder>();
+    lobby.attach(visit("W1", "A1"), late, 5);
+    CHECK(late->last() == Phase::called);  // called on arrival during a flight
+    CHECK(late->views.back().crowd_flying == 2);
+    lobby.ready("A1", 6);
+    CHECK(late->last() == (mid_run ? Phase::flying : Phase::called));
+    runs.t = 30;
+    lobby.heartbeat("A1", 7);
+    lobby.tick(7);
+    CHECK(runs.begun.size() == 2);
+    CHECK(late->last() == Phase::flying);
+  }
+}
+
+TEST_CASE("lobby: automatic call once min_crowd are waiting", "[study]") {
+  Settings s = two_runs();
+  s.auto_call = true;
+  s.min_crowd = 3;
+  Runs runs;
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 1, 1);
+  auto a = std::make_shared<Recorder>(), b = std::make_shared<Recorder>();
+  lobby.attach(visit("W1", "A1"), a, 0);
+  lobby.tick(1);
+  CHECK(a->last() == Phase::lobby);  // 1 human + 1 bot < 3
+  lobby.attach(visit("W2", "A2"), b, 2);
+  lobby.tick(3);
+  CHECK(a->last() == Phase::called);
+  CHECK(b->last() == Phase::called);
+}

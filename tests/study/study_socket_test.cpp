@@ -1,0 +1,343 @@
+// A study's whole life over real loopback sockets against the real binary:
+// MTurk's URL parameters in, phase messages out, the admin's call, the plan's
+// runs, the submit form's target, and the log (assignments, phases, pay)
+// read back from the SQLite file after the server stopped.
+#include <signal.h>
+
+#include <atomic>
+#include <set>
+#include <thread>
+
+#include "tests/support/loopback.hpp"
+#include "tests/support/server_process.hpp"
+
+using namespace loopback;
+
+namespace {
+
+const std::string admin = "test-admin-token-0123456789";
+
+std::vector<std::string> study_args(const std::string& sets) {
+  // One --set: a flag given twice keeps its last value.
+  return {"--study", "--set", "admin.token=" + admin + (sets.empty() ? "" : "," + sets)};
+}
+
+std::string target(const std::string& worker, const std::string& assignment,
+                   const std::string& token = {}) {
+  std::string t = "/ws?workerId=" + worker + "&assignmentId=" + assignment +
+                  "&hitId=HIT1&turkSubmitTo=http%3A%2F%2F127.0.0.1%3A9";
+  if (!token.empty()) t += "&token=" + token;
+  return t;
+}
+
+// Reads until a phase message with `phase` (any phase message when empty).
+nlohmann::json until_phase(Client& c, const std::string& phase,
+                           std::chrono::milliseconds limit = 8000ms) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < end) {
+    nlohmann::json m = c.until("phase", std::chrono::duration_cast<std::chrono::milliseconds>(
+                                            end - std::chrono::steady_clock::now()));
+    if (m.is_null()) return m;
+    if (phase.empty() || m["phase"] == phase) return m;
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+TEST_CASE("a study's life: preview, lobby, call, two runs, done, and the submit form", "[study]") {
+  const fs::path dir = fresh_dir("study-life");
+  const fs::path db = dir / "s.db";
+  ServerProcess server(
+      db, study_args("study.plan=figure-of-eight:mob:2,figure-of-eight:borda:2"));
+  const unsigned short port = server.port();
+
+  // Preview: the instructions, no place in the lobby, no votes.
+  Client preview(port, "/ws?assignmentId=ASSIGNMENT_ID_NOT_AVAILABLE&hitId=HIT1");
+  const nlohmann::json pw = preview.until("welcome");
+  REQUIRE(pw["mode"] == "study");
+  CHECK_FALSE(pw.contains("token"));
+  CHECK(until_phase(preview, "preview")["message"].get<std::string>().find("Accept") !=
+        std::string::npos);
+  preview.vote("forward");
+  CHECK(preview.until("error")["code"] == "not_flying");
+
+  Client w(port, target("W1", "A1"));
+  const nlohmann::json welcome = w.until("welcome");
+  const std::string token = welcome.value("token", "");
+  CHECK(!token.empty());
+  const nlohmann::json lobby = until_phase(w, "lobby");
+  REQUIRE(lobby.is_object());
+  CHECK(lobby["waiting_pay_usd_per_min"].get<double>() > 0);
+  w.vote("forward");
+  CHECK(w.until("error")["code"] == "not_flying");
+
+  // The admin's call: refused without the token, answered with it.
+  CHECK(status_of(post(port, "/api/admin/call", "")) == 401);
+  CHECK(status_of(post(port, "/api/admin/call", "wrong-token-wrong-token")) == 401);
+  CHECK(status_of(get(port, "/api/admin/call")) == 401);
+  const std::string called = post(port, "/api/admin/call", admin);
+  REQUIRE(status_of(called) == 200);
+  CHECK(nlohmann::json::parse(body_of(called))["called"] == 1);
+  const nlohmann::json call = until_phase(w, "called");
+  REQUIRE(call.is_object());
+  CHECK(call["respond_within_s"].get<double>() > 0);
+  w.send(R"({"type":"ready"})");
+  const nlohmann::json flying = until_phase(w, "flying");
+  REQUIRE(flying.is_object());
+  CHECK(flying["run"]["index"] == 0);
+  CHECK(flying["run"]["of"] == 2);
+  const nlohmann::json state = w.until("state");
+  REQUIRE(state.is_object());
+  const auto member = state["you"]["id"].get<int>();
+  w.vote("forward");
+  CHECK(w.until("vote_ack").is_object());
+
+  // Both runs flown: done, with the code and where the form goes.
+  const nlohmann::json done = until_phase(w, "done", 10000ms);
+  REQUIRE(done.is_object());
+  CHECK(done["exit"] == "completed");
+  CHECK(done["submit_to"] == "http://127.0.0.1:9/mturk/externalSubmit");
+  CHECK(done["assignment_id"] == "A1");
+  const std::string code = done["code"].get<std::string>();
+  CHECK(code.size() >= 8);
+  CHECK(server.stop(SIGTERM) == 0);
+
+  Db log(db);
+  CHECK(log.scalar("SELECT COUNT(*) FROM runs") == 2);
+  CHECK(log.text("SELECT group_concat(aggregator) FROM (SELECT aggregator FROM runs ORDER BY id)") ==
+        "mob,borda");
+  CHECK(log.scalar("SELECT COUNT(DISTINCT run) FROM assignment_runs WHERE assignment = 'A1'") == 2);
+  // One member in both runs: the same id, in workers and assignment_runs.
+  CHECK(log.scalar("SELECT COUNT(DISTINCT member) FROM assignment_runs") == 1);
+  CHECK(log.scalar("SELECT member FROM assignment_runs LIMIT 1") == member);
+  CHECK(log.scalar("SELECT COUNT(*) FROM workers WHERE name = 'W1' AND worker = " +
+                   std::to_string(member)) == 2);
+  CHECK(log.text("SELECT exit_status FROM assignments WHERE assignment = 'A1'") == "completed");
+  CHECK(log.text("SELECT code FROM assignments WHERE assignment = 'A1'") == code);
+  CHECK(log.text("SELECT group_concat(phase) FROM (SELECT phase FROM phases WHERE assignment = "
+                 "'A1' ORDER BY at, id)") == "lobby,called,flying,done");
+  CHECK(log.scalar("SELECT votes FROM pay WHERE assignment = 'A1'") >= 1);
+  CHECK(log.scalar("SELECT waiting_s FROM pay WHERE assignment = 'A1'") > 0);
+}
+
+TEST_CASE("a missed call sends the worker back, too many drop it with its waiting pay",
+          "[study]") {
+  const fs::path db = fresh_dir("study-missed") / "s.db";
+  ServerProcess server(db, study_args("study.call_response_s=1,study.max_missed_calls=2,"
+                                      "study.plan=figure-of-eight:mob:30"));
+  Client w(server.port(), target("W1", "A1"));
+  REQUIRE(until_phase(w, "lobby").is_object());
+  for (int call = 1; call <= 2; ++call) {
+    REQUIRE(status_of(post(server.port(), "/api/admin/call", admin)) == 200);
+    REQUIRE(until_phase(w, "called").is_object());
+    w.send(R"({"type":"ping"})");  // present, but never confirms
+    const nlohmann::json after = until_phase(w, call == 1 ? "lobby" : "dropped");
+    REQUIRE(after.is_object());
+    CHECK(after["reason"] == "missed_call");
+    if (call == 2) {
+      CHECK(after["exit"] == "missed_calls");
+      CHECK(!after["code"].get<std::string>().empty());
+    }
+  }
+  server.stop(SIGTERM);
+  Db log(db);
+  CHECK(log.text("SELECT exit_status FROM assignments") == "missed_calls");
+  CHECK(log.scalar("SELECT COUNT(*) FROM phases WHERE reason = 'missed_call'") == 2);
+  CHECK(log.scalar("SELECT COUNT(*) FROM runs") == 0);  // nobody flew: no run was started
+}
+
+TEST_CASE("no heartbeat: away, back on a heartbeat, away too long: dropped", "[study]") {
+  const fs::path db = fresh_dir("study-away") / "s.db";
+  ServerProcess server(db, study_args("study.heartbeat_timeout_s=1,study.away_drop_s=2"));
+  Client w(server.port(), target("W1", "A1"));
+  REQUIRE(until_phase(w, "lobby").is_object());
+  REQUIRE(until_phase(w, "away", 4000ms).is_object());
+  w.send(R"({"type":"ping"})");
+  const nlohmann::json back = until_phase(w, "lobby");
+  REQUIRE(back.is_object());
+  CHECK(back["reason"] == "back");
+  REQUIRE(until_phase(w, "away", 4000ms).is_object());
+  const nlohmann::json dropped = until_phase(w, "dropped", 5000ms);
+  REQUIRE(dropped.is_object());
+  CHECK(dropped["exit"] == "dropped");
+  server.stop(SIGTERM);
+  Db log(db);
+  CHECK(log.text("SELECT group_concat(phase) FROM (SELECT phase FROM phases ORDER BY at, id)") ==
+        "lobby,away,lobby,away,dropped");
+}
+
+TEST_CASE("a lobby timeout releases the worker with a code and its waiting pay", "[study]") {
+  const fs::path db = fresh_dir("study-timeout") / "s.db";
+  ServerProcess server(db, study_args("study.lobby_max_wait_s=2,study.waiting_pay_usd_per_min=6,"
+                                      "study.base_reward_usd=0.25"));
+  Client w(server.port(), target("W1", "A1"));
+  REQUIRE(until_phase(w, "lobby").is_object());
+  w.send(R"({"type":"ping"})");
+  const nlohmann::json done = until_phase(w, "done", 6000ms);
+  REQUIRE(done.is_object());
+  CHECK(done["exit"] == "lobby_timeout");
+  CHECK(!done["code"].get<std::string>().empty());
+  CHECK(done["earned_usd"].get<double>() >= 0.25 + 0.2);  // base + about 2 s at $0.10/s
+  server.stop(SIGTERM);
+  Db log(db);
+  CHECK(log.text("SELECT exit_status FROM pay") == "lobby_timeout");
+  CHECK(log.scalar("SELECT participated FROM pay") == 1);
+  CHECK(log.scalar("SELECT base_usd FROM pay") == Approx(0.25));
+  CHECK(log.scalar("SELECT waiting_s FROM pay") == Approx(2).margin(0.3));
+  CHECK(log.scalar("SELECT total_usd FROM pay") ==
+        Approx(done["earned_usd"].get<double>()).margin(0.011));
+}
+
+TEST_CASE("a reconnect with the token is the same member, without it refused, a second tab "
+          "takes over",
+          "[study]") {
+  const fs::path db = fresh_dir("study-token") / "s.db";
+  ServerProcess server(db, study_args("study.plan=figure-of-eight:borda:60"));
+  std::string token;
+  int member = -1;
+  {
+    Client w(server.port(), target("W1", "A1"));
+    token = w.until("welcome").value("token", "");
+    REQUIRE(until_phase(w, "lobby").is_object());
+    REQUIRE(status_of(post(server.port(), "/api/admin/call", admin)) == 200);
+    REQUIRE(until_phase(w, "called").is_object());
+    w.send(R"({"type":"ready"})");
+    REQUIRE(until_phase(w, "flying").is_object());
+    for (int i = 0; i < 5; ++i) w.vote("forward");
+    member = w.until("state")["you"]["id"].get<int>();
+  }  // the socket closes
+  // Someone who knows the workerId and assignmentId but not the token.
+  Client thief(server.port(), target("W1", "A1", "1999999999.00ff"));
+  const nlohmann::json refused = thief.until("error");
+  CHECK(refused["code"] == "bad_token");
+  CHECK(thief.read(2000ms).empty());  // closed
+  Client nothing(server.port(), target("W1", "A1"));
+  CHECK(nothing.until("error")["code"] == "bad_token");
+
+  Client back(server.port(), target("W1", "A1", token));
+  const nlohmann::json flying = until_phase(back, "flying");
+  REQUIRE(flying.is_object());
+  const nlohmann::json state = back.until("state");
+  REQUIRE(state.is_object());
+  CHECK(state["you"]["id"].get<int>() == member);
+
+  // A second tab with the token takes over; the first is told and closed.
+  Client tab(server.port(), target("W1", "A1", token));
+  REQUIRE(until_phase(tab, "flying").is_object());
+  CHECK(back.until("error")["code"] == "taken_over");
+  CHECK(tab.until("state")["you"]["id"].get<int>() == member);
+  server.stop(SIGTERM);
+}
+
+TEST_CASE("a worker who took part before is blocked, pages without an assignment are refused",
+          "[study]") {
+  const fs::path db = fresh_dir("study-repeat") / "s.db";
+  ServerProcess server(db, study_args(""));
+  Client first(server.port(), target("W1", "A1"));
+  REQUIRE(until_phase(first, "lobby").is_object());
+  Client again(server.port(), target("W1", "A2"));
+  const nlohmann::json blocked = until_phase(again, "blocked");
+  REQUIRE(blocked.is_object());
+  CHECK(blocked["exit"] == "blocked");
+  CHECK(blocked["submit_to"] == "");
+  Client anonymous(server.port(), "/ws");
+  CHECK(anonymous.until("error")["code"] == "anonymous_refused");
+  server.stop(SIGTERM);
+  Db log(db);
+  CHECK(log.text("SELECT exit_status FROM assignments WHERE assignment = 'A2'") == "blocked");
+}
+
+TEST_CASE("a restart mid-lobby keeps the waiting pay and the worker's place", "[study]") {
+  const fs::path db = fresh_dir("study-restart") / "s.db";
+  std::string token;
+  {
+    ServerProcess server(db, study_args(""));
+    Client w(server.port(), target("W1", "A1"));
+    token = w.until("welcome").value("token", "");
+    REQUIRE(until_phase(w, "lobby").is_object());
+    for (int i = 0; i < 4; ++i) {
+      std::this_thread::sleep_for(500ms);
+      w.send(R"({"type":"ping"})");
+    }
+    CHECK(server.stop(SIGTERM) == 0);
+  }
+  double waited = 0;
+  {
+    Db log(db);
+    waited = log.scalar("SELECT waiting_s FROM pay WHERE assignment = 'A1'");
+    CHECK(waited >= 1.9);
+  }
+  ServerProcess server(db, study_args(""));
+  Client w(server.port(), target("W1", "A1", token));
+  const nlohmann::json lobby = until_phase(w, "lobby");
+  REQUIRE(lobby.is_object());
+  CHECK(lobby["waiting_s"].get<double>() >= waited - 0.1);
+  server.stop(SIGTERM);
+  Db log(db);
+  CHECK(log.scalar("SELECT waiting_s FROM pay WHERE assignment = 'A1'") >= waited);
+  CHECK(log.text("SELECT group_concat(reason) FROM (SELECT reason FROM phases ORDER BY at, id)") ==
+        "accept,server_restart,back");
+}
+
+TEST_CASE("100 workers arriving while the flight is called: nobody admitted twice or lost",
+          "[study]") {
+  const fs::path db = fresh_dir("study-race") / "s.db";
+  ServerProcess server(db, study_args("study.call_response_s=3,study.plan=figure-of-eight:mob:60"));
+  const unsigned short port = server.port();
+  constexpr int n = 100;
+  std::vector<std::unique_ptr<Client>> clients(n);
+  std::vector<std::string> phases(n);
+  std::atomic<int> connected{0};
+  std::vector<std::thread> threads;
+  for (int i = 0; i < n; ++i)
+    threads.emplace_back([&, i] {
+      clients[i] = std::make_unique<Client>(
+          port, target("W" + std::to_string(i), "A" + std::to_string(i)));
+      ++connected;
+    });
+  // The call lands while they arrive.
+  while (connected.load() < n / 2) std::this_thread::sleep_for(1ms);
+  const std::string called = post(port, "/api/admin/call", admin);
+  for (auto& t : threads) t.join();
+  REQUIRE(status_of(called) == 200);
+  // Everyone called confirms; the others stay in the lobby (and are called
+  // at the next run's start).
+  threads.clear();
+  for (int i = 0; i < n; ++i)
+    threads.emplace_back([&, i] {
+      Client& c = *clients[i];
+      for (nlohmann::json m = until_phase(c, "", 8000ms); m.is_object();
+           m = until_phase(c, "", 8000ms)) {
+        phases[i] = m["phase"];
+        if (m["phase"] == "called") c.send(R"({"type":"ready"})");
+        if (m["phase"] == "flying") break;
+        if (m["phase"] == "lobby" && m["reason"] == "accept") {
+          // arrived after the call: waits; a ping keeps it present
+          c.send(R"({"type":"ping"})");
+        }
+        if (m["phase"] == "lobby" && m["crowd_flying"].get<int>() > 0) break;
+      }
+    });
+  for (auto& t : threads) t.join();
+  int flying = 0, waiting = 0;
+  for (const std::string& p : phases) {
+    flying += p == "flying" ? 1 : 0;
+    waiting += p == "lobby" ? 1 : 0;
+  }
+  CHECK(flying + waiting == n);
+  CHECK(flying >= 1);
+  const std::string health = body_of(get(port, "/api/health"));
+  const nlohmann::json h = nlohmann::json::parse(health);
+  CHECK(h["study"]["assignments"].value("flying", 0) + h["study"]["assignments"].value("lobby", 0) +
+            h["study"]["assignments"].value("called", 0) ==
+        n);
+  server.stop(SIGTERM);
+  Db log(db);
+  CHECK(log.scalar("SELECT COUNT(*) FROM assignments") == n);
+  CHECK(log.scalar("SELECT COUNT(*) FROM phases WHERE reason = 'accept'") == n);
+  CHECK(log.scalar("SELECT COUNT(DISTINCT assignment) FROM phases WHERE phase = 'flying'") ==
+        flying);
+  CHECK(log.scalar("SELECT COUNT(*) FROM assignment_runs") == flying);
+  CHECK(log.scalar("SELECT COUNT(DISTINCT member) FROM assignment_runs") == flying);
+}
