@@ -68,6 +68,20 @@ target_compile_definitions(live_unit_test PRIVATE
   CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
 catch_discover_tests(live_unit_test TEST_PREFIX "live/")
 
+# The study: the phases table, tokens and the lobby without sockets, and the
+# whole life of assignments over loopback against the real binary.
+add_executable(study_unit_test study/lobby_test.cpp)
+target_link_libraries(study_unit_test PRIVATE crowddrone::study catch_main crowddrone_warnings)
+target_compile_definitions(study_unit_test PRIVATE CROWDDRONE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+catch_discover_tests(study_unit_test TEST_PREFIX "study/")
+add_executable(study_test study/study_socket_test.cpp)
+target_include_directories(study_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(study_test PRIVATE SQLite::SQLite3 Boost::system
+  nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
+target_compile_definitions(study_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
+add_dependencies(study_test crowddrone)
+catch_discover_tests(study_test TEST_PREFIX "study/socket/" PROPERTIES RUN_SERIAL TRUE)
+
 # The layer check itself must be able to fail: a file that crosses a room is refused.
 add_test(NAME layers/cross-include-is-refused
   COMMAND ${CMAKE_COMMAND} "-DFILES=${CMAKE_CURRENT_SOURCE_DIR}/layers/crosses.cpp"
