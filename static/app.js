@@ -1,80 +1,242 @@
 // The worker page: sends votes over /ws, shows the crowd's state, reconnects.
-'use strict';
-(function () {
-  const $ = (id) => document.getElementById(id);
-  const names = { forward: 'forward ↑', backward: 'backward ↓', left: 'turn left ←', right: 'turn right →' };
-  const keys = { ArrowUp: 'forward', ArrowDown: 'backward', ArrowLeft: 'left', ArrowRight: 'right' };
-  let ws = null;
-  let retry = 500;
+// In study mode (welcome.mode == "study", or any phase message) the server's phase messages
+// choose the panel (study.js), a call sounds the alert (alert.js), the page keeps the session
+// token the server gave its assignment and sends a heartbeat every 2 s (heartbeat.js).
+// Without either (demo mode) it behaves as it always did: everyone flies at once.
+import { setPhase, showPhase, TERMINAL } from './study.js';
+import { askNotifications, notificationState, startAlert, stopAlert, testSound, unlockAudio }
+  from './alert.js';
 
-  function status(kind, text) {
-    const el = $('status');
-    el.className = 'status ' + kind;
-    el.textContent = text;
+const $ = (id) => document.getElementById(id);
+const names = { forward: 'forward ↑', backward: 'backward ↓', left: 'turn left ←', right: 'turn right →' };
+const keys = { ArrowUp: 'forward', ArrowDown: 'backward', ArrowLeft: 'left', ArrowRight: 'right' };
+// Errors after which the server closes the socket and reconnecting would only repeat them.
+const FINAL_ERRORS = {
+  bad_token: 'This page could not prove it is your HIT. Open the HIT from MTurk again.',
+  taken_over: 'This HIT is open in another tab or window; continue there.',
+  anonymous_refused: 'This page needs to be opened from an MTurk HIT.',
+};
+const HEARTBEAT_MS = 2000;
+
+const params = new URLSearchParams(location.search);
+const assignment = params.get('assignmentId');
+const tokenKey = assignment && assignment !== 'ASSIGNMENT_ID_NOT_AVAILABLE'
+  ? 'crowddrone.token.' + assignment : null;
+let mode = assignment ? 'pending' : 'demo';  // 'pending' until the server says demo or study
+let phase = null;       // the study phase, from the last phase message
+let token = loadToken();
+let ws = null;
+let retry = 500;
+let final = null;       // why this page stopped reconnecting, or null
+
+function loadToken() {
+  try { return tokenKey ? localStorage.getItem(tokenKey) : null; } catch (e) { return null; }
+}
+
+function saveToken(value) {
+  token = value;  // kept in memory too: storage may be blocked inside MTurk's iframe
+  try { if (tokenKey) localStorage.setItem(tokenKey, value); } catch (e) { /* memory only */ }
+}
+
+function status(kind, text) {
+  const el = $('status');
+  el.className = 'status ' + kind;
+  el.textContent = text;
+}
+
+function describe(executing) {
+  if (!executing) return 'nothing (waiting for votes)';
+  const parts = [];
+  if (executing.linear > 0) parts.push('forward');
+  if (executing.linear < 0) parts.push('backward');
+  if (executing.angular > 0) parts.push('turning left');
+  if (executing.angular < 0) parts.push('turning right');
+  return parts.length ? parts.join(' + ') : 'hovering';
+}
+
+function show(state) {
+  $('crowd').textContent = state.crowd;
+  $('executed').textContent = describe(state.executing);
+  const p = state.progress;
+  $('progress').textContent = p.next_ring !== undefined
+    ? `Rings passed: ${p.rings_passed} · next ring ${p.next_ring}, ${p.distance_m.toFixed(1)} m away`
+    : (p.finished ? 'Goal reached!' : `Distance to goal: ${p.distance_m.toFixed(1)} m · walls: ${p.walls}`);
+  if (state.you) {
+    $('you-detail').textContent = `pilot #${state.you.id} · weight ${state.you.weight.toFixed(2)}` +
+      (state.you.leader ? ' · you are the leader' : '');
   }
+}
 
-  function describe(executing) {
-    if (!executing) return 'nothing (waiting for votes)';
-    const parts = [];
-    if (executing.linear > 0) parts.push('forward');
-    if (executing.linear < 0) parts.push('backward');
-    if (executing.angular > 0) parts.push('turning left');
-    if (executing.angular < 0) parts.push('turning right');
-    return parts.length ? parts.join(' + ') : 'hovering';
-  }
+// The camera streams only where the page shows it: a lobby of a hundred waiting workers
+// should not pull a hundred MJPEG streams.
+let cameraOn = true;
+function camera(on) {
+  if (on === cameraOn) return;
+  cameraOn = on;
+  if (on) $('camera').src = '/stream.mjpg?' + Date.now();
+  else $('camera').removeAttribute('src');
+}
 
-  function show(state) {
-    $('crowd').textContent = state.crowd;
-    $('executed').textContent = describe(state.executing);
-    const p = state.progress;
-    $('progress').textContent = p.next_ring !== undefined
-      ? `Rings passed: ${p.rings_passed} · next ring ${p.next_ring}, ${p.distance_m.toFixed(1)} m away`
-      : (p.finished ? 'Goal reached!' : `Distance to goal: ${p.distance_m.toFixed(1)} m · walls: ${p.walls}`);
-    if (state.you) {
-      $('you-detail').textContent = `pilot #${state.you.id} · weight ${state.you.weight.toFixed(2)}` +
-        (state.you.leader ? ' · you are the leader' : '');
+// Returns whether the message went out (false while the socket reconnects).
+function send(msg) {
+  if (!ws || ws.readyState !== WebSocket.OPEN) return false;
+  ws.send(JSON.stringify(msg));
+  return true;
+}
+
+// The heartbeat's clock runs in a Worker; where Workers are missing or fail to load, a
+// plain interval (slowed in background tabs, better than nothing).
+const heartbeat = {
+  worker: null, interval: null,
+  start() {
+    if (this.worker || this.interval) return;
+    try {
+      this.worker = new Worker('/heartbeat.js');
+      this.worker.onmessage = () => send({ type: 'ping' });
+      this.worker.onerror = () => { this.stop(); this.fallback(); };
+      this.worker.postMessage({ every_ms: HEARTBEAT_MS });
+    } catch (e) {
+      this.worker = null;
+      this.fallback();
     }
-  }
+  },
+  fallback() { this.interval = setInterval(() => send({ type: 'ping' }), HEARTBEAT_MS); },
+  stop() {
+    if (this.worker) this.worker.terminate();
+    clearInterval(this.interval);
+    this.worker = null;
+    this.interval = null;
+  },
+};
 
-  function connect() {
-    const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
-    ws = new WebSocket(`${proto}//${location.host}/ws${location.search}`);
-    status('connecting', 'connecting…');
-    ws.onopen = () => { retry = 500; status('connected', 'connected'); };
-    ws.onmessage = (ev) => {
-      let msg;
-      try { msg = JSON.parse(ev.data); } catch (e) { return; }
-      if (msg.type === 'state') show(msg);
-      else if (msg.type === 'vote_ack') $('my-vote').textContent = names[msg.action] + ' ✓';
-      else if (msg.type === 'error' && msg.code === 'rate_limited') $('my-vote').textContent = 'slow down: too many votes';
-    };
-    ws.onclose = () => {
-      status('disconnected', `disconnected, retrying in ${(retry / 1000).toFixed(1)} s`);
-      setTimeout(connect, retry);
-      retry = Math.min(retry * 2, 8000);
-    };
+function onPhase(msg) {
+  const was = phase;
+  mode = 'study';
+  phase = msg.phase;
+  if (phase === 'called' && !msg.ready) {
+    if (was !== 'called') {
+      const seconds = msg.respond_within_s || 10;
+      startAlert(seconds, `Press "I'm ready" within ${Math.round(seconds)} seconds to fly.`);
+    }
+  } else {
+    stopAlert();
   }
+  camera(phase === 'preview' || phase === 'flying');
+  showPhase(msg);
+  if (TERMINAL.has(phase)) {
+    final = phase;
+    heartbeat.stop();
+  }
+}
 
-  function vote(action) {
-    $('my-vote').textContent = names[action];  // immediate feedback, confirmed by the ack
-    if (ws && ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify({ type: 'vote', action }));
-    const btn = $('btn-' + action);
-    btn.classList.add('pressed');
-    setTimeout(() => btn.classList.remove('pressed'), 150);
+function onError(msg) {
+  if (msg.code === 'rate_limited') $('my-vote').textContent = 'slow down: too many votes';
+  else if (FINAL_ERRORS[msg.code]) {
+    final = msg.code;
+    heartbeat.stop();
+    stopAlert();
+    camera(false);
+    $('closed-message').textContent = msg.message || FINAL_ERRORS[msg.code];
+    $('takeover-button').hidden = msg.code !== 'taken_over';
+    setPhase('closed');
   }
+}
 
-  document.addEventListener('keydown', (ev) => {
-    const action = keys[ev.key];
-    if (!action) return;
-    ev.preventDefault();
-    vote(action);
-  });
-  for (const btn of document.querySelectorAll('.pad button')) {
-    btn.addEventListener('click', () => vote(btn.dataset.action));
-  }
-  // The camera reconnects too: a broken stream is reloaded.
-  $('camera').addEventListener('error', () => {
-    setTimeout(() => { $('camera').src = '/stream.mjpg?' + Date.now(); }, 1000);
-  });
+function connect() {
+  const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
+  const query = location.search + (token && tokenKey
+    ? (location.search ? '&' : '?') + 'token=' + encodeURIComponent(token) : '');
+  ws = new WebSocket(`${proto}//${location.host}/ws${query}`);
+  status('connecting', 'connecting…');
+  ws.onopen = () => { retry = 500; status('connected', 'connected'); };
+  ws.onmessage = (ev) => {
+    let msg;
+    try { msg = JSON.parse(ev.data); } catch (e) { return; }
+    if (msg.type === 'state') show(msg);
+    else if (msg.type === 'vote_ack') $('my-vote').textContent = names[msg.action] + ' ✓';
+    else if (msg.type === 'error') onError(msg);
+    else if (msg.type === 'phase') onPhase(msg);
+    else if (msg.type === 'welcome') {
+      if (msg.mode === 'study') {
+        mode = 'study';
+        if (msg.token) saveToken(msg.token);
+        heartbeat.start();
+      } else if (msg.mode === 'demo' || mode === 'pending') {
+        mode = 'demo';
+        camera(true);
+        setPhase('demo');
+      }
+    }
+  };
+  ws.onclose = () => {
+    if (final) {
+      status('disconnected', TERMINAL.has(final) ? 'finished' : 'closed');
+      return;
+    }
+    status('disconnected', `disconnected, retrying in ${(retry / 1000).toFixed(1)} s`);
+    setTimeout(connect, retry);
+    retry = Math.min(retry * 2, 8000);
+  };
+}
+
+function canVote() { return mode === 'demo' || (mode === 'study' && phase === 'flying'); }
+
+function vote(action) {
+  if (!canVote()) return;
+  $('my-vote').textContent = names[action];  // immediate feedback, confirmed by the ack
+  send({ type: 'vote', action });
+  const btn = $('btn-' + action);
+  btn.classList.add('pressed');
+  setTimeout(() => btn.classList.remove('pressed'), 150);
+}
+
+// Away: any key or click says the worker is back, at once rather than at the next beat.
+function present() {
+  if (mode === 'study') unlockAudio();  // a gesture: the call's chime may play from now on
+  if (phase === 'away') send({ type: 'ping' });
+}
+
+document.addEventListener('keydown', (ev) => {
+  present();
+  const action = keys[ev.key];
+  if (!action || !canVote()) return;
+  ev.preventDefault();
+  vote(action);
+});
+document.addEventListener('pointerdown', present);
+for (const btn of document.querySelectorAll('.pad button')) {
+  btn.addEventListener('click', () => vote(btn.dataset.action));
+}
+$('ready-button').addEventListener('click', () => {
+  if (!send({ type: 'ready' })) return;  // reconnecting: the button stays for another press
+  stopAlert();
+  $('ready-button').disabled = true;
+  $('ready-button').textContent = 'Ready ✓ waiting for the others…';
+});
+$('sound-button').addEventListener('click', () => {
+  $('sound-button').textContent = testSound() ? 'Test the alert sound again'
+                                              : 'This browser cannot play the alert sound';
+});
+function showNotificationState() {
+  const state = notificationState();
+  $('notify-button').hidden = state !== 'default';
+  $('notify-state').textContent = state === 'granted' ? 'Notifications are on.'
+    : state === 'denied' ? 'Notifications are blocked: the sound and the title will alert you.'
+    : '';
+}
+$('notify-button').addEventListener('click', () => {
+  askNotifications().then(showNotificationState);
+});
+$('takeover-button').addEventListener('click', () => {
+  final = null;
+  setPhase('connecting');
   connect();
-})();
+});
+// The camera reconnects too: a broken stream is reloaded.
+$('camera').addEventListener('error', () => {
+  if (!cameraOn) return;
+  setTimeout(() => { if (cameraOn) $('camera').src = '/stream.mjpg?' + Date.now(); }, 1000);
+});
+showNotificationState();
+if (mode === 'pending') camera(false);
+connect();
