@@ -107,3 +107,8 @@ add_test(NAME browser/worker-page
 set_tests_properties(browser/worker-page PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
   TIMEOUT 180 RUN_SERIAL TRUE)
+add_test(NAME browser/study-page
+  COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/study_page.mjs)
+set_tests_properties(browser/study-page PROPERTIES
+  ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
+  TIMEOUT 180 RUN_SERIAL TRUE)
