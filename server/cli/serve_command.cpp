@@ -149,13 +149,14 @@ int serve_command(std::span<const std::string> args) {
   try {
     std::vector<std::string> names = {config.run.scenario};
     if (studying) {
-      order = study::plan_order(config.study.plan.size(), config.study.shuffle,
-                                config.run.arena.seed);
+      order =
+          study::plan_order(config.study.plan.size(), config.study.shuffle, config.run.arena.seed);
       names.clear();
       for (std::size_t i : order) names.push_back(config.study.plan[i].scenario);
     }
     for (const std::string& name : names)
-      if (!scenarios.contains(name)) scenarios[name] = &loaded.emplace_back(sim::find_scenario(name, cdir));
+      if (!scenarios.contains(name))
+        scenarios[name] = &loaded.emplace_back(sim::find_scenario(name, cdir));
     store = std::make_unique<Store>(config.database);
   } catch (const std::exception& e) {
     std::cerr << "crowddrone serve: " << e.what() << "\n";
@@ -258,12 +259,9 @@ int serve_command(std::span<const std::string> args) {
         nlohmann::ordered_json out = j;
         if (lobby) {
           const study::Lobby::Stats ls = lobby->stats();
-          out["study"] = {{"flight", ls.flight},
-                          {"run_index", ls.run_index},
-                          {"runs", ls.runs},
-                          {"run", ls.run},
-                          {"bots", ls.bots},
-                          {"assignments", ls.phases}};
+          out["study"] = {{"flight", ls.flight}, {"run_index", ls.run_index},
+                          {"runs", ls.runs},     {"run", ls.run},
+                          {"bots", ls.bots},     {"assignments", ls.phases}};
         }
         return out.dump();
       },

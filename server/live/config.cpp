@@ -91,7 +91,8 @@ std::vector<study::PlanRun> as_plan(const json& v) {
   for (const study::PlanRun& r : plan) {
     bool known = false;
     for (std::string_view n : agg::aggregator_names()) known = known || n == r.aggregator;
-    if (!known) throw std::invalid_argument("unknown aggregator '" + r.aggregator + "' in the plan");
+    if (!known)
+      throw std::invalid_argument("unknown aggregator '" + r.aggregator + "' in the plan");
   }
   return plan;
 }
@@ -294,9 +295,9 @@ void set_config_value(Config& config, const std::string& key, const std::string&
   if (v.is_discarded() || v.is_object() || v.is_array()) v = value;
   if (v.is_number() || v.is_boolean()) {
     // A key that wants a string takes the text as given ("seed" excepted).
-    for (const char* s : {"server.bind", "server.static_dir", "server.log_level", "database",
-                          "run.scenario", "run.aggregator", "run.bots", "study.plan",
-                          "study.secret", "admin.token"})
+    for (const char* s :
+         {"server.bind", "server.static_dir", "server.log_level", "database", "run.scenario",
+          "run.aggregator", "run.bots", "study.plan", "study.secret", "admin.token"})
       if (key == s) v = value;
   }
   apply(config, key, v, "");

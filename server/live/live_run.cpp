@@ -49,7 +49,7 @@ LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* sto
   // Validate the aggregator here, on the caller's thread, so errors reach it.
   agg::make_aggregator(config.run.aggregator, config.run.params);
   // The idle arena: what the camera shows before the first run.
-  flight_.emplace();
+  flight_ = std::make_unique<Flight>();
   flight_->scenario = &scenario;
   flight_->arena = std::make_unique<sim::Arena>(
       scenario, agg::make_aggregator(config.run.aggregator, config.run.params), config.run.arena,
@@ -100,11 +100,10 @@ void LiveRun::start_flight(const Command& c) {
   f.run = c.run;
   if (store_ != nullptr) f.recorder = std::make_unique<StoreObserver>(*store_, c.run);
   const sim::ArenaConfig& a = config_.run.arena;
-  f.arena = std::make_unique<sim::Arena>(*c.scenario,
-                                         agg::make_aggregator(c.aggregator, config_.run.params), a,
-                                         f.recorder.get());
+  f.arena = std::make_unique<sim::Arena>(
+      *c.scenario, agg::make_aggregator(c.aggregator, config_.run.params), a, f.recorder.get());
   f.crowd = std::make_unique<sim::Crowd>(bot_kinds_, a.seed + flights_++, 0);
-  flight_ = std::move(f);
+  flight_ = std::make_unique<Flight>(std::move(f));
   last_votes_.clear();
   t_.store(0, std::memory_order_relaxed);
   finished_.store(false);
@@ -215,7 +214,8 @@ VoteResult LiveRun::vote(agg::MemberId member, agg::Action action) {
   m.last = now;
   if (m.tokens < 1.0) {
     ++rejected_;
-    if (store_ != nullptr) store_->vote(run_id_.load(), time_s(), member, action, false, "rate_limited");
+    if (store_ != nullptr)
+      store_->vote(run_id_.load(), time_s(), member, action, false, "rate_limited");
     return VoteResult::rate_limited;
   }
   m.tokens -= 1.0;

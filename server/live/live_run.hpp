@@ -193,7 +193,7 @@ class LiveRun {
   void leave(agg::MemberId member, std::uint64_t generation);
   void prune(Clock::time_point now);  // under inputs_mutex_
   std::int64_t log_run_start(const sim::Scenario& scenario, const std::string& aggregator);
-  void start_flight(const Command& c);  // control loop
+  void start_flight(const Command& c);          // control loop
   void end_flight(const std::string& outcome);  // control loop
   void loop();
   void publish();
@@ -201,7 +201,7 @@ class LiveRun {
 
   std::unordered_map<agg::MemberId, agg::Action> last_votes_;  // control loop only
   StoreStats watched_;                                         // control loop only
-  std::optional<Flight> flight_;                               // control loop only
+  std::unique_ptr<Flight> flight_;                             // control loop only
   std::uint64_t flights_ = 0;                                  // control loop only
 
   Config config_;
@@ -215,8 +215,8 @@ class LiveRun {
   std::vector<Input> inputs_;
   std::unordered_map<std::string, agg::MemberId> names_;  // named workers only
   std::unordered_map<agg::MemberId, std::string> keys_;   // every member's name in the log
-  std::vector<Command> commands_;                          // for the loop, in order
-  bool active_ = false;                                    // a run is on (as of the last command)
+  std::vector<Command> commands_;                         // for the loop, in order
+  bool active_ = false;                                   // a run is on (as of the last command)
   std::unordered_map<agg::MemberId, Member> members_;
   std::deque<Departure> departures_;  // in time order, for pruning
   std::size_t humans_connected_ = 0;

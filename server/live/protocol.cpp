@@ -55,8 +55,8 @@ std::string encode(const study::PhaseView& m) {
                  {"crowd_waiting", m.crowd_waiting},
                  {"crowd_flying", m.crowd_flying},
                  {"ready", m.ready},
-                 {"respond_within_s", m.respond_within_s ? ordered_json(*m.respond_within_s)
-                                                         : ordered_json(nullptr)},
+                 {"respond_within_s",
+                  m.respond_within_s ? ordered_json(*m.respond_within_s) : ordered_json(nullptr)},
                  {"run", nullptr},
                  {"exit", m.exit ? ordered_json(study::to_string(*m.exit)) : ordered_json(nullptr)},
                  {"earned_usd", m.earned_usd},

@@ -140,11 +140,10 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
  private:
   // Study: the page's MTurk parameters and token go to the lobby.
   void admit(std::string_view target) {
-    const study::Visit visit{query_param(target, "workerId", 64),
-                             query_param(target, "assignmentId", 128),
-                             query_param(target, "hitId", 128),
-                             query_param(target, "turkSubmitTo", 256),
-                             query_param(target, "token", 128)};
+    const study::Visit visit{
+        query_param(target, "workerId", 64), query_param(target, "assignmentId", 128),
+        query_param(target, "hitId", 128), query_param(target, "turkSubmitTo", 256),
+        query_param(target, "token", 128)};
     link_ = std::make_shared<StudyLink>(weak_from_this(), ws_.get_executor());
     const study::Admission a = ctx_.lobby->attach(visit, link_, unix_now());
     if (!a.ok) {
@@ -259,7 +258,7 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   bool closing_ = false;  // close once the replies are written
   std::atomic<bool> wants_state_{false};
   std::atomic<agg::MemberId> member_{0};  // read by the broadcast
-  std::string assignment_, worker_;  // study
+  std::string assignment_, worker_;       // study
   std::shared_ptr<StudyLink> link_;
   Outbound out_;
 };

@@ -100,7 +100,8 @@ void Lobby::restore(const std::vector<StoredAssignment>& assignments,
       // Away since it was last seen: the downtime is not paid, and the time
       // to come back runs from now (the server's gap is not the worker's).
       if (e.phase != Phase::away && store_ != nullptr)
-        store_->append(rows::PhaseChange{e.assignment, s.last_seen_at, "away", "server_restart", ""});
+        store_->append(
+            rows::PhaseChange{e.assignment, s.last_seen_at, "away", "server_restart", ""});
       e.phase = Phase::away;
       e.since = s.last_seen_at;
       e.away_since = now;
@@ -111,8 +112,7 @@ void Lobby::restore(const std::vector<StoredAssignment>& assignments,
   }
 }
 
-Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& connection,
-                        double now) {
+Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& connection, double now) {
   std::lock_guard lock(mutex_);
   Admission a;
   if (v.assignment == preview_assignment) {
@@ -121,8 +121,8 @@ Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& conne
     pv.reason = "preview";
     pv.waiting_pay_usd_per_min = settings_.waiting_pay_usd_per_min;
     pv.base_usd = settings_.base_reward_usd;
-    pv.crowd_waiting = count(Phase::lobby) + count(Phase::called) +
-                       (flight_ == Flight::flying ? 0 : bots_);
+    pv.crowd_waiting =
+        count(Phase::lobby) + count(Phase::called) + (flight_ == Flight::flying ? 0 : bots_);
     pv.crowd_flying = count(Phase::flying) + (flight_ == Flight::flying ? bots_ : 0);
     pv.message = message_for(Phase::preview, {});
     connection->phase(pv);
@@ -144,9 +144,8 @@ Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& conne
   auto it = entries_.find(visit.assignment);
   if (it != entries_.end()) {
     Entry& e = it->second;
-    if (visit.worker != e.worker ||
-        !check_token(secret_, e.worker, e.assignment, visit.token,
-                     static_cast<std::int64_t>(now))) {
+    if (visit.worker != e.worker || !check_token(secret_, e.worker, e.assignment, visit.token,
+                                                 static_cast<std::int64_t>(now))) {
       a.error_code = "bad_token";
       a.message =
           "This HIT is already open in another browser. Go back to the tab where you started it.";
@@ -178,13 +177,12 @@ Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& conne
   e.first_seen = e.last_beat = e.last_seen_logged = e.since = now;
   e.expires = static_cast<std::int64_t>(now + settings_.token_ttl_s);
   e.connection = connection;
-  const bool repeat = banned_.contains(e.worker) ||
-                      (!settings_.allow_repeat && by_worker_.contains(e.worker));
+  const bool repeat =
+      banned_.contains(e.worker) || (!settings_.allow_repeat && by_worker_.contains(e.worker));
   if (store_ != nullptr)
-    store_->append(rows::AssignmentSeen{e.assignment, e.worker, e.hit, e.submit_to, now,
-                                        "preview", e.code, settings_.base_reward_usd,
-                                        settings_.waiting_pay_usd_per_min,
-                                        settings_.min_votes_per_min});
+    store_->append(rows::AssignmentSeen{
+        e.assignment, e.worker, e.hit, e.submit_to, now, "preview", e.code,
+        settings_.base_reward_usd, settings_.waiting_pay_usd_per_min, settings_.min_votes_per_min});
   by_worker_[e.worker].push_back(e.assignment);
   ++counts_[static_cast<std::size_t>(Phase::preview)];
   Entry& placed = entries_[e.assignment] = std::move(e);
@@ -396,10 +394,9 @@ void Lobby::start_flight(double now) {
 void Lobby::begin_run(double now) {
   run_ = runs_.begin(settings_.plan[order_[run_index_]]);
   for (auto& [key, e] : entries_) {
-    if (e.phase == Phase::flying) {
-      fly(e, Trigger::start_ready, now);  // already flying: logged in this run too
-    } else if (e.phase == Phase::called && e.ready) {
-      fly(e, Trigger::start_ready, now);  // confirmed since the last run began
+    if (e.phase == Phase::flying || (e.phase == Phase::called && e.ready)) {
+      // Flying already (logged in this run too), or confirmed since the last run began.
+      fly(e, Trigger::start_ready, now);
     } else if (e.phase == Phase::lobby && run_index_ > 0) {
       call_entry(e, now);  // late joiners are called at every later run's start
     }
@@ -463,9 +460,8 @@ double Lobby::earned(const Entry& e, double now) const {
   const double waiting = cents(waited(e, now) / 60.0 * settings_.waiting_pay_usd_per_min);
   const double minutes = flown(e, now) / 60.0;
   const double rate = minutes > 0 ? static_cast<double>(e.votes) / minutes : 0.0;
-  const bool took_part =
-      (e.exit == ExitStatus::completed && rate >= settings_.min_votes_per_min) ||
-      e.exit == ExitStatus::lobby_timeout || e.exit == ExitStatus::released;
+  const bool took_part = (e.exit == ExitStatus::completed && rate >= settings_.min_votes_per_min) ||
+                         e.exit == ExitStatus::lobby_timeout || e.exit == ExitStatus::released;
   return waiting + (took_part ? settings_.base_reward_usd : 0.0);
 }
 

@@ -48,8 +48,8 @@ struct PhaseView {
   double waiting_s = 0, waiting_pay_usd = 0;
   double waiting_pay_usd_per_min = 0, base_usd = 0;
   int crowd_waiting = 0, crowd_flying = 0;
-  bool ready = false;                     ///< called: this worker confirmed
-  std::optional<double> respond_within_s; ///< called: seconds left to confirm
+  bool ready = false;                      ///< called: this worker confirmed
+  std::optional<double> respond_within_s;  ///< called: seconds left to confirm
   struct Run {
     int index = 0, of = 0;
     std::string scenario, aggregator;
@@ -100,8 +100,8 @@ class Lobby {
 
   /// Takes back the assignments of an earlier start from the log: those that
   /// had not ended are away since they were last seen (no pay for the gap).
-  void restore(const std::vector<StoredAssignment>& assignments,
-               const std::vector<rows::Ban>& bans, double now);
+  void restore(const std::vector<StoredAssignment>& assignments, const std::vector<rows::Ban>& bans,
+               double now);
 
   /// A page connects. A new assignment gets a token; a known one must present
   /// its token; a second connection takes over from the first (closed).
@@ -150,8 +150,8 @@ class Lobby {
     double first_seen = 0, last_beat = 0, last_seen_logged = 0;
     Phase phase = Phase::preview;
     std::string reason;
-    double since = 0;       // when the phase began
-    double away_since = 0;  // for away_drop_s (restart: when the server came back)
+    double since = 0;                  // when the phase began
+    double away_since = 0;             // for away_drop_s (restart: when the server came back)
     double waited_s = 0, flown_s = 0;  // closed spans
     std::int64_t votes = 0;
     int missed = 0;
@@ -195,7 +195,6 @@ class Lobby {
   std::size_t run_index_ = 0;
   std::int64_t run_ = 0;
   double last_refresh_ = 0;
-  std::uint64_t anonymous_ = 0;
 };
 
 }  // namespace crowddrone::server::study

@@ -58,17 +58,29 @@ bool is_terminal(Phase p) { return p == P::done || p == P::dropped || p == P::bl
 bool is_paid_waiting(Phase p) { return p == P::lobby || p == P::called; }
 
 std::string_view to_string(Phase p) {
-  constexpr std::array<std::string_view, 8> names = {
-      "preview", "lobby", "called", "flying", "done", "away", "dropped", "blocked"};
+  constexpr std::array<std::string_view, 8> names = {"preview", "lobby", "called",  "flying",
+                                                     "done",    "away",  "dropped", "blocked"};
   return names.at(static_cast<std::size_t>(p));
 }
 
 std::string_view to_string(Trigger t) {
-  constexpr std::array<std::string_view, 17> names = {
-      "accept",       "repeat",         "call",         "start_ready",   "join_mid_run",
-      "start_not_ready", "too_many_missed", "flight_full", "flight_ended", "plan_done",
-      "heartbeat_lost", "back",          "back_flying",  "away_too_long", "lobby_timeout",
-      "released",     "kick"};
+  constexpr std::array<std::string_view, 17> names = {"accept",
+                                                      "repeat",
+                                                      "call",
+                                                      "start_ready",
+                                                      "join_mid_run",
+                                                      "start_not_ready",
+                                                      "too_many_missed",
+                                                      "flight_full",
+                                                      "flight_ended",
+                                                      "plan_done",
+                                                      "heartbeat_lost",
+                                                      "back",
+                                                      "back_flying",
+                                                      "away_too_long",
+                                                      "lobby_timeout",
+                                                      "released",
+                                                      "kick"};
   return names.at(static_cast<std::size_t>(t));
 }
 

@@ -21,27 +21,35 @@ enum class Phase { preview, lobby, called, flying, done, away, dropped, blocked 
 
 /// What happened to an assignment.
 enum class Trigger {
-  accept,             ///< the page opened with an assignment (MTurk's accept)
-  repeat,             ///< the worker took part before (or is banned)
-  call,               ///< the flight is called
-  start_ready,        ///< the flight (or the next run) starts and this worker confirmed
-  join_mid_run,       ///< confirmed during a run, with study.join_mid_run
-  start_not_ready,    ///< the flight starts and this worker did not confirm
-  too_many_missed,    ///< ... for the study.max_missed_calls-th time
-  flight_full,        ///< confirmed, but the flight already has study.flight_size members
-  flight_ended,       ///< the flight ended before this called worker flew
-  plan_done,          ///< the last run of the plan ended (or the admin ended the flight)
-  heartbeat_lost,     ///< no heartbeat for study.heartbeat_timeout_s
-  back,               ///< a heartbeat again, after being away
-  back_flying,        ///< ... and the run this worker flew in is still on
-  away_too_long,      ///< away for study.away_drop_s
-  lobby_timeout,      ///< waited study.lobby_max_wait_s without flying
-  released,           ///< the study no longer needs this worker (overbooked lobby)
-  kick,               ///< the admin removed this worker
+  accept,           ///< the page opened with an assignment (MTurk's accept)
+  repeat,           ///< the worker took part before (or is banned)
+  call,             ///< the flight is called
+  start_ready,      ///< the flight (or the next run) starts and this worker confirmed
+  join_mid_run,     ///< confirmed during a run, with study.join_mid_run
+  start_not_ready,  ///< the flight starts and this worker did not confirm
+  too_many_missed,  ///< ... for the study.max_missed_calls-th time
+  flight_full,      ///< confirmed, but the flight already has study.flight_size members
+  flight_ended,     ///< the flight ended before this called worker flew
+  plan_done,        ///< the last run of the plan ended (or the admin ended the flight)
+  heartbeat_lost,   ///< no heartbeat for study.heartbeat_timeout_s
+  back,             ///< a heartbeat again, after being away
+  back_flying,      ///< ... and the run this worker flew in is still on
+  away_too_long,    ///< away for study.away_drop_s
+  lobby_timeout,    ///< waited study.lobby_max_wait_s without flying
+  released,         ///< the study no longer needs this worker (overbooked lobby)
+  kick,             ///< the admin removed this worker
 };
 
 /// How an assignment ended (assignments.exit_status).
-enum class ExitStatus { completed, lobby_timeout, released, missed_calls, dropped, kicked, blocked };
+enum class ExitStatus {
+  completed,
+  lobby_timeout,
+  released,
+  missed_calls,
+  dropped,
+  kicked,
+  blocked
+};
 
 struct Transition {
   Phase from;
