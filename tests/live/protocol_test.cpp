@@ -93,8 +93,11 @@ TEST_CASE("server messages encode as the README documents them", "[protocol]") {
   CHECK(phase["phase"] == "done");
   CHECK(phase["exit"] == "completed");
   CHECK(phase["code"] == "C0DE");
-  CHECK(phase["run"] == json{{"index", 1}, {"of", 2}, {"scenario", "figure-of-eight"},
-                             {"aggregator", "mob"}, {"remaining_s", 3.5}});
+  CHECK(phase["run"] == json{{"index", 1},
+                             {"of", 2},
+                             {"scenario", "figure-of-eight"},
+                             {"aggregator", "mob"},
+                             {"remaining_s", 3.5}});
   CHECK(phase["respond_within_s"].is_null());
   CHECK(json::parse(encode(VoteAck{agg::Action::left})) ==
         json{{"type", "vote_ack"}, {"action", "left"}});

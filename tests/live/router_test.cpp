@@ -38,7 +38,8 @@ TEST_CASE("static paths never leave the static directory", "[http]") {
       root, [] { return std::string("{\"ok\":1}"); }, [] { return std::string("{}"); });
   CHECK(router.handle(get_req("GET", "/")).body == "<p>hi</p>");
   CHECK(router.handle(get_req("GET", "/")).content_type == "text/html; charset=utf-8");
-  CHECK(router.handle(get_req("GET", "/sub/a.js")).content_type == "text/javascript; charset=utf-8");
+  CHECK(router.handle(get_req("GET", "/sub/a.js")).content_type ==
+        "text/javascript; charset=utf-8");
   CHECK(router.handle(get_req("GET", "/../secret.txt")).status == 404);
   CHECK(router.handle(get_req("DELETE", "/")).status == 405);
   CHECK(router.handle(get_req("GET", "/api/health")).body == "{\"ok\":1}");
@@ -59,9 +60,9 @@ TEST_CASE("the worker is named by the page's workerId, or is anonymous", "[http]
   CHECK(worker_id_from_target("/ws?x=1&workerId=A%42+C") == "AB C");
   CHECK(query_param("/?turkSubmitTo=https%3A%2F%2Fwww.mturk.com&b=2", "turkSubmitTo") ==
         "https://www.mturk.com");
-  CHECK(query_param("/?a=%4", "a") == "");    // a truncated escape
-  CHECK(query_param("/?a=%zz", "a") == "");   // not hex
-  CHECK(query_param("/?a=%00", "a") == "");   // no NUL
+  CHECK(query_param("/?a=%4", "a") == "");   // a truncated escape
+  CHECK(query_param("/?a=%zz", "a") == "");  // not hex
+  CHECK(query_param("/?a=%00", "a") == "");  // no NUL
   CHECK(query_param("/?a", "a") == "");
   CHECK(query_param("/?a=1#frag", "a") == "1");
   CHECK(query_param("/?a=" + std::string(300, 'x'), "a") == "");
@@ -85,7 +86,7 @@ TEST_CASE("admin routes need the bearer token and POST", "[http]") {
     return r;
   };
   CHECK(router.handle(req("POST", "")).status == 401);
-  CHECK(router.handle(req("POST", "Bearer 0123456789abcdef012")).status == 401);   // a prefix
+  CHECK(router.handle(req("POST", "Bearer 0123456789abcdef012")).status == 401);    // a prefix
   CHECK(router.handle(req("POST", "Bearer 0123456789abcdef01234")).status == 401);  // longer
   CHECK(router.handle(req("POST", "Basic 0123456789abcdef0123")).status == 401);
   CHECK(router.handle(req("POST", "0123456789abcdef0123")).status == 401);

@@ -48,8 +48,7 @@ nlohmann::json until_phase(Client& c, const std::string& phase,
 TEST_CASE("a study's life: preview, lobby, call, two runs, done, and the submit form", "[study]") {
   const fs::path dir = fresh_dir("study-life");
   const fs::path db = dir / "s.db";
-  ServerProcess server(
-      db, study_args("study.plan=figure-of-eight:mob:2,figure-of-eight:borda:2"));
+  ServerProcess server(db, study_args("study.plan=figure-of-eight:mob:2,figure-of-eight:borda:2"));
   const unsigned short port = server.port();
 
   // Preview: the instructions, no place in the lobby, no votes.
@@ -105,8 +104,9 @@ TEST_CASE("a study's life: preview, lobby, call, two runs, done, and the submit 
 
   Db log(db);
   CHECK(log.scalar("SELECT COUNT(*) FROM runs") == 2);
-  CHECK(log.text("SELECT group_concat(aggregator) FROM (SELECT aggregator FROM runs ORDER BY id)") ==
-        "mob,borda");
+  CHECK(
+      log.text("SELECT group_concat(aggregator) FROM (SELECT aggregator FROM runs ORDER BY id)") ==
+      "mob,borda");
   CHECK(log.scalar("SELECT COUNT(DISTINCT run) FROM assignment_runs WHERE assignment = 'A1'") == 2);
   // One member in both runs: the same id, in workers and assignment_runs.
   CHECK(log.scalar("SELECT COUNT(DISTINCT member) FROM assignment_runs") == 1);
@@ -121,8 +121,7 @@ TEST_CASE("a study's life: preview, lobby, call, two runs, done, and the submit 
   CHECK(log.scalar("SELECT waiting_s FROM pay WHERE assignment = 'A1'") > 0);
 }
 
-TEST_CASE("a missed call sends the worker back, too many drop it with its waiting pay",
-          "[study]") {
+TEST_CASE("a missed call sends the worker back, too many drop it with its waiting pay", "[study]") {
   const fs::path db = fresh_dir("study-missed") / "s.db";
   ServerProcess server(db, study_args("study.call_response_s=1,study.max_missed_calls=2,"
                                       "study.plan=figure-of-eight:mob:30"));
@@ -189,9 +188,10 @@ TEST_CASE("a lobby timeout releases the worker with a code and its waiting pay",
         Approx(done["earned_usd"].get<double>()).margin(0.011));
 }
 
-TEST_CASE("a reconnect with the token is the same member, without it refused, a second tab "
-          "takes over",
-          "[study]") {
+TEST_CASE(
+    "a reconnect with the token is the same member, without it refused, a second tab "
+    "takes over",
+    "[study]") {
   const fs::path db = fresh_dir("study-token") / "s.db";
   ServerProcess server(db, study_args("study.plan=figure-of-eight:borda:60"));
   std::string token;
@@ -292,8 +292,8 @@ TEST_CASE("100 workers arriving while the flight is called: nobody admitted twic
   std::vector<std::thread> threads;
   for (int i = 0; i < n; ++i)
     threads.emplace_back([&, i] {
-      clients[i] = std::make_unique<Client>(
-          port, target("W" + std::to_string(i), "A" + std::to_string(i)));
+      clients[i] =
+          std::make_unique<Client>(port, target("W" + std::to_string(i), "A" + std::to_string(i)));
       ++connected;
     });
   // The call lands while they arrive.

@@ -68,7 +68,7 @@ struct Client {
 // Sends raw bytes and returns everything the server answers until it closes
 // or `wait` passes.
 inline std::string raw_http(unsigned short port, const std::string& bytes,
-                     std::chrono::milliseconds wait = 3000ms) {
+                            std::chrono::milliseconds wait = 3000ms) {
   net::io_context ioc;
   beast::tcp_stream s(ioc);
   s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
@@ -121,9 +121,9 @@ struct Db {
 // POSTs `body` to `target`, with `Authorization: Bearer token` when given.
 inline std::string post(unsigned short port, const std::string& target, const std::string& token,
                         const std::string& body = "{}") {
-  std::string req = "POST " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n" +
-                    "Content-Type: application/json\r\nContent-Length: " +
-                    std::to_string(body.size()) + "\r\n";
+  std::string req =
+      "POST " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n" +
+      "Content-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
   if (!token.empty()) req += "Authorization: Bearer " + token + "\r\n";
   return raw_http(port, req + "\r\n" + body);
 }
