@@ -1,6 +1,7 @@
 # The process, one folder per idea (each its own library):
 #   store/  the SQLite log: the store, the log reader, one RAII SQLite wrapper
 #   study/  the retainer lobby: phases, plan, pay rules, session tokens
+#   mturk/  the MTurk requester API: the SigV4 signer (the client follows)
 #   lab/    the evaluation: runs, report, statistics, replay, charts
 #   live/   the live server: listener, sessions, protocol, router, video, control loop
 #   cli/    main and one file per subcommand
@@ -13,6 +14,7 @@ find_package(spdlog REQUIRED)
 
 add_subdirectory(store)
 add_subdirectory(study)
+add_subdirectory(mturk)
 add_subdirectory(lab)
 add_subdirectory(live)
 add_subdirectory(cli)
@@ -38,3 +40,4 @@ crowddrone_forbid_includes(crowddrone_lab "server/live/")
 crowddrone_forbid_includes(crowddrone_live "server/lab/")
 crowddrone_forbid_includes(crowddrone_store "server/(live|lab|cli|study)/")
 crowddrone_forbid_includes(crowddrone_study "server/(live|lab|cli)/")
+crowddrone_forbid_includes(crowddrone_mturk "server/(live|lab|cli|study)/")

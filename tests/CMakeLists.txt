@@ -82,6 +82,13 @@ target_compile_definitions(study_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crow
 add_dependencies(study_test crowddrone)
 catch_discover_tests(study_test TEST_PREFIX "study/socket/" PROPERTIES RUN_SERIAL TRUE)
 
+# The SigV4 signer against AWS's test suite, from ../shared (every checkout has it).
+add_executable(mturk_test mturk/sigv4_test.cpp)
+target_link_libraries(mturk_test PRIVATE crowddrone::mturk catch_main crowddrone_warnings)
+target_compile_definitions(mturk_test PRIVATE
+  CROWDDRONE_SIGV4_SUITE="${PROJECT_SOURCE_DIR}/../shared/conformance/aws-sig-v4-test-suite")
+catch_discover_tests(mturk_test TEST_PREFIX "mturk/")
+
 # The layer check itself must be able to fail: a file that crosses a room is refused.
 add_test(NAME layers/cross-include-is-refused
   COMMAND ${CMAKE_COMMAND} "-DFILES=${CMAKE_CURRENT_SOURCE_DIR}/layers/crosses.cpp"
