@@ -256,7 +256,7 @@ TEST_CASE("sigv4: an MTurk call, GetAccountBalance, signed as botocore signs it"
         "44136fa355b3678a1146ad16f7e8649e94fb4fc21fe77e8310c060f61caaff8a");  // SHA-256 of "{}"
   CHECK(r.headers.size() == 5);
   CHECK(header(r, "X-Amz-Date") == "20150830T123600Z");
-  // botocore 1.29's SigV4Auth over the same request and time.
+  // botocore 1.43's SigV4Auth over the same request and time.
   CHECK(header(r, "Authorization") ==
         "AWS4-HMAC-SHA256 Credential=AKIDEXAMPLE/20150830/us-east-1/mturk-requester/aws4_request, "
         "SignedHeaders=content-type;host;x-amz-date;x-amz-target, "
@@ -291,7 +291,7 @@ TEST_CASE("sigv4: an MTurk call with a session token signs X-Amz-Security-Token"
   sign(r, temporary, mturk_scope, suite_time);
   CHECK(r.headers.size() == 6);
   CHECK(header(r, "X-Amz-Security-Token") == suite_session_token);
-  // botocore 1.29's SigV4Auth with the same temporary credentials.
+  // botocore 1.43's SigV4Auth with the same temporary credentials.
   CHECK(header(r, "Authorization") ==
         "AWS4-HMAC-SHA256 Credential=AKIDEXAMPLE/20150830/us-east-1/mturk-requester/aws4_request, "
         "SignedHeaders=content-type;host;x-amz-date;x-amz-security-token;x-amz-target, "
