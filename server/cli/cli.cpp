@@ -20,16 +20,24 @@ Options::Options(std::span<const std::string> args, std::span<const OptionSpec> 
     for (const OptionSpec& s : specs)
       if (s.name == name) spec = &s;
     if (spec == nullptr) throw UsageError("unknown option '--" + name + "'");
+    std::string value;
     if (spec->value_name.empty()) {
       if (inline_value) throw UsageError("option '--" + name + "' takes no value");
-      values_[name] = "";
     } else if (inline_value) {
-      values_[name] = *inline_value;
+      value = *inline_value;
     } else {
       if (i + 1 >= args.size())
         throw UsageError("option '--" + name + "' needs a value (" + std::string(spec->value_name) +
                          ")");
-      values_[name] = args[++i];
+      value = args[++i];
+    }
+    // Given twice: --set adds up (KEY=V,KEY=V); any other option is a mistake
+    // that would otherwise lose the first value without a word.
+    if (auto it = values_.find(name); it != values_.end()) {
+      if (name != "set") throw UsageError("option '--" + name + "' given twice");
+      it->second += "," + value;
+    } else {
+      values_[name] = std::move(value);
     }
   }
 }

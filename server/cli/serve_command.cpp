@@ -69,8 +69,8 @@ class LiveRunControl final : public study::RunControl {
 constexpr OptionSpec serve_options[] = {
     {"config", "FILE", "a configuration file over config/crowddrone.json"},
     {"set", "KEY=VALUE",
-     "set any configuration key, e.g. --set video.fps=15 (repeatable: use "
-     "commas, KEY=V,KEY=V)"},
+     "set any configuration key, e.g. --set video.fps=15 (repeatable, or "
+     "KEY=V,KEY=V)"},
     {"port", "N", "server.port (0 picks a free one)"},
     {"bind", "ADDRESS", "server.bind (0.0.0.0 to serve other machines)"},
     {"threads", "N", "server.threads"},

@@ -317,6 +317,16 @@ TEST_CASE("serve: bad configuration and an unusable database are clear errors at
   r = run_serve({"--set", "video.fps=fast", "--db", (dir / "x.db").string()});
   CHECK(r.first == 2);
   CHECK_THAT(r.second, Catch::Contains("video.fps: expected a number"));
+  r = run_serve({"--db", (dir / "a.db").string(), "--db", (dir / "b.db").string()});
+  CHECK(r.first == 2);  // not silently the last one
+  CHECK_THAT(r.second, Catch::Contains("'--db' given twice"));
+  r = run_serve(
+      {"--study", "--plan", "figure-of-eight:nonsense:10", "--db", (dir / "x.db").string()});
+  CHECK(r.first == 2);
+  CHECK_THAT(r.second, Catch::Contains("study.plan: unknown aggregator 'nonsense'"));
+  r = run_serve({"--study", "--plan", "nowhere:mob:10", "--db", (dir / "x.db").string()});
+  CHECK(r.first == 1);
+  CHECK_THAT(r.second, Catch::Contains("nowhere"));
   r = run_serve({"--db", (dir / "missing" / "dir" / "x.db").string()});
   CHECK(r.first == 1);
   CHECK_THAT(r.second, Catch::Contains("cannot open the database"));

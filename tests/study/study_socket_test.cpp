@@ -18,8 +18,10 @@ namespace {
 const std::string admin = "test-admin-token-0123456789";
 
 std::vector<std::string> study_args(const std::string& sets) {
-  // One --set: a flag given twice keeps its last value.
-  return {"--study", "--set", "admin.token=" + admin + (sets.empty() ? "" : "," + sets)};
+  // Two --set flags: they add up.
+  std::vector<std::string> a = {"--study", "--set", "admin.token=" + admin};
+  if (!sets.empty()) a.insert(a.end(), {"--set", sets});
+  return a;
 }
 
 std::string target(const std::string& worker, const std::string& assignment,
@@ -41,6 +43,22 @@ nlohmann::json until_phase(Client& c, const std::string& phase,
     if (phase.empty() || m["phase"] == phase) return m;
   }
   return nullptr;
+}
+
+// W1 waits in the lobby of a study server on `db`, pinging every 0.5 s
+// `pings` times; then the server is stopped with `sig`. Returns W1's token.
+std::string wait_in_lobby(const fs::path& db, int pings, int sig) {
+  ServerProcess server(db, study_args(""));
+  Client w(server.port(), target("W1", "A1"));
+  const std::string token = w.until("welcome").value("token", "");
+  REQUIRE(until_phase(w, "lobby").is_object());
+  for (int i = 0; i < pings; ++i) {
+    std::this_thread::sleep_for(500ms);
+    w.send(R"({"type":"ping"})");
+  }
+  const int status = server.stop(sig);
+  if (sig == SIGTERM) CHECK(status == 0);
+  return token;
 }
 
 }  // namespace
@@ -193,9 +211,13 @@ TEST_CASE(
     "takes over",
     "[study]") {
   const fs::path db = fresh_dir("study-token") / "s.db";
-  ServerProcess server(db, study_args("study.plan=figure-of-eight:borda:60"));
+  // Leader with fast elections, so that agreeing votes build a weight well
+  // above the 0.5 a new member starts with.
+  ServerProcess server(db, study_args("study.plan=figure-of-eight:leader:60,run.window_s=0.5,"
+                                      "run.alpha=0.5"));
   std::string token;
   int member = -1;
+  double weight = 0;
   {
     Client w(server.port(), target("W1", "A1"));
     token = w.until("welcome").value("token", "");
@@ -204,8 +226,20 @@ TEST_CASE(
     REQUIRE(until_phase(w, "called").is_object());
     w.send(R"({"type":"ready"})");
     REQUIRE(until_phase(w, "flying").is_object());
-    for (int i = 0; i < 5; ++i) w.vote("forward");
-    member = w.until("state")["you"]["id"].get<int>();
+    for (int i = 0; i < 15; ++i) {
+      w.vote("forward");
+      std::this_thread::sleep_for(200ms);
+    }
+    // The states queued while voting come first: read on to the current one.
+    const double now_t =
+        nlohmann::json::parse(body_of(get(server.port(), "/api/health")))["t"].get<double>();
+    nlohmann::json st = w.until("state");
+    for (int i = 0; i < 200 && st.is_object() && st["t"].get<double>() < now_t - 0.05; ++i)
+      st = w.until("state");
+    REQUIRE(st.is_object());
+    member = st["you"]["id"].get<int>();
+    weight = st["you"]["weight"].get<double>();
+    CHECK(weight > 0.8);
   }  // the socket closes
   // Someone who knows the workerId and assignmentId but not the token.
   Client thief(server.port(), target("W1", "A1", "1999999999.00ff"));
@@ -218,9 +252,14 @@ TEST_CASE(
   Client back(server.port(), target("W1", "A1", token));
   const nlohmann::json flying = until_phase(back, "flying");
   REQUIRE(flying.is_object());
-  const nlohmann::json state = back.until("state");
+  back.vote("forward");  // connected to the aggregator again: its weight is shown
+  nlohmann::json state = back.until("state");
+  for (int i = 0; i < 20 && state.is_object() && state["you"]["weight"].get<double>() == 0; ++i)
+    state = back.until("state");
   REQUIRE(state.is_object());
   CHECK(state["you"]["id"].get<int>() == member);
+  // The same weight (one election at most since: a fresh member would show 0.75 at most).
+  CHECK(state["you"]["weight"].get<double>() == Approx(weight).margin(0.1));
 
   // A second tab with the token takes over; the first is told and closed.
   Client tab(server.port(), target("W1", "A1", token));
@@ -250,18 +289,7 @@ TEST_CASE("a worker who took part before is blocked, pages without an assignment
 
 TEST_CASE("a restart mid-lobby keeps the waiting pay and the worker's place", "[study]") {
   const fs::path db = fresh_dir("study-restart") / "s.db";
-  std::string token;
-  {
-    ServerProcess server(db, study_args(""));
-    Client w(server.port(), target("W1", "A1"));
-    token = w.until("welcome").value("token", "");
-    REQUIRE(until_phase(w, "lobby").is_object());
-    for (int i = 0; i < 4; ++i) {
-      std::this_thread::sleep_for(500ms);
-      w.send(R"({"type":"ping"})");
-    }
-    CHECK(server.stop(SIGTERM) == 0);
-  }
+  const std::string token = wait_in_lobby(db, 4, SIGTERM);
   double waited = 0;
   {
     Db log(db);
@@ -278,6 +306,45 @@ TEST_CASE("a restart mid-lobby keeps the waiting pay and the worker's place", "[
   CHECK(log.scalar("SELECT waiting_s FROM pay WHERE assignment = 'A1'") >= waited);
   CHECK(log.text("SELECT group_concat(reason) FROM (SELECT reason FROM phases ORDER BY at, id)") ==
         "accept,server_restart,back");
+}
+
+TEST_CASE("a SIGKILL mid-lobby keeps the waiting pay up to the last heartbeat logged", "[study]") {
+  const fs::path db = fresh_dir("study-kill") / "s.db";
+  // 7 s in the lobby: a heartbeat is logged at least every 5 s.
+  const std::string token = wait_in_lobby(db, 14, SIGKILL);
+  ServerProcess server(db, study_args(""));
+  Client w(server.port(), target("W1", "A1", token));
+  const nlohmann::json lobby = until_phase(w, "lobby");
+  REQUIRE(lobby.is_object());
+  CHECK(lobby["waiting_s"].get<double>() >= 5);
+  server.stop(SIGTERM);
+  Db log(db);
+  CHECK(log.scalar("SELECT waiting_s FROM pay WHERE assignment = 'A1'") >= 5);
+}
+
+TEST_CASE("bots wait in the lobby, answer the call and fly the plan", "[study]") {
+  const fs::path db = fresh_dir("study-bots") / "s.db";
+  std::vector<std::string> args = study_args("study.plan=figure-of-eight:mob:3");
+  args.insert(args.end(), {"--bots", "optimal:2"});
+  ServerProcess server(db, args);
+  Client w(server.port(), target("W1", "A1"));
+  const nlohmann::json lobby = until_phase(w, "lobby");
+  REQUIRE(lobby.is_object());
+  CHECK(lobby["crowd_waiting"] == 3);  // the worker and the two bots
+  REQUIRE(status_of(post(server.port(), "/api/admin/call", admin)) == 200);
+  REQUIRE(until_phase(w, "called").is_object());
+  w.send(R"({"type":"ready"})");
+  const nlohmann::json flying = until_phase(w, "flying");
+  REQUIRE(flying.is_object());
+  CHECK(flying["crowd_flying"] == 3);
+  CHECK(w.until("state")["crowd"] == 3);
+  REQUIRE(until_phase(w, "done", 8000ms).is_object());
+  server.stop(SIGTERM);
+  Db log(db);
+  CHECK(log.scalar("SELECT COUNT(*) FROM workers WHERE kind = 'optimal'") == 2);
+  CHECK(log.scalar("SELECT COUNT(*) FROM votes v JOIN workers w ON w.run = v.run AND "
+                   "w.worker = v.worker WHERE w.kind = 'optimal'") > 0);
+  CHECK(log.scalar("SELECT COUNT(*) FROM assignments") == 1);  // bots are not assignments
 }
 
 TEST_CASE("100 workers arriving while the flight is called: nobody admitted twice or lost",
