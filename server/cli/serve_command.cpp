@@ -25,10 +25,6 @@ namespace crowddrone::server {
 
 namespace {
 
-double unix_time() {
-  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
-
 // --set KEY=V,KEY=V: a comma starts a new item only where KEY= follows, so a
 // value may hold commas (study.plan=a:b:1,a:c:1).
 std::vector<std::string> split_sets(const std::string& text) {
@@ -192,8 +188,7 @@ int serve_command(std::span<const std::string> args) {
   // the assignments of an earlier start, and its clock.
   std::unique_ptr<LiveRunControl> control;
   std::unique_ptr<study::Lobby> lobby;
-  const std::string admin_token =
-      config.admin.token.empty() ? study::random_hex(16) : config.admin.token;
+  const std::string admin_token = config.admin.token.empty() ? random_hex(16) : config.admin.token;
   if (studying) {
     try {
       const std::string secret =
@@ -201,9 +196,10 @@ int serve_command(std::span<const std::string> args) {
       control = std::make_unique<LiveRunControl>(run, scenarios);
       const int bots =
           config.run.bots.empty() ? 0 : static_cast<int>(sim::parse_crowd(config.run.bots).size());
-      lobby = std::make_unique<study::Lobby>(config.study, secret, store.get(), *control, bots,
-                                             config.run.arena.seed);
-      lobby->restore(load_assignments(config.database), load_bans(config.database), unix_time());
+      lobby =
+          std::make_unique<study::Lobby>(config.study, secret, store.get(), *control, bots, order);
+      lobby->restore(load_assignments(config.database), load_bans(config.database),
+                     study::unix_now());
     } catch (const std::exception& e) {
       std::cerr << "crowddrone serve: " << e.what() << "\n";
       return 1;
@@ -216,7 +212,7 @@ int serve_command(std::span<const std::string> args) {
         const StoreStats ss = store->stats();
         // "degraded" while the store cannot write, and for good once a row is lost.
         const bool degraded = ss.degraded || ss.rows_dropped > 0;
-        const nlohmann::ordered_json j = {
+        nlohmann::ordered_json j = {
             {"status", degraded ? "degraded" : "ok"},
             {"mode", studying ? "study" : "demo"},
             {"run", run.run_id()},
@@ -256,14 +252,13 @@ int serve_command(std::span<const std::string> args) {
             {"refused", counters.refused.load()},
             {"accept_errors", counters.accept_errors.load()},
             {"replies_dropped", counters.replies_dropped.load()}};
-        nlohmann::ordered_json out = j;
         if (lobby) {
           const study::Lobby::Stats ls = lobby->stats();
-          out["study"] = {{"flight", ls.flight}, {"run_index", ls.run_index},
-                          {"runs", ls.runs},     {"run", ls.run},
-                          {"bots", ls.bots},     {"assignments", ls.phases}};
+          j["study"] = {{"flight", ls.flight}, {"run_index", ls.run_index},
+                        {"runs", ls.runs},     {"run", ls.run},
+                        {"bots", ls.bots},     {"assignments", ls.phases}};
         }
-        return out.dump();
+        return j.dump();
       },
       [&] { return protocol::StateEncoder(run.state()->shared).encode(std::nullopt); });
 
@@ -271,7 +266,7 @@ int serve_command(std::span<const std::string> args) {
     router.set_admin(admin_token, [&](std::string_view action, const HttpRequest& req) {
       HttpResponse r;
       r.content_type = "application/json";
-      const double now = unix_time();
+      const double now = study::unix_now();
       if (action == "call") {
         const int called = lobby->call(now);
         log().info("admin: call ({} called)", called);
@@ -319,20 +314,22 @@ int serve_command(std::span<const std::string> args) {
   if (lobby)
     ticker = std::jthread([&](const std::stop_token& stop) {
       while (!stop.stop_requested()) {
-        lobby->tick(unix_time());
+        lobby->tick(study::unix_now());
         std::this_thread::sleep_for(std::chrono::milliseconds(100));
       }
     });
-  log().info(
-      "serving {} with {} on {}:{} (run {}, database {}, {} io threads, limit {} connections)",
-      scenario.name, config.run.aggregator, config.server.bind, http->port(), run.run_id(),
-      config.database, config.server.threads, config.server.max_connections);
+  const std::string what = studying
+                               ? "a study of " + std::to_string(config.study.plan.size()) + " runs"
+                               : scenario.name + " with " + config.run.aggregator;
+  log().info("serving {} on {}:{} (run {}, database {}, {} io threads, limit {} connections)", what,
+             config.server.bind, http->port(), run.run_id(), config.database, config.server.threads,
+             config.server.max_connections);
   http->run(/*handle_signals=*/true);
 
   if (ticker.joinable()) {
     ticker.request_stop();
     ticker.join();
-    lobby->checkpoint(unix_time());  // who was here until now
+    lobby->checkpoint(study::unix_now());  // who was here until now
   }
   video.stop();
   run.stop();

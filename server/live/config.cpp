@@ -52,6 +52,16 @@ std::string check_run(const Config& c) {
   return why;
 }
 
+// Throws "unknown aggregator 'x' (valid: mob, ...)" unless `name` is registered.
+void check_aggregator(const std::string& name) {
+  std::string list;
+  for (std::string_view n : agg::aggregator_names()) {
+    if (n == name) return;
+    list += (list.empty() ? "" : ", ") + std::string(n);
+  }
+  throw std::invalid_argument("unknown aggregator '" + name + "' (valid: " + list + ")");
+}
+
 std::string as_string(const json& v) {
   if (!v.is_string()) throw std::invalid_argument("expected a string");
   return v.get<std::string>();
@@ -88,12 +98,7 @@ std::vector<study::PlanRun> as_plan(const json& v) {
   } else {
     throw std::invalid_argument("expected scenario:aggregator:seconds,... or an array of runs");
   }
-  for (const study::PlanRun& r : plan) {
-    bool known = false;
-    for (std::string_view n : agg::aggregator_names()) known = known || n == r.aggregator;
-    if (!known)
-      throw std::invalid_argument("unknown aggregator '" + r.aggregator + "' in the plan");
-  }
+  for (const study::PlanRun& r : plan) check_aggregator(r.aggregator);
   return plan;
 }
 
@@ -136,14 +141,7 @@ const std::vector<Key>& keys() {
       {"run.aggregator",
        [](Config& c, const json& v) {
          const std::string name = as_string(v);
-         bool known = false;
-         std::string list;
-         for (std::string_view n : agg::aggregator_names()) {
-           known = known || n == name;
-           list += (list.empty() ? "" : ", ") + std::string(n);
-         }
-         if (!known)
-           throw std::invalid_argument("unknown aggregator '" + name + "' (valid: " + list + ")");
+         check_aggregator(name);
          c.run.aggregator = name;
        }},
       {"run.window_s", [](Config& c, const json& v) { c.run.params.window_s = run_number(c, v); }},

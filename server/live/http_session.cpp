@@ -37,10 +37,6 @@ http::response<http::string_body> plain(http::status status, unsigned version, s
 
 }  // namespace
 
-double unix_now() {
-  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
-
 bool is_ordinary_close(const boost::system::error_code& ec) {
   return ec == net::error::eof || ec == net::error::operation_aborted ||
          ec == net::error::connection_reset || ec == net::error::broken_pipe ||

@@ -44,11 +44,8 @@ LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* sto
     : config_(config), store_(store) {
   if (!config.run.bots.empty()) bot_kinds_ = sim::parse_crowd(config.run.bots);
   next_member_ = static_cast<agg::MemberId>(bot_kinds_.size());
-  for (std::size_t i = 0; i < bot_kinds_.size(); ++i)
-    keys_[static_cast<agg::MemberId>(i)] = "bot-" + std::to_string(i);
-  // Validate the aggregator here, on the caller's thread, so errors reach it.
-  agg::make_aggregator(config.run.aggregator, config.run.params);
-  // The idle arena: what the camera shows before the first run.
+  // The idle arena: what the camera shows before the first run. Made here,
+  // on the caller's thread, so that a bad aggregator's error reaches it.
   flight_ = std::make_unique<Flight>();
   flight_->scenario = &scenario;
   flight_->arena = std::make_unique<sim::Arena>(
@@ -63,8 +60,7 @@ LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* sto
 
 std::int64_t LiveRun::log_run_start(const sim::Scenario& scenario, const std::string& aggregator) {
   if (store_ == nullptr) return run_id_.load() + 1;
-  Config::Run run = config_.run;
-  run.aggregator = aggregator;
+  const Config::Run& run = config_.run;
   return store_->begin_run({scenario.name, aggregator,
                             encode(RunParams{run.params, run.arena, run.bots}),
                             static_cast<std::int64_t>(run.arena.seed), "live"});
@@ -95,15 +91,15 @@ agg::MemberId LiveRun::member_of(const std::string& name) {
 
 void LiveRun::start_flight(const Command& c) {
   if (flight_ && !flight_->over) end_flight("completed");
-  Flight f;
-  f.scenario = c.scenario;
-  f.run = c.run;
-  if (store_ != nullptr) f.recorder = std::make_unique<StoreObserver>(*store_, c.run);
+  auto f = std::make_unique<Flight>();
+  f->scenario = c.scenario;
+  f->run = c.run;
+  if (store_ != nullptr) f->recorder = std::make_unique<StoreObserver>(*store_, c.run);
   const sim::ArenaConfig& a = config_.run.arena;
-  f.arena = std::make_unique<sim::Arena>(
-      *c.scenario, agg::make_aggregator(c.aggregator, config_.run.params), a, f.recorder.get());
-  f.crowd = std::make_unique<sim::Crowd>(bot_kinds_, a.seed + flights_++, 0);
-  flight_ = std::make_unique<Flight>(std::move(f));
+  f->arena = std::make_unique<sim::Arena>(
+      *c.scenario, agg::make_aggregator(c.aggregator, config_.run.params), a, f->recorder.get());
+  f->crowd = std::make_unique<sim::Crowd>(bot_kinds_, a.seed + flights_++, 0);
+  flight_ = std::move(f);
   last_votes_.clear();
   t_.store(0, std::memory_order_relaxed);
   finished_.store(false);

@@ -214,7 +214,7 @@ class LiveRun {
   mutable std::mutex inputs_mutex_;
   std::vector<Input> inputs_;
   std::unordered_map<std::string, agg::MemberId> names_;  // named workers only
-  std::unordered_map<agg::MemberId, std::string> keys_;   // every member's name in the log
+  std::unordered_map<agg::MemberId, std::string> keys_;   // a human member's name in the log
   std::vector<Command> commands_;                         // for the loop, in order
   bool active_ = false;                                   // a run is on (as of the last command)
   std::unordered_map<agg::MemberId, Member> members_;

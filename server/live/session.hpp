@@ -60,9 +60,6 @@ net::awaitable<void> serve_viewer(SessionContext& ctx, beast::tcp_stream stream)
 /// Sends every worker the state at server.state_hz (runs forever).
 net::awaitable<void> broadcast_state(SessionContext& ctx);
 
-/// Wall-clock time in unix seconds (the study's clock).
-double unix_now();
-
 /// Whether a network error is the ordinary end of a connection (closed,
 /// reset, timed out, cancelled) rather than something worth a warning.
 bool is_ordinary_close(const boost::system::error_code& ec);

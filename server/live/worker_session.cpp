@@ -129,7 +129,8 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     }
   }
 
-  // On the strand: the lobby closes this session (taken over in another tab).
+  // On the strand: the session is closed, telling the page why (the lobby's
+  // refusal, or a takeover by another tab).
   void on_close(const std::string& code, const std::string& message) {
     if (closed_) return;
     reply(protocol::encode(protocol::Error{code, message}));
@@ -145,13 +146,10 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
         query_param(target, "hitId", 128), query_param(target, "turkSubmitTo", 256),
         query_param(target, "token", 128)};
     link_ = std::make_shared<StudyLink>(weak_from_this(), ws_.get_executor());
-    const study::Admission a = ctx_.lobby->attach(visit, link_, unix_now());
+    const study::Admission a = ctx_.lobby->attach(visit, link_, study::unix_now());
     if (!a.ok) {
       log().info("study: refused {} / {}: {}", visit.worker, visit.assignment, a.error_code);
-      reply(protocol::encode(protocol::Error{a.error_code, a.message}));
-      closing_ = true;
-      signal_.cancel();
-      return;
+      return on_close(a.error_code, a.message);
     }
     assignment_ = a.assignment;
     worker_ = a.worker;
@@ -197,11 +195,11 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     if (const auto* e = std::get_if<protocol::Error>(&parsed)) return reply_error(*e);
     const auto& msg = std::get<protocol::ClientMessage>(parsed);
     const bool study = ctx_.lobby != nullptr && !assignment_.empty();
-    if (study) ctx_.lobby->heartbeat(assignment_, unix_now());  // any message is one
+    if (study) ctx_.lobby->heartbeat(assignment_, study::unix_now());  // any message is one
     if (std::holds_alternative<protocol::Ping>(msg))
       return reply(protocol::encode(protocol::Pong{}));
     if (std::holds_alternative<protocol::Ready>(msg)) {
-      if (!study || !ctx_.lobby->ready(assignment_, unix_now()))
+      if (!study || !ctx_.lobby->ready(assignment_, study::unix_now()))
         reply_error({"no_call", "there is no call to confirm"});
       return;
     }

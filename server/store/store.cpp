@@ -205,21 +205,6 @@ bool absent(const fs::path& path) {
 
 fs::path sibling(const fs::path& db, const char* suffix) { return db.string() + suffix; }
 
-/// `bytes` random bytes from OpenSSL, as lowercase hex. Throws StoreError.
-std::string random_hex(std::size_t bytes) {
-  std::vector<unsigned char> raw(bytes);
-  if (RAND_bytes(raw.data(), static_cast<int>(raw.size())) != 1)
-    throw StoreError("the random generator failed (OpenSSL RAND_bytes)");
-  static constexpr char digits[] = "0123456789abcdef";
-  std::string hex;
-  hex.reserve(2 * bytes);
-  for (const unsigned char b : raw) {
-    hex += digits[b >> 4];
-    hex += digits[b & 0xf];
-  }
-  return hex;
-}
-
 /// meta's value for `key`, if any.
 std::optional<std::string> meta_value(sqlite::Connection& c, const std::string& key) {
   sqlite::Statement s = c.prepare("SELECT value FROM meta WHERE key = ?");
@@ -691,6 +676,20 @@ void StoreObserver::on_event(const sim::Event& e) { store_.event(run_, e); }
 void StoreObserver::on_weights(double t_s, const agg::Snapshot& snapshot) {
   for (const auto& m : snapshot.members)
     if (m.connected) store_.weight(run_, t_s, m.id, m.weight, snapshot.leader == m.id);
+}
+
+std::string random_hex(std::size_t bytes) {
+  std::vector<unsigned char> raw(bytes);
+  if (RAND_bytes(raw.data(), static_cast<int>(raw.size())) != 1)
+    throw StoreError("the random generator failed (OpenSSL RAND_bytes)");
+  static constexpr char digits[] = "0123456789abcdef";
+  std::string hex;
+  hex.reserve(2 * bytes);
+  for (const unsigned char b : raw) {
+    hex += digits[b >> 4];
+    hex += digits[b & 0xf];
+  }
+  return hex;
 }
 
 }  // namespace crowddrone::server

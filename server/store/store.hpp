@@ -170,6 +170,10 @@ class Store {
   std::thread writer_;
 };
 
+/// `bytes` random bytes from OpenSSL, as lowercase hex (secrets, codes,
+/// tokens). Throws StoreError when the generator fails.
+std::string random_hex(std::size_t bytes);
+
 /// Records an arena's votes, decisions, samples and events into a store.
 class StoreObserver final : public sim::ArenaObserver {
  public:

@@ -1,7 +1,9 @@
 #include "server/study/lobby.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <stdexcept>
 
 #include "server/study/token.hpp"
 
@@ -66,14 +68,22 @@ std::string message_for(Phase p, const std::optional<ExitStatus>& exit) {
 
 }  // namespace
 
+double unix_now() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
 Lobby::Lobby(Settings settings, std::string secret, Store* store, RunControl& runs, int bots,
-             std::uint64_t seed)
+             std::vector<std::size_t> order)
     : settings_(std::move(settings)),
       secret_(std::move(secret)),
       store_(store),
       runs_(runs),
       bots_(bots),
-      order_(plan_order(settings_.plan.size(), settings_.shuffle, seed)) {}
+      order_(order.empty() ? plan_order(settings_.plan.size(), false, 0) : std::move(order)) {
+  if (order_.size() != settings_.plan.size())
+    throw std::invalid_argument("the plan's order names " + std::to_string(order_.size()) +
+                                " runs; the plan has " + std::to_string(settings_.plan.size()));
+}
 
 void Lobby::restore(const std::vector<StoredAssignment>& assignments,
                     const std::vector<rows::Ban>& bans, double now) {
@@ -159,12 +169,7 @@ Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& conne
     a.assignment = e.assignment;
     a.worker = e.worker;
     e.last_beat = now;
-    if (e.phase == Phase::away) {
-      if (e.away_run != 0 && e.away_run == run_ && flight_ == Flight::flying)
-        move(e, Trigger::back_flying, now);
-      else if (move(e, Trigger::back, now) && flight_ == Flight::flying)
-        call_entry(e, now);
-    }
+    come_back(e, now);
     notify(e, now);
     return a;
   }
@@ -213,12 +218,16 @@ void Lobby::heartbeat(const std::string& assignment, double now) {
     store_->append(rows::Seen{e.assignment, now});
     e.last_seen_logged = now;
   }
-  if (e.phase == Phase::away) {
-    if (e.away_run != 0 && e.away_run == run_ && flight_ == Flight::flying)
-      move(e, Trigger::back_flying, now);
-    else if (move(e, Trigger::back, now) && flight_ == Flight::flying)
-      call_entry(e, now);
-  }
+  come_back(e, now);
+}
+
+void Lobby::come_back(Entry& e, double now) {
+  if (e.phase != Phase::away) return;
+  // Flying again in the run it left; else the lobby, called at once during a flight.
+  if (e.away_run != 0 && e.away_run == run_ && flight_ == Flight::flying)
+    move(e, Trigger::back_flying, now);
+  else if (move(e, Trigger::back, now) && flight_ == Flight::flying)
+    call_entry(e, now);
 }
 
 bool Lobby::ready(const std::string& assignment, double now) {
@@ -251,17 +260,22 @@ void Lobby::voted(const std::string& assignment) {
 int Lobby::call(double now) {
   std::lock_guard lock(mutex_);
   if (flight_ != Flight::idle || settings_.plan.empty()) return 0;
+  if (count(Phase::lobby) == 0 && bots_ == 0) return 0;
+  const int called = call_lobby(now);
+  if (called == 0) start_flight(now);  // bots only: they are always ready
+  return called + bots_;
+}
+
+int Lobby::call_lobby(double now) {
   int called = 0;
   for (auto& [key, e] : entries_)
     if (e.phase == Phase::lobby) {
       call_entry(e, now);
       ++called;
     }
-  if (called == 0 && bots_ == 0) return 0;
   flight_ = Flight::calling;
   call_deadline_ = now + settings_.call_response_s;
-  if (called == 0) start_flight(now);  // bots only: they are always ready
-  return called + bots_;
+  return called;
 }
 
 bool Lobby::end_flight(double now, bool release_lobby) {
@@ -331,12 +345,8 @@ void Lobby::tick(double now) {
     }
   }
   if (settings_.auto_call && flight_ == Flight::idle && !settings_.plan.empty() &&
-      count(Phase::lobby) + bots_ >= settings_.min_crowd && count(Phase::lobby) > 0) {
-    for (auto& [key, e] : entries_)
-      if (e.phase == Phase::lobby) call_entry(e, now);
-    flight_ = Flight::calling;
-    call_deadline_ = now + settings_.call_response_s;
-  }
+      count(Phase::lobby) + bots_ >= settings_.min_crowd && count(Phase::lobby) > 0)
+    call_lobby(now);
   if (now - last_refresh_ >= 1) {  // the pages' clocks and counts
     last_refresh_ = now;
     for (auto& [key, e] : entries_)
@@ -477,10 +487,8 @@ PhaseView Lobby::view(const Entry& e, double now) const {
       count(Phase::lobby) + count(Phase::called) + (flight_ == Flight::flying ? 0 : bots_);
   v.crowd_flying = count(Phase::flying) + (flight_ == Flight::flying ? bots_ : 0);
   v.ready = e.ready;
-  if (e.phase == Phase::called) {
-    const double deadline = flight_ == Flight::calling ? call_deadline_ : e.call_deadline;
-    v.respond_within_s = std::max(0.0, std::round((deadline - now) * 10) / 10);
-  }
+  if (e.phase == Phase::called)
+    v.respond_within_s = std::max(0.0, std::round((e.call_deadline - now) * 10) / 10);
   if (flight_ == Flight::flying && (e.phase == Phase::flying || e.phase == Phase::called)) {
     const PlanRun& r = settings_.plan[order_[run_index_]];
     v.run = PhaseView::Run{static_cast<int>(run_index_), static_cast<int>(order_.size()),

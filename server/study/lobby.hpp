@@ -33,6 +33,9 @@
 
 namespace crowddrone::server::study {
 
+/// The study's clock: wall-clock time in unix seconds (pay is wall time).
+double unix_now();
+
 /// MTurk's assignmentId while a worker previews the HIT.
 inline constexpr std::string_view preview_assignment = "ASSIGNMENT_ID_NOT_AVAILABLE";
 
@@ -95,8 +98,9 @@ struct Admission {
 class Lobby {
  public:
   /// `bots` in-process members wait in the lobby, answer every call and fly.
+  /// `order` is the order to fly the plan in (plan_order()); empty: as given.
   Lobby(Settings settings, std::string secret, Store* store, RunControl& runs, int bots,
-        std::uint64_t seed);
+        std::vector<std::size_t> order = {});
 
   /// Takes back the assignments of an earlier start from the log: those that
   /// had not ended are away since they were last seen (no pay for the gap).
@@ -156,7 +160,7 @@ class Lobby {
     std::int64_t votes = 0;
     int missed = 0;
     bool ready = false;
-    double call_deadline = 0;
+    double call_deadline = 0;   // to confirm the last call
     std::int64_t away_run = 0;  // the run this worker was flying when it went away
     std::set<std::int64_t> runs_flown;
     std::optional<ExitStatus> exit;
@@ -169,6 +173,8 @@ class Lobby {
   void notify(Entry& e, double now);
   PhaseView view(const Entry& e, double now) const;
   void call_entry(Entry& e, double now);
+  int call_lobby(double now);            // calls everyone in the lobby: the flight is calling
+  void come_back(Entry& e, double now);  // a heartbeat from an away worker
   void start_flight(double now);
   void begin_run(double now);
   void fly(Entry& e, Trigger t, double now);

@@ -3,12 +3,10 @@
 #include <openssl/crypto.h>
 #include <openssl/evp.h>
 #include <openssl/hmac.h>
-#include <openssl/rand.h>
 
 #include <array>
 #include <charconv>
 #include <stdexcept>
-#include <vector>
 
 namespace crowddrone::server::study {
 
@@ -61,13 +59,6 @@ bool check_token(std::string_view secret, std::string_view worker, std::string_v
 bool constant_time_equal(std::string_view a, std::string_view b) {
   if (a.size() != b.size()) return false;
   return CRYPTO_memcmp(a.data(), b.data(), a.size()) == 0;
-}
-
-std::string random_hex(std::size_t bytes) {
-  std::vector<unsigned char> buf(bytes);
-  if (RAND_bytes(buf.data(), static_cast<int>(buf.size())) != 1)
-    throw std::runtime_error("RAND_bytes failed");
-  return hex(buf.data(), buf.size());
 }
 
 }  // namespace crowddrone::server::study

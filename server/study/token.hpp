@@ -22,7 +22,4 @@ bool check_token(std::string_view secret, std::string_view worker, std::string_v
 /// Equal contents, in time that depends only on the lengths.
 bool constant_time_equal(std::string_view a, std::string_view b);
 
-/// `bytes` random bytes from OpenSSL, as lowercase hex.
-std::string random_hex(std::size_t bytes);
-
 }  // namespace crowddrone::server::study

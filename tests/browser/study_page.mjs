@@ -6,27 +6,15 @@
 // and its Submit button, whose POST lands on a local turkSubmitTo; a repeat worker blocked, a
 // page without an assignment refused. Then SIGTERM, and the assignments' exit statuses and
 // the pay row in SQLite. Keeps a screenshot of each phase as an artifact.
-import { spawn, execFileSync } from 'node:child_process';
+import { execFileSync } from 'node:child_process';
 import { randomBytes } from 'node:crypto';
-import { mkdtempSync, mkdirSync } from 'node:fs';
 import { createServer } from 'node:http';
-import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { chromium } from 'playwright-core';
 
-const bin = process.env.CROWDDRONE_BIN;
-const artifacts = process.env.CROWDDRONE_ARTIFACTS || join(process.cwd(), 'test-artifacts');
-if (!bin) throw new Error('CROWDDRONE_BIN is not set');
-mkdirSync(artifacts, { recursive: true });
-const dir = mkdtempSync(join(tmpdir(), 'crowddrone-study-'));
-const db = join(dir, 'study.db');
+import { artifacts, check, finish, launch, startServer, stopServer, tempDir } from './harness.mjs';
+
+const db = join(tempDir('crowddrone-study-'), 'study.db');
 const adminToken = randomBytes(16).toString('hex');
-
-let passed = 0, failed = 0;
-function check(ok, what) {
-  if (ok) { passed++; console.log(`ok: ${what}`); }
-  else { failed++; console.log(`FAILED: ${what}`); }
-}
 
 // MTurk's side of the Submit button: records every request, answers 200.
 const submissions = [];
@@ -47,21 +35,10 @@ const turk = createServer((req, res) => {
 await new Promise((resolve) => turk.listen(0, '127.0.0.1', resolve));
 const turkSubmitTo = `http://127.0.0.1:${turk.address().port}`;
 
-// One --set: repeated, only the last one counts.
-const server = spawn(bin, ['serve', '--study', '--port', '0', '--db', db, '--set',
-                           `study.plan=figure-of-eight:borda:4,figure-of-eight:mob:4,admin.token=${adminToken}`,
-                           '--bots', 'optimal:2'],
-                     { stdio: ['ignore', 'pipe', 'inherit'] });
-const url = await new Promise((resolve, reject) => {
-  let out = '';
-  const timer = setTimeout(() => reject(new Error('server did not start: ' + out)), 15000);
-  server.stdout.on('data', (d) => {
-    out += d;
-    const m = out.match(/Open (http:\/\/[^ ]+\/)/);
-    if (m) { clearTimeout(timer); resolve(m[1]); }
-  });
-  server.on('exit', (code) => reject(new Error('server exited with ' + code + ': ' + out)));
-});
+const { server, url } = await startServer([
+  '--study', '--db', db, '--set',
+  `study.plan=figure-of-eight:borda:4,figure-of-eight:mob:4,admin.token=${adminToken}`,
+  '--bots', 'optimal:2']);
 
 async function call(token) {
   const headers = token === undefined ? {} : { Authorization: `Bearer ${token}` };
@@ -111,15 +88,7 @@ const waitPhase = (page, phase, timeout = 10000) =>
 const seconds = (clock) => { const [m, s] = clock.split(':').map(Number); return m * 60 + s; };
 const shot = (page, name) => page.screenshot({ path: join(artifacts, `study-${name}.png`) });
 
-const userData = mkdtempSync(join(tmpdir(), 'crowddrone-chromium-'));
-const context = await chromium.launchPersistentContext(userData, {
-  executablePath: '/usr/bin/chromium',
-  headless: true,
-  args: ['--no-sandbox', '--headless', '--disable-gpu', '--disable-background-networking',
-         '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic',
-         '--autoplay-policy=user-gesture-required'],
-  viewport: { width: 1200, height: 760 },
-});
+const context = await launch(['--autoplay-policy=user-gesture-required']);
 let shownCode = null, shownEarned = null;
 try {
   await context.grantPermissions(['notifications'], { origin: new URL(url).origin });
@@ -312,8 +281,7 @@ try {
   turk.close();
 }
 
-server.kill('SIGTERM');
-const code = await new Promise((resolve) => server.on('exit', resolve));
+const code = await stopServer(server);
 check(code === 0, 'the server stops cleanly on SIGTERM');
 const sql = (q) => {
   try {
@@ -336,5 +304,4 @@ check(sql("SELECT COUNT(*) FROM assignments WHERE assignment = 'ASSIGNMENT_ID_NO
       'the preview made no assignment');
 check(sql("SELECT exit_status FROM assignments WHERE assignment = 'A2'") === 'blocked',
       'the repeat assignment A2 is stored as blocked');
-console.log(`${passed} passed, ${failed} failed`);
-process.exit(failed === 0 ? 0 : 1);
+finish();

@@ -2,46 +2,15 @@
 // Opens the page, waits for camera frames (the image's natural width is 640),
 // presses ArrowUp, sees the page's feedback, stops the server with SIGTERM
 // and finds the vote in the SQLite log. Keeps a screenshot as an artifact.
-import { spawn, execFileSync } from 'node:child_process';
-import { mkdtempSync, mkdirSync } from 'node:fs';
-import { tmpdir } from 'node:os';
+import { execFileSync } from 'node:child_process';
 import { join } from 'node:path';
-import { chromium } from 'playwright-core';
 
-const bin = process.env.CROWDDRONE_BIN;
-const artifacts = process.env.CROWDDRONE_ARTIFACTS || join(process.cwd(), 'test-artifacts');
-if (!bin) throw new Error('CROWDDRONE_BIN is not set');
-mkdirSync(artifacts, { recursive: true });
-const dir = mkdtempSync(join(tmpdir(), 'crowddrone-e2e-'));
-const db = join(dir, 'e2e.db');
+import { artifacts, check, finish, launch, startServer, stopServer, tempDir } from './harness.mjs';
 
-let passed = 0, failed = 0;
-function check(ok, what) {
-  if (ok) { passed++; console.log(`ok: ${what}`); }
-  else { failed++; console.log(`FAILED: ${what}`); }
-}
+const db = join(tempDir('crowddrone-e2e-'), 'e2e.db');
+const { server, url } = await startServer(['--db', db, '--bots', 'optimal:2']);
 
-const server = spawn(bin, ['serve', '--port', '0', '--db', db, '--bots', 'optimal:2'],
-                     { stdio: ['ignore', 'pipe', 'inherit'] });
-const url = await new Promise((resolve, reject) => {
-  let out = '';
-  const timer = setTimeout(() => reject(new Error('server did not start: ' + out)), 15000);
-  server.stdout.on('data', (d) => {
-    out += d;
-    const m = out.match(/Open (http:\/\/[^ ]+\/)/);
-    if (m) { clearTimeout(timer); resolve(m[1]); }
-  });
-  server.on('exit', (code) => reject(new Error('server exited with ' + code + ': ' + out)));
-});
-
-const userData = mkdtempSync(join(tmpdir(), 'crowddrone-chromium-'));
-const context = await chromium.launchPersistentContext(userData, {
-  executablePath: '/usr/bin/chromium',
-  headless: true,
-  args: ['--no-sandbox', '--headless', '--disable-gpu', '--disable-background-networking',
-         '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic'],
-  viewport: { width: 1200, height: 760 },
-});
+const context = await launch();
 try {
   const page = await context.newPage();
   await page.goto(url + '?workerId=E2E_WORKER');
@@ -72,12 +41,10 @@ try {
   await context.close();
 }
 
-server.kill('SIGTERM');
-const code = await new Promise((resolve) => server.on('exit', resolve));
+const code = await stopServer(server);
 check(code === 0, 'the server stops cleanly on SIGTERM');
 const rows = execFileSync('sqlite3', [db,
   "SELECT v.action FROM votes v JOIN workers w ON w.run = v.run AND w.worker = v.worker " +
   "WHERE w.name = 'E2E_WORKER' AND v.accepted = 1 ORDER BY v.t"]).toString().trim().split('\n');
 check(rows[0] === 'forward' && rows.includes('left'), `the votes are in the database (${rows.join(',')})`);
-console.log(`${passed} passed, ${failed} failed`);
-process.exit(failed === 0 ? 0 : 1);
+finish();

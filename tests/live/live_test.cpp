@@ -16,19 +16,7 @@
 #include "tests/support/loopback.hpp"
 #include "tests/support/server_process.hpp"
 
-namespace net = boost::asio;
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-using tcp = net::ip::tcp;
-using namespace std::chrono_literals;
-namespace fs = std::filesystem;
-using loopback::Client;
-using loopback::Db;
-using loopback::fresh_dir;
-using loopback::get;
-using loopback::raw_http;
-using loopback::status_of;
+using namespace loopback;  // the clients, and the aliases net, beast, http, websocket, tcp, fs
 
 namespace {
 

@@ -123,7 +123,7 @@ TEST_CASE("session tokens: made for one assignment, checked in full, expiring", 
 
 TEST_CASE("lobby: accept, call, confirm, two runs, done with the code", "[study]") {
   Runs runs;
-  Lobby lobby(two_runs(), "secret-secret-secret", nullptr, runs, 0, 1);
+  Lobby lobby(two_runs(), "secret-secret-secret", nullptr, runs, 0);
   auto a = std::make_shared<Recorder>();
   auto b = std::make_shared<Recorder>();
   const Admission in = lobby.attach(visit("W1", "A1"), a, 100);
@@ -177,7 +177,7 @@ TEST_CASE("lobby: the call's deadline, missed calls, the flight's size", "[study
   s.flight_size = 1;
   s.heartbeat_timeout_s = 100;  // present throughout
   Runs runs;
-  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0, 1);
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0);
   auto a = std::make_shared<Recorder>(), b = std::make_shared<Recorder>(),
        c = std::make_shared<Recorder>();
   lobby.attach(visit("W1", "A1"), a, 0);
@@ -215,7 +215,7 @@ TEST_CASE("lobby: away, back, dropped, a lobby timeout, kicked", "[study]") {
   s.away_drop_s = 30;
   s.lobby_max_wait_s = 100;
   Runs runs;
-  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0, 1);
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0);
   auto a = std::make_shared<Recorder>(), b = std::make_shared<Recorder>(),
        c = std::make_shared<Recorder>();
   lobby.attach(visit("W1", "A1"), a, 0);
@@ -249,7 +249,7 @@ TEST_CASE("lobby: away, back, dropped, a lobby timeout, kicked", "[study]") {
 TEST_CASE("lobby: tokens on reconnect, a second tab, repeats, bans, anonymous pages", "[study]") {
   Settings s = two_runs();
   Runs runs;
-  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0, 1);
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0);
   auto first = std::make_shared<Recorder>();
   const Admission in = lobby.attach(visit("W1", "A1"), first, 0);
   auto thief = std::make_shared<Recorder>();
@@ -283,7 +283,7 @@ TEST_CASE("lobby: tokens on reconnect, a second tab, repeats, bans, anonymous pa
   Settings open = s;
   open.allow_repeat = true;
   open.allow_anonymous = true;
-  Lobby lenient(open, "secret-secret-secret", nullptr, runs, 0, 1);
+  Lobby lenient(open, "secret-secret-secret", nullptr, runs, 0);
   lenient.attach(visit("W1", "A1"), std::make_shared<Recorder>(), 0);
   auto repeat = std::make_shared<Recorder>();
   lenient.attach(visit("W1", "A2"), repeat, 1);
@@ -301,7 +301,7 @@ TEST_CASE("lobby: late joiners fly at the next run, or at once with join_mid_run
     Settings s = two_runs();
     s.join_mid_run = mid_run;
     Runs runs;
-    Lobby lobby(s, "secret-secret-secret", nullptr, runs, 2, 1);
+    Lobby lobby(s, "secret-secret-secret", nullptr, runs, 2);
     CHECK(lobby.call(0) == 2);  // bots only: they always confirm, the flight starts
     REQUIRE(runs.begun.size() == 1);
     auto late = std::make_shared<Recorder>();
@@ -323,7 +323,7 @@ TEST_CASE("lobby: automatic call once min_crowd are waiting", "[study]") {
   s.auto_call = true;
   s.min_crowd = 3;
   Runs runs;
-  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 1, 1);
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 1);
   auto a = std::make_shared<Recorder>(), b = std::make_shared<Recorder>();
   lobby.attach(visit("W1", "A1"), a, 0);
   lobby.tick(1);

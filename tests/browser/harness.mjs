@@ -1,0 +1,61 @@
+// What the browser tests share: the server binary and artifacts folder from
+// the environment, ok:/FAILED: lines with the closing count, the server
+// started on a free loopback port, and Debian's chromium.
+import { spawn } from 'node:child_process';
+import { mkdtempSync, mkdirSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { chromium } from 'playwright-core';
+
+export const bin = process.env.CROWDDRONE_BIN;
+export const artifacts = process.env.CROWDDRONE_ARTIFACTS || join(process.cwd(), 'test-artifacts');
+if (!bin) throw new Error('CROWDDRONE_BIN is not set');
+mkdirSync(artifacts, { recursive: true });
+
+let passed = 0, failed = 0;
+export function check(ok, what) {
+  if (ok) { passed++; console.log(`ok: ${what}`); }
+  else { failed++; console.log(`FAILED: ${what}`); }
+}
+// Prints the count (the last line) and exits non-zero on any failure.
+export function finish() {
+  console.log(`${passed} passed, ${failed} failed`);
+  process.exit(failed === 0 ? 0 : 1);
+}
+
+export const tempDir = (prefix) => mkdtempSync(join(tmpdir(), prefix));
+
+// Starts `crowddrone serve ARGS` and resolves with the process and the page's URL.
+export async function startServer(args) {
+  const server = spawn(bin, ['serve', '--port', '0', ...args],
+                       { stdio: ['ignore', 'pipe', 'inherit'] });
+  const url = await new Promise((resolve, reject) => {
+    let out = '';
+    const timer = setTimeout(() => reject(new Error('server did not start: ' + out)), 15000);
+    server.stdout.on('data', (d) => {
+      out += d;
+      const m = out.match(/Open (http:\/\/[^ ]+\/)/);
+      if (m) { clearTimeout(timer); resolve(m[1]); }
+    });
+    server.on('exit', (code) => reject(new Error('server exited with ' + code + ': ' + out)));
+  });
+  return { server, url };
+}
+
+// SIGTERM, and the exit status.
+export async function stopServer(server) {
+  server.kill('SIGTERM');
+  return new Promise((resolve) => server.on('exit', resolve));
+}
+
+// Debian's chromium, headless, with a fresh profile.
+export function launch(extraArgs = []) {
+  return chromium.launchPersistentContext(tempDir('crowddrone-chromium-'), {
+    executablePath: '/usr/bin/chromium',
+    headless: true,
+    args: ['--no-sandbox', '--headless', '--disable-gpu', '--disable-background-networking',
+           '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic',
+           ...extraArgs],
+    viewport: { width: 1200, height: 760 },
+  });
+}
