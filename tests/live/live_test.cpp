@@ -231,8 +231,13 @@ TEST_CASE("slow requests time out, and past the connection limit clients get 503
     idle.push_back(std::make_unique<tcp::socket>(ioc));
     idle.back()->connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()));
   }
-  std::this_thread::sleep_for(200ms);
-  const std::string refused = get(server.port(), "/");
+  // The four are accepted and counted on the server's threads: wait for it
+  // (up to 2 s on a loaded machine), rather than for a fixed time.
+  std::string refused;
+  for (int i = 0; i < 20 && status_of(refused) != 503; ++i) {
+    std::this_thread::sleep_for(100ms);
+    refused = get(server.port(), "/");
+  }
   CHECK(status_of(refused) == 503);
   idle.clear();
   std::this_thread::sleep_for(300ms);
