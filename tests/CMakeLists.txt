@@ -49,8 +49,8 @@ find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
 
 # One test program per room of server/, linking only that room.
 add_executable(store_test store/store_test.cpp store/store_faults_test.cpp
-  store/log_reader_test.cpp store/rows_test.cpp store/run_params_test.cpp store/sqlite_test.cpp
-  store/study_log_test.cpp)
+  store/log_reader_test.cpp store/mturk_log_test.cpp store/rows_test.cpp store/run_params_test.cpp
+  store/sqlite_test.cpp store/study_log_test.cpp)
 target_link_libraries(store_test PRIVATE crowddrone::store SQLite::SQLite3 catch_main
   crowddrone_warnings)
 catch_discover_tests(store_test TEST_PREFIX "store/")

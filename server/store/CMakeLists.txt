@@ -1,8 +1,10 @@
 # The run log in SQLite: the store (writer thread), the typed rows, the run
-# parameters, the log reader, the study log's reads, the RAII wrapper.
+# parameters, the log reader, the study log's and the MTurk log's reads, the
+# RAII wrapper.
 find_package(OpenSSL REQUIRED)  # RAND_bytes for Store::secret
 add_library(crowddrone_store
   log_reader.cpp log_reader.hpp
+  mturk_log.cpp mturk_log.hpp
   rows.cpp rows.hpp
   run_params.cpp run_params.hpp
   sqlite.cpp sqlite.hpp

@@ -6,6 +6,13 @@ namespace crowddrone::server::rows {
 
 namespace {
 std::int64_t flag(bool b) { return b ? 1 : 0; }
+/// Empty text is NULL (an accepted vote's reason, a successful call's error).
+void bind_or_null(sqlite::Statement& s, int index, const std::string& text) {
+  if (text.empty())
+    s.bind(index, std::nullopt);
+  else
+    s.bind(index, text);
+}
 }  // namespace
 
 void RunStart::bind(sqlite::Statement& s) const {
@@ -38,10 +45,7 @@ void Vote::bind(sqlite::Statement& s) const {
   s.bind(3, worker);
   s.bind(4, agg::to_string(action));
   s.bind(5, flag(accepted));
-  if (reason.empty())
-    s.bind(6, std::nullopt);
-  else
-    s.bind(6, reason);
+  bind_or_null(s, 6, reason);
 }
 
 void Decision::bind(sqlite::Statement& s) const {
@@ -109,10 +113,7 @@ void PhaseChange::bind(sqlite::Statement& s) const {
   s.bind(2, at);
   s.bind(3, phase);
   s.bind(4, reason);
-  if (exit_status.empty())
-    s.bind(5, std::nullopt);
-  else
-    s.bind(5, exit_status);
+  bind_or_null(s, 5, exit_status);
 }
 
 void Seen::bind(sqlite::Statement& s) const {
@@ -130,6 +131,55 @@ void Ban::bind(sqlite::Statement& s) const {
   s.bind(1, worker);
   s.bind(2, at);
   s.bind(3, reason);
+}
+
+void HitPosted::bind(sqlite::Statement& s) const {
+  s.bind(1, hit);
+  s.bind(2, hit_type);
+  s.bind(3, endpoint);
+  s.bind(4, url);
+  s.bind(5, title);
+  s.bind(6, reward_usd);
+  s.bind(7, assignments);
+  s.bind(8, created_at);
+  s.bind(9, expires_at);
+  s.bind(10, source);
+}
+
+void HitExpired::bind(sqlite::Statement& s) const {
+  s.bind(1, at);
+  s.bind(2, hit);
+}
+
+void MturkCall::bind(sqlite::Statement& s) const {
+  s.bind(1, at);
+  s.bind(2, endpoint);
+  s.bind(3, operation);
+  s.bind(4, request);
+  s.bind(5, status);
+  bind_or_null(s, 6, error);
+  bind_or_null(s, 7, message);
+  bind_or_null(s, 8, response);
+  s.bind(9, attempts);
+  s.bind(10, duration_s);
+}
+
+void PaymentRequested::bind(sqlite::Statement& s) const {
+  s.bind(1, token);
+  s.bind(2, assignment);
+  s.bind(3, worker);
+  s.bind(4, kind);
+  s.bind(5, amount_usd);
+  s.bind(6, reason);
+  s.bind(7, endpoint);
+  s.bind(8, at);
+}
+
+void PaymentSettled::bind(sqlite::Statement& s) const {
+  s.bind(1, done ? "done" : "failed");
+  s.bind(2, at);
+  bind_or_null(s, 3, error);
+  s.bind(4, token);
 }
 
 }  // namespace crowddrone::server::rows

@@ -6,8 +6,9 @@
 // at up to ~20,000 a second, moved into the store's queue, bound once on the
 // writer thread. Mostly trajectory samples, votes and decisions; the others
 // are rare. Times are run time in seconds (t = 0 when the run started),
-// except in the study's rows (AssignmentSeen ... Ban), whose times are unix
-// seconds (UTC, fractional): an assignment outlives the runs it flies in.
+// except in the study's rows (AssignmentSeen ... Ban) and the MTurk log's
+// (HitPosted ... PaymentSettled), whose times are unix seconds (UTC,
+// fractional): an assignment or a HIT outlives the runs it flies in.
 #pragma once
 
 #include <cstdint>
@@ -209,9 +210,116 @@ struct Ban {
   void bind(sqlite::Statement& s) const;
 };
 
-/// Every kind the store queues. The writer prepares one statement per
-/// alternative, in this order, and binds a row with std::visit.
+// The MTurk log's rows (issue 11, schema version 3): the HITs posted and
+// expired, every requester API call with its result, and the payments. A few
+// a minute at most. Payments are written with Store::write_now, before and
+// after each call, so that `hits pay` never pays twice (see PaymentRequested).
+
+/// A HIT created on MTurk (by `hits create` or the recruiting loop). Posting
+/// the same HITId again replaces the row and clears expired_at.
+struct HitPosted {
+  std::string hit;       ///< MTurk HITId
+  std::string hit_type;  ///< MTurk HITTypeId
+  std::string endpoint;  ///< the API endpoint it was created on (sandbox, live, a test double)
+  std::string url;       ///< the ExternalQuestion's URL
+  std::string title;
+  double reward_usd = 0;         ///< per assignment, US dollars
+  std::int64_t assignments = 0;  ///< MaxAssignments
+  double created_at = 0;         ///< unix seconds
+  double expires_at = 0;         ///< unix seconds, as created
+  std::string source;            ///< "hits create" or "recruit"
+
+  static constexpr std::string_view sql =
+      "INSERT OR REPLACE INTO hits (hit, hit_type, endpoint, url, title, reward_usd, assignments, "
+      "created_at, expires_at, source, expired_at) VALUES (?,?,?,?,?,?,?,?,?,?,NULL)";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// We expired a HIT at `at` (unix seconds). Nothing for a HIT not logged.
+struct HitExpired {
+  std::string hit;
+  double at = 0;
+
+  static constexpr std::string_view sql = "UPDATE hits SET expired_at = ? WHERE hit = ?";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// One requester API call and its result (after its retries). Never holds a
+/// secret: credentials travel only in the headers, which are not logged.
+struct MturkCall {
+  double at = 0;  ///< unix seconds, when the call started
+  std::string endpoint;
+  std::string operation;      ///< CreateHIT, SendBonus, ...
+  std::string request;        ///< the JSON body sent
+  std::int64_t status = 0;    ///< HTTP status of the last attempt; 0 when no answer came
+  std::string error;          ///< the API's __type or a network error; empty (NULL) on success
+  std::string message;        ///< the API's Message; empty (NULL) on success
+  std::string response;       ///< the JSON body received on success; empty: NULL
+  std::int64_t attempts = 1;  ///< 1 + retries
+  double duration_s = 0;      ///< seconds, all attempts and the waits between them
+
+  static constexpr std::string_view sql =
+      "INSERT INTO mturk_calls (at, endpoint, operation, request, status, error, message, "
+      "response, attempts, duration_s) VALUES (?,?,?,?,?,?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+// A payment's states, by the two rows below (nothing else writes `payments`):
+//
+//   from        row                              to
+//   (none)      PaymentRequested                 requested
+//   requested   PaymentRequested (a rerun)       requested (requested_at moves)
+//   failed      PaymentRequested (a retry)       requested
+//   requested   PaymentSettled{done = true}      done
+//   requested   PaymentSettled{done = false}     failed
+//   failed      PaymentSettled                   done or failed
+//   done        anything                         done (unchanged: never reopened)
+//
+// So a row left `requested` by a crash says the call may or may not have
+// reached MTurk; the caller repeats it with the same token (SendBonus's
+// UniqueRequestToken makes MTurk refuse a second payment) and settles it.
+
+/// A payment about to be asked of MTurk, keyed by its idempotency token. A
+/// second request with the same token leaves every field but state and
+/// requested_at as first written, and a done payment entirely unchanged.
+struct PaymentRequested {
+  std::string token;       ///< idempotency key; SendBonus's UniqueRequestToken
+  std::string assignment;  ///< MTurk assignmentId
+  std::string worker;      ///< MTurk workerId
+  std::string kind;        ///< approve, reject, waiting, bonus
+  double amount_usd = 0;   ///< US dollars; 0 for reject
+  std::string reason;      ///< what the worker is told
+  std::string endpoint;
+  double at = 0;  ///< unix seconds: requested_at
+
+  static constexpr std::string_view sql =
+      "INSERT INTO payments (token, assignment, worker, kind, amount_usd, reason, endpoint, "
+      "state, requested_at, settled_at, error) VALUES (?,?,?,?,?,?,?,'requested',?,NULL,NULL) "
+      "ON CONFLICT(token) DO UPDATE SET state = 'requested', "
+      "requested_at = excluded.requested_at WHERE payments.state <> 'done'";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// The call for a payment came back: done, or failed with `error`. A done
+/// payment is never changed (a later failure cannot unpay it). Nothing for a
+/// token not requested.
+struct PaymentSettled {
+  std::string token;
+  bool done = false;
+  double at = 0;      ///< unix seconds: settled_at
+  std::string error;  ///< why it failed, or a note ("already paid, per MTurk"); empty: NULL
+
+  static constexpr std::string_view sql =
+      "UPDATE payments SET state = ?, settled_at = ?, error = ? "
+      "WHERE token = ? AND state <> 'done'";
+  void bind(sqlite::Statement& s) const;
+};
+
+/// Every kind the store queues (or writes at once with Store::write_now). The
+/// writer prepares one statement per alternative, in this order, and binds a
+/// row with std::visit.
 using Row = std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event,
-                         RunEnd, AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban>;
+                         RunEnd, AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban, HitPosted,
+                         HitExpired, MturkCall, PaymentRequested, PaymentSettled>;
 
 }  // namespace crowddrone::server::rows

@@ -11,7 +11,10 @@
 #include <cerrno>
 #include <chrono>
 #include <ctime>
+#include <iterator>
 #include <optional>
+#include <string_view>
+#include <type_traits>
 #include <utility>
 #include <variant>
 
@@ -171,7 +174,54 @@ SELECT assignment, worker, hit, phase, exit_status, code, waiting_s, flying_s, v
        CASE WHEN participated = 1 THEN base_rule_usd ELSE 0.0 END + waiting_usd AS total_usd
 FROM judged;
 )sql",
+    // 2 -> 3: the MTurk log (issue 11). Times are unix seconds (UTC, fractional).
+    R"sql(
+CREATE TABLE hits (
+  hit          TEXT PRIMARY KEY,      -- MTurk HITId
+  hit_type     TEXT NOT NULL,
+  endpoint     TEXT NOT NULL,         -- the API endpoint it was created on (sandbox, live, a test double)
+  url          TEXT NOT NULL,         -- the ExternalQuestion's URL
+  title        TEXT NOT NULL,
+  reward_usd   REAL NOT NULL,
+  assignments  INTEGER NOT NULL,      -- MaxAssignments
+  created_at   REAL NOT NULL,
+  expires_at   REAL NOT NULL,         -- as created; expired_at says when we expired it
+  source       TEXT NOT NULL,         -- 'hits create' or 'recruit'
+  expired_at   REAL                   -- set by HitExpired
+);
+CREATE TABLE mturk_calls (
+  id          INTEGER PRIMARY KEY,
+  at          REAL NOT NULL,          -- when the call started
+  endpoint    TEXT NOT NULL,
+  operation   TEXT NOT NULL,          -- CreateHIT, SendBonus, ...
+  request     TEXT NOT NULL,          -- the JSON body sent (never a secret: credentials are only in headers)
+  status      INTEGER NOT NULL,       -- HTTP status of the last attempt; 0 when no answer came
+  error       TEXT,                   -- the API's __type (RequestError, ThrottlingException, ...) or a network error; NULL on success
+  message     TEXT,                   -- the API's Message; NULL on success
+  response    TEXT,                   -- the JSON body received on success
+  attempts    INTEGER NOT NULL,       -- 1 + retries
+  duration_s  REAL NOT NULL
+);
+CREATE TABLE payments (
+  token         TEXT PRIMARY KEY,     -- idempotency key; SendBonus's UniqueRequestToken
+  assignment    TEXT NOT NULL,
+  worker        TEXT NOT NULL,
+  kind          TEXT NOT NULL,        -- approve, reject, waiting, bonus
+  amount_usd    REAL NOT NULL,        -- 0 for reject
+  reason        TEXT NOT NULL,        -- what the worker is told
+  endpoint      TEXT NOT NULL,
+  state         TEXT NOT NULL,        -- requested, done, failed
+  requested_at  REAL NOT NULL,
+  settled_at    REAL,                 -- when done or failed
+  error         TEXT                  -- why it failed, or a note ("already paid, per MTurk")
+);
+CREATE INDEX mturk_calls_at ON mturk_calls (at);
+CREATE INDEX payments_assignment ON payments (assignment);
+)sql",
 };
+
+// One migration per version step, no more, no fewer.
+static_assert(std::size(migrations) == schema_version);
 
 std::string utc_now() {
   const std::time_t now = std::time(nullptr);
@@ -221,6 +271,18 @@ void put_meta(sqlite::Connection& c, const std::string& key, const std::string& 
   s.bind(1, key);
   s.bind(2, value);
   s.step();
+}
+
+/// The table a row writes (the word after INTO or UPDATE in its SQL), for errors.
+std::string table_of(const rows::Row& row) {
+  const std::string_view sql =
+      std::visit([](const auto& r) { return std::decay_t<decltype(r)>::sql; }, row);
+  for (const std::string_view verb : {std::string_view("INTO "), std::string_view("UPDATE ")})
+    if (const std::size_t at = sql.find(verb); at != std::string_view::npos) {
+      const std::string_view rest = sql.substr(at + verb.size());
+      return std::string(rest.substr(0, rest.find(' ')));
+    }
+  return "the log";
 }
 
 template <std::size_t... I>
@@ -356,6 +418,37 @@ std::string Store::secret(const std::string& key) {
   } catch (const StoreError& e) {
     throw StoreError("cannot keep the secret '" + key + "': " + e.what(), e.code);
   }
+}
+
+void Store::write_now(const rows::Row& row) {
+  std::lock_guard db_lock(db_mutex_);  // the writer uses the connection too
+  const std::string what = "cannot write to " + table_of(row) + " now";
+  {
+    std::lock_guard lock(mutex_);
+    if (stopping_) throw StoreError(path_.string() + ": the store is closed (" + what + ")");
+  }
+  std::string error;
+  if (!ensure_file(error)) throw StoreError(error + " (" + what + ")");
+  sqlite::Connection& c = db_->conn;
+  // The writer never leaves a transaction open when it lets go of the
+  // connection; if a failed ROLLBACK ever did, this row would not be committed.
+  if (sqlite3_get_autocommit(c.get()) == 0) c.exec_noexcept("ROLLBACK");
+  if (sqlite3_get_autocommit(c.get()) == 0)
+    throw StoreError(path_.string() + ": a transaction is stuck open (" + what + ")");
+  sqlite::Statement& s = db_->insert[row.index()];
+  try {
+    std::visit([&](const auto& r) { r.bind(s); }, row);
+    s.step();  // autocommit: committed when it returns
+    s.reset();
+  } catch (const StoreError& e) {
+    s.reset();
+    std::lock_guard lock(mutex_);
+    stats_.last_error = what + ": " + e.what();
+    throw StoreError(stats_.last_error, e.code);
+  }
+  std::lock_guard lock(mutex_);
+  ++stats_.rows_queued;
+  ++stats_.rows_written;
 }
 
 void Store::append(rows::Row row) {

@@ -20,7 +20,10 @@
 //
 // The same file keeps a study's log (schema version 2): assignments, their
 // phases, the runs they flew in, bans, and the `pay` view over them (see the
-// migrations in store.cpp; study_log.hpp reads them back).
+// migrations in store.cpp; study_log.hpp reads them back). And the MTurk log
+// (schema version 3): the HITs posted and expired, every requester API call,
+// and the payments (mturk_log.hpp reads them back). Payments are not queued:
+// write_now() commits each one before it returns, a few a second at most.
 //
 // Invariants, checked by counts_hold() under the queue's lock:
 //   1. rows_queued == rows_written + rows_dropped + pending
@@ -46,7 +49,7 @@
 namespace crowddrone::server {
 
 /// The schema version this program writes (PRAGMA user_version).
-inline constexpr int schema_version = 2;
+inline constexpr int schema_version = 3;
 
 struct RunInfo {
   std::string scenario;
@@ -57,7 +60,8 @@ struct RunInfo {
 };
 
 struct StoreStats {
-  std::uint64_t rows_queued = 0;   ///< rows handed to the store (every append)
+  std::uint64_t rows_queued = 0;   ///< rows handed to the store (every append, every write_now
+                                   ///< that returned)
   std::uint64_t rows_written = 0;  ///< rows committed to the file now at path()
   /// Rows that are not in the log for good: over the pending limit, refused
   /// by the schema, given up on at close(), or lost with the file (rows_lost).
@@ -100,6 +104,21 @@ class Store {
   /// back. Throws StoreError when it cannot read or write it, or when the
   /// random generator fails.
   std::string secret(const std::string& key);
+
+  /// Writes one row at once, from any thread, on the store's connection (the
+  /// statement the writer uses for its kind), in a transaction of its own:
+  /// when it returns the row is committed, and in the file (WAL,
+  /// synchronous=NORMAL: a commit survives the process being killed, though
+  /// not the machine losing power), where another connection sees it. Counted
+  /// in rows_queued and rows_written. Throws StoreError, writing nothing and
+  /// counting nothing, when it cannot: a full disk, the file replaced under
+  /// the store, the store closed. A row the schema refuses throws too. A file
+  /// deleted under the store is first recreated, as for begin_run.
+  /// Blocks while the writer commits a chunk (up to chunk_rows rows).
+  /// Not ordered against append(): rows queued earlier may still be pending,
+  /// and may reach the file after this one. For what must be in the file
+  /// before the program goes on: payments, before and after each call.
+  void write_now(const rows::Row& row);
 
   /// Queues a row, from any thread, without blocking on the database;
   /// committed within ~100 ms. Past max_pending_rows pending, or after
@@ -149,7 +168,7 @@ class Store {
   const std::filesystem::path path_;
   const std::size_t max_pending_;
 
-  // The connection's side, guarded by db_mutex_ (writer, begin_run, close).
+  // The connection's side, guarded by db_mutex_ (writer, begin_run, secret, write_now, close).
   std::mutex db_mutex_;
   std::unique_ptr<Db> db_;                      // null while the file at path_ is not ours
   std::vector<rows::RunStart> runs_;            // this store's runs, for a recreated file

@@ -41,6 +41,14 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
     store.append(rows::Seen{"AS1", 1.7e9 + 2.75});
     store.append(rows::AssignmentRun{"AS1", run, 4});
     store.append(rows::Ban{"W2", 1.7e9 + 3, "repeat"});
+    store.append(rows::HitPosted{"H1", "HT1", "https://sandbox.test", "https://x.test/", "Fly",
+                                 0.75, 9, 1.7e9 + 4, 1.7e9 + 3604, "recruit"});
+    store.append(rows::HitExpired{"H1", 1.7e9 + 5.5});
+    store.append(rows::MturkCall{1.7e9 + 6, "https://sandbox.test", "SendBonus", "{\"a\":1}", 400,
+                                 "RequestError", "no such worker", "", 3, 1.25});
+    store.append(rows::PaymentRequested{"T1", "AS1", "W1", "bonus", 0.35, "waiting pay",
+                                        "https://sandbox.test", 1.7e9 + 7});
+    store.append(rows::PaymentSettled{"T1", true, 1.7e9 + 8.5, "already paid, per MTurk"});
     REQUIRE(store.flush());
     CHECK(store.stats().rows_written == std::variant_size_v<rows::Row>);
   }
@@ -90,6 +98,24 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
   CHECK(scalar(file,
                "SELECT COUNT(*) FROM bans WHERE worker = 'W2' AND at = 1700000003 AND "
                "reason = 'repeat'") == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM hits WHERE hit = 'H1' AND hit_type = 'HT1' AND "
+               "endpoint = 'https://sandbox.test' AND url = 'https://x.test/' AND title = 'Fly' "
+               "AND reward_usd = 0.75 AND assignments = 9 AND created_at = 1700000004 AND "
+               "expires_at = 1700003604 AND source = 'recruit' AND "
+               "expired_at = 1700000005.5") == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM mturk_calls WHERE at = 1700000006 AND "
+               "endpoint = 'https://sandbox.test' AND operation = 'SendBonus' AND "
+               "request = '{\"a\":1}' AND status = 400 AND error = 'RequestError' AND "
+               "message = 'no such worker' AND response IS NULL AND attempts = 3 AND "
+               "duration_s = 1.25") == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM payments WHERE token = 'T1' AND assignment = 'AS1' AND "
+               "worker = 'W1' AND kind = 'bonus' AND amount_usd = 0.35 AND "
+               "reason = 'waiting pay' AND endpoint = 'https://sandbox.test' AND state = 'done' "
+               "AND requested_at = 1700000007 AND settled_at = 1700000008.5 AND "
+               "error = 'already paid, per MTurk'") == 1);
   // An accepted vote has no reason: NULL, not ''.
   {
     Store store(file);
@@ -122,4 +148,9 @@ TEST_CASE("each row kind's SQL prepares against the schema and binds", "[store][
   CHECK(check(rows::Seen{}) == 2);
   CHECK(check(rows::AssignmentRun{}) == 3);
   CHECK(check(rows::Ban{}) == 3);
+  CHECK(check(rows::HitPosted{}) == 10);
+  CHECK(check(rows::HitExpired{}) == 2);
+  CHECK(check(rows::MturkCall{}) == 10);
+  CHECK(check(rows::PaymentRequested{}) == 8);
+  CHECK(check(rows::PaymentSettled{}) == 4);
 }

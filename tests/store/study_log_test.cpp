@@ -125,7 +125,7 @@ CREATE INDEX events_run_t ON events (run, t);
 
 }  // namespace
 
-TEST_CASE("a version 1 database with real rows opens, migrates to version 2 and keeps its rows",
+TEST_CASE("a version 1 database with real rows opens, migrates to version 3 and keeps its rows",
           "[store][study]") {
   const fs::path file = fresh("study-v1");
   {
@@ -160,8 +160,12 @@ PRAGMA user_version = 1;
     store.append(rows::Seen{"A1", 1030});
     REQUIRE(store.flush());
   }
-  CHECK(scalar(file, "PRAGMA user_version") == 2);
-  CHECK(schema_version == 2);
+  // Both steps ran: the study's tables (2) and the MTurk log's (3).
+  CHECK(scalar(file, "PRAGMA user_version") == 3);
+  CHECK(schema_version == 3);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM sqlite_master WHERE name IN ('assignments', 'phases', "
+               "'assignment_runs', 'bans', 'pay', 'hits', 'mturk_calls', 'payments')") == 8);
   // Every old row is still there, unchanged.
   CHECK(scalar(file, "SELECT COUNT(*) FROM meta WHERE key = 'opened_at'") == 1);
   CHECK(scalar(file,

@@ -1,0 +1,95 @@
+// The MTurk log's reads (mturk_log.hpp): one read-only connection per call,
+// one query, rows by column.
+#include "server/store/mturk_log.hpp"
+
+#include <sqlite3.h>
+
+#include <string_view>
+
+#include "server/store/sqlite.hpp"
+
+namespace crowddrone::server {
+
+namespace {
+
+/// A read-only connection on `file` when it holds the MTurk log's tables
+/// (schema version 3 or later); nullopt when the file does not exist or is older.
+std::optional<sqlite::Connection> open_mturk_log(const std::filesystem::path& file) {
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) return std::nullopt;
+  sqlite::Connection c = sqlite::Connection::open(file, SQLITE_OPEN_READONLY);
+  c.busy_timeout(2000);  // a Store checkpointing the WAL at that moment
+  sqlite::Statement v = c.prepare("PRAGMA user_version");
+  if (!v.step() || v.integer(0) < 3) return std::nullopt;
+  return c;
+}
+
+/// Runs `sql` on `file` and calls `row` for each result row; nothing when
+/// the file has no MTurk log.
+template <class F>
+void each(const std::filesystem::path& file, std::string_view sql, F&& row) {
+  std::optional<sqlite::Connection> c = open_mturk_log(file);
+  if (!c) return;
+  std::optional<sqlite::Statement> s;
+  try {
+    s.emplace(c->prepare(sql));
+  } catch (const StoreError& e) {
+    throw StoreError(c->file() + ": not a CrowdDrone MTurk log (" + c->errmsg() + ")", e.code);
+  }
+  while (s->step()) row(*s);
+}
+
+std::optional<double> real_or_none(const sqlite::Statement& s, int column) {
+  if (s.is_null(column)) return std::nullopt;
+  return s.real(column);
+}
+
+}  // namespace
+
+std::vector<StoredHit> load_hits(const std::filesystem::path& db) {
+  std::vector<StoredHit> out;
+  each(db,
+       "SELECT hit, hit_type, endpoint, url, title, source, reward_usd, assignments, created_at, "
+       "expires_at, expired_at FROM hits ORDER BY created_at, hit",
+       [&](const sqlite::Statement& s) {
+         StoredHit h;
+         h.hit = s.text(0);
+         h.hit_type = s.text(1);
+         h.endpoint = s.text(2);
+         h.url = s.text(3);
+         h.title = s.text(4);
+         h.source = s.text(5);
+         h.reward_usd = s.real(6);
+         h.assignments = s.int64(7);
+         h.created_at = s.real(8);
+         h.expires_at = s.real(9);
+         h.expired_at = real_or_none(s, 10);
+         out.push_back(std::move(h));
+       });
+  return out;
+}
+
+std::vector<StoredPayment> load_payments(const std::filesystem::path& db) {
+  std::vector<StoredPayment> out;
+  each(db,
+       "SELECT token, assignment, worker, kind, reason, endpoint, state, IFNULL(error, ''), "
+       "amount_usd, requested_at, settled_at FROM payments ORDER BY requested_at, token",
+       [&](const sqlite::Statement& s) {
+         StoredPayment p;
+         p.token = s.text(0);
+         p.assignment = s.text(1);
+         p.worker = s.text(2);
+         p.kind = s.text(3);
+         p.reason = s.text(4);
+         p.endpoint = s.text(5);
+         p.state = s.text(6);
+         p.error = s.text(7);
+         p.amount_usd = s.real(8);
+         p.requested_at = s.real(9);
+         p.settled_at = real_or_none(s, 10);
+         out.push_back(std::move(p));
+       });
+  return out;
+}
+
+}  // namespace crowddrone::server
