@@ -1,7 +1,7 @@
 # The process, one folder per idea (each its own library):
 #   store/  the SQLite log: the store, the log reader, one RAII SQLite wrapper
 #   study/  the retainer lobby: phases, plan, pay rules, session tokens
-#   mturk/  the MTurk requester API: the SigV4 signer (the client follows)
+#   mturk/  the MTurk requester API: SigV4, credentials, the HTTPS client, the recruiting loop
 #   lab/    the evaluation: runs, report, statistics, replay, charts
 #   live/   the live server: listener, sessions, protocol, router, video, control loop
 #   cli/    main and one file per subcommand

@@ -99,8 +99,10 @@ double parse_duration(const std::string& text) {
     scale = 60;
   else if (unit == "h")
     scale = 3600;
+  else if (unit == "d")
+    scale = 86400;
   if (used == 0 || scale == 0 || !std::isfinite(value) || value <= 0)
-    throw UsageError("bad duration '" + text + "' (expected e.g. 300, 300s, 5m or 1h)");
+    throw UsageError("bad duration '" + text + "' (expected e.g. 300, 300s, 5m, 1h or 3d)");
   return value * scale;
 }
 
@@ -126,6 +128,7 @@ constexpr Subcommand subcommands[] = {
     {"report", "metrics, tables and charts from any log", report_command},
     {"replay", "fly a stored run's votes through another aggregator", replay_command},
     {"render", "draw the onboard camera or the top-down map to an image", render_command},
+    {"hits", "post, list, expire, review and pay HITs on Mechanical Turk", hits_command},
 };
 
 void print_help(std::ostream& out) {

@@ -65,10 +65,14 @@ int serve_command(std::span<const std::string> args);
 /// `crowddrone render`: an onboard frame or the top-down map to an image file.
 int render_command(std::span<const std::string> args);
 
+/// `crowddrone hits`: the study's HITs on Mechanical Turk (create, list, expire,
+/// balance, review, pay, block, notify).
+int hits_command(std::span<const std::string> args);
+
 /// The config directory: --config-dir, $CROWDDRONE_CONFIG_DIR, or the source tree's config/.
 std::filesystem::path config_dir(const Options& opts);
 
-/// "300", "300s", "5m", "1h" -> seconds; UsageError otherwise.
+/// "300", "300s", "5m", "1h", "3d" -> seconds; UsageError otherwise.
 double parse_duration(const std::string& text);
 
 }  // namespace crowddrone::server

@@ -16,6 +16,10 @@
 #include "server/live/protocol.hpp"
 #include "server/live/router.hpp"
 #include "server/live/video.hpp"
+#include "server/mturk/client.hpp"
+#include "server/mturk/credentials.hpp"
+#include "server/mturk/recruiter.hpp"
+#include "server/store/mturk_log.hpp"
 #include "server/store/store.hpp"
 #include "server/store/study_log.hpp"
 #include "server/study/lobby.hpp"
@@ -76,6 +80,10 @@ constexpr OptionSpec serve_options[] = {
     {"bots", "SPEC", "run.bots: simulated members flying along, e.g. optimal:3"},
     {"study", "", "study.enabled: run a study (lobby, calls, the plan, pay) instead of the demo"},
     {"plan", "SPEC", "study.plan: the runs, e.g. figure-of-eight:mob:90,figure-of-eight:borda:90"},
+    {"recruit", "",
+     "with --study: keep study.lobby_target workers waiting by posting HITs on MTurk "
+     "(mturk.*; the sandbox unless mturk.live)"},
+    {"yes", "", "with --recruit and mturk.live: post on production without asking"},
     {"seed", "N", "run.seed"},
     {"static-dir", "DIR", "server.static_dir"},
     {"log-level", "LEVEL", "server.log_level: trace, debug, info (default), warn, error, off"},
@@ -205,6 +213,10 @@ int serve_command(std::span<const std::string> args) {
       return 1;
     }
   }
+  // The recruiting loop (--recruit), made once the listener is: declared
+  // before it, so that its io_context, which runs the loop, goes first.
+  std::unique_ptr<mturk::Client> mturk_client;
+  std::unique_ptr<mturk::Recruiter> recruiter;
   Router router(
       static_dir,
       [&] {
@@ -258,6 +270,14 @@ int serve_command(std::span<const std::string> args) {
                         {"runs", ls.runs},     {"run", ls.run},
                         {"bots", ls.bots},     {"assignments", ls.phases}};
         }
+        if (recruiter) {
+          const mturk::Recruiter::Stats r = recruiter->stats();
+          j["recruit"] = {
+              {"hits_posted", r.hits_posted},     {"hits_open", r.hits_open},
+              {"hits_expired", r.hits_expired},   {"assignments_posted", r.assignments_posted},
+              {"committed_usd", r.committed_usd}, {"budget_usd", config.mturk.budget_usd},
+              {"last_error", r.last_error}};
+        }
         return j.dump();
       },
       [&] { return protocol::StateEncoder(run.state()->shared).encode(std::nullopt); });
@@ -293,6 +313,37 @@ int serve_command(std::span<const std::string> args) {
   std::unique_ptr<Listener> http;
   try {
     http = std::make_unique<Listener>(config, run, frames, router, counters, lobby.get());
+    if (opts.has("recruit")) {
+      if (!lobby) throw ConfigError("--recruit needs --study");
+      if (config.study.lobby_target <= 0)
+        throw ConfigError("--recruit needs study.lobby_target > 0 (workers to keep waiting)");
+      if (!config.mturk.url.starts_with("https://"))
+        throw ConfigError("--recruit needs mturk.url, the study page's public https:// URL");
+      if (config.mturk.live && !opts.has("yes"))
+        throw ConfigError("mturk.live posts real HITs with real money: add --yes to go ahead");
+      std::string url = config.mturk.endpoint;
+      if (url.empty()) url = config.mturk.live ? mturk::live_endpoint : mturk::sandbox_endpoint;
+      std::optional<std::string> profile;
+      if (!config.mturk.profile.empty()) profile = config.mturk.profile;
+      mturk::ClientConfig cc{
+          mturk::parse_endpoint(url), mturk::find_credentials(profile).credentials, {}, 30};
+      mturk_client = std::make_unique<mturk::Client>(http->executor(), std::move(cc), store.get());
+      recruiter = std::make_unique<mturk::Recruiter>(
+          *mturk_client, store.get(), config.mturk, config.study.lobby_target,
+          config.study.base_reward_usd,
+          [&lobby] {
+            const study::Lobby::Stats ls = lobby->stats();
+            const auto count = [&](const char* phase) {
+              const auto it = ls.phases.find(phase);
+              return it == ls.phases.end() ? 0 : it->second;
+            };
+            return mturk::LobbyGauge{count("lobby") + count("called"), ls.flight != "idle"};
+          },
+          log(), load_hits(config.database));
+      recruiter->start(http->executor());
+      log().info("recruit: keeping {} workers waiting (+{}) with HITs on {}",
+                 config.study.lobby_target, config.mturk.margin, mturk_client->endpoint().url);
+    }
   } catch (const std::exception& e) {
     std::cerr << "crowddrone serve: " << e.what() << "\n";
     return 1;
@@ -325,6 +376,7 @@ int serve_command(std::span<const std::string> args) {
              config.server.bind, http->port(), run.run_id(), config.database, config.server.threads,
              config.server.max_connections);
   http->run(/*handle_signals=*/true);
+  if (recruiter) recruiter->stop();
 
   if (ticker.joinable()) {
     ticker.request_stop();

@@ -230,6 +230,59 @@ const std::vector<Key>& keys() {
            throw std::invalid_argument("expected at least 16 characters (or empty: random)");
          c.admin.token = t;
        }},
+      {"mturk.endpoint",
+       [](Config& c, const json& v) {
+         const std::string e = as_string(v);
+         if (!e.empty() && !e.starts_with("https://") && !e.starts_with("http://"))
+           throw std::invalid_argument("expected an https:// URL (or empty: the sandbox)");
+         c.mturk.endpoint = e;
+       }},
+      {"mturk.live", [](Config& c, const json& v) { c.mturk.live = as_bool(v); }},
+      {"mturk.profile", [](Config& c, const json& v) { c.mturk.profile = as_string(v); }},
+      {"mturk.url",
+       [](Config& c, const json& v) {
+         const std::string u = as_string(v);
+         if (!u.empty() && !u.starts_with("https://") && !u.starts_with("http://"))
+           throw std::invalid_argument("expected the study page's https:// URL");
+         c.mturk.url = u;
+       }},
+      {"mturk.title", [](Config& c, const json& v) { c.mturk.title = as_string(v); }},
+      {"mturk.description", [](Config& c, const json& v) { c.mturk.description = as_string(v); }},
+      {"mturk.keywords", [](Config& c, const json& v) { c.mturk.keywords = as_string(v); }},
+      {"mturk.duration_s",
+       [](Config& c, const json& v) {
+         c.mturk.duration_s = static_cast<int>(as_integer(v, 30, 365 * 86400));
+       }},
+      {"mturk.lifetime_s",
+       [](Config& c, const json& v) {
+         c.mturk.lifetime_s = static_cast<int>(as_integer(v, 30, 365 * 86400));
+       }},
+      {"mturk.auto_approve_s",
+       [](Config& c, const json& v) {
+         c.mturk.auto_approve_s = static_cast<int>(as_integer(v, 0, 30 * 86400));
+       }},
+      {"mturk.frame_height",
+       [](Config& c, const json& v) {
+         c.mturk.frame_height = static_cast<int>(as_integer(v, 0, 10000));
+       }},
+      {"mturk.min_approval",
+       [](Config& c, const json& v) {
+         c.mturk.min_approval = static_cast<int>(as_integer(v, 0, 100));
+       }},
+      {"mturk.locale", [](Config& c, const json& v) { c.mturk.locale = as_string(v); }},
+      {"mturk.exclude_previous",
+       [](Config& c, const json& v) { c.mturk.exclude_previous = as_bool(v); }},
+      {"mturk.batch",
+       [](Config& c, const json& v) { c.mturk.batch = static_cast<int>(as_integer(v, 1, 1000)); }},
+      {"mturk.margin",
+       [](Config& c, const json& v) { c.mturk.margin = static_cast<int>(as_integer(v, 0, 1000)); }},
+      {"mturk.max_open_hits",
+       [](Config& c, const json& v) {
+         c.mturk.max_open_hits = static_cast<int>(as_integer(v, 1, 1000));
+       }},
+      {"mturk.budget_usd",
+       [](Config& c, const json& v) { c.mturk.budget_usd = as_number(v, 0, 1e6); }},
+      {"mturk.poll_s", [](Config& c, const json& v) { c.mturk.poll_s = as_number(v, 0.05, 3600); }},
       {"limits.votes_per_s",
        [](Config& c, const json& v) { c.limits.votes_per_s = as_number(v, 0.1, 1000); }},
       {"limits.vote_burst",
@@ -295,7 +348,9 @@ void set_config_value(Config& config, const std::string& key, const std::string&
     // A key that wants a string takes the text as given ("seed" excepted).
     for (const char* s :
          {"server.bind", "server.static_dir", "server.log_level", "database", "run.scenario",
-          "run.aggregator", "run.bots", "study.plan", "study.secret", "admin.token"})
+          "run.aggregator", "run.bots", "study.plan", "study.secret", "admin.token",
+          "mturk.endpoint", "mturk.profile", "mturk.url", "mturk.title", "mturk.description",
+          "mturk.keywords", "mturk.locale"})
       if (key == s) v = value;
   }
   apply(config, key, v, "");

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "aggregators/aggregator.hpp"
+#include "server/mturk/settings.hpp"
 #include "server/study/settings.hpp"
 #include "sim/arena.hpp"
 
@@ -49,6 +50,7 @@ struct Config {
     int jpeg_quality = 80;
   } video;
   study::Settings study;  ///< serve --study
+  mturk::Settings mturk;  ///< `hits` and serve --study --recruit
   struct Admin {
     std::string token;  ///< bearer token of /api/admin/*; empty: a random one per start
   } admin;

@@ -133,6 +133,8 @@ Listener::~Listener() { stop(); }
 
 unsigned short Listener::port() const { return impl_->acceptor.local_endpoint().port(); }
 
+boost::asio::any_io_executor Listener::executor() { return impl_->ioc.get_executor(); }
+
 void Listener::run(bool handle_signals) {
   Impl& s = *impl_;
   net::co_spawn(s.ioc, s.listen(), LogCompletion{"accept loop"});

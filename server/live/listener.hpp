@@ -3,6 +3,7 @@
 // All of Boost.Beast lives in server/live/*.cpp behind this plain interface.
 #pragma once
 
+#include <boost/asio/any_io_executor.hpp>
 #include <memory>
 
 #include "server/live/config.hpp"
@@ -26,6 +27,9 @@ class Listener {
   Listener(const Listener&) = delete;
   Listener& operator=(const Listener&) = delete;
   unsigned short port() const;
+  /// The io_context's executor, for other coroutines of the process (the
+  /// recruiting loop) to run beside the sessions.
+  boost::asio::any_io_executor executor();
   /// Serves until stop() or, when `handle_signals`, SIGINT/SIGTERM.
   void run(bool handle_signals);
   void stop();

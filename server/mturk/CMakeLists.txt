@@ -1,8 +1,17 @@
-# The MTurk requester API: the AWS Signature Version 4 signer (the client
-# follows). No sockets here yet; HMAC-SHA256 and SHA-256 from OpenSSL.
+# The MTurk requester API: the AWS Signature Version 4 signer, the credentials
+# chain, the HTTPS client (Beast over Asio SSL, in client.cpp alone), and the
+# recruiting loop. HMAC-SHA256, SHA-256 and TLS from OpenSSL.
 find_package(OpenSSL REQUIRED)
 add_library(crowddrone_mturk
+  client.cpp client.hpp
+  credentials.cpp credentials.hpp
+  recruiter.cpp recruiter.hpp
+  settings.hpp
   sigv4.cpp sigv4.hpp)
 add_library(crowddrone::mturk ALIAS crowddrone_mturk)
 target_include_directories(crowddrone_mturk PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(crowddrone_mturk PRIVATE OpenSSL::Crypto crowddrone_warnings)
+target_link_libraries(crowddrone_mturk
+  PUBLIC crowddrone::store Boost::system nlohmann_json::nlohmann_json
+  PUBLIC spdlog::spdlog
+  PRIVATE OpenSSL::SSL OpenSSL::Crypto Threads::Threads crowddrone_warnings)
+target_compile_definitions(crowddrone_mturk PRIVATE CROWDDRONE_VERSION="${PROJECT_VERSION}")
