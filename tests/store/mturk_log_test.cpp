@@ -332,6 +332,7 @@ TEST_CASE("write_now and append from many threads at once: every row written, co
   Store store(file);
   const std::int64_t run = store.begin_run({"s", "borda", "{}", 1, "live"});
   std::vector<std::thread> voters;
+  voters.reserve(3);
   for (int t = 0; t < 3; ++t)
     voters.emplace_back([&, t] {
       for (int i = 0; i < 20'000; ++i) store.vote(run, i * 0.01, t, agg::Action::forward, true);
