@@ -119,3 +119,32 @@ add_test(NAME browser/study-page
 set_tests_properties(browser/study-page PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
   TIMEOUT 180 RUN_SERIAL TRUE)
+
+# The MTurk test double (tests/mturk/fake_mturk.*): an in-memory MTurk Requester
+# API on loopback that checks SigV4 with the test credentials. `fake_mturk` is
+# the library the client's tests link; the executable (file name fake_mturk) is
+# target fake_mturk_server, since one name cannot be both. fake_mturk_test
+# checks the double over raw HTTP (and the binary's start and stop);
+# mturk/aws-sdk-js runs AWS's own @aws-sdk/client-mturk (tests/package.json)
+# against the binary.
+find_package(OpenSSL REQUIRED)
+find_package(Threads REQUIRED)
+add_library(fake_mturk STATIC mturk/fake_mturk.cpp mturk/fake_mturk.hpp)
+target_include_directories(fake_mturk PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(fake_mturk
+  PUBLIC nlohmann_json::nlohmann_json
+  PRIVATE crowddrone::mturk Boost::system OpenSSL::Crypto Threads::Threads crowddrone_warnings)
+add_executable(fake_mturk_server mturk/fake_mturk_main.cpp)
+set_target_properties(fake_mturk_server PROPERTIES OUTPUT_NAME fake_mturk)
+target_link_libraries(fake_mturk_server PRIVATE fake_mturk crowddrone_warnings)
+add_executable(fake_mturk_test mturk/fake_mturk_test.cpp)
+target_link_libraries(fake_mturk_test PRIVATE fake_mturk crowddrone::mturk Boost::system
+  Threads::Threads catch_main crowddrone_warnings)
+target_compile_definitions(fake_mturk_test PRIVATE
+  FAKE_MTURK_BIN="$<TARGET_FILE:fake_mturk_server>")
+add_dependencies(fake_mturk_test fake_mturk_server)
+catch_discover_tests(fake_mturk_test TEST_PREFIX "mturk/fake/")
+add_test(NAME mturk/aws-sdk-js COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/mturk/sdk_check.mjs)
+set_tests_properties(mturk/aws-sdk-js PROPERTIES
+  ENVIRONMENT "FAKE_MTURK_BIN=$<TARGET_FILE:fake_mturk_server>"
+  TIMEOUT 120)
