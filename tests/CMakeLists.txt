@@ -83,8 +83,10 @@ add_dependencies(study_test crowddrone)
 catch_discover_tests(study_test TEST_PREFIX "study/socket/" PROPERTIES RUN_SERIAL TRUE)
 
 # The SigV4 signer against AWS's test suite, from ../shared (every checkout has it).
-add_executable(mturk_test mturk/sigv4_test.cpp)
-target_link_libraries(mturk_test PRIVATE crowddrone::mturk catch_main crowddrone_warnings)
+# The client against the test double (fake_mturk, below), the credentials, the recruiting decision.
+add_executable(mturk_test mturk/sigv4_test.cpp mturk/client_test.cpp)
+target_link_libraries(mturk_test PRIVATE crowddrone::mturk crowddrone::store fake_mturk
+  SQLite::SQLite3 catch_main crowddrone_warnings)
 target_compile_definitions(mturk_test PRIVATE
   CROWDDRONE_SIGV4_SUITE="${PROJECT_SOURCE_DIR}/../shared/conformance/aws-sig-v4-test-suite")
 catch_discover_tests(mturk_test TEST_PREFIX "mturk/")

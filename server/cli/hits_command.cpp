@@ -340,6 +340,7 @@ struct Due {
   mt::Assignment a;
   std::optional<PayRow> owed;  // none: the log never saw this assignment
   std::string verdict;         // approve, reject, review, approved, rejected
+  std::string phase;           // the log's phase now
   double present_s = 0;        // first sighting to last heartbeat
   double waiting_usd = 0, bonus_usd = 0;
 };
@@ -347,9 +348,9 @@ struct Due {
 std::vector<Due> dues(Session& s, const std::string& not_participated, double bonus) {
   std::map<std::string, PayRow> owed;
   for (PayRow& p : load_pay(s.config.database)) owed.emplace(p.assignment, std::move(p));
-  std::map<std::string, double> present;
-  for (const StoredAssignment& a : load_assignments(s.config.database))
-    present[a.assignment] = std::max(0.0, a.last_seen_at - a.first_seen_at);
+  std::map<std::string, StoredAssignment> seen;
+  for (StoredAssignment& a : load_assignments(s.config.database))
+    seen.emplace(a.assignment, std::move(a));
   std::set<std::string> hit_ids;
   for (const StoredHit& h : load_hits(s.config.database))
     if (h.endpoint == s.client->endpoint().url) hit_ids.insert(h.hit);
@@ -367,7 +368,10 @@ std::vector<Due> dues(Session& s, const std::string& not_participated, double bo
       Due d;
       d.a = std::move(a);
       if (auto it = owed.find(d.a.id); it != owed.end()) d.owed = it->second;
-      d.present_s = present[d.a.id];
+      if (auto it = seen.find(d.a.id); it != seen.end()) {
+        d.phase = it->second.phase;
+        d.present_s = std::max(0.0, it->second.last_seen_at - it->second.first_seen_at);
+      }
       const bool took_part = d.owed && d.owed->participated;
       if (d.a.status == "Approved")
         d.verdict = "approved";
@@ -403,7 +407,7 @@ int review(Session& s, const Options& opts) {
               << d.a.status;
     if (d.owed) {
       const PayRow& p = *d.owed;
-      std::cout << std::setw(15) << (p.exit_status.empty() ? p.phase : p.exit_status)
+      std::cout << std::setw(15) << (p.exit_status.empty() ? d.phase : p.exit_status)
                 << std::setw(7) << p.votes << std::setw(9) << (minutes(d.present_s) + "m")
                 << std::setw(8) << (minutes(p.waiting_s) + "m") << std::setw(9)
                 << ("$" + mt::format_usd(p.total_usd));

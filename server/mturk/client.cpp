@@ -45,7 +45,7 @@ double unix_seconds() {
 struct Answer {
   int status = 0;
   std::string body;
-  std::string r;
+  std::string request_id;
 };
 
 // One request and its answer on an open stream.
@@ -83,7 +83,7 @@ ApiError error_of(const std::string& operation, const Answer& a) {
   if (type.empty())
     type = a.status >= 500 ? "ServiceUnavailable" : "HTTP" + std::to_string(a.status);
   if (message.empty()) message = "HTTP " + std::to_string(a.status) + " with no message";
-  return ApiError(operation, a.status, type, message, a.r);
+  return ApiError(operation, a.status, type, message, a.request_id);
 }
 
 bool retryable(const ApiError& e, bool network_fatal) {
@@ -228,7 +228,7 @@ ApiError::ApiError(std::string op, int status, std::string t, std::string m, std
       http_status(status),
       type(std::move(t)),
       message(std::move(m)),
-      r(std::move(id)) {}
+      request_id(std::move(id)) {}
 
 bool ApiError::token_already_used() const {
   return type == "RequestError" && message.find("UniqueRequestToken") != std::string::npos;
@@ -360,7 +360,7 @@ net::awaitable<json> Client::call(std::string operation, json request) {
           finish();
           co_return answer;
         }
-        error.emplace(operation, 200, "BadAnswer", "the answer is not a JSON object", a.r);
+        error.emplace(operation, 200, "BadAnswer", "the answer is not a JSON object", a.request_id);
       } else {
         error.emplace(error_of(operation, a));
       }
@@ -579,7 +579,7 @@ std::string format_usd(double usd) {
   return buf;
 }
 
-std::string r(std::string_view kind, std::string_view key) {
+std::string request_token(std::string_view kind, std::string_view key) {
   unsigned char digest[EVP_MAX_MD_SIZE];
   unsigned int length = 0;
   if (EVP_Digest(key.data(), key.size(), digest, &length, EVP_sha256(), nullptr) != 1)
