@@ -90,6 +90,14 @@ target_link_libraries(mturk_test PRIVATE crowddrone::mturk crowddrone::store fak
 target_compile_definitions(mturk_test PRIVATE
   CROWDDRONE_SIGV4_SUITE="${PROJECT_SOURCE_DIR}/../shared/conformance/aws-sig-v4-test-suite")
 catch_discover_tests(mturk_test TEST_PREFIX "mturk/")
+# `crowddrone hits` and serve --recruit: the real binary against the double, over loopback.
+add_executable(mturk_cli_test mturk/hits_cli_test.cpp)
+target_include_directories(mturk_cli_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(mturk_cli_test PRIVATE fake_mturk crowddrone::store SQLite::SQLite3
+  Boost::system nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
+target_compile_definitions(mturk_cli_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
+add_dependencies(mturk_cli_test crowddrone)
+catch_discover_tests(mturk_cli_test TEST_PREFIX "mturk/cli/" PROPERTIES RUN_SERIAL TRUE)
 
 # The layer check itself must be able to fail: a file that crosses a room is refused.
 add_test(NAME layers/cross-include-is-refused
