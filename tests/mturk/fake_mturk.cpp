@@ -30,6 +30,7 @@
 #include <cstdio>
 #include <ctime>
 #include <deque>
+#include <initializer_list>
 #include <mutex>
 #include <optional>
 #include <random>
@@ -68,6 +69,13 @@ std::string lowercase(std::string_view s) {
   std::string out(s);
   for (char& c : out)
     if (c >= 'A' && c <= 'Z') c = static_cast<char>(c - 'A' + 'a');
+  return out;
+}
+
+// One string from many pieces, without a temporary per '+'.
+std::string concat(std::initializer_list<std::string_view> parts) {
+  std::string out;
+  for (const std::string_view p : parts) out += p;
   return out;
 }
 
@@ -138,7 +146,7 @@ std::optional<long long> parse_cents(std::string_view s) {
   for (std::size_t i = 0; i < 2; ++i) {
     const char c = i < frac.size() ? frac[i] : '0';
     if (c < '0' || c > '9') return std::nullopt;
-    cents += (i == 0 ? 10 : 1) * (c - '0');
+    cents += (i == 0 ? 10LL : 1LL) * (c - '0');
   }
   return cents;
 }
@@ -288,10 +296,13 @@ void check_requirements(const json& list) {
     if (!r.is_object()) throw serialization("a QualificationRequirement must be a structure");
     const std::string id = need_string(r, "QualificationTypeId");
     const std::string cmp = need_string(r, "Comparator");
-    if (!is_comparator(cmp))
-      throw invalid("Comparator '" + cmp + "' of the requirement on " + id + " is not one of " +
-                    "LessThan, LessThanOrEqualTo, GreaterThan, GreaterThanOrEqualTo, EqualTo, " +
-                    "NotEqualTo, Exists, DoesNotExist, In, NotIn.");
+    if (!is_comparator(cmp)) {
+      constexpr std::string_view all =
+          "LessThan, LessThanOrEqualTo, GreaterThan, GreaterThanOrEqualTo, EqualTo, NotEqualTo, "
+          "Exists, DoesNotExist, In, NotIn";
+      throw invalid(concat(
+          {"Comparator '", cmp, "' of the requirement on ", id, " is not one of ", all, "."}));
+    }
     std::size_t values = 0;
     if (const json* iv = field(r, "IntegerValues")) {
       if (!iv->is_array() ||
@@ -312,13 +323,14 @@ void check_requirements(const json& list) {
     const bool presence = cmp == "Exists" || cmp == "DoesNotExist";
     const bool set = cmp == "In" || cmp == "NotIn";
     if (presence && values != 0)
-      throw invalid("The requirement on " + id + " with Comparator " + cmp + " takes no values.");
+      throw invalid(
+          concat({"The requirement on ", id, " with Comparator ", cmp, " takes no values."}));
     if (!presence && !set && values != 1)
-      throw invalid("The requirement on " + id + " with Comparator " + cmp +
-                    " takes exactly one IntegerValue or LocaleValue.");
+      throw invalid(concat({"The requirement on ", id, " with Comparator ", cmp,
+                            " takes exactly one IntegerValue or LocaleValue."}));
     if (set && values == 0)
-      throw invalid("The requirement on " + id + " with Comparator " + cmp +
-                    " takes one or more values.");
+      throw invalid(concat(
+          {"The requirement on ", id, " with Comparator ", cmp, " takes one or more values."}));
     if (const auto guarded = opt_string(r, "ActionsGuarded")) {
       if (*guarded != "Accept" && *guarded != "PreviewAndAccept" &&
           *guarded != "DiscoverPreviewAndAccept")
@@ -664,8 +676,8 @@ std::string State::accept(const std::string& hit_id, const std::string& worker, 
   if (blocked(worker)) throw std::runtime_error("accept: worker " + worker + " is blocked");
   for (const std::size_t i : h.assignments)
     if (assignments[i].info.worker == worker && assignments[i].info.status != "Abandoned")
-      throw std::runtime_error("accept: worker " + worker + " already has an assignment of " +
-                               hit_id);
+      throw std::runtime_error(
+          concat({"accept: worker ", worker, " already has an assignment of ", hit_id}));
   if (h.info.qualification_requirements.is_array()) {
     for (const json& r : h.info.qualification_requirements) {
       const std::string type_id = r.value("QualificationTypeId", "");
@@ -691,8 +703,9 @@ std::string State::accept(const std::string& hit_id, const std::string& worker, 
              (cmp == "In" && in_set) || (cmp == "NotIn" && !in_set);
       }
       if (!ok)
-        throw std::runtime_error("accept: worker " + worker + " does not meet the requirement " +
-                                 cmp + " on qualification " + type_id);
+        throw std::runtime_error(
+            concat({"accept: worker ", worker, " does not meet the requirement ", cmp,
+                    " on qualification ", type_id}));
     }
   }
   Assignment a;
@@ -1343,6 +1356,7 @@ struct FakeMturk::Impl {
   State state;                           // under mu
   std::set<beast::tcp_stream*> open;     // I/O thread only
   std::set<net::steady_timer*> stalled;  // I/O thread only
+  bool closing = false;                  // I/O thread only: close_all() ran
   net::io_context io;                    // destroyed after the thread stops, before the sets
   tcp::acceptor acceptor;
   unsigned short port = 0;
@@ -1367,6 +1381,7 @@ FakeMturk::Impl::~Impl() {
 
 void FakeMturk::Impl::close_all() {
   boost::system::error_code ignored;
+  closing = true;
   acceptor.close(ignored);
   for (net::steady_timer* t : stalled) t->cancel();
   for (beast::tcp_stream* s : open) s->socket().close(ignored);
@@ -1394,6 +1409,7 @@ net::awaitable<void> FakeMturk::Impl::listen() {
 net::awaitable<void> FakeMturk::Impl::session(tcp::socket socket) {
   beast::tcp_stream stream(std::move(socket));
   const Registration registration(open, &stream);
+  if (closing) co_return;  // accepted just before close_all(), started just after it
   beast::flat_buffer buffer;
   boost::system::error_code ec;
   for (;;) {

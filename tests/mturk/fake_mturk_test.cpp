@@ -79,7 +79,8 @@ class Connection {
     stream_.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
   }
 
-  Reply send(http::request<http::string_body> req, std::chrono::milliseconds limit = 5000ms) {
+  Reply send(const http::request<http::string_body>& req,
+             std::chrono::milliseconds limit = 5000ms) {
     http::write(stream_, req);
     return read(limit);
   }
@@ -159,7 +160,7 @@ json hit_request(int max_assignments = 2, const std::string& reward = "1.50") {
           {"Question", external_question()}};
 }
 
-std::string create_hit(const FakeMturk& fake, json request = hit_request()) {
+std::string create_hit(const FakeMturk& fake, const json& request = hit_request()) {
   const Reply r = call(fake, "CreateHIT", request);
   REQUIRE(r.status == 200);
   return r.body["HIT"]["HITId"].get<std::string>();
@@ -492,8 +493,8 @@ TEST_CASE("CreateHIT checks the ExternalQuestion, the ranges, the token and the 
   fake_mturk::Options o;
   o.balance_usd = 5.0;
   FakeMturk fake(o);
-  auto refused = [&](json request, const std::string& message) {
-    const Reply r = call(fake, "CreateHIT", request);
+  auto refused = [&](const json& request, const std::string& message) {
+    Reply r = call(fake, "CreateHIT", request);
     CHECK(r.status == 400);
     CHECK(r.body.value("__type", "") == "RequestError");
     CHECK(contains(message_of(r), message));
