@@ -32,10 +32,6 @@ namespace {
 
 namespace mt = mturk;
 
-/// The qualification every participant gets, so that --exclude-previous can
-/// keep them out of later HITs (a DoesNotExist requirement).
-constexpr const char* participant_qualification = "CrowdDrone: took part in a study";
-
 constexpr OptionSpec common_options[] = {
     {"db", "FILE", "the study's database (default: the configuration's `database`)"},
     {"endpoint", "URL", "the API's endpoint (default: the sandbox; mturk.endpoint)"},
@@ -262,8 +258,8 @@ int create(Session& s, const Options& opts) {
     spec.qualifications.push_back(
         {std::string(mt::locale_qualification), "EqualTo", {}, {m.locale}, ""});
   if (exclude) {
-    const std::string type = s.run(s.client->qualification_type(
-        participant_qualification, "Took part in a CrowdDrone study: one participation each."));
+    const std::string type = s.run(
+        s.client->qualification_type(mt::participant_qualification, mt::participant_description));
     std::set<std::string> workers;
     for (const StoredAssignment& a : load_assignments(s.config.database)) workers.insert(a.worker);
     for (const std::string& w : workers) s.run(s.client->associate_qualification(type, w, 1));

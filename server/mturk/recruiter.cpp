@@ -9,8 +9,10 @@
 #include <boost/asio/use_awaitable.hpp>
 #include <chrono>
 #include <cmath>
+#include <set>
 
 #include "server/store/store.hpp"
+#include "server/store/study_log.hpp"
 
 namespace crowddrone::server::mturk {
 namespace {
@@ -69,7 +71,9 @@ struct Recruiter::State {
     std::string id;
     int available = 0;
   };
-  std::vector<Open> open;  // touched only by the loop's coroutine
+  std::vector<Open> open;          // touched only by the loop's coroutine
+  std::string excluding;           // the participants' qualification type, once made
+  std::set<std::string> excluded;  // workers given it
   std::atomic<bool> stopping{false};
   std::shared_ptr<net::steady_timer> timer;
   mutable std::mutex mutex;  // guards stats
@@ -151,6 +155,19 @@ struct Recruiter::State {
       if (!settings.locale.empty())
         spec.qualifications.push_back(
             {std::string(locale_qualification), "EqualTo", {}, {settings.locale}, ""});
+      if (settings.exclude_previous && store != nullptr) {
+        // Whoever has an assignment in the database cannot take another one.
+        if (excluding.empty())
+          excluding = co_await client.qualification_type(participant_qualification,
+                                                         participant_description);
+        for (const StoredAssignment& a : load_assignments(store->path()))
+          if (!excluded.contains(a.worker)) {
+            co_await client.associate_qualification(excluding, a.worker, 1);
+            excluded.insert(a.worker);
+          }
+        spec.qualifications.push_back(
+            {excluding, "DoesNotExist", {}, {}, "DiscoverPreviewAndAccept"});
+      }
       const double cost = hit_cost_usd(reward_usd, d.post);
       {
         // Counted before the call: a HIT whose answer is lost still spent the budget.

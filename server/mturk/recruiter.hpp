@@ -32,6 +32,12 @@
 
 namespace crowddrone::server::mturk {
 
+/// The qualification every participant gets, so that later HITs can keep
+/// them out with a DoesNotExist requirement (mturk.exclude_previous).
+inline constexpr const char* participant_qualification = "CrowdDrone: took part in a study";
+inline constexpr const char* participant_description =
+    "Took part in a CrowdDrone study: one participation each.";
+
 /// What the loop needs to know of the lobby.
 struct LobbyGauge {
   int waiting = 0;         ///< assignments in lobby or called

@@ -215,6 +215,17 @@ TEST_CASE("hits create posts the study's page; hits pay pays everyone once, even
   r = hits(dir, with({"balance"}));
   CHECK(r.status == 0);
   CHECK(r.out.find("available $") != std::string::npos);
+
+  // --exclude-previous: the log's workers get the participants' qualification, the new
+  // HIT requires that it does not exist, so they cannot take part twice.
+  r = hits(dir, with({"create", "--url", "https://study.example/", "--count", "2",
+                      "--exclude-previous"}));
+  REQUIRE(r.status == 0);
+  CHECK(r.out.find("Excluding 2 earlier participants") != std::string::npos);
+  const auto last = fake.hits().back();
+  CHECK(last.qualification_requirements.dump().find("DoesNotExist") != std::string::npos);
+  CHECK_THROWS(fake.accept(last.id, "W1"));
+  CHECK_NOTHROW(fake.accept(last.id, "W7"));
 }
 
 TEST_CASE("hits: credentials from a profile file, a wrong secret's clear error, usage errors",
