@@ -203,6 +203,7 @@ int integer_option(const Options& opts, std::string_view name, int fallback, int
 std::vector<int> split_count(int count, int batch) {
   std::vector<int> sizes;
   const int hits = (count + batch - 1) / batch;
+  sizes.reserve(static_cast<std::size_t>(hits));
   for (int i = 0; i < hits; ++i) sizes.push_back(count / hits + (i < count % hits ? 1 : 0));
   return sizes;
 }
@@ -386,7 +387,7 @@ std::vector<Due> dues(Session& s, const std::string& not_participated, double bo
 }
 
 std::string not_participated_option(const Options& opts) {
-  const std::string v = opts.get("not-participated").value_or("review");
+  std::string v = opts.get("not-participated").value_or("review");
   if (v != "reject" && v != "review")
     throw UsageError("--not-participated: expected reject or review, got '" + v + "'");
   return v;
