@@ -15,6 +15,9 @@ add_library(crowddrone_warnings INTERFACE)
 target_compile_options(crowddrone_warnings INTERFACE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Werror>
   # GCC 12 reports std::string concatenation as overlapping memcpy (GCC bug 105651).
+  # (The asan preset also turns off -Wmismatched-new-delete: under -fsanitize=address
+  # GCC 12 takes Asio's coroutine frames, with their own operator new and delete,
+  # for a mismatched pair, GCC bug 109224.)
   $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>)
 
 add_subdirectory(aggregators)

@@ -41,12 +41,6 @@
 
 #include "server/mturk/sigv4.hpp"
 
-// GCC 12 with -fsanitize=address takes Asio's coroutine frames (its own
-// operator new and delete) for a mismatched pair: GCC bug 109224.
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-#endif
-
 namespace fake_mturk {
 
 namespace {
