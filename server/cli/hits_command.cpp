@@ -422,11 +422,8 @@ int review(Session& s, const Options& opts) {
 
 /// One payment, at most once: recorded before the call, settled after it.
 /// Returns false when it failed (recorded as failed; a later run retries it).
-bool pay_once(Session& s, const std::map<std::string, StoredPayment>& done_before,
-              const rows::PaymentRequested& p, const std::function<void()>& call,
+bool pay_once(Session& s, const rows::PaymentRequested& p, const std::function<void()>& call,
               const std::function<bool(const mt::ApiError&)>& already_done) {
-  if (auto it = done_before.find(p.token); it != done_before.end() && it->second.state == "done")
-    return true;
   s.store->write_now(p);
   try {
     call();
@@ -465,6 +462,15 @@ int pay(Session& s, const Options& opts) {
   std::vector<Step> steps;
   double bonus_total = 0;
   for (const Due& d : all) {
+    // Approved or rejected on MTurk while our row says requested: the call got
+    // through and its answer was lost (a crash). Settled now, not asked again.
+    for (const char* kind : {"approve", "reject"}) {
+      const auto it = before.find(mt::request_token(kind, d.a.id));
+      if (!opts.has("dry-run") && it != before.end() && it->second.state != "done" &&
+          d.verdict == (std::string(kind) == "approve" ? "approved" : "rejected"))
+        s.store->write_now(rows::PaymentSettled{it->first, true, study::unix_now(),
+                                                "already " + d.verdict + ", per MTurk"});
+    }
     if (d.verdict == "approve" || d.verdict == "reject")
       if (!paid(mt::request_token(d.verdict, d.a.id))) steps.push_back({&d, d.verdict, 0});
     if (d.waiting_usd >= 0.01 && !paid(mt::request_token("waiting", d.a.id)))
@@ -513,7 +519,7 @@ int pay(Session& s, const Options& opts) {
       call = [&] { s.run(s.client->send_bonus(a.worker, a.id, st.usd, p.reason, p.token)); };
       already = [](const mt::ApiError& e) { return e.token_already_used(); };
     }
-    if (!pay_once(s, before, p, call, already)) ++failed;
+    if (!pay_once(s, p, call, already)) ++failed;
   }
   std::cout << (steps.size() - static_cast<std::size_t>(failed)) << " payments made, " << failed
             << " failed" << (failed > 0 ? " (run hits pay again to retry them)" : "") << "\n";

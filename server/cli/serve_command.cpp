@@ -213,8 +213,8 @@ int serve_command(std::span<const std::string> args) {
       return 1;
     }
   }
-  // The recruiting loop (--recruit), made once the listener is: declared
-  // before it, so that its io_context, which runs the loop, goes first.
+  // The recruiting loop (--recruit), made once the listener is, on its
+  // io_context; reset before the listener is destroyed (below).
   std::unique_ptr<mturk::Client> mturk_client;
   std::unique_ptr<mturk::Recruiter> recruiter;
   Router router(
@@ -376,7 +376,10 @@ int serve_command(std::span<const std::string> args) {
              config.server.bind, http->port(), run.run_id(), config.database, config.server.threads,
              config.server.max_connections);
   http->run(/*handle_signals=*/true);
-  if (recruiter) recruiter->stop();
+  // The loop's coroutine is suspended in the stopped io_context; the recruiter
+  // goes while the io_context still exists (its destruction frees the coroutine).
+  recruiter.reset();
+  mturk_client.reset();
 
   if (ticker.joinable()) {
     ticker.request_stop();

@@ -231,7 +231,7 @@ void Recruiter::start(const net::any_io_executor& executor) {
 }
 
 void Recruiter::stop() {
-  state_->stopping = true;
+  if (state_->stopping.exchange(true)) return;
   if (state_->timer) net::post(state_->timer->get_executor(), [s = state_] { s->timer->cancel(); });
 }
 

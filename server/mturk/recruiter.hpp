@@ -75,6 +75,8 @@ class Recruiter {
   ~Recruiter();
   /// Starts the loop on `executor`; it runs until stop() or the executor's end.
   void start(const net::any_io_executor& executor);
+  /// Ends the loop at its next wake. The executor's io_context must still
+  /// exist (it may be stopped), here and in the destructor, which stops too.
   void stop();
   Stats stats() const;
 

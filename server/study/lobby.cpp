@@ -32,10 +32,13 @@ std::string submit_target(const std::string& turk_submit_to) {
 // page shows what the pay view computes.
 double cents(double usd) { return std::floor(usd * 100 + 0.5 + 1e-9) / 100; }
 
-std::string message_for(Phase p, const std::optional<ExitStatus>& exit) {
+std::string message_for(Phase p, const std::optional<ExitStatus>& exit, const std::string& reason) {
   switch (p) {
     case Phase::preview: return "Accept the HIT to join the crowd.";
     case Phase::lobby:
+      if (reason == "missed_call")
+        return "You missed the call to fly. Keep this tab open and confirm the next call in "
+               "time: waiting is still paid.";
       return "You are in the waiting room. Keep this tab open: we will alert you when the "
              "flight is ready. Waiting is paid.";
     case Phase::called: return "The flight is ready! Confirm now to fly.";
@@ -134,7 +137,7 @@ Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& conne
     pv.crowd_waiting =
         count(Phase::lobby) + count(Phase::called) + (flight_ == Flight::flying ? 0 : bots_);
     pv.crowd_flying = count(Phase::flying) + (flight_ == Flight::flying ? bots_ : 0);
-    pv.message = message_for(Phase::preview, {});
+    pv.message = message_for(Phase::preview, {}, {});
     connection->phase(pv);
     a.ok = true;
     return a;
@@ -504,7 +507,7 @@ PhaseView Lobby::view(const Entry& e, double now) const {
       v.submit_to = submit_target(e.submit_to);
     }
   }
-  v.message = message_for(e.phase, e.exit);
+  v.message = message_for(e.phase, e.exit, e.reason);
   return v;
 }
 

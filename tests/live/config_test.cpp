@@ -34,6 +34,43 @@ TEST_CASE("config/crowddrone.json holds exactly the built-in defaults", "[config
   CHECK(shipped.video.fps == 30);
   CHECK(shipped.video.jpeg_quality == 80);
   CHECK(shipped.limits.votes_per_s == 10);
+  // Every mturk.* key, since hits and --recruit read them.
+  const mturk::Settings& m = shipped.mturk;
+  const mturk::Settings& d = defaults.mturk;
+  CHECK(m.endpoint == d.endpoint);
+  CHECK(m.live == d.live);
+  CHECK(m.profile == d.profile);
+  CHECK(m.url == d.url);
+  CHECK(m.title == d.title);
+  CHECK(m.description == d.description);
+  CHECK(m.keywords == d.keywords);
+  CHECK(m.duration_s == d.duration_s);
+  CHECK(m.lifetime_s == d.lifetime_s);
+  CHECK(m.auto_approve_s == d.auto_approve_s);
+  CHECK(m.frame_height == d.frame_height);
+  CHECK(m.min_approval == d.min_approval);
+  CHECK(m.locale == d.locale);
+  CHECK(m.exclude_previous == d.exclude_previous);
+  CHECK(m.batch == d.batch);
+  CHECK(m.margin == d.margin);
+  CHECK(m.max_open_hits == d.max_open_hits);
+  CHECK(m.budget_usd == d.budget_usd);
+  CHECK(m.poll_s == d.poll_s);
+}
+
+TEST_CASE("mturk settings: checked, and text keys stay text", "[config]") {
+  Config c;
+  set_config_value(c, "mturk.url", "https://study.example/");
+  CHECK(c.mturk.url == "https://study.example/");
+  set_config_value(c, "mturk.budget_usd", "7.5");
+  CHECK(c.mturk.budget_usd == 7.5);
+  set_config_value(c, "mturk.locale", "CA");
+  CHECK(c.mturk.locale == "CA");
+  CHECK_THROWS_WITH(set_config_value(c, "mturk.endpoint", "ftp://x"),
+                    Catch::Contains("mturk.endpoint"));
+  CHECK_THROWS_WITH(set_config_value(c, "mturk.batch", "0"), Catch::Contains("mturk.batch"));
+  CHECK_THROWS_WITH(set_config_value(c, "mturk.poll_s", "-1"), Catch::Contains("mturk.poll_s"));
+  CHECK_THROWS_WITH(set_config_value(c, "mturk.url", "study.example"), Catch::Contains("https://"));
 }
 
 TEST_CASE("bad configuration values are errors naming the key", "[config]") {

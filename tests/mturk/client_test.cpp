@@ -3,14 +3,23 @@
 // and 5xx retried, a wrong secret, a dead endpoint, every call a mturk_calls
 // row without a secret; then the pure parts (endpoints, credentials, the
 // recruiting decision).
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
 #include <sqlite3.h>
 #include <stdlib.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
 #include <catch2/catch.hpp>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <thread>
+
+extern char** environ;
 
 #include "server/mturk/client.hpp"
 #include "server/mturk/credentials.hpp"
@@ -220,6 +229,135 @@ TEST_CASE("no answer: the network error after the retries, clearly", "[mturk][cl
     CHECK(e.http_status == 0);
     CHECK(std::string(e.what()).find("cannot reach http://127.0.0.1:") != std::string::npos);
   }
+}
+
+namespace {
+
+// A TLS peer: `openssl s_server` with a throwaway certificate, which sends a
+// fatal alert ("unrecognized name") unless the client's SNI is "localhost". It answers no POST, so
+// a client whose handshake succeeded waits for its timeout.
+struct TlsPeer {
+  pid_t pid = -1;
+  unsigned short port = 0;
+  TlsPeer(const fs::path& cert, const fs::path& key) {
+    {
+      boost::asio::io_context ioc;
+      boost::asio::ip::tcp::acceptor a(
+          ioc, {boost::asio::ip::make_address("127.0.0.1"), 0});  // a free port, then closed
+      port = a.local_endpoint().port();
+    }
+    std::vector<std::string> args = {"openssl",
+                                     "s_server",
+                                     "-quiet",
+                                     "-www",
+                                     "-accept",
+                                     "127.0.0.1:" + std::to_string(port),
+                                     "-cert",
+                                     cert.string(),
+                                     "-key",
+                                     key.string(),
+                                     "-servername",
+                                     "localhost",
+                                     "-servername_fatal",
+                                     "-cert2",
+                                     cert.string(),
+                                     "-key2",
+                                     key.string()};
+    std::vector<char*> argv;
+    for (auto& x : args) argv.push_back(x.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
+    posix_spawn_file_actions_addopen(&fa, 1, "/dev/null", O_WRONLY, 0);
+    posix_spawn_file_actions_addopen(&fa, 2, "/dev/null", O_WRONLY, 0);
+    REQUIRE(posix_spawnp(&pid, "openssl", &fa, nullptr, argv.data(), environ) == 0);
+    posix_spawn_file_actions_destroy(&fa);
+    for (int i = 0; i < 100; ++i) {  // until it listens
+      boost::asio::io_context ioc;
+      boost::asio::ip::tcp::socket sock(ioc);
+      boost::system::error_code ec;
+      sock.connect({boost::asio::ip::make_address("127.0.0.1"), port}, ec);
+      if (!ec) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    FAIL("openssl s_server did not start");
+  }
+  ~TlsPeer() {
+    ::kill(pid, SIGTERM);
+    waitpid(pid, nullptr, 0);
+  }
+};
+
+void make_certificate(const fs::path& cert, const fs::path& key, const std::string& names) {
+  const std::string cmd =
+      "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=crowddrone-test"
+      " -addext subjectAltName=" +
+      names + " -keyout " + key.string() + " -out " + cert.string() + " >/dev/null 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+}
+
+// The error of a GetAccountBalance at `url`, trusting `bundle` (the system's store when empty).
+ApiError tls_error(const std::string& url, const fs::path& bundle) {
+  if (bundle.empty())
+    ::unsetenv("AWS_CA_BUNDLE");
+  else
+    ::setenv("AWS_CA_BUNDLE", bundle.c_str(), 1);
+  boost::asio::io_context ioc;
+  Client c(ioc.get_executor(),
+           ClientConfig{parse_endpoint(url), {"AKID", "secret", ""}, {2, 0.01, 0.01}, 1.5});
+  ::unsetenv("AWS_CA_BUNDLE");
+  try {
+    run_sync(ioc, c.account_balance());
+  } catch (const ApiError& e) {
+    return e;
+  }
+  FAIL("no error");
+  return ApiError("", 0, "", "", "");
+}
+
+}  // namespace
+
+TEST_CASE("https: the certificate and its host name are verified, SNI is sent", "[mturk][tls]") {
+  const fs::path dir = fs::temp_directory_path() / ("crowddrone-tls-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path cert = dir / "cert.pem", key = dir / "key.pem";
+  const fs::path other = dir / "other.pem", other_key = dir / "other-key.pem";
+  make_certificate(cert, key, "DNS:localhost,IP:127.0.0.1");
+  make_certificate(other, other_key, "DNS:other.example");
+  TlsPeer peer(cert, key);
+  const std::string url = "https://localhost:" + std::to_string(peer.port);
+
+  // Not in the system's CA store: refused, at once (not retried).
+  ApiError e = tls_error(url, {});
+  CHECK(e.type == "network");
+  CHECK(std::string(e.what()).find("certificate verify failed") != std::string::npos);
+  // Trusted (AWS_CA_BUNDLE), for this name, with SNI "localhost": the handshake
+  // passes; the peer then answers no POST, so the call times out.
+  e = tls_error(url, cert);
+  CHECK(e.type == "network");
+  CHECK(std::string(e.what()).find("certificate") == std::string::npos);
+  CHECK(std::string(e.what()).find("unrecognized name") == std::string::npos);
+  // Another certificate in the bundle: refused.
+  CHECK(std::string(tls_error(url, other).what()).find("certificate verify failed") !=
+        std::string::npos);
+  // The right certificate for another name: refused (host name verification).
+  TlsPeer misnamed(other, other_key);
+  CHECK(std::string(tls_error("https://localhost:" + std::to_string(misnamed.port), other).what())
+            .find("certificate verify failed") != std::string::npos);
+  // SNI "127.0.0.1" is not the peer's name: its fatal alert, though the certificate is trusted.
+  CHECK(std::string(tls_error("https://127.0.0.1:" + std::to_string(peer.port), cert).what())
+            .find("unrecognized name") != std::string::npos);
+  CHECK_THROWS_WITH(
+      [&] {
+        ::setenv("AWS_CA_BUNDLE", (dir / "missing.pem").c_str(), 1);
+        boost::asio::io_context ioc;
+        Client c(ioc.get_executor(), ClientConfig{parse_endpoint(url), {"A", "s", ""}, {}, 1});
+      }(),
+      Catch::Contains("AWS_CA_BUNDLE"));
+  ::unsetenv("AWS_CA_BUNDLE");
+  fs::remove_all(dir);
 }
 
 TEST_CASE("every call is a row of mturk_calls, with no secret in it", "[mturk][client][store]") {

@@ -154,6 +154,17 @@ TEST_CASE("hits create posts the study's page; hits pay pays everyone once, even
   CHECK(fake.calls()["ApproveAssignment"] == 0);
   CHECK(fake.bonuses().empty());
 
+  // A crash while approving: MTurk approved A1, the answer never came.
+  fake.stall_next("ApproveAssignment", /*apply=*/true);
+  const pid_t approving = start(dir, with({"pay", "--yes"}));
+  for (int i = 0; i < 200 && fake.calls()["ApproveAssignment"] == 0; ++i)
+    std::this_thread::sleep_for(50ms);
+  std::this_thread::sleep_for(200ms);
+  ::kill(approving, SIGKILL);
+  CHECK(finish(dir, approving).status == 128 + SIGKILL);
+  CHECK(payment_state(db, a1, "approve") == "requested");
+  fake.release_stalls();
+
   // A crash between the record and MTurk's answer: the bonus went through, the answer never came.
   fake.stall_next("SendBonus", /*apply=*/true);
   const pid_t crashing = start(dir, with({"pay", "--yes"}));
@@ -162,7 +173,8 @@ TEST_CASE("hits create posts the study's page; hits pay pays everyone once, even
   ::kill(crashing, SIGKILL);
   CHECK(finish(dir, crashing).status == 128 + SIGKILL);
   CHECK(payment_state(db, a1, "waiting") == "requested");
-  CHECK(payment_state(db, a1, "approve") == "done");
+  CHECK(payment_state(db, a1, "approve") == "done");  // settled from MTurk's status, not re-sent
+  CHECK(fake.calls()["ApproveAssignment"] == 1);
   fake.release_stalls();
 
   // Again: the same token is refused by MTurk, so A1's waiting pay is not sent twice.

@@ -195,6 +195,7 @@ TEST_CASE("lobby: the call's deadline, missed calls, the flight's size", "[study
   CHECK(b->views.back().exit == ExitStatus::released);
   CHECK(c->last() == Phase::lobby);
   CHECK(c->views.back().reason == "missed_call");
+  CHECK(c->views.back().message.find("You missed the call") == 0);  // the page says so
   // At the next run's start the lobby is called again; missing it twice drops.
   lobby.heartbeat("A1", 16);
   lobby.heartbeat("A3", 16);
