@@ -480,8 +480,8 @@ int pay(Session& s, const Options& opts) {
   }
   for (const Step& st : steps) bonus_total += st.usd;
   std::cout << all.size() << " submitted assignments; " << steps.size() << " payments to make, $"
-            << mt::format_usd(bonus_total) << " in bonuses ($" << mt::format_usd(bonus_total * 1.2)
-            << " with MTurk's fee)\n";
+            << mt::format_usd(bonus_total) << " in bonuses ($"
+            << mt::format_usd(bonus_total * (1.0 + mt::fee_rate(1))) << " with MTurk's fee)\n";
   for (const Step& st : steps)
     std::cout << "  " << st.kind << " " << st.due->a.id << " (" << st.due->a.worker << ")"
               << (st.usd > 0 ? " $" + mt::format_usd(st.usd) : "") << "\n";

@@ -251,15 +251,15 @@ const std::vector<Key>& keys() {
       {"mturk.keywords", [](Config& c, const json& v) { c.mturk.keywords = as_string(v); }},
       {"mturk.duration_s",
        [](Config& c, const json& v) {
-         c.mturk.duration_s = static_cast<int>(as_integer(v, 30, 365 * 86400));
+         c.mturk.duration_s = static_cast<int>(as_integer(v, 30, 365LL * 86400));
        }},
       {"mturk.lifetime_s",
        [](Config& c, const json& v) {
-         c.mturk.lifetime_s = static_cast<int>(as_integer(v, 30, 365 * 86400));
+         c.mturk.lifetime_s = static_cast<int>(as_integer(v, 30, 365LL * 86400));
        }},
       {"mturk.auto_approve_s",
        [](Config& c, const json& v) {
-         c.mturk.auto_approve_s = static_cast<int>(as_integer(v, 0, 30 * 86400));
+         c.mturk.auto_approve_s = static_cast<int>(as_integer(v, 0, 30LL * 86400));
        }},
       {"mturk.frame_height",
        [](Config& c, const json& v) {
