@@ -239,34 +239,13 @@ int create(Session& s, const Options& opts) {
     std::cout << "Nothing posted.\n";
     return 1;
   }
-  mt::HitSpec spec;
-  spec.url = m.url;
-  spec.frame_height = m.frame_height;
-  spec.reward_usd = reward;
-  spec.title = m.title;
-  spec.description = m.description;
-  spec.keywords = m.keywords;
-  spec.duration_s = m.duration_s;
-  spec.lifetime_s = m.lifetime_s;
-  spec.auto_approve_s = m.auto_approve_s;
-  if (m.min_approval > 0)
-    spec.qualifications.push_back({std::string(mt::approval_rate_qualification),
-                                   "GreaterThanOrEqualTo",
-                                   {m.min_approval},
-                                   {},
-                                   ""});
-  if (!m.locale.empty())
-    spec.qualifications.push_back(
-        {std::string(mt::locale_qualification), "EqualTo", {}, {m.locale}, ""});
+  mt::HitSpec spec = mt::hit_spec(m, reward, 0);
   if (exclude) {
-    const std::string type = s.run(
-        s.client->qualification_type(mt::participant_qualification, mt::participant_description));
-    std::set<std::string> workers;
-    for (const StoredAssignment& a : load_assignments(s.config.database)) workers.insert(a.worker);
-    for (const std::string& w : workers) s.run(s.client->associate_qualification(type, w, 1));
-    std::cout << "Excluding " << workers.size() << " earlier participant"
-              << (workers.size() == 1 ? "" : "s") << " (qualification " << type << ")\n";
-    spec.qualifications.push_back({type, "DoesNotExist", {}, {}, "DiscoverPreviewAndAccept"});
+    mt::Exclusion excluded;
+    spec.qualifications.push_back(s.run(mt::keep_out(*s.client, s.config.database, excluded)));
+    std::cout << "Excluding " << excluded.workers.size() << " earlier participant"
+              << (excluded.workers.size() == 1 ? "" : "s") << " (qualification " << excluded.type
+              << ")\n";
   }
   const std::string site(s.live ? mt::live_worker_site : mt::sandbox_worker_site);
   for (int n : sizes) {

@@ -9,7 +9,6 @@
 #include <boost/asio/use_awaitable.hpp>
 #include <chrono>
 #include <cmath>
-#include <set>
 
 #include "server/store/store.hpp"
 #include "server/store/study_log.hpp"
@@ -22,6 +21,44 @@ double unix_seconds() {
 }
 
 }  // namespace
+
+HitSpec hit_spec(const Settings& settings, double reward_usd, int assignments) {
+  HitSpec spec;
+  spec.url = settings.url;
+  spec.frame_height = settings.frame_height;
+  spec.max_assignments = assignments;
+  spec.reward_usd = reward_usd;
+  spec.title = settings.title;
+  spec.description = settings.description;
+  spec.keywords = settings.keywords;
+  spec.duration_s = settings.duration_s;
+  spec.lifetime_s = settings.lifetime_s;
+  spec.auto_approve_s = settings.auto_approve_s;
+  if (settings.min_approval > 0)
+    spec.qualifications.push_back({std::string(approval_rate_qualification),
+                                   "GreaterThanOrEqualTo",
+                                   {settings.min_approval},
+                                   {},
+                                   ""});
+  if (!settings.locale.empty())
+    spec.qualifications.push_back(
+        {std::string(locale_qualification), "EqualTo", {}, {settings.locale}, ""});
+  return spec;
+}
+
+net::awaitable<QualificationRequirement> keep_out(Client& client, const std::filesystem::path& db,
+                                                  Exclusion& exclusion) {
+  if (exclusion.type.empty())
+    exclusion.type =
+        co_await client.qualification_type(participant_qualification, participant_description);
+  for (const StoredAssignment& a : load_assignments(db))
+    if (!exclusion.workers.contains(a.worker)) {
+      co_await client.associate_qualification(exclusion.type, a.worker, 1);
+      exclusion.workers.insert(a.worker);
+    }
+  co_return QualificationRequirement{
+      exclusion.type, "DoesNotExist", {}, {}, "DiscoverPreviewAndAccept"};
+}
 
 double hit_cost_usd(double reward_usd, int assignments) {
   return reward_usd * assignments * (1.0 + fee_rate(assignments));
@@ -71,9 +108,8 @@ struct Recruiter::State {
     std::string id;
     int available = 0;
   };
-  std::vector<Open> open;          // touched only by the loop's coroutine
-  std::string excluding;           // the participants' qualification type, once made
-  std::set<std::string> excluded;  // workers given it
+  std::vector<Open> open;  // touched only by the loop's coroutine
+  Exclusion excluded;      // the participants' qualification and who has it
   std::atomic<bool> stopping{false};
   std::shared_ptr<net::steady_timer> timer;
   mutable std::mutex mutex;  // guards stats
@@ -134,40 +170,10 @@ struct Recruiter::State {
       }
     }
     if (d.post > 0) {
-      HitSpec spec;
-      spec.url = settings.url;
-      spec.frame_height = settings.frame_height;
-      spec.max_assignments = d.post;
-      spec.reward_usd = reward_usd;
-      spec.title = settings.title;
-      spec.description = settings.description;
-      spec.keywords = settings.keywords;
-      spec.duration_s = settings.duration_s;
-      spec.lifetime_s = settings.lifetime_s;
-      spec.auto_approve_s = settings.auto_approve_s;
+      HitSpec spec = hit_spec(settings, reward_usd, d.post);
       spec.unique_token = request_token("recruit", random_hex(16));  // one per HIT, kept by retries
-      if (settings.min_approval > 0)
-        spec.qualifications.push_back({std::string(approval_rate_qualification),
-                                       "GreaterThanOrEqualTo",
-                                       {settings.min_approval},
-                                       {},
-                                       ""});
-      if (!settings.locale.empty())
-        spec.qualifications.push_back(
-            {std::string(locale_qualification), "EqualTo", {}, {settings.locale}, ""});
-      if (settings.exclude_previous && store != nullptr) {
-        // Whoever has an assignment in the database cannot take another one.
-        if (excluding.empty())
-          excluding = co_await client.qualification_type(participant_qualification,
-                                                         participant_description);
-        for (const StoredAssignment& a : load_assignments(store->path()))
-          if (!excluded.contains(a.worker)) {
-            co_await client.associate_qualification(excluding, a.worker, 1);
-            excluded.insert(a.worker);
-          }
-        spec.qualifications.push_back(
-            {excluding, "DoesNotExist", {}, {}, "DiscoverPreviewAndAccept"});
-      }
+      if (settings.exclude_previous && store != nullptr)             // an assignment each, at most
+        spec.qualifications.push_back(co_await keep_out(client, store->path(), excluded));
       const double cost = hit_cost_usd(reward_usd, d.post);
       {
         // Counted before the call: a HIT whose answer is lost still spent the budget.

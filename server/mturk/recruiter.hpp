@@ -20,9 +20,11 @@
 #include <spdlog/logger.h>
 
 #include <atomic>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -37,6 +39,22 @@ namespace crowddrone::server::mturk {
 inline constexpr const char* participant_qualification = "CrowdDrone: took part in a study";
 inline constexpr const char* participant_description =
     "Took part in a CrowdDrone study: one participation each.";
+
+/// The HIT `settings` describe: `assignments` at `reward_usd`, with MTurk's
+/// approval-rate and locale requirements when set. No UniqueRequestToken:
+/// the caller gives each HIT its own.
+HitSpec hit_spec(const Settings& settings, double reward_usd, int assignments);
+
+/// The participants' qualification type and the workers given it so far.
+struct Exclusion {
+  std::string type;  ///< "" until found or created
+  std::set<std::string> workers;
+};
+/// Gives every worker of `db`'s assignments not yet in `exclusion` the
+/// participants' qualification (finding or creating the type once) and
+/// returns the requirement that keeps them out: DoesNotExist.
+net::awaitable<QualificationRequirement> keep_out(Client& client, const std::filesystem::path& db,
+                                                  Exclusion& exclusion);
 
 /// What the loop needs to know of the lobby.
 struct LobbyGauge {

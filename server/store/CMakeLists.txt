@@ -9,6 +9,7 @@ add_library(crowddrone_store
   run_params.cpp run_params.hpp
   sqlite.cpp sqlite.hpp
   store.cpp store.hpp
+  log_rows.hpp
   study_log.cpp study_log.hpp)
 add_library(crowddrone::store ALIAS crowddrone_store)
 target_include_directories(crowddrone_store PUBLIC ${PROJECT_SOURCE_DIR})

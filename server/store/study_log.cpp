@@ -2,40 +2,21 @@
 // one query, rows by column.
 #include "server/store/study_log.hpp"
 
-#include <sqlite3.h>
-
 #include <optional>
 #include <string_view>
+#include <utility>
+
+#include "server/store/log_rows.hpp"
 
 namespace crowddrone::server {
 
 namespace {
 
-/// A read-only connection on `file` when it holds a study's tables (schema
-/// version 2 or later); nullopt when the file does not exist or is older.
-std::optional<sqlite::Connection> open_study_log(const std::filesystem::path& file) {
-  std::error_code ec;
-  if (!std::filesystem::exists(file, ec)) return std::nullopt;
-  sqlite::Connection c = sqlite::Connection::open(file, SQLITE_OPEN_READONLY);
-  c.busy_timeout(2000);  // a Store checkpointing the WAL at that moment
-  sqlite::Statement v = c.prepare("PRAGMA user_version");
-  if (!v.step() || v.integer(0) < 2) return std::nullopt;
-  return c;
-}
-
-/// Runs `sql` on `file` and calls `row` for each result row; nothing when
-/// the file has no study log.
+/// Runs `sql` on `db` and calls `row` for each result row (log_rows.hpp):
+/// nothing when the file is older than schema version 2.
 template <class F>
-void each(const std::filesystem::path& file, std::string_view sql, F&& row) {
-  std::optional<sqlite::Connection> c = open_study_log(file);
-  if (!c) return;
-  std::optional<sqlite::Statement> s;
-  try {
-    s.emplace(c->prepare(sql));
-  } catch (const StoreError& e) {
-    throw StoreError(c->file() + ": not a CrowdDrone study log (" + c->errmsg() + ")", e.code);
-  }
-  while (s->step()) row(*s);
+void each(const std::filesystem::path& db, std::string_view sql, F&& row) {
+  log_rows::each(db, 2, "study log", sql, std::forward<F>(row));
 }
 
 }  // namespace
