@@ -4,8 +4,10 @@
 #   mturk/  the MTurk requester API: SigV4, credentials, the HTTPS client, the recruiting loop
 #   lab/    the evaluation: runs, report, statistics, replay, charts
 #   live/   the live server: listener, sessions, protocol, router, video, control loop
+#   admin/  the dashboard: token gate, live view, controls, runs, CSV export
 #   cli/    main and one file per subcommand
-# lab/ and live/ never include each other: check_layers fails the build if they do.
+# lab/ and live/ never include each other, and nothing but cli/ includes
+# admin/: check_layers fails the build if they do.
 find_package(nlohmann_json 3 REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
@@ -17,6 +19,7 @@ add_subdirectory(study)
 add_subdirectory(mturk)
 add_subdirectory(lab)
 add_subdirectory(live)
+add_subdirectory(admin)
 add_subdirectory(cli)
 
 # The rooms that must not see each other, checked on every build.
@@ -36,8 +39,9 @@ function(crowddrone_forbid_includes target pattern)
   add_custom_target(${target}_layers DEPENDS ${stamp})
   add_dependencies(${target} ${target}_layers)
 endfunction()
-crowddrone_forbid_includes(crowddrone_lab "server/live/")
-crowddrone_forbid_includes(crowddrone_live "server/lab/")
-crowddrone_forbid_includes(crowddrone_store "server/(live|lab|cli|study)/")
-crowddrone_forbid_includes(crowddrone_study "server/(live|lab|cli)/")
-crowddrone_forbid_includes(crowddrone_mturk "server/(live|lab|cli|study)/")
+crowddrone_forbid_includes(crowddrone_live "server/(lab|admin)/")
+crowddrone_forbid_includes(crowddrone_lab "server/(live|admin)/")
+crowddrone_forbid_includes(crowddrone_store "server/(live|lab|cli|study|admin)/")
+crowddrone_forbid_includes(crowddrone_study "server/(live|lab|cli|admin)/")
+crowddrone_forbid_includes(crowddrone_mturk "server/(live|lab|cli|study|admin)/")
+crowddrone_forbid_includes(crowddrone_admin "server/cli/")

@@ -118,7 +118,7 @@ void Arena::step() {
 
   // The hold rule: the newest decision runs until `hold` has passed.
   executing_.reset();
-  if (current_ && t - current_->t_s < config_.hold_s) executing_ = current_->decision;
+  if (current_ && t - current_->t_s < config_.hold_s && !held_) executing_ = current_->decision;
   Command command;
   if (executing_) {
     command.forward_mps = executing_->linear * config_.max_speed_mps;

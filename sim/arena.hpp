@@ -57,6 +57,11 @@ class Arena final : private agg::DecisionSink, private StepEffects {
 
   void step();
 
+  /// Held: votes are still counted and decisions made and logged, but none
+  /// is executed (the drone hovers where it is) until released.
+  void set_held(bool held) { held_ = held; }
+  bool held() const { return held_; }
+
   double time_s() const { return static_cast<double>(steps_) * config_.dt_s; }
   /// Whether the scenario's rules have ended the run (DBP: the goal).
   bool finished() const { return rules_->finished(scenario_, progress_); }
@@ -100,6 +105,7 @@ class Arena final : private agg::DecisionSink, private StepEffects {
   std::int64_t weights_every_ = 2000;  // steps between weight reports
   double last_touch_s_ = -1e9;
   double event_t_s_ = 0;  // the time of the events the rules emit during a step
+  bool held_ = false;
 };
 
 }  // namespace crowddrone::sim

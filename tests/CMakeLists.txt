@@ -82,6 +82,22 @@ target_compile_definitions(study_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crow
 add_dependencies(study_test crowddrone)
 catch_discover_tests(study_test TEST_PREFIX "study/socket/" PROPERTIES RUN_SERIAL TRUE)
 
+# The dashboard: its API without sockets (admin_unit_test), and over loopback
+# against the real binary (admin_test).
+add_executable(admin_unit_test admin/api_test.cpp)
+target_include_directories(admin_unit_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(admin_unit_test PRIVATE crowddrone::admin SQLite::SQLite3 catch_main
+  crowddrone_warnings)
+target_compile_definitions(admin_unit_test PRIVATE CROWDDRONE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+catch_discover_tests(admin_unit_test TEST_PREFIX "admin/api/")
+add_executable(admin_test admin/admin_socket_test.cpp)
+target_include_directories(admin_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(admin_test PRIVATE SQLite::SQLite3 Boost::system
+  nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
+target_compile_definitions(admin_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
+add_dependencies(admin_test crowddrone)
+catch_discover_tests(admin_test TEST_PREFIX "admin/socket/" PROPERTIES RUN_SERIAL TRUE)
+
 # The SigV4 signer against AWS's test suite, from ../shared (every checkout has it).
 # The client against the test double (fake_mturk, below), the credentials, the recruiting decision.
 add_executable(mturk_test mturk/sigv4_test.cpp mturk/client_test.cpp)

@@ -12,7 +12,7 @@ add_library(crowddrone_cli
 add_library(crowddrone::cli ALIAS crowddrone_cli)
 target_include_directories(crowddrone_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_cli
-  PUBLIC crowddrone::live crowddrone::lab crowddrone::mturk crowddrone::store crowddrone::sim
+  PUBLIC crowddrone::live crowddrone::admin crowddrone::lab crowddrone::mturk crowddrone::store crowddrone::sim
   PRIVATE nlohmann_json::nlohmann_json spdlog::spdlog crowddrone_warnings)
 target_compile_definitions(crowddrone_cli PRIVATE CROWDDRONE_VERSION="${PROJECT_VERSION}"
   CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "server/admin/dashboard.hpp"
 #include "server/cli/cli.hpp"
 #include "server/live/config.hpp"
 #include "server/live/listener.hpp"
@@ -48,13 +49,33 @@ std::vector<std::string> split_sets(const std::string& text) {
   return items;
 }
 
+// The scenarios of the process: loaded once, on first use (the plan's at
+// start; one the dashboard adds to the plan later), kept at stable addresses
+// for as long as the LiveRun that flies them.
+class ScenarioShelf {
+ public:
+  explicit ScenarioShelf(std::filesystem::path config_dir) : dir_(std::move(config_dir)) {}
+  const sim::Scenario& get(const std::string& name) {
+    std::lock_guard lock(mutex_);
+    auto it = by_name_.find(name);
+    if (it == by_name_.end())
+      it = by_name_.emplace(name, &loaded_.emplace_back(sim::find_scenario(name, dir_))).first;
+    return *it->second;
+  }
+
+ private:
+  std::filesystem::path dir_;
+  std::mutex mutex_;
+  std::deque<sim::Scenario> loaded_;  // stable addresses
+  std::map<std::string, const sim::Scenario*> by_name_;
+};
+
 // The lobby flies the plan's runs on the live control loop.
 class LiveRunControl final : public study::RunControl {
  public:
-  LiveRunControl(LiveRun& run, std::map<std::string, const sim::Scenario*> scenarios)
-      : run_(run), scenarios_(std::move(scenarios)) {}
+  LiveRunControl(LiveRun& run, ScenarioShelf& scenarios) : run_(run), scenarios_(scenarios) {}
   std::int64_t begin(const study::PlanRun& r) override {
-    return run_.begin(*scenarios_.at(r.scenario), r.aggregator);
+    return run_.begin(scenarios_.get(r.scenario), r.aggregator);
   }
   void end(const std::string& outcome) override { run_.end(outcome); }
   double elapsed_s() const override { return run_.time_s(); }
@@ -63,7 +84,7 @@ class LiveRunControl final : public study::RunControl {
 
  private:
   LiveRun& run_;
-  std::map<std::string, const sim::Scenario*> scenarios_;
+  ScenarioShelf& scenarios_;
 };
 
 constexpr OptionSpec serve_options[] = {
@@ -146,8 +167,7 @@ int serve_command(std::span<const std::string> args) {
   const bool studying = config.study.enabled;
   if (studying && config.study.plan.empty())
     config.study.plan.push_back({config.run.scenario, config.run.aggregator, 120});
-  std::deque<sim::Scenario> loaded;  // stable addresses
-  std::map<std::string, const sim::Scenario*> scenarios;
+  ScenarioShelf scenarios(cdir);
   std::unique_ptr<Store> store;
   std::vector<std::size_t> order;
   try {
@@ -158,16 +178,14 @@ int serve_command(std::span<const std::string> args) {
       names.clear();
       for (std::size_t i : order) names.push_back(config.study.plan[i].scenario);
     }
-    for (const std::string& name : names)
-      if (!scenarios.contains(name))
-        scenarios[name] = &loaded.emplace_back(sim::find_scenario(name, cdir));
+    for (const std::string& name : names) scenarios.get(name);  // every one loads, or a clear error
     store = std::make_unique<Store>(config.database);
   } catch (const std::exception& e) {
     std::cerr << "crowddrone serve: " << e.what() << "\n";
     return 1;
   }
   const sim::Scenario& scenario =
-      *scenarios.at(studying ? config.study.plan[order.front()].scenario : config.run.scenario);
+      scenarios.get(studying ? config.study.plan[order.front()].scenario : config.run.scenario);
 
   set_log_level(config.server.log_level);
   // Thousands of workers and viewers need as many descriptors: take the hard
@@ -217,6 +235,8 @@ int serve_command(std::span<const std::string> args) {
   // io_context; reset before the listener is destroyed (below).
   std::unique_ptr<mturk::Client> mturk_client;
   std::unique_ptr<mturk::Recruiter> recruiter;
+  std::unique_ptr<Listener> http;
+  std::unique_ptr<admin::Dashboard> dashboard;  // goes before the listener
   Router router(
       static_dir,
       [&] {
@@ -264,6 +284,9 @@ int serve_command(std::span<const std::string> args) {
             {"refused", counters.refused.load()},
             {"accept_errors", counters.accept_errors.load()},
             {"replies_dropped", counters.replies_dropped.load()}};
+        if (dashboard)
+          j["admin"] = {{"dashboards", http->admins()},
+                        {"auth_failures", dashboard->auth_failures()}};
         if (lobby) {
           const study::Lobby::Stats ls = lobby->stats();
           j["study"] = {{"flight", ls.flight}, {"run_index", ls.run_index},
@@ -282,35 +305,6 @@ int serve_command(std::span<const std::string> args) {
       },
       [&] { return protocol::StateEncoder(run.state()->shared).encode(std::nullopt); });
 
-  if (lobby) {
-    router.set_admin(admin_token, [&](std::string_view action, const HttpRequest& req) {
-      HttpResponse r;
-      r.content_type = "application/json";
-      const double now = study::unix_now();
-      if (action == "call") {
-        const int called = lobby->call(now);
-        log().info("admin: call ({} called)", called);
-        r.status = called > 0 ? 200 : 409;
-        r.body = nlohmann::json{{"ok", called > 0},
-                                {"called", called},
-                                {"error", called > 0 ? "" : "nobody is waiting, or a flight is on"}}
-                     .dump();
-      } else if (action == "end") {
-        const nlohmann::json body = nlohmann::json::parse(req.body, nullptr, false);
-        const bool release = body.is_object() && body.value("release_lobby", false);
-        const bool ended = lobby->end_flight(now, release);
-        log().info("admin: end ({})", ended ? "ended" : "no flight");
-        r.status = ended ? 200 : 409;
-        r.body = nlohmann::json{{"ok", ended}, {"error", ended ? "" : "no flight is on"}}.dump();
-      } else {
-        r.status = 404;
-        r.body = nlohmann::json{{"ok", false}, {"error", "unknown admin action"}}.dump();
-      }
-      return r;
-    });
-  }
-
-  std::unique_ptr<Listener> http;
   try {
     http = std::make_unique<Listener>(config, run, frames, router, counters, lobby.get());
     if (opts.has("recruit")) {
@@ -344,6 +338,33 @@ int serve_command(std::span<const std::string> args) {
       log().info("recruit: keeping {} workers waiting (+{}) with HITs on {}",
                  config.study.lobby_target, config.mturk.margin, mturk_client->endpoint().url);
     }
+    // The dashboard: /admin, /api/admin/* and /ws/admin.
+    admin::Sources sources(config, run, *store, lobby.get());
+    sources.workers = [&] { return http->workers(); };
+    sources.kick_member = [&](agg::MemberId m, const std::string& why) {
+      return http->kick(m, why);
+    };
+    sources.ban_name = [&](const std::string& name) {
+      http->ban_name(name);
+      http->kick_name(name, "You have been removed by the operator.");
+    };
+    sources.publish = [&](std::shared_ptr<const std::string> m) {
+      http->publish_admin(std::move(m));
+    };
+    sources.viewers = [&] { return frames.viewers(); };
+    if (recruiter)
+      sources.recruit = [&]() -> std::optional<mturk::Recruiter::Stats> {
+        return recruiter ? std::optional(recruiter->stats()) : std::nullopt;
+      };
+    sources.scenario = [&](const std::string& name) -> const sim::Scenario& {
+      return scenarios.get(name);
+    };
+    sources.static_dir = static_dir;
+    sources.config_dir = cdir;
+    dashboard = std::make_unique<admin::Dashboard>(std::move(sources), admin_token);
+    router.set_admin([&](const HttpRequest& req) { return dashboard->handle(req); });
+    http->set_admin(dashboard.get());
+    dashboard->start();
   } catch (const std::exception& e) {
     std::cerr << "crowddrone serve: " << e.what() << "\n";
     return 1;
@@ -352,13 +373,14 @@ int serve_command(std::span<const std::string> args) {
   if (studying)
     std::cout << "CrowdDrone study: " << config.study.plan.size() << " runs in the plan"
               << (config.run.bots.empty() ? "" : ", bots " + config.run.bots) << ", logging to "
-              << config.database << "\n"
-              << "Admin: POST http://" << host << ":" << http->port()
-              << "/api/admin/call with Authorization: Bearer " << admin_token << "\n";
+              << config.database << "\n";
   else
     std::cout << "CrowdDrone: " << scenario.name << " with " << config.run.aggregator
               << (config.run.bots.empty() ? "" : ", bots " + config.run.bots) << ", logging to "
               << config.database << " (run " << run.run_id() << ")\n";
+  // As Jupyter does: the dashboard's URL with its token, on a line of its own.
+  std::cout << "Admin: http://" << host << ":" << http->port() << "/admin?token=" << admin_token
+            << "\n";
   std::cout << "Open http://" << host << ":" << http->port() << "/ (Ctrl-C stops)\n" << std::flush;
   // The lobby's clock: timeouts, calls, the plan's runs.
   std::jthread ticker;
@@ -376,6 +398,7 @@ int serve_command(std::span<const std::string> args) {
              config.server.bind, http->port(), run.run_id(), config.database, config.server.threads,
              config.server.max_connections);
   http->run(/*handle_signals=*/true);
+  dashboard->stop();
   // The loop's coroutine is suspended in the stopped io_context; the recruiter
   // goes while the io_context still exists (its destruction frees the coroutine).
   recruiter.reset();

@@ -2,6 +2,8 @@
 # viewer.cpp and listener.cpp files), protocol, router, video, the control
 # loop, the configuration and the log.
 add_library(crowddrone_live
+  admin_feed.hpp
+  admin_session.cpp
   config.cpp config.hpp
   counters.hpp
   http_session.cpp

@@ -1,8 +1,10 @@
 // One HTTP connection: reads requests (with limits and a timeout), answers
-// them through the socket-free Router, and hands the stream to a worker or
-// viewer session when the request asks for /ws or /stream.mjpg.
+// them through the socket-free Router, and hands the stream to a worker,
+// dashboard or viewer session when the request asks for /ws, /ws/admin or
+// /stream.mjpg. A response with a stream (a CSV export) goes out chunked.
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/use_awaitable.hpp>
+#include <boost/asio/write.hpp>
 #include <boost/beast/websocket/error.hpp>
 #include <boost/beast/websocket/rfc6455.hpp>
 
@@ -61,13 +63,20 @@ void LogCompletion::operator()(const std::exception_ptr& e) const {
 net::awaitable<void> serve_http(SessionContext& ctx, beast::tcp_stream stream) {
   const ConnectionGuard guard(ctx.counters);
   const Config::Server& cfg = ctx.config.server;
+  const auto timeout = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(cfg.request_timeout_s));
+  std::string address;
+  {
+    boost::system::error_code ec;
+    const auto ep = stream.socket().remote_endpoint(ec);
+    if (!ec) address = ep.address().to_string();
+  }
   beast::flat_buffer buffer;
   for (;;) {
     http::request_parser<http::string_body> parser;
     parser.header_limit(8 * 1024);
     parser.body_limit(static_cast<std::uint64_t>(cfg.max_request_body_bytes));
-    stream.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-        std::chrono::duration<double>(cfg.request_timeout_s)));
+    stream.expires_after(timeout);
     boost::system::error_code ec;
     co_await http::async_read(stream, buffer, parser, net::redirect_error(use_awaitable, ec));
     if (ec) {
@@ -90,21 +99,59 @@ net::awaitable<void> serve_http(SessionContext& ctx, beast::tcp_stream stream) {
       co_await serve_worker(ctx, std::move(stream), std::move(req));
       co_return;
     }
+    if (path == "/ws/admin" && beast::websocket::is_upgrade(req) && ctx.admin != nullptr) {
+      stream.expires_never();
+      co_await serve_admin(ctx, std::move(stream), std::move(req), std::move(address));
+      co_return;
+    }
     if (path == "/stream.mjpg" && req.method() == http::verb::get) {
       co_await serve_viewer(ctx, std::move(stream));
       co_return;
     }
     const HttpResponse r =
         ctx.router.handle({std::string(req.method_string()), std::string(target),
-                           std::string(req[http::field::authorization]), req.body()});
+                           std::string(req[http::field::authorization]), req.body(), address});
+    const bool head = req.method() == http::verb::head;
+    if (r.stream && !head) {
+      // Chunked: one chunk at a time, each under the request's timeout.
+      http::response<http::empty_body> res{static_cast<http::status>(r.status), req.version()};
+      res.set(http::field::server, "crowddrone");
+      res.set(http::field::content_type, r.content_type);
+      for (const auto& [k, v] : r.headers) res.set(k, v);
+      res.keep_alive(req.keep_alive());
+      res.chunked(true);
+      http::response_serializer<http::empty_body> sr{res};
+      stream.expires_after(timeout);
+      co_await http::async_write_header(stream, sr, net::redirect_error(use_awaitable, ec));
+      std::string chunk;
+      bool more = true;
+      while (more && !ec) {
+        chunk.clear();
+        try {
+          more = r.stream(chunk);
+        } catch (const std::exception& e) {
+          log().warn("http: {} failed half way: {}", target, e.what());
+          break;  // closing the connection tells the client the body is cut short
+        }
+        if (chunk.empty()) continue;
+        stream.expires_after(timeout);
+        co_await net::async_write(stream, http::make_chunk(net::buffer(chunk)),
+                                  net::redirect_error(use_awaitable, ec));
+      }
+      if (ec || more) break;
+      co_await net::async_write(stream, http::make_chunk_last(),
+                                net::redirect_error(use_awaitable, ec));
+      if (ec || !res.keep_alive()) break;
+      continue;
+    }
     http::response<http::string_body> res{static_cast<http::status>(r.status), req.version()};
     res.set(http::field::server, "crowddrone");
     res.set(http::field::content_type, r.content_type);
     for (const auto& [k, v] : r.headers) res.set(k, v);
     res.keep_alive(req.keep_alive());
-    if (req.method() != http::verb::head) res.body() = r.body;
+    if (!head) res.body() = r.body;
     res.prepare_payload();
-    if (req.method() == http::verb::head) res.content_length(r.body.size());
+    if (head) res.content_length(r.body.size());
     co_await http::async_write(stream, res, net::redirect_error(use_awaitable, ec));
     if (ec || !res.keep_alive()) break;
   }

@@ -4,6 +4,7 @@
 // pause, never the end of the loop.
 #include "server/live/listener.hpp"
 
+#include <algorithm>
 #include <atomic>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -35,7 +36,8 @@ struct Listener::Impl {
 
   Impl(const Config& c, LiveRun& r, FrameHub& f, const Router& ro, ServerCounters& co,
        study::Lobby* lobby)
-      : config(c), ioc(c.server.threads), acceptor(ioc), ctx{config, r, f, ro, co, lobby, {}} {
+      : config(c), ioc(c.server.threads), acceptor(ioc), ctx{config, r,  f,  ro,     co,
+                                                             lobby,  {}, {}, nullptr} {
     boost::system::error_code ec;
     const auto address = net::ip::make_address(c.server.bind, ec);
     if (ec) throw std::runtime_error("server.bind: bad address '" + c.server.bind + "'");
@@ -134,6 +136,38 @@ Listener::~Listener() { stop(); }
 unsigned short Listener::port() const { return impl_->acceptor.local_endpoint().port(); }
 
 boost::asio::any_io_executor Listener::executor() { return impl_->ioc.get_executor(); }
+
+void Listener::set_admin(AdminFeed* feed) { impl_->ctx.admin = feed; }
+
+void Listener::publish_admin(std::shared_ptr<const std::string> message) {
+  publish_to_admins(impl_->ctx, message);
+}
+
+std::size_t Listener::admins() const {
+  std::lock_guard lock(impl_->ctx.admins.mutex);
+  return static_cast<std::size_t>(std::count_if(impl_->ctx.admins.sessions.begin(),
+                                                impl_->ctx.admins.sessions.end(),
+                                                [](const auto& w) { return !w.expired(); }));
+}
+
+std::vector<WorkerInfo> Listener::workers() const { return worker_infos(impl_->ctx); }
+
+int Listener::kick(agg::MemberId member, const std::string& message) {
+  return close_workers(
+      impl_->ctx, [member](const WorkerInfo& w) { return w.joined && w.member == member; },
+      message);
+}
+
+int Listener::kick_name(const std::string& name, const std::string& message) {
+  return close_workers(
+      impl_->ctx, [&name](const WorkerInfo& w) { return !name.empty() && w.name == name; },
+      message);
+}
+
+void Listener::ban_name(const std::string& name) {
+  std::lock_guard lock(impl_->ctx.workers.mutex);
+  impl_->ctx.workers.banned.insert(name);
+}
 
 void Listener::run(bool handle_signals) {
   Impl& s = *impl_;

@@ -1,10 +1,15 @@
-// The network front end: HTTP, the worker WebSocket at /ws and the MJPEG
-// stream at /stream.mjpg, on one io_context with `server.threads` threads.
+// The network front end: HTTP, the worker WebSocket at /ws, the dashboard's
+// at /ws/admin and the MJPEG stream at /stream.mjpg, on one io_context with
+// `server.threads` threads.
 // All of Boost.Beast lives in server/live/*.cpp behind this plain interface.
 #pragma once
 
 #include <boost/asio/any_io_executor.hpp>
 #include <memory>
+#include <string>
+#include <vector>
+
+#include "server/live/admin_feed.hpp"
 
 #include "server/live/config.hpp"
 #include "server/live/counters.hpp"
@@ -14,6 +19,17 @@
 #include "server/study/lobby.hpp"
 
 namespace crowddrone::server {
+
+/// One open worker WebSocket, as the dashboard's crowd table shows it.
+struct WorkerInfo {
+  bool joined = false;       ///< holds a member now (demo: always; study: while flying)
+  agg::MemberId member = 0;  ///< the member it flies (or flew) as
+  std::string name;          ///< the workerId ("" for an anonymous visitor)
+  std::string assignment;    ///< study: the assignment ("" in the demo)
+  std::string address;       ///< the client's address
+  double connected_s = 0;    ///< how long it has been open
+  double latency_ms = -1;    ///< the last WebSocket ping's round trip (-1: none yet)
+};
 
 class Listener {
  public:
@@ -30,6 +46,22 @@ class Listener {
   /// The io_context's executor, for other coroutines of the process (the
   /// recruiting loop) to run beside the sessions.
   boost::asio::any_io_executor executor();
+  /// The dashboard behind /ws/admin (none: /ws/admin is 404). Set before run().
+  void set_admin(AdminFeed* feed);
+  /// Sends `message` to every authorized dashboard, from any thread. A
+  /// dashboard that falls 64 messages behind is sent a fresh hello instead.
+  void publish_admin(std::shared_ptr<const std::string> message);
+  std::size_t admins() const;  ///< authorized dashboards connected
+  /// Every open worker WebSocket, from any thread.
+  std::vector<WorkerInfo> workers() const;
+  /// Closes the sessions of `member` (or, with a name, of that workerId),
+  /// telling the page why; the demo's kick (a study kicks through its lobby).
+  /// Returns how many were closed.
+  int kick(agg::MemberId member, const std::string& message);
+  int kick_name(const std::string& name, const std::string& message);
+  /// Refuses the workerId `name` from now on (the demo's ban, not persisted).
+  void ban_name(const std::string& name);
+
   /// Serves until stop() or, when `handle_signals`, SIGINT/SIGTERM.
   void run(bool handle_signals);
   void stop();

@@ -255,6 +255,8 @@ void LiveRun::publish() {
   st->scenario = &scenario;
   st->run = flight_->run;
   st->active = !flight_->over;
+  st->held = held_.load(std::memory_order_relaxed);
+  st->aggregator = std::string(arena.aggregator().name());
   const sim::DroneState& d = arena.drone();
   const sim::Progress& p = arena.progress();
   protocol::State& s = st->shared;
@@ -344,6 +346,7 @@ void LiveRun::loop() {
       }
     }
     if (flying && !arena.finished()) {
+      arena.set_held(held_.load(std::memory_order_relaxed));
       flight_->crowd->poll(arena);
       arena.step();
     }

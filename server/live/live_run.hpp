@@ -50,7 +50,9 @@ struct LiveState {
   sim::Progress progress;                   ///< the scenario's state, for the camera
   const sim::Scenario* scenario = nullptr;  ///< the run's (outlives the LiveRun)
   std::int64_t run = 0;                     ///< the run's id; 0 before the first
+  std::string aggregator;                   ///< the run's (its registry name)
   bool active = false;                      ///< a run is on (false: idle between runs)
+  bool held = false;                        ///< the admin holds the drone
   struct Member {
     double weight = 0;
     std::optional<agg::Action> last_vote;
@@ -127,6 +129,10 @@ class LiveRun {
   void end(const std::string& outcome);
   /// The member id `name` has (or will get when it joins): the same in every run.
   agg::MemberId member_of(const std::string& name);
+  /// The admin holds the drone (votes still counted and logged, no decision
+  /// executed) or releases it; it stays held across runs until released.
+  void hold(bool on) { held_.store(on); }
+  bool held() const { return held_.load(); }
   /// Whether the current run's scenario reached its goal.
   bool finished() const { return current() && finished_.load(std::memory_order_relaxed); }
 
@@ -209,6 +215,7 @@ class LiveRun {
   std::atomic<std::int64_t> run_id_{0};
   std::atomic<std::int64_t> loop_run_{0};  // the run the loop flies (or last flew)
   std::atomic<bool> finished_{false};
+  std::atomic<bool> held_{false};
   std::vector<sim::BotKind> bot_kinds_;
 
   mutable std::mutex inputs_mutex_;

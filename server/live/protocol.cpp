@@ -30,6 +30,20 @@ std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool i
   return error("bad_vote", "action must be forward, backward, left or right");
 }
 
+std::variant<AdminAuthMessage, Error> parse_admin_auth(std::string_view payload, bool is_text) {
+  const auto refuse = [] {
+    return error("unauthorized", R"(send {"type":"auth","token":"..."} first)");
+  };
+  if (!is_text) return refuse();
+  const nlohmann::json j = nlohmann::json::parse(payload, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) return refuse();
+  const auto type = j.find("type");
+  if (type == j.end() || !type->is_string() || *type != "auth") return refuse();
+  const auto token = j.find("token");
+  if (token == j.end() || !token->is_string()) return refuse();
+  return AdminAuthMessage{token->get<std::string>()};
+}
+
 Error rate_limited() { return error("rate_limited", "too many votes: they are dropped"); }
 Error not_joined() { return error("not_joined", "this worker is not in the run"); }
 Error not_flying() { return error("not_flying", "votes count only while flying"); }

@@ -54,6 +54,13 @@ struct Error {
 /// message, or the error reply to send back.
 std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool is_text);
 
+/// A dashboard's first message on /ws/admin: {"type":"auth","token":"..."}.
+struct AdminAuthMessage {
+  std::string token;
+};
+/// Parses it; the error reply (bad_json, bad_message: code "unauthorized") otherwise.
+std::variant<AdminAuthMessage, Error> parse_admin_auth(std::string_view payload, bool is_text);
+
 /// The error replies the server sends on its own account.
 Error rate_limited();
 Error not_joined();

@@ -4,8 +4,6 @@
 #include <fstream>
 #include <sstream>
 
-#include "server/study/token.hpp"
-
 namespace crowddrone::server {
 
 namespace {
@@ -129,34 +127,18 @@ Router::Router(std::filesystem::path static_dir, std::function<std::string()> he
       health_(std::move(health_json)),
       state_(std::move(state_json)) {}
 
-void Router::set_admin(std::string token, AdminHandler handler) {
-  admin_token_ = std::move(token);
-  admin_ = std::move(handler);
+void Router::set_admin(AdminHandler handler) { admin_ = std::move(handler); }
+
+bool Router::is_admin_route(std::string_view path) {
+  return path == "/admin" || path == "/admin/" || path == "/admin/index.html" ||
+         path.starts_with("/api/admin/");
 }
 
 HttpResponse Router::handle(const HttpRequest& req) const {
   const std::string_view route = std::string_view(req.target).substr(0, req.target.find('?'));
-  if (route.rfind("/api/admin/", 0) == 0) {
-    HttpResponse r;
-    r.content_type = "application/json";
-    r.headers.emplace_back("Cache-Control", "no-store");
-    constexpr std::string_view bearer = "Bearer ";
-    const std::string_view auth = req.authorization;
-    const bool authorized = !admin_token_.empty() && auth.rfind(bearer, 0) == 0 &&
-                            study::constant_time_equal(auth.substr(bearer.size()), admin_token_);
-    if (!authorized) {
-      r.status = 401;
-      r.body = R"({"ok":false,"error":"the admin token is missing or wrong"})";
-      r.headers.emplace_back("WWW-Authenticate", "Bearer");
-      return r;
-    }
-    if (req.method != "POST") {
-      r.status = 405;
-      r.body = R"({"ok":false,"error":"use POST"})";
-      r.headers.emplace_back("Allow", "POST");
-      return r;
-    }
-    HttpResponse out = admin_(route.substr(11), req);
+  if (is_admin_route(route)) {
+    if (!admin_) return text(404, "not found\n");
+    HttpResponse out = admin_(req);
     out.headers.emplace_back("Cache-Control", "no-store");
     return out;
   }

@@ -3,9 +3,10 @@
 // side (http_session.cpp) only converts to and from Beast.
 //
 // Routes: GET / (worker page), static files from the static directory (never
-// outside it), GET /api/health, GET /api/state, and POST /api/admin/* behind
-// the admin's bearer token (401 without it, compared in constant time). /ws
-// and /stream.mjpg are taken by the socket side (http_session.cpp) before routing.
+// outside it), GET /api/health, GET /api/state; the dashboard's page (/admin)
+// and API (/api/admin/*) go to the admin handler, which checks the token
+// (server/admin/). /ws, /ws/admin and /stream.mjpg are taken by the socket
+// side (http_session.cpp) before routing.
 #pragma once
 
 #include <filesystem>
@@ -23,6 +24,7 @@ struct HttpRequest {
   std::string target;         ///< as sent: path and query
   std::string authorization;  ///< the Authorization header, if any
   std::string body;
+  std::string remote;  ///< the client's address ("" when unknown)
 };
 
 struct HttpResponse {
@@ -30,6 +32,11 @@ struct HttpResponse {
   std::string content_type = "text/plain; charset=utf-8";
   std::string body;
   std::vector<std::pair<std::string, std::string>> headers;
+  /// A body too large to hold (a CSV export): when set, `body` is ignored and
+  /// the socket side sends chunks, calling this for the next one until it
+  /// returns false (after appending the last). It runs on an io thread and may
+  /// throw (the connection is then closed).
+  std::function<bool(std::string& chunk)> stream;
 };
 
 /// The file under `root` that `target` names, or nullopt when it names none
@@ -53,16 +60,17 @@ class Router {
  public:
   Router(std::filesystem::path static_dir, std::function<std::string()> health_json,
          std::function<std::string()> state_json);
-  /// Serves POST /api/admin/<action> with `handler(action, request)` to
-  /// requests bearing `token` (never empty).
-  using AdminHandler = std::function<HttpResponse(std::string_view action, const HttpRequest&)>;
-  void set_admin(std::string token, AdminHandler handler);
+  /// Hands /admin (the page) and /api/admin/* to `handler`, which checks the
+  /// admin's token itself. Without one, those routes are 404.
+  using AdminHandler = std::function<HttpResponse(const HttpRequest&)>;
+  void set_admin(AdminHandler handler);
+  /// Whether `path` (no query) is one the admin handler answers.
+  static bool is_admin_route(std::string_view path);
   HttpResponse handle(const HttpRequest& request) const;
 
  private:
   std::filesystem::path root_;
   std::function<std::string()> health_, state_;
-  std::string admin_token_;
   AdminHandler admin_;
 };
 

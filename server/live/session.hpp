@@ -1,7 +1,8 @@
-// What the listener hands every connection, and the three kinds of session
+// What the listener hands every connection, and the four kinds of session
 // (Boost.Beast, C++20 coroutines on one strand per connection):
 //   http_session.cpp    reads requests; routes them, or hands the stream on
 //   worker_session.cpp  the worker WebSocket (/ws) and the state broadcast
+//   admin_session.cpp   a dashboard's WebSocket (/ws/admin)
 //   viewer.cpp          one MJPEG viewer (/stream.mjpg)
 // Internal to server/live/: only the listener and the sessions include it.
 #pragma once
@@ -11,10 +12,15 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <exception>
+#include <functional>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <vector>
+
+#include "server/live/admin_feed.hpp"
+#include "server/live/listener.hpp"
 
 #include "server/live/config.hpp"
 #include "server/live/counters.hpp"
@@ -30,11 +36,19 @@ namespace beast = boost::beast;
 namespace http = beast::http;
 
 class WorkerSession;
+class AdminSession;
 
-/// Every open worker session, for the state broadcast.
+/// Every open worker session, for the state broadcast; and the demo's bans.
 struct WorkerRegistry {
   std::mutex mutex;
   std::vector<std::weak_ptr<WorkerSession>> sessions;
+  std::set<std::string> banned;  ///< workerIds refused (demo; a study bans in its lobby)
+};
+
+/// Every authorized dashboard, for Listener::publish_admin.
+struct AdminRegistry {
+  std::mutex mutex;
+  std::vector<std::weak_ptr<AdminSession>> sessions;
 };
 
 /// Shared by every session of one server; outlives them all.
@@ -46,6 +60,8 @@ struct SessionContext {
   ServerCounters& counters;
   study::Lobby* lobby;  ///< the study's; null in demo mode
   WorkerRegistry workers;
+  AdminRegistry admins;
+  AdminFeed* admin = nullptr;  ///< the dashboard; null: /ws/admin is 404
 };
 
 using Request = http::request<http::string_body>;
@@ -55,6 +71,16 @@ using Request = http::request<http::string_body>;
 net::awaitable<void> serve_http(SessionContext& ctx, beast::tcp_stream stream);
 /// The WebSocket of one worker, from its upgrade request.
 net::awaitable<void> serve_worker(SessionContext& ctx, beast::tcp_stream stream, Request req);
+/// A dashboard's WebSocket: the token first, then the live view (pushed).
+net::awaitable<void> serve_admin(SessionContext& ctx, beast::tcp_stream stream, Request req,
+                                 std::string address);
+/// The WorkerInfo of every open worker session.
+std::vector<WorkerInfo> worker_infos(SessionContext& ctx);
+/// Closes the worker sessions for which `match` is true, with `message`.
+int close_workers(SessionContext& ctx, const std::function<bool(const WorkerInfo&)>& match,
+                  const std::string& message);
+/// Queues `message` on every dashboard.
+void publish_to_admins(SessionContext& ctx, const std::shared_ptr<const std::string>& message);
 /// One MJPEG viewer.
 net::awaitable<void> serve_viewer(SessionContext& ctx, beast::tcp_stream stream);
 /// Sends every worker the state at server.state_hz (runs forever).

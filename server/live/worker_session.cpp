@@ -55,6 +55,15 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   WorkerSession& operator=(const WorkerSession&) = delete;
 
   agg::MemberId member() const { return member_.load(std::memory_order_relaxed); }
+  /// What the dashboard shows of this session, from any thread.
+  WorkerInfo info() const {
+    std::lock_guard lock(info_mutex_);
+    WorkerInfo w = info_;
+    w.joined = wants_state();
+    w.member = member();
+    w.connected_s = std::chrono::duration<double>(Clock::now() - opened_).count();
+    return w;
+  }
   /// Whether the broadcast sends this worker the state (demo: always; study: while flying).
   bool wants_state() const { return wants_state_.load(std::memory_order_relaxed); }
 
@@ -69,6 +78,24 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   net::awaitable<void> run(Request req) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
+    {
+      boost::system::error_code ec;
+      const auto ep = beast::get_lowest_layer(ws_).socket().remote_endpoint(ec);
+      std::lock_guard lock(info_mutex_);
+      if (!ec) info_.address = ep.address().to_string();
+    }
+    // The round trip of our own pings (payload ping_payload) is the latency
+    // the dashboard shows; the pongs of Beast's keep-alive pings are not ours.
+    ws_.control_callback([this](websocket::frame_type kind, beast::string_view payload) {
+      if (kind != websocket::frame_type::pong || !ping_out_ ||
+          std::string_view(payload.data(), payload.size()) != ping_payload)
+        return;
+      ping_out_ = false;
+      const double ms =
+          std::chrono::duration<double, std::milli>(Clock::now() - ping_sent_).count();
+      std::lock_guard lock(info_mutex_);
+      info_.latency_ms = ms;
+    });
     co_await ws_.async_accept(req, use_awaitable);
     ctx_.counters.ws_sessions.fetch_add(1);
     counted_ = true;
@@ -81,6 +108,20 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
                   LogCompletion{"worker write"});
     if (ctx_.lobby == nullptr) {
       const std::string name = worker_id_from_target(req.target());
+      bool banned = false;
+      {
+        std::lock_guard lock(ctx_.workers.mutex);
+        banned = !name.empty() && ctx_.workers.banned.contains(name);
+      }
+      if (banned) {
+        on_close("banned", "You cannot take part: the operator removed you.");
+        co_await drain();
+        co_return;
+      }
+      {
+        std::lock_guard lock(info_mutex_);
+        info_.name = name;
+      }
       lease_ = ctx_.run.join(name);
       member_ = lease_.member();
       wants_state_ = true;
@@ -129,6 +170,12 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     }
   }
 
+  // From any thread: close this session, telling the page why (the demo's kick).
+  void close_from_outside(std::string code, std::string message) {
+    net::post(ws_.get_executor(), [self = shared_from_this(), c = std::move(code),
+                                   m = std::move(message)] { self->on_close(c, m); });
+  }
+
   // On the strand: the session is closed, telling the page why (the lobby's
   // refusal, or a takeover by another tab).
   void on_close(const std::string& code, const std::string& message) {
@@ -139,6 +186,19 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   }
 
  private:
+  using Clock = std::chrono::steady_clock;
+  static constexpr std::string_view ping_payload = "crowddrone";
+  static constexpr auto ping_every = std::chrono::seconds(5);
+
+  // Reads until the close the writer sends is answered (a refused session).
+  net::awaitable<void> drain() {
+    beast::flat_buffer buffer;
+    boost::system::error_code ec;
+    while (!ec) co_await ws_.async_read(buffer, net::redirect_error(use_awaitable, ec));
+    closed_ = true;
+    signal_.cancel();
+  }
+
   // Study: the page's MTurk parameters and token go to the lobby.
   void admit(std::string_view target) {
     const study::Visit visit{
@@ -153,6 +213,11 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     }
     assignment_ = a.assignment;
     worker_ = a.worker;
+    {
+      std::lock_guard lock(info_mutex_);
+      info_.name = worker_;
+      info_.assignment = assignment_;
+    }
     if (!assignment_.empty())
       log().info("study: {} ({}) connected, {} workers", assignment_, worker_, workers_now());
     protocol::Welcome w;
@@ -233,7 +298,16 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
         break;
       }
       if (!next) {
+        if (Clock::now() >= self->next_ping_) {  // idle and due: measure the round trip
+          self->next_ping_ = Clock::now() + ping_every;
+          self->ping_out_ = true;
+          self->ping_sent_ = Clock::now();
+          co_await self->ws_.async_ping(websocket::ping_data(ping_payload.data()),
+                                        net::redirect_error(use_awaitable, ec));
+          continue;
+        }
         boost::system::error_code wait_ec;
+        self->signal_.expires_at(self->next_ping_);  // woken early by cancel()
         co_await self->signal_.async_wait(net::redirect_error(use_awaitable, wait_ec));
         continue;
       }
@@ -259,6 +333,12 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   std::string assignment_, worker_;       // study
   std::shared_ptr<StudyLink> link_;
   Outbound out_;
+  const Clock::time_point opened_ = Clock::now();
+  Clock::time_point ping_sent_;                                      // strand
+  Clock::time_point next_ping_ = opened_ + std::chrono::seconds(1);  // strand
+  bool ping_out_ = false;                                            // strand
+  mutable std::mutex info_mutex_;
+  WorkerInfo info_;  // name, assignment, address, latency (guarded by info_mutex_)
 };
 
 void StudyLink::phase(const study::PhaseView& view) {
@@ -271,6 +351,36 @@ void StudyLink::close(const std::string& code, const std::string& message) {
   net::post(ex_, [s = session_, code, message] {
     if (auto self = s.lock()) self->on_close(code, message);
   });
+}
+
+std::vector<WorkerInfo> worker_infos(SessionContext& ctx) {
+  std::vector<std::shared_ptr<WorkerSession>> live;
+  {
+    std::lock_guard lock(ctx.workers.mutex);
+    for (const auto& w : ctx.workers.sessions)
+      if (auto s = w.lock()) live.push_back(std::move(s));
+  }
+  std::vector<WorkerInfo> out;
+  out.reserve(live.size());
+  for (const auto& s : live) out.push_back(s->info());
+  return out;
+}
+
+int close_workers(SessionContext& ctx, const std::function<bool(const WorkerInfo&)>& match,
+                  const std::string& message) {
+  std::vector<std::shared_ptr<WorkerSession>> live;
+  {
+    std::lock_guard lock(ctx.workers.mutex);
+    for (const auto& w : ctx.workers.sessions)
+      if (auto s = w.lock()) live.push_back(std::move(s));
+  }
+  int closed = 0;
+  for (const auto& s : live) {
+    if (!match(s->info())) continue;
+    ++closed;
+    s->close_from_outside("kicked", message);
+  }
+  return closed;
 }
 
 net::awaitable<void> serve_worker(SessionContext& ctx, beast::tcp_stream stream, Request req) {

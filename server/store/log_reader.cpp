@@ -52,9 +52,13 @@ std::vector<std::int64_t> list_runs(const std::filesystem::path& db) {
   return ids;
 }
 
-StoredRun load_run(const std::filesystem::path& db, std::int64_t id) {
+sqlite::Connection open_run_log(const std::filesystem::path& db) {
   sqlite::Connection c = open_log(db);
-  StoredRun r;
+  c.busy_timeout(2000);  // a Store checkpointing the WAL at that moment
+  return c;
+}
+
+bool read_run(sqlite::Connection& c, std::int64_t id, StoredRun& r) {
   bool found = false;
   each(c,
        "SELECT id, scenario, aggregator, params, mode, IFNULL(outcome, ''), seed, "
@@ -70,40 +74,59 @@ StoredRun load_run(const std::filesystem::path& db, std::int64_t id) {
          r.seed = s.int64(6);
          r.duration_s = s.real(7);
        });
-  if (!found) throw StoreError(c.file() + ": no run " + std::to_string(id));
-  each(c, "SELECT t, worker, action FROM votes WHERE run = ? AND accepted ORDER BY rowid", id,
+  return found;
+}
+
+void read_run_rows(sqlite::Connection& c, std::int64_t id, RunCursor& cursor, StoredRun& r) {
+  // From the start: the (run, t) indexes; after a cursor: the rowid range
+  // (the unary + keeps SQLite off the index, which would rescan the run).
+  const auto rows = [&](std::string_view columns, std::string_view table, std::int64_t& last,
+                        std::string_view filter, auto&& row) {
+    std::string sql = "SELECT rowid, " + std::string(columns) + " FROM " + std::string(table);
+    sql += last == 0 ? " WHERE run = ?" : " WHERE +run = ? AND rowid > " + std::to_string(last);
+    sql += std::string(filter) + " ORDER BY rowid";
+    each(c, sql, id, [&](const sqlite::Statement& s) {
+      last = s.int64(0);
+      row(s);
+    });
+  };
+  rows("t, worker, action", "votes", cursor.votes, " AND accepted",
        [&](const sqlite::Statement& s) {
-         r.log.votes.push_back({s.real(0), static_cast<agg::MemberId>(s.int64(1)),
-                                agg::parse_action(s.text(2)).value_or(agg::Action::forward)});
+         r.log.votes.push_back({s.real(1), static_cast<agg::MemberId>(s.int64(2)),
+                                agg::parse_action(s.text(3)).value_or(agg::Action::forward)});
        });
-  each(c, "SELECT t, linear, angular FROM decisions WHERE run = ? ORDER BY rowid", id,
-       [&](const sqlite::Statement& s) {
-         r.log.decisions.push_back({s.real(0), {s.integer(1), s.integer(2)}});
-       });
-  each(c,
-       "SELECT t, x, y, z, yaw, vx, vy, vz, yaw_rate, linear, angular, executing "
-       "FROM trajectory WHERE run = ? ORDER BY rowid",
-       id, [&](const sqlite::Statement& s) {
+  rows("t, linear, angular", "decisions", cursor.decisions, "", [&](const sqlite::Statement& s) {
+    r.log.decisions.push_back({s.real(1), {s.integer(2), s.integer(3)}});
+  });
+  rows("t, x, y, z, yaw, vx, vy, vz, yaw_rate, linear, angular, executing", "trajectory",
+       cursor.trajectory, "", [&](const sqlite::Statement& s) {
          sim::Sample x;
-         x.t_s = s.real(0);
-         x.position_m = {s.real(1), s.real(2), s.real(3)};
-         x.yaw_rad = s.real(4);
-         x.velocity_mps = {s.real(5), s.real(6), s.real(7)};
-         x.yaw_rate_rps = s.real(8);
-         x.executed = {s.integer(9), s.integer(10)};
-         x.executing = s.integer(11) != 0;
+         x.t_s = s.real(1);
+         x.position_m = {s.real(2), s.real(3), s.real(4)};
+         x.yaw_rad = s.real(5);
+         x.velocity_mps = {s.real(6), s.real(7), s.real(8)};
+         x.yaw_rate_rps = s.real(9);
+         x.executed = {s.integer(10), s.integer(11)};
+         x.executing = s.integer(12) != 0;
          r.log.samples.push_back(x);
        });
-  each(c, "SELECT t, kind, idx, data FROM events WHERE run = ? ORDER BY rowid", id,
-       [&](const sqlite::Statement& s) {
-         const std::string name = s.text(1);
-         const std::optional<sim::EventKind> kind = event_kind(name);
-         if (!kind) {
-           ++r.skipped_events[name];  // never guessed: replay would fly it as something else
-           return;
-         }
-         r.log.events.push_back({s.real(0), *kind, s.integer(2), s.text(3)});
-       });
+  rows("t, kind, idx, data", "events", cursor.events, "", [&](const sqlite::Statement& s) {
+    const std::string name = s.text(2);
+    const std::optional<sim::EventKind> kind = event_kind(name);
+    if (!kind) {
+      ++r.skipped_events[name];  // never guessed: replay would fly it as something else
+      return;
+    }
+    r.log.events.push_back({s.real(1), *kind, s.integer(3), s.text(4)});
+  });
+}
+
+StoredRun load_run(const std::filesystem::path& db, std::int64_t id) {
+  sqlite::Connection c = open_log(db);
+  StoredRun r;
+  if (!read_run(c, id, r)) throw StoreError(c.file() + ": no run " + std::to_string(id));
+  RunCursor from_start;
+  read_run_rows(c, id, from_start, r);
   if (r.duration_s < 0) r.duration_s = r.log.samples.empty() ? 0 : r.log.samples.back().t_s;
   return r;
 }

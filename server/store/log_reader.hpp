@@ -35,4 +35,19 @@ std::vector<std::int64_t> list_runs(const std::filesystem::path& db);
 /// when it does not exist).
 StoredRun load_run(const std::filesystem::path& db, std::int64_t id);
 
+/// Where a reading of a run stopped: the last rowid read from each table.
+struct RunCursor {
+  std::int64_t votes = 0, decisions = 0, trajectory = 0, events = 0;
+};
+
+/// A read-only connection on a log (for reading a run as it is written).
+/// Throws StoreError when the file does not exist.
+sqlite::Connection open_run_log(const std::filesystem::path& db);
+/// Fills the run row's fields of `into` (not its log); false when there is no such run.
+bool read_run(sqlite::Connection& c, std::int64_t id, StoredRun& into);
+/// Appends to `into.log` the run's rows committed after `cursor` and moves
+/// the cursor past them: called again, it reads only what is new (the
+/// dashboard follows the run being flown this way). Throws StoreError.
+void read_run_rows(sqlite::Connection& c, std::int64_t id, RunCursor& cursor, StoredRun& into);
+
 }  // namespace crowddrone::server

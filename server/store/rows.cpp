@@ -133,6 +133,20 @@ void Ban::bind(sqlite::Statement& s) const {
   s.bind(3, reason);
 }
 
+void AdminAction::bind(sqlite::Statement& s) const {
+  s.bind(1, at);
+  s.bind(2, action);
+  if (run > 0) {
+    s.bind(3, run);
+    s.bind(4, run_t);
+  } else {
+    s.bind(3, std::nullopt);
+    s.bind(4, std::nullopt);
+  }
+  s.bind(5, data_json);
+  s.bind(6, address);
+}
+
 void HitPosted::bind(sqlite::Statement& s) const {
   s.bind(1, hit);
   s.bind(2, hit_type);

@@ -315,11 +315,25 @@ struct PaymentSettled {
   void bind(sqlite::Statement& s) const;
 };
 
+/// A control an operator used on the dashboard (issue 12, schema version 4).
+struct AdminAction {
+  double at = 0;  ///< unix seconds
+  std::string action;
+  std::int64_t run = 0;  ///< the run flown then; 0: none (NULL)
+  double run_t = 0;      ///< its run time then
+  std::string data_json;
+  std::string address;
+
+  static constexpr std::string_view sql =
+      "INSERT INTO admin_actions (at, action, run, run_t, data, address) VALUES (?,?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
 /// Every kind the store queues (or writes at once with Store::write_now). The
 /// writer prepares one statement per alternative, in this order, and binds a
 /// row with std::visit.
 using Row = std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event,
                          RunEnd, AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban, HitPosted,
-                         HitExpired, MturkCall, PaymentRequested, PaymentSettled>;
+                         HitExpired, MturkCall, PaymentRequested, PaymentSettled, AdminAction>;
 
 }  // namespace crowddrone::server::rows

@@ -218,6 +218,19 @@ CREATE TABLE payments (
 CREATE INDEX mturk_calls_at ON mturk_calls (at);
 CREATE INDEX payments_assignment ON payments (assignment);
 )sql",
+    // 3 -> 4: the admin dashboard (issue 12): every control an operator used.
+    R"sql(
+CREATE TABLE admin_actions (
+  id      INTEGER PRIMARY KEY,
+  at      REAL NOT NULL,              -- unix seconds
+  action  TEXT NOT NULL,              -- call, start, next, end, aggregator, hold, kick, ban, plan
+  run     INTEGER,                    -- the run being flown then (NULL: none)
+  run_t   REAL,                       -- its run time then
+  data    TEXT NOT NULL,              -- JSON: what was asked and what it did
+  address TEXT NOT NULL               -- the dashboard's client address
+);
+CREATE INDEX admin_actions_at ON admin_actions (at);
+)sql",
 };
 
 // One migration per version step, no more, no fewer.

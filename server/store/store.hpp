@@ -49,7 +49,7 @@
 namespace crowddrone::server {
 
 /// The schema version this program writes (PRAGMA user_version).
-inline constexpr int schema_version = 3;
+inline constexpr int schema_version = 4;
 
 struct RunInfo {
   std::string scenario;

@@ -82,10 +82,12 @@ Lobby::Lobby(Settings settings, std::string secret, Store* store, RunControl& ru
       store_(store),
       runs_(runs),
       bots_(bots),
-      order_(order.empty() ? plan_order(settings_.plan.size(), false, 0) : std::move(order)) {
-  if (order_.size() != settings_.plan.size())
-    throw std::invalid_argument("the plan's order names " + std::to_string(order_.size()) +
+      plan_(settings_.plan) {
+  if (order.empty()) return;
+  if (order.size() != settings_.plan.size())
+    throw std::invalid_argument("the plan's order names " + std::to_string(order.size()) +
                                 " runs; the plan has " + std::to_string(settings_.plan.size()));
+  for (std::size_t i = 0; i < order.size(); ++i) plan_[i] = settings_.plan.at(order[i]);
 }
 
 void Lobby::restore(const std::vector<StoredAssignment>& assignments,
@@ -262,7 +264,7 @@ void Lobby::voted(const std::string& assignment) {
 
 int Lobby::call(double now) {
   std::lock_guard lock(mutex_);
-  if (flight_ != Flight::idle || settings_.plan.empty()) return 0;
+  if (flight_ != Flight::idle || plan_.empty()) return 0;
   if (count(Phase::lobby) == 0 && bots_ == 0) return 0;
   const int called = call_lobby(now);
   if (called == 0) start_flight(now);  // bots only: they are always ready
@@ -297,10 +299,82 @@ bool Lobby::kick(const std::string& assignment, const std::string& reason, doubl
   return it != entries_.end() && move(it->second, Trigger::kick, now, "kick: " + reason);
 }
 
+bool Lobby::start_now(double now) {
+  std::lock_guard lock(mutex_);
+  if (flight_ != Flight::calling) return false;
+  start_flight(now);
+  return true;
+}
+
+bool Lobby::next_run(double now) {
+  std::lock_guard lock(mutex_);
+  if (flight_ != Flight::flying) return false;
+  plan_[run_index_].duration_s = runs_.elapsed_s();  // what it flew
+  if (++run_index_ < plan_.size())
+    begin_run(now);
+  else
+    finish_flight(now, true);
+  return true;
+}
+
+std::int64_t Lobby::switch_aggregator(const std::string& aggregator, double now) {
+  std::lock_guard lock(mutex_);
+  if (flight_ != Flight::flying) {
+    if (!plan_.empty()) plan_.front().aggregator = aggregator;
+    return 0;
+  }
+  PlanRun& current = plan_[run_index_];
+  const double elapsed = runs_.elapsed_s();
+  PlanRun rest{current.scenario, aggregator, std::max(1.0, current.duration_s - elapsed)};
+  current.duration_s = elapsed;
+  plan_.insert(plan_.begin() + static_cast<std::ptrdiff_t>(run_index_) + 1, std::move(rest));
+  ++run_index_;
+  begin_run(now);
+  return run_;
+}
+
+bool Lobby::set_plan(std::vector<PlanRun> rest) {
+  std::lock_guard lock(mutex_);
+  if (flight_ == Flight::flying) {
+    plan_.resize(run_index_ + 1);
+    plan_.insert(plan_.end(), std::make_move_iterator(rest.begin()),
+                 std::make_move_iterator(rest.end()));
+    return true;
+  }
+  if (rest.empty()) return false;
+  plan_ = std::move(rest);
+  return true;
+}
+
+Lobby::PlanView Lobby::plan() const {
+  std::lock_guard lock(mutex_);
+  return {plan_, flight_ == Flight::flying ? static_cast<int>(run_index_) : -1};
+}
+
+std::vector<Lobby::AssignmentView> Lobby::assignments(double now) const {
+  std::lock_guard lock(mutex_);
+  std::vector<AssignmentView> out;
+  out.reserve(entries_.size());
+  for (const auto& [key, e] : entries_) {
+    if (e.phase == Phase::preview) continue;
+    out.push_back({e.assignment, e.worker, e.reason, e.phase, e.since, e.first_seen, e.votes,
+                   cents(earned(e, now)), runs_.member_of(e.worker)});
+  }
+  std::sort(out.begin(), out.end(), [](const AssignmentView& a, const AssignmentView& b) {
+    return a.first_seen < b.first_seen;
+  });
+  return out;
+}
+
 void Lobby::ban(const std::string& worker, const std::string& reason, double now) {
   std::lock_guard lock(mutex_);
   banned_.insert(worker);
   if (store_ != nullptr) store_->append(rows::Ban{worker, now, reason});
+  // Whatever the worker has open now ends too.
+  if (auto it = by_worker_.find(worker); it != by_worker_.end())
+    for (const std::string& assignment : it->second)
+      if (auto e = entries_.find(assignment); e != entries_.end() && !is_terminal(e->second.phase))
+        move(e->second, Trigger::kick, now, "ban: " + reason);
 }
 
 void Lobby::tick(double now) {
@@ -338,16 +412,16 @@ void Lobby::tick(double now) {
   }
   if (flight_ == Flight::calling && now >= call_deadline_) start_flight(now);
   if (flight_ == Flight::flying) {
-    const PlanRun& r = settings_.plan[order_[run_index_]];
+    const PlanRun& r = plan_[run_index_];
     if (runs_.elapsed_s() >= r.duration_s || runs_.finished()) {
       ++run_index_;
-      if (run_index_ < order_.size())
+      if (run_index_ < plan_.size())
         begin_run(now);
       else
         finish_flight(now, true);
     }
   }
-  if (settings_.auto_call && flight_ == Flight::idle && !settings_.plan.empty() &&
+  if (settings_.auto_call && flight_ == Flight::idle && !plan_.empty() &&
       count(Phase::lobby) + bots_ >= settings_.min_crowd && count(Phase::lobby) > 0)
     call_lobby(now);
   if (now - last_refresh_ >= 1) {  // the pages' clocks and counts
@@ -405,7 +479,7 @@ void Lobby::start_flight(double now) {
 }
 
 void Lobby::begin_run(double now) {
-  run_ = runs_.begin(settings_.plan[order_[run_index_]]);
+  run_ = runs_.begin(plan_[run_index_]);
   for (auto& [key, e] : entries_) {
     if (e.phase == Phase::flying || (e.phase == Phase::called && e.ready)) {
       // Flying already (logged in this run too), or confirmed since the last run began.
@@ -493,9 +567,9 @@ PhaseView Lobby::view(const Entry& e, double now) const {
   if (e.phase == Phase::called)
     v.respond_within_s = std::max(0.0, std::round((e.call_deadline - now) * 10) / 10);
   if (flight_ == Flight::flying && (e.phase == Phase::flying || e.phase == Phase::called)) {
-    const PlanRun& r = settings_.plan[order_[run_index_]];
-    v.run = PhaseView::Run{static_cast<int>(run_index_), static_cast<int>(order_.size()),
-                           r.scenario, r.aggregator,
+    const PlanRun& r = plan_[run_index_];
+    v.run = PhaseView::Run{static_cast<int>(run_index_), static_cast<int>(plan_.size()), r.scenario,
+                           r.aggregator,
                            std::max(0.0, std::round((r.duration_s - runs_.elapsed_s()) * 10) / 10)};
   }
   v.exit = e.exit;
@@ -519,7 +593,7 @@ Lobby::Stats Lobby::stats() const {
   for (const auto& [key, e] : entries_) ++s.phases[std::string(to_string(e.phase))];
   s.flight = flight_ == Flight::idle ? "idle" : flight_ == Flight::calling ? "calling" : "flying";
   s.run_index = flight_ == Flight::flying ? static_cast<int>(run_index_) : -1;
-  s.runs = static_cast<int>(order_.size());
+  s.runs = static_cast<int>(plan_.size());
   s.run = run_;
   s.bots = bots_;
   return s;

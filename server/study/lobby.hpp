@@ -127,6 +127,39 @@ class Lobby {
   bool end_flight(double now, bool release_lobby);
   /// The admin removes a worker.
   bool kick(const std::string& assignment, const std::string& reason, double now);
+  /// The admin starts the flight now, not at the call's deadline: those who
+  /// confirmed fly. False when no call is on.
+  bool start_now(double now);
+  /// Ends the current run and starts the plan's next (after the last, the
+  /// flight ends). False when no flight is on.
+  bool next_run(double now);
+  /// During a flight: ends the current run and starts one of the same
+  /// scenario with `aggregator` for the rest of the run's time (so each run
+  /// keeps one aggregator), and returns its id. Otherwise the first run of the
+  /// next flight takes `aggregator`, and it returns 0. The caller checks the name.
+  std::int64_t switch_aggregator(const std::string& aggregator, double now);
+  /// Replaces the runs not flown yet: during a flight those after the current
+  /// one, otherwise the whole plan (then `rest` must not be empty: false).
+  bool set_plan(std::vector<PlanRun> rest);
+
+  /// The plan in flying order; `current` is the run being flown (-1: none).
+  struct PlanView {
+    std::vector<PlanRun> runs;
+    int current = -1;
+  };
+  PlanView plan() const;
+  /// One assignment as the dashboard's crowd table shows it.
+  struct AssignmentView {
+    std::string assignment, worker, reason;
+    Phase phase = Phase::preview;
+    double since = 0, first_seen = 0;  ///< unix seconds
+    std::int64_t votes = 0;
+    double earned_usd = 0;     ///< owed so far, by the pay rules (the page's figure)
+    agg::MemberId member = 0;  ///< the member id it flies as
+  };
+  /// Every assignment but previews, by arrival.
+  std::vector<AssignmentView> assignments(double now) const;
+  /// Refuses `worker` from now on (logged); their open assignments end as kicked.
   void ban(const std::string& worker, const std::string& reason, double now);
 
   /// Logs that everyone present was seen now (the server stops): their
@@ -189,7 +222,7 @@ class Lobby {
   Store* store_;
   RunControl& runs_;
   const int bots_;
-  std::vector<std::size_t> order_;
+  std::vector<PlanRun> plan_;  // in flying order; the admin edits what is not flown yet
 
   mutable std::mutex mutex_;
   std::unordered_map<std::string, Entry> entries_;  // by assignment

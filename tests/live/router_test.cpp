@@ -68,36 +68,36 @@ TEST_CASE("the worker is named by the page's workerId, or is anonymous", "[http]
   CHECK(query_param("/?a=" + std::string(300, 'x'), "a") == "");
 }
 
-TEST_CASE("admin routes need the bearer token and POST", "[http]") {
+TEST_CASE("the dashboard's routes go to the admin handler, and only those", "[http]") {
   Router router(
       ".", [] { return std::string("{}"); }, [] { return std::string("{}"); });
-  int calls = 0;
-  router.set_admin("0123456789abcdef0123", [&](std::string_view action, const HttpRequest&) {
-    ++calls;
-    HttpResponse r;
-    r.body = std::string(action);
-    return r;
-  });
-  auto req = [](std::string method, std::string auth) {
+  auto req = [](std::string method, std::string target) {
     HttpRequest r;
     r.method = std::move(method);
-    r.target = "/api/admin/call?x=1";
-    r.authorization = std::move(auth);
+    r.target = std::move(target);
     return r;
   };
-  CHECK(router.handle(req("POST", "")).status == 401);
-  CHECK(router.handle(req("POST", "Bearer 0123456789abcdef012")).status == 401);    // a prefix
-  CHECK(router.handle(req("POST", "Bearer 0123456789abcdef01234")).status == 401);  // longer
-  CHECK(router.handle(req("POST", "Basic 0123456789abcdef0123")).status == 401);
-  CHECK(router.handle(req("POST", "0123456789abcdef0123")).status == 401);
-  CHECK(calls == 0);
-  CHECK(router.handle(req("GET", "Bearer 0123456789abcdef0123")).status == 405);
-  const HttpResponse ok = router.handle(req("POST", "Bearer 0123456789abcdef0123"));
-  CHECK(ok.status == 200);
-  CHECK(ok.body == "call");
-  CHECK(calls == 1);
-  // No admin set: every admin route is 401, whatever the header.
-  const Router bare(
-      ".", [] { return std::string("{}"); }, [] { return std::string("{}"); });
-  CHECK(bare.handle(req("POST", "Bearer ")).status == 401);
+  // No handler: 404, never the static file that might be there.
+  CHECK(router.handle(req("POST", "/api/admin/call")).status == 404);
+  CHECK(router.handle(req("GET", "/admin?token=x")).status == 404);
+  std::vector<std::string> seen;
+  router.set_admin([&](const HttpRequest& r) {
+    seen.push_back(r.method + " " + r.target);
+    HttpResponse out;
+    out.status = 418;
+    return out;
+  });
+  for (const char* target : {"/admin", "/admin?token=x", "/admin/", "/admin/index.html",
+                             "/api/admin/call", "/api/admin/export?run=1&table=votes"})
+    CHECK(router.handle(req("GET", target)).status == 418);
+  CHECK(router.handle(req("POST", "/api/admin/x")).status == 418);
+  REQUIRE(seen.size() == 7);
+  CHECK(seen[1] == "GET /admin?token=x");
+  // Not the dashboard's: the page's assets, and names that only start alike.
+  CHECK(!Router::is_admin_route("/admin/admin.js"));
+  CHECK(!Router::is_admin_route("/administrator"));
+  CHECK(!Router::is_admin_route("/api/adminx"));
+  CHECK(Router::is_admin_route("/api/admin/runs"));
+  CHECK(router.handle(req("GET", "/administrator")).status == 404);
+  CHECK(seen.size() == 7);
 }

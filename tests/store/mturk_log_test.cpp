@@ -124,8 +124,7 @@ TEST_CASE("a version 2 database with a study opens, migrates to version 3 and ke
     store.append(rows::MturkCall{2000, sandbox, "CreateHIT", "{}", 200, "", "", "{}", 1, 0.2});
     REQUIRE(store.flush());
   }
-  CHECK(scalar(file, "PRAGMA user_version") == 3);
-  CHECK(schema_version == 3);
+  CHECK(scalar(file, "PRAGMA user_version") == schema_version);
   // Every old row is still there.
   CHECK(scalar(file, "SELECT COUNT(*) FROM runs WHERE id = 1 AND scenario = 'figure-of-eight'") ==
         1);

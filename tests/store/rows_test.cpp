@@ -153,4 +153,5 @@ TEST_CASE("each row kind's SQL prepares against the schema and binds", "[store][
   CHECK(check(rows::MturkCall{}) == 10);
   CHECK(check(rows::PaymentRequested{}) == 8);
   CHECK(check(rows::PaymentSettled{}) == 4);
+  CHECK(check(rows::AdminAction{}) == 6);
 }

@@ -334,3 +334,80 @@ TEST_CASE("lobby: automatic call once min_crowd are waiting", "[study]") {
   CHECK(a->last() == Phase::called);
   CHECK(b->last() == Phase::called);
 }
+
+TEST_CASE(
+    "lobby: the admin starts the flight early, skips a run, switches the aggregator, edits "
+    "the plan, bans",
+    "[study][admin]") {
+  Runs runs;
+  Lobby lobby(two_runs(), "secret-secret-secret", nullptr, runs, 0);
+  auto a = std::make_shared<Recorder>();
+  auto b = std::make_shared<Recorder>();
+  REQUIRE(lobby.attach(visit("W1", "A1"), a, 100).ok);
+  REQUIRE(lobby.attach(visit("W2", "A2"), b, 101).ok);
+  CHECK_FALSE(lobby.start_now(102));  // no call yet
+  CHECK_FALSE(lobby.next_run(102));
+  // Between flights the switch names the next flight's first run.
+  CHECK(lobby.switch_aggregator("leader", 102) == 0);
+  CHECK(lobby.plan().runs.front().aggregator == "leader");
+  CHECK(lobby.plan().current == -1);
+
+  REQUIRE(lobby.call(103) == 2);
+  REQUIRE(lobby.ready("A1", 104));
+  CHECK(runs.begun.empty());      // A2 has not confirmed; the deadline is 10 s away
+  REQUIRE(lobby.start_now(105));  // the admin does not wait
+  REQUIRE(runs.begun.size() == 1);
+  CHECK(runs.begun[0].aggregator == "leader");
+  CHECK(a->last() == Phase::flying);
+  CHECK(b->last() == Phase::lobby);  // not confirmed: back to wait, paid
+  CHECK(lobby.plan().current == 0);
+
+  // The switch: the run ends, the next has the same scenario, the new
+  // aggregator and the rest of the time; the plan records both.
+  runs.t = 12;
+  const std::int64_t switched = lobby.switch_aggregator("mob", 117);
+  CHECK(switched == 2);
+  REQUIRE(runs.begun.size() == 2);
+  CHECK(runs.begun[1].aggregator == "mob");
+  CHECK(runs.begun[1].scenario == "figure-of-eight");
+  Lobby::PlanView p = lobby.plan();
+  REQUIRE(p.runs.size() == 3);
+  CHECK(p.current == 1);
+  CHECK(p.runs[0].duration_s == Approx(12));
+  CHECK(p.runs[1].duration_s == Approx(18));  // 30 - 12
+  CHECK(p.runs[2].aggregator == "borda");
+  CHECK(a->last() == Phase::flying);  // the flyer flies on, in the new run
+
+  // The plan's rest is replaced; an empty plan is refused only between flights.
+  REQUIRE(lobby.set_plan({{"dynamic-blocked-path", "majority", 20}}));
+  p = lobby.plan();
+  REQUIRE(p.runs.size() == 3);
+  CHECK(p.runs[2].scenario == "dynamic-blocked-path");
+  runs.t = 5;
+  REQUIRE(lobby.next_run(120));
+  REQUIRE(runs.begun.size() == 3);
+  CHECK(runs.begun[2].aggregator == "majority");
+  CHECK(lobby.plan().runs[1].duration_s == Approx(5));  // what it flew
+
+  // The crowd as the dashboard lists it: by arrival, with phase and pay.
+  const std::vector<Lobby::AssignmentView> crowd = lobby.assignments(121);
+  REQUIRE(crowd.size() == 2);
+  CHECK(crowd[0].assignment == "A1");
+  CHECK(crowd[0].phase == Phase::flying);
+  CHECK(crowd[0].member == runs.member_of("W1"));
+  CHECK(crowd[1].phase == Phase::called);  // every later run's start calls those waiting
+  CHECK(crowd[1].earned_usd > 0);          // waiting is paid
+
+  // A ban ends what the worker has open, and refuses them later.
+  lobby.ban("W2", "trolling", 122);
+  CHECK(b->last() == Phase::dropped);
+  CHECK(b->views.back().exit == ExitStatus::kicked);
+  lobby.ban("W3", "seen elsewhere", 122);  // never seen here: refused when they come
+  auto c = std::make_shared<Recorder>();
+  REQUIRE(lobby.attach(visit("W3", "A3"), c, 123).ok);
+  CHECK(c->last() == Phase::blocked);
+  REQUIRE(lobby.next_run(124));  // the last run: the flight ends
+  CHECK(a->last() == Phase::done);
+  CHECK(lobby.plan().current == -1);
+  CHECK_FALSE(lobby.set_plan({}));
+}

@@ -128,6 +128,30 @@ inline std::string post(unsigned short port, const std::string& target, const st
   return raw_http(port, req + "\r\n" + body);
 }
 
+/// One request parsed by Beast (so a chunked body arrives whole), with
+/// `Authorization: Bearer token` when given.
+inline http::response<http::string_body> fetch(unsigned short port, http::verb method,
+                                               const std::string& target,
+                                               const std::string& token = {},
+                                               const std::string& body = {}) {
+  net::io_context ioc;
+  beast::tcp_stream s(ioc);
+  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
+  http::request<http::string_body> req{method, target, 11};
+  req.set(http::field::host, "127.0.0.1");
+  if (!token.empty()) req.set(http::field::authorization, "Bearer " + token);
+  if (method == http::verb::post) req.set(http::field::content_type, "application/json");
+  req.body() = body;
+  req.prepare_payload();
+  s.expires_after(10s);
+  http::write(s, req);
+  beast::flat_buffer buffer;
+  http::response_parser<http::string_body> parser;
+  parser.body_limit(64 * 1024 * 1024);
+  http::read(s, buffer, parser);
+  return parser.release();
+}
+
 /// The body of an HTTP response.
 inline std::string body_of(const std::string& response) {
   const auto at = response.find("\r\n\r\n");

@@ -1,0 +1,628 @@
+#include "server/admin/dashboard.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <unordered_map>
+
+#include "server/admin/export.hpp"
+#include "server/live/log.hpp"
+#include "server/study/phases.hpp"
+
+namespace crowddrone::server::admin {
+
+using nlohmann::json;
+
+namespace {
+
+constexpr std::string_view api_prefix = "/api/admin/";
+
+double steady_s() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+double round_to(double x, double step) { return std::round(x / step) * step; }
+
+HttpResponse json_response(int status, const json& body) {
+  HttpResponse r;
+  r.status = status;
+  r.content_type = "application/json";
+  r.body = body.dump();
+  return r;
+}
+
+HttpResponse failure(int status, const std::string& error) {
+  return json_response(status, {{"ok", false}, {"error", error}});
+}
+
+std::string read_file(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) return {};
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::optional<std::int64_t> parse_int(std::string_view text) {
+  std::int64_t v = 0;
+  const auto r = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (r.ec != std::errc() || r.ptr != text.data() + text.size()) return std::nullopt;
+  return v;
+}
+
+json rect_of(const sim::Box& b) {
+  return {{"x0", b.centre.x - b.size.x / 2},
+          {"y0", b.centre.y - b.size.y / 2},
+          {"x1", b.centre.x + b.size.x / 2},
+          {"y1", b.centre.y + b.size.y / 2}};
+}
+
+// A string field of a control's body: nullopt when absent or not a string.
+std::optional<std::string> text_field(const json& body, const char* key) {
+  const auto it = body.find(key);
+  if (it == body.end() || !it->is_string()) return std::nullopt;
+  return it->get<std::string>();
+}
+
+constexpr std::string_view controls[] = {"call", "start", "next", "end", "aggregator",
+                                         "hold", "kick",  "ban",  "plan"};
+constexpr std::string_view reads[] = {"overview", "runs", "run", "export"};
+
+}  // namespace
+
+Dashboard::Dashboard(Sources sources, std::string token, Gate::Limits limits)
+    : src_(std::move(sources)),
+      gate_(std::move(token), limits),
+      catalog_(src_.config.database, src_.config_dir),
+      bots_(src_.config.run.bots.empty()
+                ? 0
+                : static_cast<int>(sim::parse_crowd(src_.config.run.bots).size())) {}
+
+Dashboard::~Dashboard() { stop(); }
+
+void Dashboard::start() {
+  clock_ = std::jthread([this](const std::stop_token& stop) {
+    while (!stop.stop_requested()) {
+      try {
+        tick();
+      } catch (const std::exception& e) {
+        log().warn("admin: the live view failed: {}", e.what());
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    }
+  });
+}
+
+void Dashboard::stop() {
+  if (!clock_.joinable()) return;
+  clock_.request_stop();
+  clock_.join();
+}
+
+AdminAuth Dashboard::authorize(std::string_view token, const std::string& address) {
+  const AdminAuth a = gate_.check(token, address, steady_s());
+  if (a != AdminAuth::ok) log().warn("admin: a wrong token from {} (WebSocket)", address);
+  return a;
+}
+
+// ---------------------------------------------------------------- live view
+
+void Dashboard::follow(const LiveState& st) {
+  if (st.run != following_) {
+    following_ = st.run;
+    rows_ = {};
+    cursor_ = {};
+    votes_sent_ = decisions_sent_ = samples_sent_ = 0;
+    scenario_sent_ = false;
+    last_vote_.clear();
+    metrics_ = nullptr;
+    metrics_at_ = -1;
+  }
+  if (following_ <= 0) return;
+  const std::size_t before = rows_.log.votes.size();
+  try {
+    if (!log_) log_.emplace(open_run_log(src_.config.database));
+    read_run_rows(*log_, following_, cursor_, rows_);
+    log_error_.clear();
+  } catch (const StoreError& e) {
+    log_.reset();  // opened again at the next tick
+    log_error_ = e.what();
+  }
+  for (std::size_t i = before; i < rows_.log.votes.size(); ++i)
+    last_vote_[rows_.log.votes[i].member] = rows_.log.votes[i];
+  const double t = st.shared.t_s;
+  if (st.scenario != nullptr && (metrics_at_ < 0 || t - metrics_at_ >= 1)) {
+    metrics_ = metrics_json(
+        sim::compute_metrics(*st.scenario, src_.config.run.arena.hold_s, t, rows_.log));
+    metrics_at_ = t;
+  }
+}
+
+json Dashboard::crowd_json(const LiveState& st, const std::vector<WorkerInfo>& infos) {
+  const double t_now = st.shared.t_s;
+  std::unordered_map<agg::MemberId, int> recent;
+  const auto& votes = rows_.log.votes;
+  for (auto it = votes.rbegin(); it != votes.rend() && it->t_s >= t_now - window_s; ++it)
+    ++recent[it->member];
+  const double span_min = std::max(1.0, std::min(window_s, t_now)) / 60.0;
+  const auto member_fields = [&](json& r, agg::MemberId id) {
+    r["member"] = id;
+    const auto n = recent.find(id);
+    r["votes_per_min"] = round_to((n == recent.end() ? 0 : n->second) / span_min, 0.1);
+    const auto last = last_vote_.find(id);
+    r["last_vote"] =
+        last == last_vote_.end()
+            ? json(nullptr)
+            : json{{"t", last->second.t_s}, {"action", agg::to_string(last->second.action)}};
+    const auto m = st.members.find(id);
+    r["weight"] = m == st.members.end() ? json(nullptr) : json(round_to(m->second.weight, 0.001));
+    r["leader"] = st.shared.leader == id;
+  };
+  std::vector<json> rows;
+  const auto connection = [](json& r, const WorkerInfo* w) {
+    r["latency_ms"] =
+        w != nullptr && w->latency_ms >= 0 ? json(round_to(w->latency_ms, 0.01)) : json(nullptr);
+    r["connected_s"] = w != nullptr ? json(std::floor(w->connected_s)) : json(nullptr);
+  };
+  if (src_.lobby != nullptr) {
+    std::unordered_map<std::string, const WorkerInfo*> by_assignment;
+    for (const WorkerInfo& w : infos) by_assignment[w.assignment] = &w;
+    for (const study::Lobby::AssignmentView& a : src_.lobby->assignments(study::unix_now())) {
+      json r{{"name", a.worker},
+             {"assignment", a.assignment},
+             {"kind", "human"},
+             {"phase", study::to_string(a.phase)},
+             {"pay_usd", a.earned_usd}};
+      member_fields(r, a.member);
+      const auto w = by_assignment.find(a.assignment);
+      connection(r, w == by_assignment.end() ? nullptr : w->second);
+      rows.push_back(std::move(r));
+    }
+  } else {
+    for (const WorkerInfo& w : infos) {
+      if (!w.joined) continue;
+      json r{{"name", w.name.empty() ? "anonymous-" + std::to_string(w.member) : w.name},
+             {"assignment", ""},
+             {"kind", "human"},
+             {"phase", "flying"},
+             {"pay_usd", nullptr}};
+      member_fields(r, w.member);
+      connection(r, &w);
+      rows.push_back(std::move(r));
+    }
+  }
+  for (int i = 0; i < bots_; ++i) {
+    json r{{"name", "bot-" + std::to_string(i)},
+           {"assignment", ""},
+           {"kind", "bot"},
+           {"phase", st.active ? "flying" : "lobby"},
+           {"pay_usd", nullptr}};
+    member_fields(r, static_cast<agg::MemberId>(i));
+    connection(r, nullptr);
+    rows.push_back(std::move(r));
+  }
+  if (rows.size() > max_crowd_rows) {  // the most active, flyers first
+    std::partial_sort(rows.begin(), rows.begin() + max_crowd_rows, rows.end(),
+                      [](const json& a, const json& b) {
+                        const bool fa = a["phase"] == "flying", fb = b["phase"] == "flying";
+                        if (fa != fb) return fa;
+                        return a["votes_per_min"].get<double>() > b["votes_per_min"].get<double>();
+                      });
+    rows.resize(max_crowd_rows);
+  }
+  return rows;
+}
+
+json Dashboard::lobby_json() const {
+  if (src_.lobby == nullptr) return nullptr;
+  const study::Lobby::Stats s = src_.lobby->stats();
+  const study::Lobby::PlanView p = src_.lobby->plan();
+  json plan = json::array();
+  for (std::size_t i = 0; i < p.runs.size(); ++i) {
+    const int k = static_cast<int>(i);
+    plan.push_back({{"scenario", p.runs[i].scenario},
+                    {"aggregator", p.runs[i].aggregator},
+                    {"duration_s", p.runs[i].duration_s},
+                    {"state", p.current < 0 || k > p.current ? "next"
+                              : k == p.current               ? "flying"
+                                                             : "flown"}});
+  }
+  return {{"flight", s.flight},
+          {"phases", s.phases},
+          {"target", src_.config.study.lobby_target},
+          {"run_index", s.run_index},
+          {"runs", s.runs},
+          {"bots", s.bots},
+          {"plan", plan}};
+}
+
+json Dashboard::live_json(const LiveState& st, bool whole) {
+  const protocol::State& s = st.shared;
+  json run{{"id", st.run},
+           {"scenario", s.scenario},
+           {"aggregator", st.aggregator},
+           {"active", st.active},
+           {"held", st.held},
+           {"t_s", round_to(s.t_s, 0.01)},
+           {"duration_s", nullptr},
+           {"index", nullptr},
+           {"of", nullptr},
+           {"progress",
+            {{"rings_passed", s.rings_passed},
+             {"rings", st.scenario != nullptr ? st.scenario->path.size() : 0},
+             {"next_ring", s.next_ring ? json(*s.next_ring) : json(nullptr)},
+             {"distance_m", round_to(s.distance_m, 0.01)},
+             {"walls", s.walls},
+             {"collisions", s.collisions},
+             {"finished", s.finished}}},
+           {"metrics", metrics_}};
+  if (src_.lobby != nullptr) {
+    const study::Lobby::PlanView p = src_.lobby->plan();
+    if (p.current >= 0 && static_cast<std::size_t>(p.current) < p.runs.size()) {
+      run["duration_s"] = p.runs[static_cast<std::size_t>(p.current)].duration_s;
+      run["index"] = p.current;
+      run["of"] = p.runs.size();
+    }
+  }
+  json j{{"type", "live"}, {"seq", seq_}, {"run", std::move(run)}};
+  if (st.scenario != nullptr && (whole || !scenario_sent_))
+    j["scenario"] = scenario_json(*st.scenario);
+  j["drone"] = {{"x", s.position_m.x},
+                {"y", s.position_m.y},
+                {"z", s.position_m.z},
+                {"yaw", s.yaw_rad},
+                {"executing", s.executing ? json{{"linear", s.executing->linear},
+                                                 {"angular", s.executing->angular}}
+                                          : json(nullptr)}};
+  json walls = json::array();
+  for (const sim::Box& b : st.progress.walls) walls.push_back(rect_of(b));
+  j["walls"] = std::move(walls);
+  static const sim::RunLog nothing;
+  const sim::RunLog& log =
+      st.run == following_ ? rows_.log : nothing;  // hello before the next tick
+  json trail = json::array();
+  for (std::size_t i = whole ? 0 : samples_sent_; i < log.samples.size(); ++i)
+    if (i % trail_stride == 0)
+      trail.push_back(
+          {log.samples[i].t_s, log.samples[i].position_m.x, log.samples[i].position_m.y});
+  j["trail"] = std::move(trail);
+  // The timeline: what is new, or (hello) the whole window.
+  const double from_t = s.t_s - window_s;
+  std::size_t v0 = votes_sent_, d0 = decisions_sent_;
+  if (whole) {
+    v0 = static_cast<std::size_t>(
+        std::partition_point(log.votes.begin(), log.votes.end(),
+                             [&](const sim::VoteRecord& v) { return v.t_s < from_t; }) -
+        log.votes.begin());
+    d0 = static_cast<std::size_t>(
+        std::partition_point(log.decisions.begin(), log.decisions.end(),
+                             [&](const sim::DecisionRecord& d) { return d.t_s < from_t; }) -
+        log.decisions.begin());
+  }
+  json votes = json::array();
+  for (std::size_t i = v0; i < log.votes.size(); ++i)
+    votes.push_back({log.votes[i].t_s, log.votes[i].member, agg::to_string(log.votes[i].action)});
+  j["votes"] = std::move(votes);
+  json decisions = json::array();
+  for (std::size_t i = d0; i < log.decisions.size(); ++i)
+    decisions.push_back({log.decisions[i].t_s, log.decisions[i].decision.linear,
+                         log.decisions[i].decision.angular});
+  j["decisions"] = std::move(decisions);
+  j["leader"] = s.leader ? json(*s.leader) : json(nullptr);
+  const std::vector<WorkerInfo> infos = src_.workers ? src_.workers() : std::vector<WorkerInfo>{};
+  j["crowd"] = crowd_json(st, infos);
+  j["lobby"] = lobby_json();
+  j["recruit"] = nullptr;
+  if (src_.recruit)
+    if (const std::optional<mturk::Recruiter::Stats> r = src_.recruit()) {
+      const auto& phases = j["lobby"].is_object() ? j["lobby"]["phases"] : json::object();
+      const int waiting = phases.value("lobby", 0) + phases.value("called", 0);
+      j["recruit"] = {{"target", src_.config.study.lobby_target},
+                      {"lobby", waiting},
+                      {"hits_open", r->hits_open},
+                      {"hits_posted", r->hits_posted},
+                      {"assignments_posted", r->assignments_posted},
+                      {"committed_usd", r->committed_usd},
+                      {"budget_usd", src_.config.mturk.budget_usd},
+                      {"last_error", r->last_error}};
+    }
+  const LiveRun::Stats rs = src_.run.stats();
+  j["health"] = {{"workers", infos.size()},
+                 {"viewers", src_.viewers ? src_.viewers() : 0},
+                 {"votes_accepted", rs.votes_accepted},
+                 {"votes_rejected", rs.votes_rejected},
+                 {"latency_p99_us", rs.latency_p99_us},
+                 {"log_error", log_error_}};
+  if (!whole) {
+    samples_sent_ = log.samples.size();
+    votes_sent_ = log.votes.size();
+    decisions_sent_ = log.decisions.size();
+    scenario_sent_ = true;
+  }
+  return j;
+}
+
+std::shared_ptr<const std::string> Dashboard::tick() {
+  const std::shared_ptr<const LiveState> st = src_.run.state();
+  std::shared_ptr<const std::string> message;
+  {
+    std::lock_guard lock(mutex_);
+    follow(*st);
+    ++seq_;
+    message = std::make_shared<const std::string>(live_json(*st, false).dump());
+  }
+  if (src_.publish) src_.publish(message);
+  return message;
+}
+
+std::shared_ptr<const std::string> Dashboard::hello() {
+  const std::shared_ptr<const LiveState> st = src_.run.state();
+  std::lock_guard lock(mutex_);  // what the last tick read: the next tick sends what is newer
+  json aggregators = json::array();
+  for (const std::string_view a : agg::aggregator_names()) aggregators.push_back(a);
+  json j{{"type", "hello"},
+         {"seq", seq_},
+         {"mode", src_.lobby != nullptr ? "study" : "demo"},
+         {"window_s", window_s},
+         {"aggregators", aggregators},
+         {"scenarios", sim::scenario_names(src_.config_dir)},
+         {"live", live_json(*st, true)}};
+  return std::make_shared<const std::string>(j.dump());
+}
+
+// ---------------------------------------------------------------- HTTP
+
+HttpResponse Dashboard::handle(const HttpRequest& req) {
+  const std::string_view route = std::string_view(req.target).substr(0, req.target.find('?'));
+  if (!route.starts_with(api_prefix)) return page(req);
+  const std::optional<std::string_view> token = Gate::bearer(req.authorization);
+  const double now = steady_s();
+  const AdminAuth auth = gate_.check(token.value_or(std::string_view{}), req.remote, now);
+  if (auth == AdminAuth::limited) {
+    HttpResponse r = failure(429, "too many wrong tokens from this address: try again later");
+    r.headers.emplace_back(
+        "Retry-After",
+        std::to_string(static_cast<int>(std::ceil(gate_.retry_after_s(req.remote, now)))));
+    return r;
+  }
+  if (auth == AdminAuth::wrong) {
+    log().warn("admin: {} {} from {}: {} token", req.method, route, req.remote,
+               token ? "a wrong" : "no");
+    HttpResponse r = failure(401, "the admin token is missing or wrong");
+    r.headers.emplace_back("WWW-Authenticate", "Bearer");
+    return r;
+  }
+  return api(req, route.substr(api_prefix.size()));
+}
+
+HttpResponse Dashboard::page(const HttpRequest& req) {
+  if (req.method != "GET" && req.method != "HEAD") {
+    HttpResponse r = failure(405, "use GET");
+    r.headers.emplace_back("Allow", "GET, HEAD");
+    return r;
+  }
+  // The page itself holds no data, but it is served only with the token in
+  // the URL (the start-up line prints it); without, a login page (401).
+  const std::string token = query_param(req.target, "token", 256);
+  AdminAuth auth = AdminAuth::wrong;
+  if (!token.empty()) auth = gate_.check(token, req.remote, steady_s());
+  HttpResponse r;
+  r.content_type = "text/html; charset=utf-8";
+  r.headers.emplace_back("Referrer-Policy", "no-referrer");  // the token stays here
+  if (auth == AdminAuth::ok) {
+    r.body = read_file(src_.static_dir / "admin" / "index.html");
+    if (r.body.empty()) return failure(500, "static/admin/index.html is missing");
+    return r;
+  }
+  if (!token.empty()) log().warn("admin: /admin with a wrong token from {}", req.remote);
+  r.status = auth == AdminAuth::limited ? 429 : 401;
+  r.body = read_file(src_.static_dir / "admin" / "login.html");
+  if (r.body.empty())
+    r.body =
+        "<!doctype html><title>CrowdDrone admin</title><p>Open the admin URL the server "
+        "printed.</p>";
+  return r;
+}
+
+HttpResponse Dashboard::api(const HttpRequest& req, std::string_view name) {
+  const bool is_control =
+      std::find(std::begin(controls), std::end(controls), name) != std::end(controls);
+  const bool is_read = std::find(std::begin(reads), std::end(reads), name) != std::end(reads);
+  if (!is_control && !is_read) return failure(404, "no admin endpoint '" + std::string(name) + "'");
+  const std::string want = is_control ? "POST" : "GET";
+  if (req.method != want && !(is_read && req.method == "HEAD")) {
+    HttpResponse r = failure(405, "use " + want);
+    r.headers.emplace_back("Allow", is_control ? "POST" : "GET, HEAD");
+    return r;
+  }
+  if (is_control) {
+    const json body = req.body.empty() ? json::object() : json::parse(req.body, nullptr, false);
+    if (!body.is_object()) return failure(400, "the body must be a JSON object");
+    const std::shared_ptr<const LiveState> before = src_.run.state();  // the run it was asked in
+    const double run_t = src_.run.time_s();
+    const Control c = control(name, body);
+    log_action(name, body, c, *before, run_t, req.remote);
+    return json_response(c.status, c.body);
+  }
+  try {
+    if (name == "overview") {
+      HttpResponse r;
+      r.content_type = "application/json";
+      r.body = *hello();
+      return r;
+    }
+    if (name == "runs") return json_response(200, catalog_.list());
+    const std::optional<std::int64_t> run =
+        parse_int(query_param(req.target, name == "run" ? "id" : "run", 20));
+    if (!run || *run <= 0)
+      return failure(400,
+                     "give the run's id: ?" + std::string(name == "run" ? "id" : "run") + "=N");
+    if (name == "run") {
+      if (!catalog_.has(*run)) return failure(404, "no run " + std::to_string(*run));
+      return json_response(200, catalog_.detail(*run));
+    }
+    const std::string table = query_param(req.target, "table", 32);
+    HttpResponse r;
+    r.content_type = "text/csv; charset=utf-8";
+    r.stream = csv_export(src_.config.database, *run, table);
+    r.headers.emplace_back(
+        "Content-Disposition",
+        "attachment; filename=\"run-" + std::to_string(*run) + "-" + table + ".csv\"");
+    return r;
+  } catch (const ExportError& e) {
+    return failure(e.status, e.what());
+  } catch (const std::exception& e) {
+    log().error("admin: {}: {}", req.target, e.what());
+    return failure(500, e.what());
+  }
+}
+
+std::optional<std::string> Dashboard::check_plan_run(const json& run, study::PlanRun& out) {
+  if (!run.is_object()) return "each run is an object {scenario, aggregator, duration_s}";
+  const std::optional<std::string> scenario = text_field(run, "scenario");
+  const std::optional<std::string> aggregator = text_field(run, "aggregator");
+  const auto duration = run.find("duration_s");
+  if (!scenario || !aggregator || duration == run.end() || !duration->is_number())
+    return "each run needs scenario, aggregator (strings) and duration_s (a number)";
+  const double d = duration->get<double>();
+  if (!(d > 0 && d <= 86400)) return "duration_s must be in (0, 86400]";
+  const auto names = agg::aggregator_names();
+  if (std::find(names.begin(), names.end(), *aggregator) == names.end())
+    return "no aggregator '" + *aggregator + "'";
+  try {
+    src_.scenario(*scenario);
+  } catch (const std::exception& e) {
+    return "no scenario '" + *scenario + "': " + e.what();
+  }
+  out = {*scenario, *aggregator, d};
+  return std::nullopt;
+}
+
+Dashboard::Control Dashboard::control(std::string_view action, const json& body) {
+  const double now = study::unix_now();
+  study::Lobby* lobby = src_.lobby;
+  const std::shared_ptr<const LiveState> st = src_.run.state();
+  const auto ok = [](json extra = json::object()) {
+    extra["ok"] = true;
+    return Control{200, std::move(extra)};
+  };
+  const auto refuse = [](int status, std::string error) {
+    return Control{status, {{"ok", false}, {"error", std::move(error)}}};
+  };
+  if (action == "call") {
+    if (lobby == nullptr) return refuse(409, "the demo has no lobby: everyone flies at once");
+    const int called = lobby->call(now);
+    return called > 0 ? ok({{"called", called}})
+                      : refuse(409, "nobody is waiting, or a flight is already on");
+  }
+  if (action == "start" || action == "next") {
+    if (lobby != nullptr) {
+      if (action == "start")
+        return lobby->start_now(now) ? ok() : refuse(409, "no call is on: call the lobby first");
+      return lobby->next_run(now) ? ok({{"run", src_.run.run_id()}})
+                                  : refuse(409, "no flight is on");
+    }
+    study::PlanRun r{st->scenario->name, st->aggregator, 0};
+    if (auto s = text_field(body, "scenario")) r.scenario = *s;
+    if (auto a = text_field(body, "aggregator")) r.aggregator = *a;
+    json check = {{"scenario", r.scenario}, {"aggregator", r.aggregator}, {"duration_s", 1}};
+    if (auto e = check_plan_run(check, r)) return refuse(400, *e);
+    return ok({{"run", src_.run.begin(src_.scenario(r.scenario), r.aggregator)}});
+  }
+  if (action == "end") {
+    if (lobby != nullptr) {
+      const bool release = body.contains("release_lobby") && body["release_lobby"].is_boolean() &&
+                           body["release_lobby"].get<bool>();
+      return lobby->end_flight(now, release) ? ok() : refuse(409, "no flight is on");
+    }
+    if (!st->active) return refuse(409, "no run is on");
+    src_.run.end("ended");
+    return ok();
+  }
+  if (action == "aggregator") {
+    const std::optional<std::string> name = text_field(body, "name");
+    const auto names = agg::aggregator_names();
+    if (!name || std::find(names.begin(), names.end(), *name) == names.end()) {
+      std::string all;
+      for (const std::string_view n : names) all += (all.empty() ? "" : ", ") + std::string(n);
+      return refuse(400, "name must be one of " + all);
+    }
+    if (lobby != nullptr) {
+      const std::int64_t run = lobby->switch_aggregator(*name, now);
+      return ok({{"run", run > 0 ? json(run) : json(nullptr)}, {"next_flight", run == 0}});
+    }
+    return ok({{"run", src_.run.begin(*st->scenario, *name)}});
+  }
+  if (action == "hold") {
+    const auto on = body.find("on");
+    if (on == body.end() || !on->is_boolean()) return refuse(400, "on must be true or false");
+    src_.run.hold(on->get<bool>());
+    return ok({{"held", on->get<bool>()}});
+  }
+  if (action == "kick" || action == "ban") {
+    const std::optional<std::string> reason = text_field(body, "reason");
+    if (!reason || reason->empty() || reason->size() > 200)
+      return refuse(400, "give a reason (1 to 200 characters)");
+    if (action == "ban") {
+      const std::optional<std::string> worker = text_field(body, "worker");
+      if (!worker || worker->empty() || worker->size() > 64)
+        return refuse(400, "worker must be a workerId");
+      if (lobby != nullptr)
+        lobby->ban(*worker, *reason, now);
+      else if (src_.ban_name)
+        src_.ban_name(*worker);
+      return ok({{"worker", *worker}});
+    }
+    std::optional<std::string> assignment = text_field(body, "assignment");
+    const auto member = body.find("member");
+    const bool by_member = member != body.end() && member->is_number_integer();
+    if (!assignment && !by_member) return refuse(400, "give member (a number) or assignment");
+    if (by_member && member->get<std::int64_t>() < bots_)
+      return refuse(409, "a simulated member cannot be kicked");
+    if (lobby != nullptr) {
+      if (!assignment) {
+        const auto id = member->get<agg::MemberId>();
+        for (const study::Lobby::AssignmentView& a : lobby->assignments(now))
+          if (a.member == id && !study::is_terminal(a.phase)) assignment = a.assignment;
+      }
+      if (!assignment || !lobby->kick(*assignment, *reason, now))
+        return refuse(404, "no such worker in the study (or already gone)");
+      return ok({{"assignment", *assignment}});
+    }
+    if (!by_member || !src_.kick_member) return refuse(400, "give member (a number)");
+    const int closed =
+        src_.kick_member(member->get<agg::MemberId>(), "You have been removed: " + *reason);
+    return closed > 0 ? ok({{"closed", closed}}) : refuse(404, "no such member is connected");
+  }
+  // plan
+  if (lobby == nullptr) return refuse(409, "the demo has no plan");
+  const auto runs = body.find("runs");
+  if (runs == body.end() || !runs->is_array() || runs->size() > 100)
+    return refuse(400, "runs must be a list of at most 100 runs");
+  std::vector<study::PlanRun> rest;
+  for (const json& r : *runs) {
+    study::PlanRun p;
+    if (auto e = check_plan_run(r, p)) return refuse(400, *e);
+    rest.push_back(std::move(p));
+  }
+  if (!lobby->set_plan(rest)) return refuse(409, "the plan cannot be empty between flights");
+  return ok({{"runs", rest.size()}});
+}
+
+void Dashboard::log_action(std::string_view action, const json& asked, const Control& answer,
+                           const LiveState& st, double run_t, const std::string& address) {
+  const json data{{"asked", asked}, {"answer", answer.body}};
+  const std::int64_t run = st.active ? st.run : 0;
+  src_.store.append(
+      rows::AdminAction{study::unix_now(), std::string(action), run, run_t, data.dump(), address});
+  if (run > 0)
+    src_.store.append(rows::Event{run, run_t, "admin_" + std::string(action), 0, data.dump()});
+  if (answer.status == 200)
+    log().info("admin: {} {} from {}", action, asked.dump(), address);
+  else
+    log().info("admin: {} refused ({}) from {}", action, answer.body.value("error", ""), address);
+}
+
+}  // namespace crowddrone::server::admin

@@ -1,0 +1,113 @@
+#include "server/admin/export.hpp"
+
+#include <sqlite3.h>
+
+#include <array>
+#include <charconv>
+#include <memory>
+
+#include "server/store/sqlite.hpp"
+
+namespace crowddrone::server::admin {
+
+namespace {
+
+struct Table {
+  std::string_view name;
+  std::string_view sql;  // one parameter: the run
+};
+
+// Columns as stored (run time t in seconds; the schema is in the README).
+constexpr std::array<Table, 5> tables{{
+    {"votes", "SELECT t, worker, action, accepted, reason FROM votes WHERE run = ? ORDER BY rowid"},
+    {"decisions", "SELECT t, linear, angular FROM decisions WHERE run = ? ORDER BY rowid"},
+    {"trajectory",
+     "SELECT t, x, y, z, yaw, vx, vy, vz, yaw_rate, linear, angular, executing FROM trajectory "
+     "WHERE run = ? ORDER BY rowid"},
+    {"events", "SELECT t, kind, idx, data FROM events WHERE run = ? ORDER BY rowid"},
+    {"workers",
+     "SELECT worker, name, kind, joined_t, left_t FROM workers WHERE run = ? ORDER BY worker"},
+}};
+
+constexpr std::array<std::string_view, 5> names{"votes", "decisions", "trajectory", "events",
+                                                "workers"};
+
+void append_value(std::string& out, const sqlite::Statement& s, int column) {
+  switch (sqlite3_column_type(s.get(), column)) {
+    case SQLITE_NULL: return;
+    case SQLITE_INTEGER: out += std::to_string(s.int64(column)); return;
+    case SQLITE_FLOAT: {
+      char buf[32];
+      const auto r = std::to_chars(buf, buf + sizeof buf, s.real(column));  // shortest round trip
+      out.append(buf, r.ptr);
+      return;
+    }
+    default: append_csv_field(out, s.text(column));
+  }
+}
+
+}  // namespace
+
+std::span<const std::string_view> export_tables() { return names; }
+
+void append_csv_field(std::string& out, std::string_view field) {
+  if (field.find_first_of(",\"\r\n") == std::string_view::npos) {
+    out += field;
+    return;
+  }
+  out += '"';
+  for (const char c : field) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  out += '"';
+}
+
+std::function<bool(std::string&)> csv_export(const std::filesystem::path& db, std::int64_t run,
+                                             std::string_view table, int chunk_rows) {
+  const Table* t = nullptr;
+  for (const Table& x : tables)
+    if (x.name == table) t = &x;
+  if (t == nullptr)
+    throw ExportError(400, "table must be one of votes, decisions, trajectory, events, workers");
+  std::error_code ec;
+  if (!std::filesystem::exists(db, ec)) throw ExportError(404, "no database yet");
+  struct Cursor {
+    sqlite::Connection c;
+    sqlite::Statement s;
+    bool header = true;
+  };
+  sqlite::Connection c = sqlite::Connection::open(db, SQLITE_OPEN_READONLY);
+  c.busy_timeout(2000);
+  {
+    sqlite::Statement exists = c.prepare("SELECT 1 FROM runs WHERE id = ?");
+    exists.bind(1, run);
+    if (!exists.step()) throw ExportError(404, "no run " + std::to_string(run));
+  }
+  sqlite::Statement s = c.prepare(t->sql);
+  s.bind(1, run);
+  auto cursor = std::make_shared<Cursor>(Cursor{std::move(c), std::move(s)});
+  return [cursor, chunk_rows](std::string& out) {
+    sqlite::Statement& st = cursor->s;
+    const int columns = sqlite3_column_count(st.get());
+    if (cursor->header) {
+      cursor->header = false;
+      for (int i = 0; i < columns; ++i) {
+        if (i > 0) out += ',';
+        append_csv_field(out, sqlite3_column_name(st.get(), i));
+      }
+      out += "\r\n";
+    }
+    for (int n = 0; n < chunk_rows; ++n) {
+      if (!st.step()) return false;
+      for (int i = 0; i < columns; ++i) {
+        if (i > 0) out += ',';
+        append_value(out, st, i);
+      }
+      out += "\r\n";
+    }
+    return true;
+  };
+}
+
+}  // namespace crowddrone::server::admin

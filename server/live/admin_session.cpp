@@ -1,0 +1,141 @@
+// A dashboard's WebSocket (/ws/admin). A browser cannot put a bearer header
+// on a WebSocket, so the token is the first message, within 5 s; a wrong one
+// is answered with an error and closed (1008), and counted against the
+// address like the HTTP API's. Then the dashboard (AdminFeed) says hello and
+// Listener::publish_admin pushes its live messages, about 4 a second, through
+// a bounded queue: a dashboard that falls behind is sent a fresh hello
+// instead of the backlog. What the page sends after the token is ignored
+// (controls go through POST /api/admin/*, with the bearer header).
+#include <boost/asio/redirect_error.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/use_awaitable.hpp>
+#include <boost/beast/websocket.hpp>
+#include <deque>
+
+#include "server/live/log.hpp"
+#include "server/live/protocol.hpp"
+#include "server/live/session.hpp"
+
+namespace crowddrone::server {
+
+namespace websocket = beast::websocket;
+using net::use_awaitable;
+
+class AdminSession : public std::enable_shared_from_this<AdminSession> {
+ public:
+  static constexpr std::size_t max_queued = 64;
+  static constexpr auto auth_within = std::chrono::seconds(5);
+
+  AdminSession(SessionContext& ctx, beast::tcp_stream stream, std::string address)
+      : ws_(std::move(stream)),
+        signal_(ws_.get_executor()),
+        ctx_(ctx),
+        address_(std::move(address)) {
+    signal_.expires_at(net::steady_timer::time_point::max());
+  }
+
+  // From any thread.
+  void push(std::shared_ptr<const std::string> message) {
+    net::post(ws_.get_executor(), [self = shared_from_this(), m = std::move(message)]() mutable {
+      if (self->closed_) return;
+      if (self->queue_.size() >= max_queued) {  // behind: start it over
+        self->queue_.clear();
+        m = self->ctx_.admin->hello();
+      }
+      self->queue_.push_back(std::move(m));
+      self->signal_.cancel();
+    });
+  }
+
+  net::awaitable<void> run(Request req) {
+    ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
+    beast::get_lowest_layer(ws_).expires_after(auth_within);
+    co_await ws_.async_accept(req, use_awaitable);
+    beast::flat_buffer buffer;
+    boost::system::error_code ec;
+    co_await ws_.async_read(buffer, net::redirect_error(use_awaitable, ec));
+    if (ec) {
+      log().info("admin: {} sent no token ({})", address_, ec.message());
+      co_return;
+    }
+    const auto parsed =
+        protocol::parse_admin_auth(beast::buffers_to_string(buffer.data()), ws_.got_text());
+    AdminAuth auth = AdminAuth::wrong;
+    if (const auto* m = std::get_if<protocol::AdminAuthMessage>(&parsed))
+      auth = ctx_.admin->authorize(m->token, address_);
+    if (auth != AdminAuth::ok) {
+      const protocol::Error e =
+          auth == AdminAuth::limited
+              ? protocol::Error{"too_many_attempts", "too many wrong tokens: try again later"}
+              : protocol::Error{"unauthorized", "the admin token is missing or wrong"};
+      ws_.text(true);
+      co_await ws_.async_write(net::buffer(protocol::encode(e)),
+                               net::redirect_error(use_awaitable, ec));
+      if (!ec)
+        co_await ws_.async_close(websocket::close_reason(websocket::close_code::policy_error),
+                                 net::redirect_error(use_awaitable, ec));
+      co_return;
+    }
+    beast::get_lowest_layer(ws_).expires_never();
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    log().info("admin: a dashboard connected from {}", address_);
+    queue_.push_back(ctx_.admin->hello());
+    {
+      std::lock_guard lock(ctx_.admins.mutex);
+      std::erase_if(ctx_.admins.sessions, [](const auto& w) { return w.expired(); });
+      ctx_.admins.sessions.push_back(weak_from_this());
+    }
+    net::co_spawn(ws_.get_executor(), write_loop(shared_from_this()), LogCompletion{"admin write"});
+    for (;;) {
+      buffer.clear();
+      co_await ws_.async_read(buffer, net::redirect_error(use_awaitable, ec));
+      if (ec) break;
+    }
+    if (!is_ordinary_close(ec)) log().info("admin: {}: {}", address_, ec.message());
+    log().info("admin: a dashboard left ({})", address_);
+    closed_ = true;
+    signal_.cancel();
+  }
+
+ private:
+  static net::awaitable<void> write_loop(std::shared_ptr<AdminSession> self) {
+    boost::system::error_code ec;
+    while (!self->closed_ && !ec) {
+      if (self->queue_.empty()) {
+        boost::system::error_code wait_ec;
+        co_await self->signal_.async_wait(net::redirect_error(use_awaitable, wait_ec));
+        continue;
+      }
+      const std::shared_ptr<const std::string> m = std::move(self->queue_.front());
+      self->queue_.pop_front();
+      self->ws_.text(true);
+      co_await self->ws_.async_write(net::buffer(*m), net::redirect_error(use_awaitable, ec));
+    }
+    if (ec && !is_ordinary_close(ec)) log().debug("admin write: {}", ec.message());
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  net::steady_timer signal_;  // never expires: the writer's condition variable
+  SessionContext& ctx_;
+  std::string address_;
+  std::deque<std::shared_ptr<const std::string>> queue_;  // strand
+  bool closed_ = false;                                   // strand
+};
+
+void publish_to_admins(SessionContext& ctx, const std::shared_ptr<const std::string>& message) {
+  std::vector<std::shared_ptr<AdminSession>> live;
+  {
+    std::lock_guard lock(ctx.admins.mutex);
+    for (const auto& w : ctx.admins.sessions)
+      if (auto s = w.lock()) live.push_back(std::move(s));
+  }
+  for (const auto& s : live) s->push(message);
+}
+
+net::awaitable<void> serve_admin(SessionContext& ctx, beast::tcp_stream stream, Request req,
+                                 std::string address) {
+  auto session = std::make_shared<AdminSession>(ctx, std::move(stream), std::move(address));
+  co_await session->run(std::move(req));
+}
+
+}  // namespace crowddrone::server

@@ -1,0 +1,442 @@
+// The dashboard's API without sockets: the real Dashboard over a real
+// LiveRun (its control loop and in-process bots), a real Store file and, for
+// the study, a real Lobby; the listener's part is stood in for by functions
+// that record what they were asked. Requests go straight to handle().
+#include <catch2/catch.hpp>
+#include <chrono>
+#include <deque>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <thread>
+
+#include "server/admin/dashboard.hpp"
+#include "server/admin/export.hpp"
+#include "server/admin/gate.hpp"
+#include "tests/store/helpers.hpp"
+
+using namespace crowddrone;
+using namespace crowddrone::server;
+using namespace std::chrono_literals;
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string token = "admin-test-token-0123456789";
+
+// Flies the lobby's runs on the LiveRun (as serve does).
+struct Flights final : study::RunControl {
+  LiveRun& run;
+  std::function<const sim::Scenario&(const std::string&)> scenario;
+  Flights(LiveRun& r, std::function<const sim::Scenario&(const std::string&)> s)
+      : run(r), scenario(std::move(s)) {}
+  std::int64_t begin(const study::PlanRun& r) override {
+    return run.begin(scenario(r.scenario), r.aggregator);
+  }
+  void end(const std::string& outcome) override { run.end(outcome); }
+  double elapsed_s() const override { return run.time_s(); }
+  bool finished() const override { return run.finished(); }
+  agg::MemberId member_of(const std::string& w) override { return run.member_of(w); }
+};
+
+struct Server {
+  fs::path dir, db;
+  Config config;
+  std::deque<sim::Scenario> scenarios;
+  std::unique_ptr<Store> store;
+  std::unique_ptr<LiveRun> run;
+  std::unique_ptr<Flights> flights;
+  std::unique_ptr<study::Lobby> lobby;
+  std::unique_ptr<admin::Dashboard> dash;
+  std::vector<std::pair<agg::MemberId, std::string>> kicked;
+  std::vector<std::string> banned;
+  int published = 0;
+  std::vector<WorkerInfo> workers;
+
+  explicit Server(const std::string& name, bool study = false,
+                  admin::Gate::Limits limits = admin::Gate::Limits{}) {
+    db = test::fresh("admin-" + name);
+    dir = db.parent_path();
+    config.database = db.string();
+    config.run.bots = "optimal:2";
+    config.run.aggregator = "borda";
+    config.study.plan = {{"figure-of-eight", "borda", 600}, {"figure-of-eight", "mob", 600}};
+    store = std::make_unique<Store>(db);
+    run = std::make_unique<LiveRun>(config, scenario("figure-of-eight"), store.get(), !study);
+    admin::Sources s(config, *run, *store);
+    if (study) {
+      flights = std::make_unique<Flights>(
+          *run, [this](const std::string& n) -> const sim::Scenario& { return scenario(n); });
+      lobby = std::make_unique<study::Lobby>(config.study, "secret-secret-secret", store.get(),
+                                             *flights, 2);
+      s.lobby = lobby.get();
+    }
+    s.workers = [this] { return workers; };
+    s.kick_member = [this](agg::MemberId m, const std::string& why) {
+      kicked.emplace_back(m, why);
+      return m == 7 ? 1 : 0;  // member 7 is "connected"
+    };
+    s.ban_name = [this](const std::string& n) { banned.push_back(n); };
+    s.publish = [this](std::shared_ptr<const std::string>) { ++published; };
+    s.viewers = [] { return std::size_t{3}; };
+    s.scenario = [this](const std::string& n) -> const sim::Scenario& { return scenario(n); };
+    s.static_dir = fs::path(CROWDDRONE_SOURCE_DIR) / "static";
+    s.config_dir = fs::path(CROWDDRONE_SOURCE_DIR) / "config";
+    dash = std::make_unique<admin::Dashboard>(std::move(s), token, limits);
+  }
+  ~Server() {
+    dash.reset();
+    run->stop();
+  }
+  const sim::Scenario& scenario(const std::string& name) {
+    for (const sim::Scenario& s : scenarios)
+      if (s.name == name) return s;
+    return scenarios.emplace_back(
+        sim::find_scenario(name, fs::path(CROWDDRONE_SOURCE_DIR) / "config"));
+  }
+
+  HttpResponse call(const std::string& method, const std::string& target,
+                    const std::string& bearer = token, const std::string& body = "",
+                    const std::string& from = "10.0.0.1") {
+    HttpRequest r;
+    r.method = method;
+    r.target = target;
+    if (!bearer.empty()) r.authorization = "Bearer " + bearer;
+    r.body = body;
+    r.remote = from;
+    return dash->handle(r);
+  }
+  json post(const std::string& action, const json& body, int expect = 200) {
+    const HttpResponse r = call("POST", "/api/admin/" + action, token, body.dump());
+    INFO(action << " " << body.dump() << " -> " << r.status << " " << r.body);
+    CHECK(r.status == expect);
+    return json::parse(r.body);
+  }
+  // Waits until the control loop has taken what was asked.
+  template <class F>
+  bool until(F&& done, std::chrono::milliseconds limit = 3000ms) {
+    const auto end = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < end) {
+      if (done()) return true;
+      std::this_thread::sleep_for(20ms);
+    }
+    return done();
+  }
+  double count(const std::string& sql) {
+    store->flush();
+    return test::scalar(db, sql);
+  }
+};
+
+std::string header(const HttpResponse& r, const std::string& name) {
+  for (const auto& [k, v] : r.headers)
+    if (k == name) return v;
+  return {};
+}
+
+std::string drain(const HttpResponse& r) {
+  std::string all, chunk;
+  for (bool more = true; more;) {
+    chunk.clear();
+    more = r.stream(chunk);
+    all += chunk;
+  }
+  return all;
+}
+
+std::size_t lines(const std::string& csv) {
+  std::size_t n = 0;
+  for (std::size_t at = csv.find("\r\n"); at != std::string::npos; at = csv.find("\r\n", at + 2))
+    ++n;
+  return n;
+}
+
+}  // namespace
+
+TEST_CASE("the gate: constant-time token, failures per address, a bounded table", "[admin]") {
+  admin::Gate gate("s3cret-token", {3, 60, 4});
+  CHECK(gate.check("s3cret-token", "a", 0) == AdminAuth::ok);
+  CHECK(gate.check("s3cret-toke", "a", 1) == AdminAuth::wrong);  // a prefix
+  CHECK(gate.check("s3cret-tokenX", "a", 2) == AdminAuth::wrong);
+  CHECK(gate.check("", "a", 3) == AdminAuth::wrong);
+  // Three failures within the window: refused without looking, right token or not.
+  CHECK(gate.check("s3cret-token", "a", 4) == AdminAuth::limited);
+  CHECK(gate.retry_after_s("a", 4) == Approx(57));  // the window began at the first failure
+  CHECK(gate.check("s3cret-token", "b", 4) == AdminAuth::ok);   // another address
+  CHECK(gate.check("s3cret-token", "a", 61) == AdminAuth::ok);  // the window passed
+  CHECK(gate.failures() == 3);
+  // The table is bounded: past max_addresses the oldest entry goes (and its count).
+  for (int i = 0; i < 3; ++i) gate.check("x", "c", 100);
+  CHECK(gate.check("s3cret-token", "c", 101) == AdminAuth::limited);
+  for (const char* other : {"d", "e", "f", "g"}) gate.check("x", other, 102);
+  CHECK(gate.check("s3cret-token", "c", 103) == AdminAuth::ok);
+  CHECK(admin::Gate::bearer("Bearer abc") == "abc");
+  CHECK_FALSE(admin::Gate::bearer("bearer abc"));
+  CHECK_FALSE(admin::Gate::bearer("Basic abc"));
+  CHECK_THROWS(admin::Gate("", {}));
+}
+
+TEST_CASE("every admin route needs the token; wrong ones are limited per address", "[admin]") {
+  Server s("auth");
+  const std::vector<std::pair<std::string, std::string>> routes = {
+      {"GET", "/api/admin/overview"},    {"GET", "/api/admin/runs"},
+      {"GET", "/api/admin/run?id=1"},    {"GET", "/api/admin/export?run=1&table=votes"},
+      {"POST", "/api/admin/call"},       {"POST", "/api/admin/start"},
+      {"POST", "/api/admin/next"},       {"POST", "/api/admin/end"},
+      {"POST", "/api/admin/aggregator"}, {"POST", "/api/admin/hold"},
+      {"POST", "/api/admin/kick"},       {"POST", "/api/admin/ban"},
+      {"POST", "/api/admin/plan"},       {"GET", "/api/admin/nothing"}};
+  int from = 0;
+  for (const auto& [method, target] : routes) {
+    INFO(method << " " << target);
+    // Each from its own address, so that the limit does not step in here.
+    const std::string address = "10.1.0." + std::to_string(++from);
+    const HttpResponse none = s.call(method, target, "", "{}", address);
+    CHECK(none.status == 401);
+    CHECK(header(none, "WWW-Authenticate") == "Bearer");
+    CHECK(s.call(method, target, token + "x", "{}", address).status == 401);
+    CHECK(s.call(method, target, token.substr(1), "{}", address).status == 401);
+    CHECK(s.call(method, target, token, "{}", address).status != 401);
+  }
+  CHECK(s.dash->auth_failures() == 3 * routes.size());
+  // Ten failures from one address: 429 with Retry-After, even with the token.
+  for (int i = 0; i < 10; ++i)
+    CHECK(s.call("GET", "/api/admin/runs", "guess", "", "10.9.9.9").status == 401);
+  const HttpResponse limited = s.call("GET", "/api/admin/runs", token, "", "10.9.9.9");
+  CHECK(limited.status == 429);
+  CHECK(std::stoi(header(limited, "Retry-After")) > 0);
+  CHECK(s.call("GET", "/api/admin/runs", token, "", "10.9.9.8").status == 200);
+  // Nothing a refused request asked was done.
+  CHECK_FALSE(s.run->held());
+
+  // The page: only with the token in the URL; a login page (401) without.
+  const HttpResponse page = s.call("GET", "/admin?token=" + token, "");
+  CHECK(page.status == 200);
+  CHECK(page.content_type == "text/html; charset=utf-8");
+  CHECK(page.body.find("admin.js") != std::string::npos);
+  const HttpResponse login = s.call("GET", "/admin", "");
+  CHECK(login.status == 401);
+  CHECK(login.body.find("token") != std::string::npos);
+  CHECK(s.call("GET", "/admin?token=nope", "").status == 401);
+  CHECK(s.call("POST", "/admin?token=" + token, "").status == 405);
+}
+
+TEST_CASE("demo controls: hold, switch, end, start, kick, ban; each logged", "[admin]") {
+  Server s("demo");
+  const std::int64_t first = s.run->run_id();
+  REQUIRE(first > 0);
+  REQUIRE(s.until([&] { return s.run->state()->active; }));  // the loop has started it
+  CHECK(s.post("hold", {{"on", true}})["held"] == true);
+  CHECK(s.run->held());
+  CHECK(s.until([&] { return s.run->state()->held; }));
+  s.post("hold", {{"on", "yes"}}, 400);
+  CHECK(s.post("hold", {{"on", false}})["held"] == false);
+  CHECK_FALSE(s.run->held());
+
+  // The switch ends the run and starts the next with the same crowd.
+  const json sw = s.post("aggregator", {{"name", "mob"}});
+  const std::int64_t second = sw["run"].get<std::int64_t>();
+  CHECK(second == first + 1);
+  CHECK(s.until([&] { return s.run->state()->run == second; }));
+  CHECK(s.run->state()->aggregator == "mob");
+  CHECK(s.post("aggregator", {{"name", "kemeny"}}, 400)["error"].get<std::string>().find("borda") !=
+        std::string::npos);
+  CHECK(s.count("SELECT COUNT(*) FROM runs WHERE id = " + std::to_string(first) +
+                " AND outcome IS NOT NULL") == 1);
+
+  s.post("end", json::object());
+  CHECK(s.until([&] { return !s.run->state()->active; }));
+  s.post("end", json::object(), 409);
+  const json started = s.post("start", {{"aggregator", "majority"}});
+  CHECK(s.until([&] { return s.run->state()->run == started["run"] && s.run->state()->active; }));
+  CHECK(s.run->state()->aggregator == "majority");
+  s.post("start", {{"scenario", "no-such-place"}}, 400);
+
+  // Kicks need a reason; a bot cannot be kicked; ban.
+  s.post("kick", {{"member", 7}}, 400);
+  s.post("kick", {{"member", 7}, {"reason", std::string(201, 'x')}}, 400);
+  s.post("kick", {{"member", 0}, {"reason", "bots fly on"}}, 409);
+  CHECK(s.post("kick", {{"member", 7}, {"reason", "trolling"}})["closed"] == 1);
+  REQUIRE(s.kicked.size() == 1);
+  CHECK(s.kicked[0].first == 7);
+  CHECK(s.kicked[0].second.find("trolling") != std::string::npos);
+  s.post("kick", {{"member", 8}, {"reason", "gone"}}, 404);
+  s.post("ban", {{"worker", "W9"}, {"reason", "spam"}});
+  CHECK(s.banned == std::vector<std::string>{"W9"});
+  s.post("call", json::object(), 409);  // the demo has no lobby
+  s.post("plan", {{"runs", json::array()}}, 409);
+
+  // Wrong method, wrong body, unknown action.
+  CHECK(s.call("GET", "/api/admin/hold").status == 405);
+  CHECK(s.call("POST", "/api/admin/runs").status == 405);
+  CHECK(s.call("POST", "/api/admin/hold", token, "[1,2").status == 400);
+  CHECK(s.call("POST", "/api/admin/hold", token, "[true]").status == 400);
+  CHECK(s.call("POST", "/api/admin/fly").status == 404);
+
+  // Every control that got past the token is in admin_actions, with what it
+  // did; those during a run are also events of that run.
+  CHECK(s.count("SELECT COUNT(*) FROM admin_actions") == 17);
+  CHECK(s.count("SELECT COUNT(*) FROM admin_actions WHERE action = 'kick' AND "
+                "json_extract(data, '$.answer.ok') = 1 AND address = '10.0.0.1'") == 1);
+  CHECK(s.count("SELECT COUNT(*) FROM admin_actions WHERE action = 'aggregator' AND run = " +
+                std::to_string(first)) == 1);
+  CHECK(s.count("SELECT COUNT(*) FROM events WHERE kind = 'admin_hold' AND run = " +
+                std::to_string(first)) == 3);
+}
+
+TEST_CASE("the live view: the crowd, the log's votes once each, the hello", "[admin]") {
+  Server s("live");
+  s.workers = {{true, 7, "W1", "", "127.0.0.1", 12.5, 1.25}, {false, 9, "W2", "", "", 1, -1}};
+  std::vector<json> deltas;
+  std::set<std::tuple<double, agg::MemberId, std::string>> seen;
+  std::size_t votes = 0;
+  for (int i = 0; i < 12; ++i) {
+    std::this_thread::sleep_for(250ms);
+    deltas.push_back(json::parse(*s.dash->tick()));
+    for (const json& v : deltas.back()["votes"]) {
+      ++votes;
+      seen.insert({v[0].get<double>(), v[1].get<agg::MemberId>(), v[2].get<std::string>()});
+    }
+  }
+  CHECK(s.published == 12);
+  const json& last = deltas.back();
+  CHECK(last["type"] == "live");
+  CHECK(last["seq"] == 12);
+  CHECK(deltas.front().contains("scenario"));  // the first of a run carries its geometry
+  CHECK_FALSE(last.contains("scenario"));
+  CHECK(last["run"]["aggregator"] == "borda");
+  CHECK(last["run"]["active"] == true);
+  CHECK(last["run"]["progress"]["rings"] == s.scenario("figure-of-eight").path.size());
+  CHECK(last["run"]["metrics"].contains("input_rate_per_min"));
+  CHECK(last["run"]["metrics"]["input_rate_per_min"].get<double>() > 0);
+  // Two bots and the one joined worker; the other socket holds no member.
+  REQUIRE(last["crowd"].size() == 3);
+  CHECK(last["crowd"][0]["name"] == "W1");
+  CHECK(last["crowd"][0]["latency_ms"] == 1.25);
+  CHECK(last["crowd"][1]["kind"] == "bot");
+  CHECK(last["crowd"][1]["votes_per_min"].get<double>() > 0);
+  CHECK(last["crowd"][1]["last_vote"].is_object());
+  CHECK(last["health"]["viewers"] == 3);
+  CHECK(last["lobby"].is_null());
+  CHECK(last["recruit"].is_null());
+  // Each logged vote reached the dashboards once: no repeats across messages,
+  // and all of them (what the log had at the last read).
+  CHECK(votes == seen.size());
+  const double logged = s.count("SELECT COUNT(*) FROM votes WHERE accepted AND run = " +
+                                std::to_string(s.run->run_id()));
+  CHECK(votes > 0);
+  CHECK(static_cast<double>(votes) <= logged);
+  // The hello: the same sequence number as the last message, the window so far.
+  const json hello = json::parse(*s.dash->hello());
+  CHECK(hello["type"] == "hello");
+  CHECK(hello["seq"] == 12);
+  CHECK(hello["mode"] == "demo");
+  CHECK(hello["aggregators"].size() == agg::aggregator_names().size());
+  CHECK(hello["live"]["scenario"]["rings"].size() == s.scenario("figure-of-eight").rings.size());
+  CHECK(hello["live"]["votes"].size() == votes);  // all within the 60 s window
+  CHECK(hello["live"]["trail"].size() > 0);
+}
+
+TEST_CASE("runs, one run's report and CSV export of a finished run", "[admin]") {
+  Server s("runs");
+  std::this_thread::sleep_for(1500ms);
+  const std::int64_t id = s.run->run_id();
+  s.post("end", json::object());
+  REQUIRE(s.until([&] { return !s.run->state()->active; }));
+  const double votes = s.count("SELECT COUNT(*) FROM votes WHERE run = " + std::to_string(id));
+  REQUIRE(votes > 0);
+
+  const HttpResponse list = s.call("GET", "/api/admin/runs");
+  REQUIRE(list.status == 200);
+  const json runs = json::parse(list.body);
+  REQUIRE(runs["runs"].size() == 1);
+  CHECK(runs["runs"][0]["id"] == id);
+  CHECK(runs["runs"][0]["outcome"] == "ended");
+  CHECK(runs["runs"][0]["votes"].get<double>() ==
+        s.count("SELECT COUNT(*) FROM votes WHERE accepted AND run = " + std::to_string(id)));
+  CHECK(runs["metrics"].size() == 6);
+  CHECK(runs["summary"].size() > 0);
+
+  const HttpResponse one = s.call("GET", "/api/admin/run?id=" + std::to_string(id));
+  REQUIRE(one.status == 200);
+  const json report = json::parse(one.body);
+  CHECK(report["trajectory"].size() > 10);
+  CHECK(report["trajectory"].size() <= 2000);
+  CHECK(report["members"].size() == 2);
+  CHECK(report["figure4"]["t1"].get<double>() > report["figure4"]["t0"].get<double>());
+  CHECK(s.call("GET", "/api/admin/run?id=99").status == 404);
+  CHECK(s.call("GET", "/api/admin/run?id=x").status == 400);
+
+  const HttpResponse csv =
+      s.call("GET", "/api/admin/export?run=" + std::to_string(id) + "&table=votes");
+  REQUIRE(csv.status == 200);
+  REQUIRE(csv.stream);
+  CHECK(csv.content_type == "text/csv; charset=utf-8");
+  CHECK(header(csv, "Content-Disposition") ==
+        "attachment; filename=\"run-" + std::to_string(id) + "-votes.csv\"");
+  const std::string body = drain(csv);
+  CHECK(body.rfind("t,worker,action,accepted,reason\r\n", 0) == 0);
+  CHECK(static_cast<double>(lines(body) - 1) == votes);
+  for (const std::string_view table : admin::export_tables()) {
+    const HttpResponse r = s.call(
+        "GET", "/api/admin/export?run=" + std::to_string(id) + "&table=" + std::string(table));
+    REQUIRE(r.stream);
+    const std::string all = drain(r);
+    INFO(table);
+    CHECK(static_cast<double>(lines(all) - 1) ==
+          s.count("SELECT COUNT(*) FROM " + std::string(table) +
+                  " WHERE run = " + std::to_string(id)));
+  }
+  CHECK(s.call("GET", "/api/admin/export?run=" + std::to_string(id) + "&table=runs").status == 400);
+  CHECK(s.call("GET", "/api/admin/export?run=99&table=votes").status == 404);
+  CHECK(s.call("GET", "/api/admin/export?table=votes").status == 400);
+}
+
+TEST_CASE("CSV fields are quoted when they must be", "[admin]") {
+  std::string out;
+  admin::append_csv_field(out, "plain");
+  out += ',';
+  admin::append_csv_field(out, R"({"a":1,"b":"x"})");
+  out += ',';
+  admin::append_csv_field(out, "two\nlines");
+  CHECK(out == R"(plain,"{""a"":1,""b"":""x""}","two)"
+               "\nlines\"");
+}
+
+TEST_CASE("study controls: call, switch during a flight, plan, next, end", "[admin][study]") {
+  Server s("study", /*study=*/true);
+  CHECK(s.post("call", json::object())["called"] == 2);  // the two bots: the flight starts
+  REQUIRE(s.until([&] { return s.run->state()->active; }));
+  const std::int64_t first = s.run->run_id();
+  const json live = json::parse(*s.dash->tick());
+  CHECK(live["lobby"]["flight"] == "flying");
+  CHECK(live["lobby"]["plan"][0]["state"] == "flying");
+  CHECK(live["run"]["index"] == 0);
+  CHECK(live["run"]["duration_s"] == 600);
+
+  const json sw = s.post("aggregator", {{"name", "leader"}});
+  CHECK(sw["run"] == first + 1);
+  REQUIRE(s.until([&] { return s.run->state()->aggregator == "leader"; }));
+  CHECK(s.dash->tick()->find(R"("state":"flown")") != std::string::npos);
+
+  s.post("plan", {{"runs", {{{"scenario", "nowhere"}, {"aggregator", "mob"}, {"duration_s", 5}}}}},
+         400);
+  s.post("plan",
+         {{"runs",
+           {{{"scenario", "dynamic-blocked-path"}, {"aggregator", "mob"}, {"duration_s", -1}}}}},
+         400);
+  CHECK(s.post("plan", {{"runs",
+                         {{{"scenario", "dynamic-blocked-path"},
+                           {"aggregator", "majority"},
+                           {"duration_s", 30}}}}})["runs"] == 1);
+  s.post("next", json::object());
+  REQUIRE(s.until([&] { return s.run->state()->scenario->name == "dynamic-blocked-path"; }));
+  CHECK(s.run->state()->aggregator == "majority");
+  s.post("kick", {{"assignment", "A404"}, {"reason", "x"}}, 404);
+  s.post("start", json::object(), 409);  // no call is on
+  s.post("end", {{"release_lobby", true}});
+  REQUIRE(s.until([&] { return !s.run->state()->active; }));
+  s.post("end", json::object(), 409);
+  CHECK(s.count("SELECT COUNT(*) FROM runs") == 3);
+  CHECK(s.count("SELECT COUNT(*) FROM admin_actions WHERE action = 'plan'") == 3);
+}
