@@ -27,19 +27,33 @@ export const tempDir = (prefix) => mkdtempSync(join(tmpdir(), prefix));
 
 // Starts `crowddrone serve ARGS` and resolves with the process and the page's URL.
 export async function startServer(args) {
+  const { server, url } = await startServerFor(args, { url: /Open (http:\/\/[^ ]+\/)/ });
+  return { server, url };
+}
+
+// Starts `crowddrone serve ARGS` and resolves once stdout has matched every pattern of
+// `wanted` ({name: a regex with one group}): the process and, by name, each match's group
+// (e.g. {url: /Open (http:\/\/[^ ]+\/)/, admin: /Admin: (http:\/\/\S+)/}).
+export async function startServerFor(args, wanted) {
   const server = spawn(bin, ['serve', '--port', '0', ...args],
                        { stdio: ['ignore', 'pipe', 'inherit'] });
-  const url = await new Promise((resolve, reject) => {
+  const found = await new Promise((resolve, reject) => {
     let out = '';
     const timer = setTimeout(() => reject(new Error('server did not start: ' + out)), 15000);
     server.stdout.on('data', (d) => {
       out += d;
-      const m = out.match(/Open (http:\/\/[^ ]+\/)/);
-      if (m) { clearTimeout(timer); resolve(m[1]); }
+      const got = {};
+      for (const [name, pattern] of Object.entries(wanted)) {
+        const m = out.match(pattern);
+        if (!m) return;
+        got[name] = m[1];
+      }
+      clearTimeout(timer);
+      resolve(got);
     });
     server.on('exit', (code) => reject(new Error('server exited with ' + code + ': ' + out)));
   });
-  return { server, url };
+  return { server, ...found };
 }
 
 // SIGTERM, and the exit status.
