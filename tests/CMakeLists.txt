@@ -133,11 +133,17 @@ target_compile_definitions(live_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowd
 add_dependencies(live_test crowddrone)
 catch_discover_tests(live_test TEST_PREFIX "live/socket/" PROPERTIES RUN_SERIAL TRUE)
 
-# The worker page in a real browser (Debian's chromium, driven by playwright-core).
+# The worker page, the study's page and the dashboard in a real browser (Debian's
+# chromium, driven by playwright-core).
 find_program(NODE node REQUIRED)
 add_test(NAME browser/worker-page
   COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/worker_page.mjs)
 set_tests_properties(browser/worker-page PROPERTIES
+  ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
+  TIMEOUT 180 RUN_SERIAL TRUE)
+add_test(NAME browser/admin-page
+  COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/admin_page.mjs)
+set_tests_properties(browser/admin-page PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
   TIMEOUT 180 RUN_SERIAL TRUE)
 add_test(NAME browser/study-page

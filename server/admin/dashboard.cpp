@@ -119,7 +119,13 @@ void Dashboard::follow(const LiveState& st) {
     last_vote_.clear();
     metrics_ = nullptr;
     metrics_at_ = -1;
+    leaders_.clear();
   }
+  // The leader's changes, as the state showed them (for a hello's timeline).
+  const std::optional<agg::MemberId> leader = st.shared.leader;
+  if (leaders_.empty() || leaders_.back().second != leader)
+    leaders_.emplace_back(st.shared.t_s, leader);
+  while (leaders_.size() > 1 && leaders_[1].first < st.shared.t_s - window_s) leaders_.pop_front();
   if (following_ <= 0) return;
   const std::size_t before = rows_.log.votes.size();
   try {
@@ -311,6 +317,17 @@ json Dashboard::live_json(const LiveState& st, bool whole) {
                          log.decisions[i].decision.angular});
   j["decisions"] = std::move(decisions);
   j["leader"] = s.leader ? json(*s.leader) : json(nullptr);
+  if (whole) {  // the leader's spans in the window: where it changed, and who led at its start
+    json leaders = json::array();
+    if (st.run == following_)
+      for (std::size_t i = 0; i < leaders_.size(); ++i) {
+        const bool last_before = i + 1 < leaders_.size() && leaders_[i + 1].first < from_t;
+        if (last_before) continue;
+        const auto& [t, who] = leaders_[i];
+        leaders.push_back({std::max(t, from_t), who ? json(*who) : json(nullptr)});
+      }
+    j["leaders"] = std::move(leaders);
+  }
   const std::vector<WorkerInfo> infos = src_.workers ? src_.workers() : std::vector<WorkerInfo>{};
   j["crowd"] = crowd_json(st, infos);
   j["lobby"] = lobby_json();

@@ -17,6 +17,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <deque>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -120,6 +121,7 @@ class Dashboard final : public AdminFeed {
   std::size_t votes_sent_ = 0, decisions_sent_ = 0, samples_sent_ = 0;
   bool scenario_sent_ = false;
   std::map<agg::MemberId, sim::VoteRecord> last_vote_;
+  std::deque<std::pair<double, std::optional<agg::MemberId>>> leaders_;  // where it changed
   nlohmann::json metrics_;
   double metrics_at_ = -1;  // the run time they were computed at
   std::string log_error_;

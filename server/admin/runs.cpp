@@ -183,9 +183,21 @@ json RunCatalog::detail(std::int64_t id) {
     t1 = std::min(s.duration_s, t0 + 30);
   }
   json members = json::array();
+  json leaders = json::array();  // [t, member or null] where the leader changes
   {
     sqlite::Connection c = sqlite::Connection::open(db_, SQLITE_OPEN_READONLY);
     c.busy_timeout(2000);
+    sqlite::Statement l = c.prepare(
+        "SELECT t, MAX(CASE WHEN leader THEN worker END) FROM weights WHERE run = ? "
+        "GROUP BY t ORDER BY t");
+    l.bind(1, id);
+    json current = -1;  // none yet
+    while (l.step()) {
+      const json who = l.is_null(1) ? json(nullptr) : json(l.int64(1));
+      if (who == current) continue;
+      leaders.push_back({l.real(0), who});
+      current = who;
+    }
     sqlite::Statement q =
         c.prepare("SELECT worker, name, kind FROM workers WHERE run = ? ORDER BY worker");
     q.bind(1, id);
@@ -201,6 +213,7 @@ json RunCatalog::detail(std::int64_t id) {
       {"decisions", decisions},
       {"events", events},
       {"members", members},
+      {"leaders", leaders},
       {"figure4", {{"t0", t0}, {"t1", t1}, {"mark_t", mark >= 0 ? json(mark) : json(nullptr)}}}};
 }
 

@@ -238,6 +238,10 @@ function applyLive(m, full) {
     live.crowd = m.crowd || [];
     for (const c of live.crowd) names.set(c.member, c.name || 'member ' + c.member);
   }
+  if (full && Array.isArray(m.leaders)) {  // hello: who led when, over the window
+    live.leaderSpans = [];
+    for (const [t, who] of m.leaders) trackLeader(who, t);
+  }
   if (has('leader')) {
     live.leader = m.leader;
     if (live.run) trackLeader(m.leader, nowT());
@@ -1270,11 +1274,24 @@ function drawReport() {
     t0, t1,
     rows: memberList.slice(0, TIMELINE_MAX_ROWS)
       .map((m) => ({ member: m.id, label: m.name || 'member ' + m.id })),
-    votes, decisions, leaderSpans: [], markT: f4.mark_t, lastHoldS: 1,
+    votes, decisions, leaderSpans: reportLeaderSpans(report), markT: f4.mark_t, lastHoldS: 1,
   });
   canvas.dataset.votes = String(drawn);
   setText($('report-timeline-caption'), `Figure 4: votes and the executed decision, ${t0.toFixed(0)}–` +
     `${t1.toFixed(0)} s` + (num(f4.mark_t) ? ` (dashed: ${f4.mark_t.toFixed(1)} s)` : '') + '.');
+}
+
+// The leader's spans of a stored run: report.leaders lists [t, member or null] where the
+// leader changed (from the weights table, every 2 s).
+function reportLeaderSpans(report) {
+  const changes = Array.isArray(report.leaders) ? report.leaders : [];
+  const end = report.run && num(report.run.duration_s) ? report.run.duration_s : Infinity;
+  const spans = [];
+  changes.forEach(([t, who], i) => {
+    if (who === null || who === undefined) return;
+    spans.push({ member: who, t0: t, t1: i + 1 < changes.length ? changes[i + 1][0] : end });
+  });
+  return spans;
 }
 
 // A CSV: fetched with the bearer header (a link cannot carry it) and saved from a blob.

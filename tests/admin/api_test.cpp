@@ -52,6 +52,7 @@ struct Server {
   std::vector<std::string> banned;
   int published = 0;
   std::vector<WorkerInfo> workers;
+  std::optional<mturk::Recruiter::Stats> recruiting;  // what the recruiting loop reports
 
   explicit Server(const std::string& name, bool study = false,
                   admin::Gate::Limits limits = admin::Gate::Limits{}) {
@@ -79,6 +80,7 @@ struct Server {
     s.ban_name = [this](const std::string& n) { banned.push_back(n); };
     s.publish = [this](std::shared_ptr<const std::string>) { ++published; };
     s.viewers = [] { return std::size_t{3}; };
+    s.recruit = [this] { return recruiting; };
     s.scenario = [this](const std::string& n) -> const sim::Scenario& { return scenario(n); };
     s.static_dir = fs::path(CROWDDRONE_SOURCE_DIR) / "static";
     s.config_dir = fs::path(CROWDDRONE_SOURCE_DIR) / "config";
@@ -318,7 +320,7 @@ TEST_CASE("the live view: the crowd, the log's votes once each, the hello", "[ad
   CHECK(last["crowd"][1]["last_vote"].is_object());
   CHECK(last["health"]["viewers"] == 3);
   CHECK(last["lobby"].is_null());
-  CHECK(last["recruit"].is_null());
+  CHECK(last["recruit"].is_null());  // not recruiting
   // Each logged vote reached the dashboards once: no repeats across messages,
   // and all of them (what the log had at the last read).
   CHECK(votes == seen.size());
@@ -335,6 +337,20 @@ TEST_CASE("the live view: the crowd, the log's votes once each, the hello", "[ad
   CHECK(hello["live"]["scenario"]["rings"].size() == s.scenario("figure-of-eight").rings.size());
   CHECK(hello["live"]["votes"].size() == votes);  // all within the 60 s window
   CHECK(hello["live"]["trail"].size() > 0);
+  CHECK(hello["live"]["leaders"].is_array());  // Borda names no leader: one change, to null
+  REQUIRE(hello["live"]["leaders"].size() == 1);
+  CHECK(hello["live"]["leaders"][0][1].is_null());
+  // With the recruiting loop: its figures against the target and the budget.
+  mturk::Recruiter::Stats r;
+  r.hits_open = 2;
+  r.assignments_posted = 9;
+  r.committed_usd = 5.4;
+  s.recruiting = r;
+  const json recruiting = json::parse(*s.dash->tick())["recruit"];
+  CHECK(recruiting["hits_open"] == 2);
+  CHECK(recruiting["assignments_posted"] == 9);
+  CHECK(recruiting["committed_usd"] == 5.4);
+  CHECK(recruiting["budget_usd"] == s.config.mturk.budget_usd);
 }
 
 TEST_CASE("runs, one run's report and CSV export of a finished run", "[admin]") {
@@ -363,6 +379,7 @@ TEST_CASE("runs, one run's report and CSV export of a finished run", "[admin]") 
   CHECK(report["trajectory"].size() > 10);
   CHECK(report["trajectory"].size() <= 2000);
   CHECK(report["members"].size() == 2);
+  CHECK(report["leaders"].is_array());
   CHECK(report["figure4"]["t1"].get<double>() > report["figure4"]["t0"].get<double>());
   CHECK(s.call("GET", "/api/admin/run?id=99").status == 404);
   CHECK(s.call("GET", "/api/admin/run?id=x").status == 400);

@@ -74,7 +74,7 @@ std::vector<std::string> objects(const fs::path& file) {
 }
 
 /// A version 2 file with a study in it: what this program writes, less
-/// migration 3 (which only adds these five objects), so exactly what a
+/// migrations 3 and 4 (which only add these objects), so exactly what a
 /// program of version 2 left.
 void make_v2(const fs::path& file) {
   {
@@ -90,16 +90,19 @@ void make_v2(const fs::path& file) {
     (void)store.secret("token_secret");
     REQUIRE(store.flush());
   }
-  const std::vector<std::string> v3 = objects(file);
+  const std::vector<std::string> now = objects(file);
   exec(file,
-       "DROP TABLE hits; DROP TABLE mturk_calls; DROP TABLE payments; PRAGMA user_version = 2;");
-  CHECK(v3.size() - objects(file).size() == 7);  // 3 tables, 2 indexes, 2 primary-key indexes
+       "DROP TABLE hits; DROP TABLE mturk_calls; DROP TABLE payments; DROP TABLE admin_actions; "
+       "PRAGMA user_version = 2;");
+  // Version 3's 3 tables, 2 indexes, 2 primary-key indexes; version 4's table and index.
+  CHECK(now.size() - objects(file).size() == 9);
 }
 
 }  // namespace
 
-TEST_CASE("a version 2 database with a study opens, migrates to version 3 and keeps its rows",
-          "[store][mturk]") {
+TEST_CASE(
+    "a version 2 database with a study opens, migrates to the current version and keeps its rows",
+    "[store][mturk]") {
   const fs::path file = fresh("mturk-v2");
   make_v2(file);
   REQUIRE(scalar(file, "PRAGMA user_version") == 2);
@@ -125,6 +128,7 @@ TEST_CASE("a version 2 database with a study opens, migrates to version 3 and ke
     REQUIRE(store.flush());
   }
   CHECK(scalar(file, "PRAGMA user_version") == schema_version);
+  CHECK(scalar(file, "SELECT COUNT(*) FROM admin_actions") == 0);  // version 4's table is there
   // Every old row is still there.
   CHECK(scalar(file, "SELECT COUNT(*) FROM runs WHERE id = 1 AND scenario = 'figure-of-eight'") ==
         1);

@@ -49,8 +49,10 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
     store.append(rows::PaymentRequested{"T1", "AS1", "W1", "bonus", 0.35, "waiting pay",
                                         "https://sandbox.test", 1.7e9 + 7});
     store.append(rows::PaymentSettled{"T1", true, 1.7e9 + 8.5, "already paid, per MTurk"});
+    store.append(rows::AdminAction{1.7e9 + 9, "kick", run, 4.5, R"({"reason":"x, y"})", "::1"});
+    store.append(rows::AdminAction{1.7e9 + 10, "call", 0, 0, "{}", "127.0.0.1"});
     REQUIRE(store.flush());
-    CHECK(store.stats().rows_written == std::variant_size_v<rows::Row>);
+    CHECK(store.stats().rows_written == std::variant_size_v<rows::Row> + 1);
   }
   const std::string r = " AND run = " + std::to_string(run);
   CHECK(scalar(file,
@@ -116,6 +118,16 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
                "reason = 'waiting pay' AND endpoint = 'https://sandbox.test' AND state = 'done' "
                "AND requested_at = 1700000007 AND settled_at = 1700000008.5 AND "
                "error = 'already paid, per MTurk'") == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM admin_actions WHERE at = 1700000009 AND action = 'kick' "
+               "AND run = " +
+                   std::to_string(run) +
+                   " AND run_t = 4.5 AND "
+                   "data = '{\"reason\":\"x, y\"}' AND address = '::1'") == 1);
+  // No run then: NULL, not 0.
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM admin_actions WHERE action = 'call' AND run IS NULL "
+               "AND run_t IS NULL AND address = '127.0.0.1'") == 1);
   // An accepted vote has no reason: NULL, not ''.
   {
     Store store(file);

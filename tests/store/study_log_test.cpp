@@ -125,8 +125,9 @@ CREATE INDEX events_run_t ON events (run, t);
 
 }  // namespace
 
-TEST_CASE("a version 1 database with real rows opens, migrates to version 3 and keeps its rows",
-          "[store][study]") {
+TEST_CASE(
+    "a version 1 database with real rows opens, migrates to the current version and keeps its rows",
+    "[store][study]") {
   const fs::path file = fresh("study-v1");
   {
     sqlite::Connection c = sqlite::Connection::open(file, 2 | 4);  // READWRITE | CREATE
@@ -160,12 +161,13 @@ PRAGMA user_version = 1;
     store.append(rows::Seen{"A1", 1030});
     REQUIRE(store.flush());
   }
-  // Both steps ran: the study's tables (2) and the MTurk log's (3).
-  CHECK(scalar(file, "PRAGMA user_version") == 3);
-  CHECK(schema_version == 3);
+  // Every step ran: the study's tables (2), the MTurk log's (3), the dashboard's (4).
+  CHECK(scalar(file, "PRAGMA user_version") == 4);
+  CHECK(schema_version == 4);
   CHECK(scalar(file,
                "SELECT COUNT(*) FROM sqlite_master WHERE name IN ('assignments', 'phases', "
-               "'assignment_runs', 'bans', 'pay', 'hits', 'mturk_calls', 'payments')") == 8);
+               "'assignment_runs', 'bans', 'pay', 'hits', 'mturk_calls', 'payments', "
+               "'admin_actions')") == 9);
   // Every old row is still there, unchanged.
   CHECK(scalar(file, "SELECT COUNT(*) FROM meta WHERE key = 'opened_at'") == 1);
   CHECK(scalar(file,
