@@ -72,13 +72,14 @@ constexpr std::string_view reads[] = {"overview", "runs", "run", "export"};
 
 }  // namespace
 
-Dashboard::Dashboard(Sources sources, std::string token, Gate::Limits limits)
+Dashboard::Dashboard(Sources sources, std::string token, Gate::Limits limits, Keep keep)
     : src_(std::move(sources)),
       gate_(std::move(token), limits),
       catalog_(src_.config.database, src_.config_dir),
       bots_(src_.config.run.bots.empty()
                 ? 0
-                : static_cast<int>(sim::parse_crowd(src_.config.run.bots).size())) {}
+                : static_cast<int>(sim::parse_crowd(src_.config.run.bots).size())),
+      keep_(keep) {}
 
 Dashboard::~Dashboard() { stop(); }
 
@@ -120,6 +121,7 @@ void Dashboard::follow(const LiveState& st) {
     metrics_ = nullptr;
     metrics_at_ = -1;
     leaders_.clear();
+    trimmed_ = false;
   }
   // The leader's changes, as the state showed them (for a hello's timeline).
   const std::optional<agg::MemberId> leader = st.shared.leader;
@@ -139,11 +141,41 @@ void Dashboard::follow(const LiveState& st) {
   for (std::size_t i = before; i < rows_.log.votes.size(); ++i)
     last_vote_[rows_.log.votes[i].member] = rows_.log.votes[i];
   const double t = st.shared.t_s;
-  if (st.scenario != nullptr && (metrics_at_ < 0 || t - metrics_at_ >= 1)) {
+  trim(t);
+  if (st.scenario != nullptr && !trimmed_ && (metrics_at_ < 0 || t - metrics_at_ >= 1)) {
     metrics_ = metrics_json(
         sim::compute_metrics(*st.scenario, src_.config.run.arena.hold_s, t, rows_.log));
     metrics_at_ = t;
   }
+}
+
+// A run longer than the dashboard keeps (a demo runs until stopped): only the
+// window's votes and decisions (at most half the cap) and the newer half of
+// the trail stay, and the
+// metrics of the run so far are no longer recomputed (the runs list has them
+// from the log). Memory stays bounded, whatever the run's length.
+void Dashboard::trim(double t_now) {
+  sim::RunLog& log = rows_.log;
+  if (log.votes.size() <= keep_.votes && log.decisions.size() <= keep_.votes &&
+      log.samples.size() <= keep_.samples)
+    return;
+  trimmed_ = true;
+  const auto drop = [](auto& rows, std::size_t n, std::size_t& sent) {
+    rows.erase(rows.begin(), rows.begin() + static_cast<std::ptrdiff_t>(n));
+    sent -= std::min(sent, n);
+  };
+  // What is older than the window goes, and at least down to half the cap.
+  const auto surplus = [&](const auto& rows) {
+    const auto old = static_cast<std::size_t>(
+        std::partition_point(rows.begin(), rows.end(),
+                             [&](const auto& r) { return r.t_s < t_now - window_s; }) -
+        rows.begin());
+    return std::max(old, rows.size() - std::min(rows.size(), keep_.votes / 2));
+  };
+  drop(log.votes, surplus(log.votes), votes_sent_);
+  drop(log.decisions, surplus(log.decisions), decisions_sent_);
+  if (log.samples.size() > keep_.samples / 2)
+    drop(log.samples, log.samples.size() - keep_.samples / 2, samples_sent_);
 }
 
 json Dashboard::crowd_json(const LiveState& st, const std::vector<WorkerInfo>& infos) {
@@ -263,7 +295,10 @@ json Dashboard::live_json(const LiveState& st, bool whole) {
              {"walls", s.walls},
              {"collisions", s.collisions},
              {"finished", s.finished}}},
-           {"metrics", metrics_}};
+           {"metrics", metrics_},
+           {"metrics_note", trimmed_ ? json("the run is longer than the dashboard keeps: its "
+                                            "metrics are in the runs list once it ends")
+                                     : json(nullptr)}};
   if (src_.lobby != nullptr) {
     const study::Lobby::PlanView p = src_.lobby->plan();
     if (p.current >= 0 && static_cast<std::size_t>(p.current) < p.runs.size()) {
@@ -362,10 +397,13 @@ json Dashboard::live_json(const LiveState& st, bool whole) {
 }
 
 std::shared_ptr<const std::string> Dashboard::tick() {
+  const bool watched = !src_.dashboards || src_.dashboards() > 0;
   const std::shared_ptr<const LiveState> st = src_.run.state();
   std::shared_ptr<const std::string> message;
   {
     std::lock_guard lock(mutex_);
+    idle_ = !watched;
+    if (idle_) return nullptr;
     follow(*st);
     ++seq_;
     message = std::make_shared<const std::string>(live_json(*st, false).dump());
@@ -377,6 +415,16 @@ std::shared_ptr<const std::string> Dashboard::tick() {
 std::shared_ptr<const std::string> Dashboard::hello() {
   const std::shared_ptr<const LiveState> st = src_.run.state();
   std::lock_guard lock(mutex_);  // what the last tick read: the next tick sends what is newer
+  if (idle_) {
+    // Nobody was watching, so nobody else is owed what is read now: catch up,
+    // and count it as sent (this hello carries it).
+    follow(*st);
+    votes_sent_ = rows_.log.votes.size();
+    decisions_sent_ = rows_.log.decisions.size();
+    samples_sent_ = rows_.log.samples.size();
+    scenario_sent_ = true;
+    idle_ = false;
+  }
   json aggregators = json::array();
   for (const std::string_view a : agg::aggregator_names()) aggregators.push_back(a);
   json j{{"type", "hello"},

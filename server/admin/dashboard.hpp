@@ -56,10 +56,20 @@ struct Sources {
   std::function<void(const std::string&)> ban_name;                   ///< demo bans
   std::function<void(std::shared_ptr<const std::string>)> publish;    ///< to every dashboard
   std::function<std::size_t()> viewers;
+  /// Dashboards connected: with none, the clock reads and sends nothing
+  /// (empty: always as if one were).
+  std::function<std::size_t()> dashboards;
   std::function<std::optional<mturk::Recruiter::Stats>()> recruit;  ///< empty: not recruiting
   /// A scenario by name, loaded once and kept for the process's life. Throws.
   std::function<const sim::Scenario&(const std::string&)> scenario;
   std::filesystem::path static_dir, config_dir;
+};
+
+/// The most of the current run's rows the dashboard keeps (a day-long demo
+/// run must not grow without end): past them, see Dashboard::trim().
+struct Keep {
+  std::size_t votes = 500000;    ///< and as many decisions
+  std::size_t samples = 180000;  ///< an hour at 50 Hz
 };
 
 class Dashboard final : public AdminFeed {
@@ -68,7 +78,7 @@ class Dashboard final : public AdminFeed {
   static constexpr std::size_t max_crowd_rows = 500;
   static constexpr int trail_stride = 10;  ///< every 10th sample (5 Hz at 50 Hz)
 
-  Dashboard(Sources sources, std::string token, Gate::Limits limits = {});
+  Dashboard(Sources sources, std::string token, Gate::Limits limits = {}, Keep keep = {});
   ~Dashboard() override;
   Dashboard(const Dashboard&) = delete;
   Dashboard& operator=(const Dashboard&) = delete;
@@ -84,7 +94,8 @@ class Dashboard final : public AdminFeed {
   std::shared_ptr<const std::string> hello() override;
 
   /// One step of the clock: reads what the log has new, builds the live
-  /// message, publishes it and returns it.
+  /// message, publishes it and returns it; null while no dashboard is
+  /// connected (then nothing is read: the first hello catches up).
   std::shared_ptr<const std::string> tick();
 
   std::uint64_t auth_failures() const { return gate_.failures(); }
@@ -103,6 +114,7 @@ class Dashboard final : public AdminFeed {
 
   // Under mutex_.
   void follow(const LiveState& st);
+  void trim(double t_now);
   nlohmann::json live_json(const LiveState& st, bool whole);
   nlohmann::json crowd_json(const LiveState& st, const std::vector<WorkerInfo>& infos);
   nlohmann::json lobby_json() const;
@@ -111,6 +123,7 @@ class Dashboard final : public AdminFeed {
   Gate gate_;
   RunCatalog catalog_;
   const int bots_;
+  const Keep keep_;
 
   mutable std::mutex mutex_;
   std::uint64_t seq_ = 0;
@@ -125,6 +138,8 @@ class Dashboard final : public AdminFeed {
   nlohmann::json metrics_;
   double metrics_at_ = -1;  // the run time they were computed at
   std::string log_error_;
+  bool trimmed_ = false;  // the run's early rows were let go
+  bool idle_ = true;      // no dashboard at the last tick: rows_ is behind the log
 
   std::jthread clock_;
 };

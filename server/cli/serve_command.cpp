@@ -352,6 +352,7 @@ int serve_command(std::span<const std::string> args) {
       http->publish_admin(std::move(m));
     };
     sources.viewers = [&] { return frames.viewers(); };
+    sources.dashboards = [&] { return http->admins(); };
     if (recruiter)
       sources.recruit = [&]() -> std::optional<mturk::Recruiter::Stats> {
         return recruiter ? std::optional(recruiter->stats()) : std::nullopt;

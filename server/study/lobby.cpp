@@ -309,8 +309,8 @@ bool Lobby::start_now(double now) {
 bool Lobby::next_run(double now) {
   std::lock_guard lock(mutex_);
   if (flight_ != Flight::flying) return false;
-  plan_[run_index_].duration_s = runs_.elapsed_s();  // what it flew
-  if (++run_index_ < plan_.size())
+  flight_plan_[run_index_].duration_s = runs_.elapsed_s();  // what it flew
+  if (++run_index_ < flight_plan_.size())
     begin_run(now);
   else
     finish_flight(now, true);
@@ -323,11 +323,12 @@ std::int64_t Lobby::switch_aggregator(const std::string& aggregator, double now)
     if (!plan_.empty()) plan_.front().aggregator = aggregator;
     return 0;
   }
-  PlanRun& current = plan_[run_index_];
+  PlanRun& current = flight_plan_[run_index_];
   const double elapsed = runs_.elapsed_s();
   PlanRun rest{current.scenario, aggregator, std::max(1.0, current.duration_s - elapsed)};
   current.duration_s = elapsed;
-  plan_.insert(plan_.begin() + static_cast<std::ptrdiff_t>(run_index_) + 1, std::move(rest));
+  flight_plan_.insert(flight_plan_.begin() + static_cast<std::ptrdiff_t>(run_index_) + 1,
+                      std::move(rest));
   ++run_index_;
   begin_run(now);
   return run_;
@@ -336,9 +337,9 @@ std::int64_t Lobby::switch_aggregator(const std::string& aggregator, double now)
 bool Lobby::set_plan(std::vector<PlanRun> rest) {
   std::lock_guard lock(mutex_);
   if (flight_ == Flight::flying) {
-    plan_.resize(run_index_ + 1);
-    plan_.insert(plan_.end(), std::make_move_iterator(rest.begin()),
-                 std::make_move_iterator(rest.end()));
+    flight_plan_.resize(run_index_ + 1);
+    flight_plan_.insert(flight_plan_.end(), std::make_move_iterator(rest.begin()),
+                        std::make_move_iterator(rest.end()));
     return true;
   }
   if (rest.empty()) return false;
@@ -348,7 +349,8 @@ bool Lobby::set_plan(std::vector<PlanRun> rest) {
 
 Lobby::PlanView Lobby::plan() const {
   std::lock_guard lock(mutex_);
-  return {plan_, flight_ == Flight::flying ? static_cast<int>(run_index_) : -1};
+  if (flight_ == Flight::flying) return {flight_plan_, static_cast<int>(run_index_)};
+  return {plan_, -1};
 }
 
 std::vector<Lobby::AssignmentView> Lobby::assignments(double now) const {
@@ -412,10 +414,10 @@ void Lobby::tick(double now) {
   }
   if (flight_ == Flight::calling && now >= call_deadline_) start_flight(now);
   if (flight_ == Flight::flying) {
-    const PlanRun& r = plan_[run_index_];
+    const PlanRun& r = flight_plan_[run_index_];
     if (runs_.elapsed_s() >= r.duration_s || runs_.finished()) {
       ++run_index_;
-      if (run_index_ < plan_.size())
+      if (run_index_ < flight_plan_.size())
         begin_run(now);
       else
         finish_flight(now, true);
@@ -475,11 +477,13 @@ void Lobby::start_flight(double now) {
   }
   flight_ = Flight::flying;
   run_index_ = 0;
+  flight_plan_ =
+      plan_;  // this flight's copy: the admin's switches and skips change it, not the plan
   begin_run(now);
 }
 
 void Lobby::begin_run(double now) {
-  run_ = runs_.begin(plan_[run_index_]);
+  run_ = runs_.begin(flight_plan_[run_index_]);
   for (auto& [key, e] : entries_) {
     if (e.phase == Phase::flying || (e.phase == Phase::called && e.ready)) {
       // Flying already (logged in this run too), or confirmed since the last run began.
@@ -567,9 +571,9 @@ PhaseView Lobby::view(const Entry& e, double now) const {
   if (e.phase == Phase::called)
     v.respond_within_s = std::max(0.0, std::round((e.call_deadline - now) * 10) / 10);
   if (flight_ == Flight::flying && (e.phase == Phase::flying || e.phase == Phase::called)) {
-    const PlanRun& r = plan_[run_index_];
-    v.run = PhaseView::Run{static_cast<int>(run_index_), static_cast<int>(plan_.size()), r.scenario,
-                           r.aggregator,
+    const PlanRun& r = flight_plan_[run_index_];
+    v.run = PhaseView::Run{static_cast<int>(run_index_), static_cast<int>(flight_plan_.size()),
+                           r.scenario, r.aggregator,
                            std::max(0.0, std::round((r.duration_s - runs_.elapsed_s()) * 10) / 10)};
   }
   v.exit = e.exit;
@@ -593,7 +597,7 @@ Lobby::Stats Lobby::stats() const {
   for (const auto& [key, e] : entries_) ++s.phases[std::string(to_string(e.phase))];
   s.flight = flight_ == Flight::idle ? "idle" : flight_ == Flight::calling ? "calling" : "flying";
   s.run_index = flight_ == Flight::flying ? static_cast<int>(run_index_) : -1;
-  s.runs = static_cast<int>(plan_.size());
+  s.runs = static_cast<int>(flight_ == Flight::flying ? flight_plan_.size() : plan_.size());
   s.run = run_;
   s.bots = bots_;
   return s;

@@ -139,10 +139,13 @@ class Lobby {
   /// next flight takes `aggregator`, and it returns 0. The caller checks the name.
   std::int64_t switch_aggregator(const std::string& aggregator, double now);
   /// Replaces the runs not flown yet: during a flight those after the current
-  /// one, otherwise the whole plan (then `rest` must not be empty: false).
+  /// one (this flight only), otherwise the whole plan (then `rest` must not be
+  /// empty: false).
   bool set_plan(std::vector<PlanRun> rest);
 
-  /// The plan in flying order; `current` is the run being flown (-1: none).
+  /// The plan in flying order: during a flight, that flight's (with its
+  /// switches and skips; `current` is the run being flown), otherwise the
+  /// study's (`current` -1).
   struct PlanView {
     std::vector<PlanRun> runs;
     int current = -1;
@@ -222,7 +225,8 @@ class Lobby {
   Store* store_;
   RunControl& runs_;
   const int bots_;
-  std::vector<PlanRun> plan_;  // in flying order; the admin edits what is not flown yet
+  std::vector<PlanRun> plan_;         // in flying order; between flights the admin edits it
+  std::vector<PlanRun> flight_plan_;  // the current flight's copy (switches and skips change it)
 
   mutable std::mutex mutex_;
   std::unordered_map<std::string, Entry> entries_;  // by assignment

@@ -53,9 +53,11 @@ struct Server {
   int published = 0;
   std::vector<WorkerInfo> workers;
   std::optional<mturk::Recruiter::Stats> recruiting;  // what the recruiting loop reports
+  std::size_t dashboards = 1;                         // connected to /ws/admin
 
   explicit Server(const std::string& name, bool study = false,
-                  admin::Gate::Limits limits = admin::Gate::Limits{}) {
+                  admin::Gate::Limits limits = admin::Gate::Limits{},
+                  admin::Keep keep = admin::Keep{}) {
     db = test::fresh("admin-" + name);
     dir = db.parent_path();
     config.database = db.string();
@@ -81,10 +83,11 @@ struct Server {
     s.publish = [this](std::shared_ptr<const std::string>) { ++published; };
     s.viewers = [] { return std::size_t{3}; };
     s.recruit = [this] { return recruiting; };
+    s.dashboards = [this] { return dashboards; };
     s.scenario = [this](const std::string& n) -> const sim::Scenario& { return scenario(n); };
     s.static_dir = fs::path(CROWDDRONE_SOURCE_DIR) / "static";
     s.config_dir = fs::path(CROWDDRONE_SOURCE_DIR) / "config";
-    dash = std::make_unique<admin::Dashboard>(std::move(s), token, limits);
+    dash = std::make_unique<admin::Dashboard>(std::move(s), token, limits, keep);
   }
   ~Server() {
     dash.reset();
@@ -351,6 +354,50 @@ TEST_CASE("the live view: the crowd, the log's votes once each, the hello", "[ad
   CHECK(recruiting["assignments_posted"] == 9);
   CHECK(recruiting["committed_usd"] == 5.4);
   CHECK(recruiting["budget_usd"] == s.config.mturk.budget_usd);
+}
+
+TEST_CASE("nobody watching: nothing read or sent; the first hello catches up, once", "[admin]") {
+  Server s("idle");
+  s.dashboards = 0;
+  for (int i = 0; i < 6; ++i) {
+    std::this_thread::sleep_for(250ms);
+    CHECK(s.dash->tick() == nullptr);
+  }
+  CHECK(s.published == 0);
+  const json hello = json::parse(*s.dash->hello());  // a dashboard connects
+  s.dashboards = 1;
+  const std::size_t caught_up = hello["live"]["votes"].size();
+  CHECK(caught_up > 0);
+  std::set<std::pair<double, agg::MemberId>> seen;
+  for (const json& v : hello["live"]["votes"])
+    seen.insert({v[0].get<double>(), v[1].get<agg::MemberId>()});
+  std::this_thread::sleep_for(500ms);
+  const json next = json::parse(*s.dash->tick());
+  CHECK(s.published == 1);
+  for (const json& v : next["votes"]) {
+    INFO(v.dump());
+    CHECK_FALSE(seen.contains({v[0].get<double>(), v[1].get<agg::MemberId>()}));  // not twice
+  }
+}
+
+TEST_CASE("a run longer than the dashboard keeps: bounded rows, the window kept, no metrics",
+          "[admin]") {
+  Server s("keep", false, {}, {20, 40});  // at most 20 votes and 40 samples
+  std::size_t most_votes = 0, most_trail = 0, votes = 0;
+  json last;
+  for (int i = 0; i < 12; ++i) {
+    std::this_thread::sleep_for(250ms);
+    last = json::parse(*s.dash->tick());
+    votes += last["votes"].size();
+    const json hello = json::parse(*s.dash->hello());
+    most_votes = std::max(most_votes, hello["live"]["votes"].size());
+    most_trail = std::max(most_trail, hello["live"]["trail"].size());
+  }
+  // 3 s of 2 bots at 50 Hz: 150 samples, so the cap was passed.
+  CHECK(most_trail <= 40 / admin::Dashboard::trail_stride + 1);
+  CHECK(most_votes <= 20);
+  CHECK(votes > 0);  // the newest still reach the dashboards
+  CHECK(last["run"]["metrics_note"].is_string());
 }
 
 TEST_CASE("runs, one run's report and CSV export of a finished run", "[admin]") {

@@ -408,6 +408,14 @@ TEST_CASE(
   CHECK(c->last() == Phase::blocked);
   REQUIRE(lobby.next_run(124));  // the last run: the flight ends
   CHECK(a->last() == Phase::done);
-  CHECK(lobby.plan().current == -1);
+  // The flight's switches and edits were that flight's: the next flies the plan.
+  p = lobby.plan();
+  CHECK(p.current == -1);
+  REQUIRE(p.runs.size() == 2);
+  CHECK(p.runs[0].aggregator == "leader");
+  CHECK(p.runs[0].duration_s == Approx(30));
+  CHECK(p.runs[1].aggregator == "borda");
   CHECK_FALSE(lobby.set_plan({}));
+  REQUIRE(lobby.set_plan({{"figure-of-eight", "weighted_borda", 45}}));
+  CHECK(lobby.plan().runs.size() == 1);
 }
