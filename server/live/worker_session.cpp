@@ -67,10 +67,19 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   /// Whether the broadcast sends this worker the state (demo: always; study: while flying).
   bool wants_state() const { return wants_state_.load(std::memory_order_relaxed); }
 
-  // From any thread: this worker's newest state (replaces an unsent one).
-  void send_state(std::shared_ptr<const std::string> msg) {
-    net::post(ws_.get_executor(), [self = shared_from_this(), m = std::move(msg)]() mutable {
+  // From any thread: this worker's newest state (replaces an unsent one),
+  // and with `ping` a WebSocket ping to measure the round trip.
+  void send_state(std::shared_ptr<const std::string> msg, bool ping) {
+    net::post(ws_.get_executor(), [self = shared_from_this(), m = std::move(msg), ping]() mutable {
       self->out_.state(std::move(m));
+      self->ping_due_ = self->ping_due_ || ping;
+      self->signal_.cancel();
+    });
+  }
+  // From any thread: a ping only (a session the state is not sent to).
+  void request_ping() {
+    net::post(ws_.get_executor(), [self = shared_from_this()] {
+      self->ping_due_ = true;
       self->signal_.cancel();
     });
   }
@@ -188,7 +197,6 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
  private:
   using Clock = std::chrono::steady_clock;
   static constexpr std::string_view ping_payload = "crowddrone";
-  static constexpr auto ping_every = std::chrono::seconds(5);
 
   // Reads until the close the writer sends is answered (a refused session).
   net::awaitable<void> drain() {
@@ -298,8 +306,8 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
         break;
       }
       if (!next) {
-        if (Clock::now() >= self->next_ping_) {  // idle and due: measure the round trip
-          self->next_ping_ = Clock::now() + ping_every;
+        if (self->ping_due_) {  // idle and due: measure the round trip
+          self->ping_due_ = false;
           self->ping_out_ = true;
           self->ping_sent_ = Clock::now();
           co_await self->ws_.async_ping(websocket::ping_data(ping_payload.data()),
@@ -307,7 +315,6 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
           continue;
         }
         boost::system::error_code wait_ec;
-        self->signal_.expires_at(self->next_ping_);  // woken early by cancel()
         co_await self->signal_.async_wait(net::redirect_error(use_awaitable, wait_ec));
         continue;
       }
@@ -334,9 +341,9 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   std::shared_ptr<StudyLink> link_;
   Outbound out_;
   const Clock::time_point opened_ = Clock::now();
-  Clock::time_point ping_sent_;                                      // strand
-  Clock::time_point next_ping_ = opened_ + std::chrono::seconds(1);  // strand
-  bool ping_out_ = false;                                            // strand
+  Clock::time_point ping_sent_;  // strand
+  bool ping_due_ = false;        // strand: the broadcast asks the writer for a ping
+  bool ping_out_ = false;        // strand: sent, no pong yet
   mutable std::mutex info_mutex_;
   WorkerInfo info_;  // name, assignment, address, latency (guarded by info_mutex_)
 };
@@ -394,6 +401,9 @@ net::awaitable<void> broadcast_state(SessionContext& ctx) {
       std::chrono::duration<double>(1.0 / ctx.config.server.state_hz));
   auto next = std::chrono::steady_clock::now();
   std::vector<std::shared_ptr<WorkerSession>> live;
+  // The dashboard's latency column: every worker pinged about every 5 s.
+  const auto ping_ticks = static_cast<std::size_t>(std::max(1.0, 5.0 * ctx.config.server.state_hz));
+  std::size_t tick = 0;
   for (;;) {
     next += period;
     timer.expires_at(next);
@@ -405,9 +415,17 @@ net::awaitable<void> broadcast_state(SessionContext& ctx) {
       for (const auto& w : ctx.workers.sessions)
         if (auto s = w.lock()) live.push_back(std::move(s));
     }
+    // Each session is pinged once every ping_ticks broadcasts, a slice of
+    // them at each, so that the pings spread over the period.
+    ++tick;
     protocol::StateEncoder encoder(st->shared);
-    for (const auto& s : live) {
-      if (!s->wants_state()) continue;
+    for (std::size_t i = 0; i < live.size(); ++i) {
+      const auto& s = live[i];
+      const bool ping = (i + tick) % ping_ticks == 0;
+      if (!s->wants_state()) {
+        if (ping) s->request_ping();
+        continue;
+      }
       protocol::You you;
       you.id = s->member();
       if (auto m = st->members.find(you.id); m != st->members.end()) {
@@ -415,7 +433,7 @@ net::awaitable<void> broadcast_state(SessionContext& ctx) {
         you.weight = m->second.weight;
       }
       you.leader = st->shared.leader == you.id;
-      s->send_state(std::make_shared<const std::string>(encoder.encode(you)));
+      s->send_state(std::make_shared<const std::string>(encoder.encode(you)), ping);
     }
   }
 }

@@ -128,6 +128,19 @@ TEST_CASE("the dashboard over sockets: token, live view, controls a worker sees,
   REQUIRE(seen.is_object());
   CHECK(crowd_row(seen, "W1")->at("phase") == "flying");
 
+  // The round trip of the server's pings (every 5 s) reaches the crowd table;
+  // the worker's client answers pings while it reads.
+  for (const auto until = std::chrono::steady_clock::now() + 6s;
+       std::chrono::steady_clock::now() < until;)
+    w.read(200ms);
+  const json timed = until_live(dash, [](const json& m) {
+    const json* r = crowd_row(m, "W1");
+    return r != nullptr && (*r)["latency_ms"].is_number();
+  });
+  REQUIRE(timed.is_object());
+  CHECK(crowd_row(timed, "W1")->at("latency_ms").get<double>() >= 0);
+  CHECK(crowd_row(timed, "W1")->at("latency_ms").get<double>() < 1000);
+
   // The switch: the worker is told of the new run, with mob.
   REQUIRE(post_status(port, "aggregator", {{"name", "mob"}}) == 200);
   json next;
