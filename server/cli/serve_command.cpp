@@ -348,9 +348,7 @@ int serve_command(std::span<const std::string> args) {
       http->ban_name(name);
       http->kick_name(name, "You have been removed by the operator.");
     };
-    sources.publish = [&](std::shared_ptr<const std::string> m) {
-      http->publish_admin(std::move(m));
-    };
+    sources.publish = [&](const std::shared_ptr<const std::string>& m) { http->publish_admin(m); };
     sources.viewers = [&] { return frames.viewers(); };
     sources.dashboards = [&] { return http->admins(); };
     if (recruiter)

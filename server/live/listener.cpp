@@ -139,7 +139,7 @@ boost::asio::any_io_executor Listener::executor() { return impl_->ioc.get_execut
 
 void Listener::set_admin(AdminFeed* feed) { impl_->ctx.admin = feed; }
 
-void Listener::publish_admin(std::shared_ptr<const std::string> message) {
+void Listener::publish_admin(const std::shared_ptr<const std::string>& message) {
   publish_to_admins(impl_->ctx, message);
 }
 

@@ -50,7 +50,7 @@ class Listener {
   void set_admin(AdminFeed* feed);
   /// Sends `message` to every authorized dashboard, from any thread. A
   /// dashboard that falls 64 messages behind is sent a fresh hello instead.
-  void publish_admin(std::shared_ptr<const std::string> message);
+  void publish_admin(const std::shared_ptr<const std::string>& message);
   std::size_t admins() const;  ///< authorized dashboards connected
   /// Every open worker WebSocket, from any thread.
   std::vector<WorkerInfo> workers() const;

@@ -367,6 +367,8 @@ function renderRun() {
   $('run-held').hidden = !(run && run.held);
   setText($('run-scenario'), run ? run.scenario : '–');
   setText($('run-aggregator'), run ? run.aggregator : '–');
+  // The switch's select follows the run, until the researcher picks one.
+  if (!aggregatorChosen && run && live.aggregators.includes(run.aggregator)) $('aggregator').value = run.aggregator;
   setText($('run-time'), run ? `${clock(run.t_s)} / ${clock(run.duration_s)}` +
     (run.active ? '' : ' (ended)') : '–');
   setText($('run-index'), run && num(run.index) && num(run.of) ? `run ${run.index + 1} of ${run.of}` : '–');
@@ -542,7 +544,8 @@ function renderCrowd() {
     setText(cells.latency_ms, num(c.latency_ms) ? c.latency_ms.toFixed(1) + ' ms' : '–');
     setText(cells.connected_s, clock(c.connected_s));
     ban.hidden = !(live.mode === 'study' && c.kind !== 'bot' && c.name);
-    crowdRows.get(c.member).kick.disabled = TERMINAL.has(c.phase);  // nothing left to kick
+    // Nothing left to kick, or a simulated member (the server refuses those).
+    crowdRows.get(c.member).kick.disabled = TERMINAL.has(c.phase) || c.kind === 'bot';
   }
   for (const [member, row] of crowdRows) {
     if (!seen.has(member)) { row.tr.remove(); crowdRows.delete(member); }
