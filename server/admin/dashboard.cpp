@@ -25,11 +25,15 @@ double steady_s() {
 
 double round_to(double x, double step) { return std::round(x / step) * step; }
 
+// Text that came from outside (a workerId, a reason) may not be UTF-8: it is
+// sent with U+FFFD in its place, never as an exception.
+std::string dump(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
+
 HttpResponse json_response(int status, const json& body) {
   HttpResponse r;
   r.status = status;
   r.content_type = "application/json";
-  r.body = body.dump();
+  r.body = dump(body);
   return r;
 }
 
@@ -52,13 +56,6 @@ std::optional<std::int64_t> parse_int(std::string_view text) {
   return v;
 }
 
-json rect_of(const sim::Box& b) {
-  return {{"x0", b.centre.x - b.size.x / 2},
-          {"y0", b.centre.y - b.size.y / 2},
-          {"x1", b.centre.x + b.size.x / 2},
-          {"y1", b.centre.y + b.size.y / 2}};
-}
-
 // A string field of a control's body: nullopt when absent or not a string.
 std::optional<std::string> text_field(const json& body, const char* key) {
   const auto it = body.find(key);
@@ -66,8 +63,70 @@ std::optional<std::string> text_field(const json& body, const char* key) {
   return it->get<std::string>();
 }
 
-constexpr std::string_view controls[] = {"call", "start", "next", "end", "aggregator",
-                                         "hold", "kick",  "ban",  "plan"};
+enum class Kind { boolean, string, integer, array };
+
+// The fields each control takes, with their types: anything else is a 400,
+// so that a misspelt field ("release_loby") is never silently ignored.
+struct Field {
+  std::string_view key;
+  Kind kind;
+};
+struct Shape {
+  std::string_view action;
+  std::vector<Field> fields;
+};
+const std::vector<Shape>& shapes() {
+  static const std::vector<Shape> all = {
+      {"call", {}},
+      {"start", {{"scenario", Kind::string}, {"aggregator", Kind::string}}},
+      {"next", {}},
+      {"end", {{"release_lobby", Kind::boolean}}},
+      {"aggregator", {{"name", Kind::string}}},
+      {"hold", {{"on", Kind::boolean}}},
+      {"kick", {{"member", Kind::integer}, {"assignment", Kind::string}, {"reason", Kind::string}}},
+      {"ban", {{"worker", Kind::string}, {"reason", Kind::string}}},
+      {"plan", {{"runs", Kind::array}}},
+  };
+  return all;
+}
+
+std::optional<std::string> check_shape(std::string_view action, const json& body) {
+  const auto shape = std::find_if(shapes().begin(), shapes().end(),
+                                  [&](const Shape& s) { return s.action == action; });
+  if (shape == shapes().end()) return "no such control";
+  for (const auto& item : body.items()) {
+    const std::string& key = item.key();
+    const json& value = item.value();
+    const auto f = std::find_if(shape->fields.begin(), shape->fields.end(),
+                                [&](const Field& x) { return x.key == key; });
+    if (f == shape->fields.end()) {
+      std::string takes;
+      for (const Field& x : shape->fields)
+        takes += (takes.empty() ? "" : ", ") + std::string(x.key);
+      return "unknown field '" + key + "' (" + std::string(action) + " takes " +
+             (takes.empty() ? "none" : takes) + ")";
+    }
+    const bool fits = (f->kind == Kind::boolean && value.is_boolean()) ||
+                      (f->kind == Kind::string && value.is_string()) ||
+                      (f->kind == Kind::integer && value.is_number_integer()) ||
+                      (f->kind == Kind::array && value.is_array());
+    if (!fits) {
+      constexpr std::string_view kinds[] = {"true or false", "a string", "a whole number",
+                                            "a list"};
+      return "'" + key + "' must be " + std::string(kinds[static_cast<int>(f->kind)]);
+    }
+  }
+  return std::nullopt;
+}
+
+std::optional<std::string> check_aggregator(const std::string& name) {
+  const auto names = agg::aggregator_names();
+  if (std::find(names.begin(), names.end(), name) != names.end()) return std::nullopt;
+  std::string all;
+  for (const std::string_view n : names) all += (all.empty() ? "" : ", ") + std::string(n);
+  return "no aggregator '" + name + "' (one of " + all + ")";
+}
+
 constexpr std::string_view reads[] = {"overview", "runs", "run", "export"};
 
 }  // namespace
@@ -75,7 +134,7 @@ constexpr std::string_view reads[] = {"overview", "runs", "run", "export"};
 Dashboard::Dashboard(Sources sources, std::string token, Gate::Limits limits, Keep keep)
     : src_(std::move(sources)),
       gate_(std::move(token), limits),
-      catalog_(src_.config.database, src_.config_dir),
+      catalog_(src_.config.database, src_.scenario),
       bots_(src_.config.run.bots.empty()
                 ? 0
                 : static_cast<int>(sim::parse_crowd(src_.config.run.bots).size())),
@@ -157,7 +216,7 @@ void Dashboard::follow(const LiveState& st) {
 void Dashboard::trim(double t_now) {
   sim::RunLog& log = rows_.log;
   if (log.votes.size() <= keep_.votes && log.decisions.size() <= keep_.votes &&
-      log.samples.size() <= keep_.samples)
+      log.samples.size() <= keep_.samples && log.events.size() <= keep_.votes)
     return;
   trimmed_ = true;
   const auto drop = [](auto& rows, std::size_t n, std::size_t& sent) {
@@ -176,6 +235,10 @@ void Dashboard::trim(double t_now) {
   drop(log.decisions, surplus(log.decisions), decisions_sent_);
   if (log.samples.size() > keep_.samples / 2)
     drop(log.samples, log.samples.size() - keep_.samples / 2, samples_sent_);
+  std::size_t unsent = 0;  // events are not sent one by one: nothing to count
+  if (log.events.size() > keep_.votes / 2)
+    drop(log.events, log.events.size() - keep_.votes / 2, unsent);
+  rows_.skipped_events.clear();
 }
 
 json Dashboard::crowd_json(const LiveState& st, const std::vector<WorkerInfo>& infos) {
@@ -318,7 +381,7 @@ json Dashboard::live_json(const LiveState& st, bool whole) {
                                                  {"angular", s.executing->angular}}
                                           : json(nullptr)}};
   json walls = json::array();
-  for (const sim::Box& b : st.progress.walls) walls.push_back(rect_of(b));
+  for (const sim::Box& b : st.progress.walls) walls.push_back(box_json(b));
   j["walls"] = std::move(walls);
   static const sim::RunLog nothing;
   const sim::RunLog& log =
@@ -406,7 +469,7 @@ std::shared_ptr<const std::string> Dashboard::tick() {
     if (idle_) return nullptr;
     follow(*st);
     ++seq_;
-    message = std::make_shared<const std::string>(live_json(*st, false).dump());
+    message = std::make_shared<const std::string>(dump(live_json(*st, false)));
   }
   if (src_.publish) src_.publish(message);
   return message;
@@ -434,7 +497,7 @@ std::shared_ptr<const std::string> Dashboard::hello() {
          {"aggregators", aggregators},
          {"scenarios", sim::scenario_names(src_.config_dir)},
          {"live", live_json(*st, true)}};
-  return std::make_shared<const std::string>(j.dump());
+  return std::make_shared<const std::string>(dump(j));
 }
 
 // ---------------------------------------------------------------- HTTP
@@ -492,8 +555,8 @@ HttpResponse Dashboard::page(const HttpRequest& req) {
 }
 
 HttpResponse Dashboard::api(const HttpRequest& req, std::string_view name) {
-  const bool is_control =
-      std::find(std::begin(controls), std::end(controls), name) != std::end(controls);
+  const bool is_control = std::any_of(shapes().begin(), shapes().end(),
+                                      [&](const Shape& c) { return c.action == name; });
   const bool is_read = std::find(std::begin(reads), std::end(reads), name) != std::end(reads);
   if (!is_control && !is_read) return failure(404, "no admin endpoint '" + std::string(name) + "'");
   const std::string want = is_control ? "POST" : "GET";
@@ -507,7 +570,13 @@ HttpResponse Dashboard::api(const HttpRequest& req, std::string_view name) {
     if (!body.is_object()) return failure(400, "the body must be a JSON object");
     const std::shared_ptr<const LiveState> before = src_.run.state();  // the run it was asked in
     const double run_t = src_.run.time_s();
-    const Control c = control(name, body);
+    Control c;
+    try {
+      c = control(name, body);
+    } catch (const std::exception& e) {  // a run that could not begin, ...: said, and logged
+      log().error("admin: {} failed: {}", name, e.what());
+      c = {500, {{"ok", false}, {"error", std::string(name) + " failed: " + e.what()}}};
+    }
     log_action(name, body, c, *before, run_t, req.remote);
     return json_response(c.status, c.body);
   }
@@ -544,8 +613,27 @@ HttpResponse Dashboard::api(const HttpRequest& req, std::string_view name) {
   }
 }
 
+std::optional<std::string> Dashboard::check_scenario(const std::string& name) {
+  // Only the scenarios of config/scenarios, by name: never a path.
+  const std::vector<std::string> names = sim::scenario_names(src_.config_dir);
+  if (std::find(names.begin(), names.end(), name) == names.end()) {
+    std::string all;
+    for (const std::string& n : names) all += (all.empty() ? "" : ", ") + n;
+    return "no scenario '" + name + "' (one of " + all + ")";
+  }
+  try {
+    src_.scenario(name);
+  } catch (const std::exception& e) {
+    return "scenario '" + name + "' cannot be loaded: " + e.what();
+  }
+  return std::nullopt;
+}
+
 std::optional<std::string> Dashboard::check_plan_run(const json& run, study::PlanRun& out) {
   if (!run.is_object()) return "each run is an object {scenario, aggregator, duration_s}";
+  for (const auto& [key, value] : run.items())
+    if (key != "scenario" && key != "aggregator" && key != "duration_s")
+      return "unknown field '" + key + "' in a run (scenario, aggregator, duration_s)";
   const std::optional<std::string> scenario = text_field(run, "scenario");
   const std::optional<std::string> aggregator = text_field(run, "aggregator");
   const auto duration = run.find("duration_s");
@@ -553,14 +641,8 @@ std::optional<std::string> Dashboard::check_plan_run(const json& run, study::Pla
     return "each run needs scenario, aggregator (strings) and duration_s (a number)";
   const double d = duration->get<double>();
   if (!(d > 0 && d <= 86400)) return "duration_s must be in (0, 86400]";
-  const auto names = agg::aggregator_names();
-  if (std::find(names.begin(), names.end(), *aggregator) == names.end())
-    return "no aggregator '" + *aggregator + "'";
-  try {
-    src_.scenario(*scenario);
-  } catch (const std::exception& e) {
-    return "no scenario '" + *scenario + "': " + e.what();
-  }
+  if (auto e = check_aggregator(*aggregator)) return e;
+  if (auto e = check_scenario(*scenario)) return e;
   out = {*scenario, *aggregator, d};
   return std::nullopt;
 }
@@ -576,6 +658,7 @@ Dashboard::Control Dashboard::control(std::string_view action, const json& body)
   const auto refuse = [](int status, std::string error) {
     return Control{status, {{"ok", false}, {"error", std::move(error)}}};
   };
+  if (auto e = check_shape(action, body)) return refuse(400, *e);
   if (action == "call") {
     if (lobby == nullptr) return refuse(409, "the demo has no lobby: everyone flies at once");
     const int called = lobby->call(now);
@@ -589,42 +672,38 @@ Dashboard::Control Dashboard::control(std::string_view action, const json& body)
       return lobby->next_run(now) ? ok({{"run", src_.run.run_id()}})
                                   : refuse(409, "no flight is on");
     }
-    study::PlanRun r{st->scenario->name, st->aggregator, 0};
-    if (auto s = text_field(body, "scenario")) r.scenario = *s;
-    if (auto a = text_field(body, "aggregator")) r.aggregator = *a;
-    json check = {{"scenario", r.scenario}, {"aggregator", r.aggregator}, {"duration_s", 1}};
-    if (auto e = check_plan_run(check, r)) return refuse(400, *e);
-    return ok({{"run", src_.run.begin(src_.scenario(r.scenario), r.aggregator)}});
+    // The demo: a new run (of this scenario and aggregator unless named).
+    std::string scenario = st->scenario->name, aggregator = st->aggregator;
+    if (auto s = text_field(body, "scenario")) scenario = *s;
+    if (auto a = text_field(body, "aggregator")) aggregator = *a;
+    if (auto e = check_aggregator(aggregator)) return refuse(400, *e);
+    if (auto e = check_scenario(scenario)) return refuse(400, *e);
+    return ok({{"run", src_.run.begin(src_.scenario(scenario), aggregator, "restarted")}});
   }
   if (action == "end") {
-    if (lobby != nullptr) {
-      const bool release = body.contains("release_lobby") && body["release_lobby"].is_boolean() &&
-                           body["release_lobby"].get<bool>();
-      return lobby->end_flight(now, release) ? ok() : refuse(409, "no flight is on");
-    }
+    if (lobby != nullptr)
+      return lobby->end_flight(now, body.value("release_lobby", false))
+                 ? ok()
+                 : refuse(409, "no flight is on");
     if (!st->active) return refuse(409, "no run is on");
     src_.run.end("ended");
     return ok();
   }
   if (action == "aggregator") {
     const std::optional<std::string> name = text_field(body, "name");
-    const auto names = agg::aggregator_names();
-    if (!name || std::find(names.begin(), names.end(), *name) == names.end()) {
-      std::string all;
-      for (const std::string_view n : names) all += (all.empty() ? "" : ", ") + std::string(n);
-      return refuse(400, "name must be one of " + all);
-    }
+    if (!name) return refuse(400, "give the aggregator's name");
+    if (auto e = check_aggregator(*name)) return refuse(400, *e);
     if (lobby != nullptr) {
       const std::int64_t run = lobby->switch_aggregator(*name, now);
       return ok({{"run", run > 0 ? json(run) : json(nullptr)}, {"next_flight", run == 0}});
     }
-    return ok({{"run", src_.run.begin(*st->scenario, *name)}});
+    return ok({{"run", src_.run.begin(*st->scenario, *name, "switched")}});
   }
   if (action == "hold") {
-    const auto on = body.find("on");
-    if (on == body.end() || !on->is_boolean()) return refuse(400, "on must be true or false");
-    src_.run.hold(on->get<bool>());
-    return ok({{"held", on->get<bool>()}});
+    if (!body.contains("on")) return refuse(400, "on must be true or false");
+    const bool on = body["on"].get<bool>();
+    src_.run.hold(on);
+    return ok({{"held", on}});
   }
   if (action == "kick" || action == "ban") {
     const std::optional<std::string> reason = text_field(body, "reason");
@@ -641,30 +720,32 @@ Dashboard::Control Dashboard::control(std::string_view action, const json& body)
       return ok({{"worker", *worker}});
     }
     std::optional<std::string> assignment = text_field(body, "assignment");
-    const auto member = body.find("member");
-    const bool by_member = member != body.end() && member->is_number_integer();
-    if (!assignment && !by_member) return refuse(400, "give member (a number) or assignment");
-    if (by_member && member->get<std::int64_t>() < bots_)
+    std::optional<agg::MemberId> member;
+    if (body.contains("member")) {
+      const json& m = body["member"];
+      if (!m.is_number_unsigned() || m.get<std::uint64_t>() > UINT32_MAX)
+        return refuse(400, "member must be a member id (0 to 4294967295)");
+      member = m.get<agg::MemberId>();
+    }
+    if (!assignment && !member) return refuse(400, "give member (a number) or assignment");
+    if (member && *member < static_cast<agg::MemberId>(bots_))
       return refuse(409, "a simulated member cannot be kicked");
     if (lobby != nullptr) {
-      if (!assignment) {
-        const auto id = member->get<agg::MemberId>();
+      if (!assignment)
         for (const study::Lobby::AssignmentView& a : lobby->assignments(now))
-          if (a.member == id && !study::is_terminal(a.phase)) assignment = a.assignment;
-      }
+          if (a.member == *member && !study::is_terminal(a.phase)) assignment = a.assignment;
       if (!assignment || !lobby->kick(*assignment, *reason, now))
         return refuse(404, "no such worker in the study (or already gone)");
       return ok({{"assignment", *assignment}});
     }
-    if (!by_member || !src_.kick_member) return refuse(400, "give member (a number)");
-    const int closed =
-        src_.kick_member(member->get<agg::MemberId>(), "You have been removed: " + *reason);
+    if (!member || !src_.kick_member) return refuse(400, "give member (a number)");
+    const int closed = src_.kick_member(*member, "You have been removed: " + *reason);
     return closed > 0 ? ok({{"closed", closed}}) : refuse(404, "no such member is connected");
   }
   // plan
   if (lobby == nullptr) return refuse(409, "the demo has no plan");
   const auto runs = body.find("runs");
-  if (runs == body.end() || !runs->is_array() || runs->size() > 100)
+  if (runs == body.end() || runs->size() > 100)
     return refuse(400, "runs must be a list of at most 100 runs");
   std::vector<study::PlanRun> rest;
   for (const json& r : *runs) {
@@ -681,11 +762,11 @@ void Dashboard::log_action(std::string_view action, const json& asked, const Con
   const json data{{"asked", asked}, {"answer", answer.body}};
   const std::int64_t run = st.active ? st.run : 0;
   src_.store.append(
-      rows::AdminAction{study::unix_now(), std::string(action), run, run_t, data.dump(), address});
+      rows::AdminAction{study::unix_now(), std::string(action), run, run_t, dump(data), address});
   if (run > 0)
-    src_.store.append(rows::Event{run, run_t, "admin_" + std::string(action), 0, data.dump()});
+    src_.store.append(rows::Event{run, run_t, "admin_" + std::string(action), 0, dump(data)});
   if (answer.status == 200)
-    log().info("admin: {} {} from {}", action, asked.dump(), address);
+    log().info("admin: {} {} from {}", action, dump(asked), address);
   else
     log().info("admin: {} refused ({}) from {}", action, answer.body.value("error", ""), address);
 }

@@ -111,6 +111,7 @@ class Dashboard final : public AdminFeed {
   void log_action(std::string_view action, const nlohmann::json& asked, const Control& answer,
                   const LiveState& st, double run_t, const std::string& address);
   std::optional<std::string> check_plan_run(const nlohmann::json& run, study::PlanRun& out);
+  std::optional<std::string> check_scenario(const std::string& name);
 
   // Under mutex_.
   void follow(const LiveState& st);

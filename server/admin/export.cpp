@@ -29,9 +29,6 @@ constexpr std::array<Table, 5> tables{{
      "SELECT worker, name, kind, joined_t, left_t FROM workers WHERE run = ? ORDER BY worker"},
 }};
 
-constexpr std::array<std::string_view, 5> names{"votes", "decisions", "trajectory", "events",
-                                                "workers"};
-
 void append_value(std::string& out, const sqlite::Statement& s, int column) {
   switch (sqlite3_column_type(s.get(), column)) {
     case SQLITE_NULL: return;
@@ -48,7 +45,14 @@ void append_value(std::string& out, const sqlite::Statement& s, int column) {
 
 }  // namespace
 
-std::span<const std::string_view> export_tables() { return names; }
+std::span<const std::string_view> export_tables() {
+  static const auto names = [] {
+    std::array<std::string_view, tables.size()> n{};
+    for (std::size_t i = 0; i < tables.size(); ++i) n[i] = tables[i].name;
+    return n;
+  }();
+  return names;
+}
 
 void append_csv_field(std::string& out, std::string_view field) {
   if (field.find_first_of(",\"\r\n") == std::string_view::npos) {
@@ -68,8 +72,11 @@ std::function<bool(std::string&)> csv_export(const std::filesystem::path& db, st
   const Table* t = nullptr;
   for (const Table& x : tables)
     if (x.name == table) t = &x;
-  if (t == nullptr)
-    throw ExportError(400, "table must be one of votes, decisions, trajectory, events, workers");
+  if (t == nullptr) {
+    std::string all;
+    for (const Table& x : tables) all += (all.empty() ? "" : ", ") + std::string(x.name);
+    throw ExportError(400, "table must be one of " + all);
+  }
   std::error_code ec;
   if (!std::filesystem::exists(db, ec)) throw ExportError(404, "no database yet");
   struct Cursor {

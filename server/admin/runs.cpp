@@ -40,6 +40,13 @@ json run_row(const StoredRun& s, const sim::Metrics& m) {
 
 }  // namespace
 
+json box_json(const sim::Box& b) {
+  return {{"x0", b.centre.x - b.size.x / 2},
+          {"y0", b.centre.y - b.size.y / 2},
+          {"x1", b.centre.x + b.size.x / 2},
+          {"y1", b.centre.y + b.size.y / 2}};
+}
+
 json scenario_json(const sim::Scenario& sc) {
   json rings = json::array();
   for (const sim::Ring& r : sc.rings)
@@ -76,15 +83,9 @@ json metric_list() {
   return list;
 }
 
-RunCatalog::RunCatalog(std::filesystem::path db, std::filesystem::path config_dir)
-    : db_(std::move(db)), config_dir_(std::move(config_dir)) {}
-
-const sim::Scenario& RunCatalog::scenario(const std::string& name) {
-  std::lock_guard lock(mutex_);
-  auto& slot = scenarios_[name];
-  if (!slot) slot = std::make_unique<sim::Scenario>(sim::find_scenario(name, config_dir_));
-  return *slot;
-}
+RunCatalog::RunCatalog(std::filesystem::path db,
+                       std::function<const sim::Scenario&(const std::string&)> scenario)
+    : db_(std::move(db)), scenario_(std::move(scenario)) {}
 
 bool RunCatalog::has(std::int64_t id) {
   std::error_code ec;
@@ -103,18 +104,27 @@ json RunCatalog::list() {
       std::filesystem::exists(db_, ec) ? list_runs(db_) : std::vector<std::int64_t>{};
   for (const std::int64_t id : ids) {
     json row;
+    const auto now = std::chrono::steady_clock::now();
     {
       std::lock_guard lock(mutex_);
       if (auto it = ended_.find(id); it != ended_.end()) row = it->second;
+      // A run not ended (being flown, or cut off by a crash) is read again,
+      // but at most every few seconds however often the list is asked for.
+      if (auto it = open_.find(id);
+          row.is_null() && it != open_.end() && now - it->second.first < open_for)
+        row = it->second.second;
     }
     if (row.is_null()) {
       const StoredRun s = load_run(db_, id);
       const sim::Metrics m = sim::compute_metrics(
-          scenario(s.scenario), decode(s.params_json).arena.hold_s, s.duration_s, s.log);
+          scenario_(s.scenario), decode(s.params_json).arena.hold_s, s.duration_s, s.log);
       row = run_row(s, m);
+      std::lock_guard lock(mutex_);
       if (!s.outcome.empty()) {
-        std::lock_guard lock(mutex_);
         ended_[id] = row;
+        open_.erase(id);
+      } else {
+        open_[id] = {now, row};
       }
     }
     auto& g = groups[{row["scenario"].get<std::string>(), row["aggregator"].get<std::string>()}];
@@ -138,7 +148,7 @@ json RunCatalog::list() {
 
 json RunCatalog::detail(std::int64_t id) {
   const StoredRun s = load_run(db_, id);
-  const sim::Scenario& sc = scenario(s.scenario);
+  const sim::Scenario& sc = scenario_(s.scenario);
   const sim::Metrics m =
       sim::compute_metrics(sc, decode(s.params_json).arena.hold_s, s.duration_s, s.log);
   json trajectory = json::array();
@@ -154,10 +164,7 @@ json RunCatalog::detail(std::int64_t id) {
   }
   json walls = json::array();
   for (const sim::Box& b : sim::walls_along(sc, trail, static_cast<std::uint64_t>(s.seed)))
-    walls.push_back({{"x0", b.centre.x - b.size.x / 2},
-                     {"y0", b.centre.y - b.size.y / 2},
-                     {"x1", b.centre.x + b.size.x / 2},
-                     {"y1", b.centre.y + b.size.y / 2}});
+    walls.push_back(box_json(b));
   json votes = json::array();
   for (const sim::VoteRecord& v : s.log.votes)
     votes.push_back({v.t_s, v.member, agg::to_string(v.action)});

@@ -74,8 +74,8 @@ class ScenarioShelf {
 class LiveRunControl final : public study::RunControl {
  public:
   LiveRunControl(LiveRun& run, ScenarioShelf& scenarios) : run_(run), scenarios_(scenarios) {}
-  std::int64_t begin(const study::PlanRun& r) override {
-    return run_.begin(scenarios_.get(r.scenario), r.aggregator);
+  std::int64_t begin(const study::PlanRun& r, const std::string& ending) override {
+    return run_.begin(scenarios_.get(r.scenario), r.aggregator, ending);
   }
   void end(const std::string& outcome) override { run_.end(outcome); }
   double elapsed_s() const override { return run_.time_s(); }

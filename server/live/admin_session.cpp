@@ -40,7 +40,12 @@ class AdminSession : public std::enable_shared_from_this<AdminSession> {
       if (self->closed_) return;
       if (self->queue_.size() >= max_queued) {  // behind: start it over
         self->queue_.clear();
-        m = self->ctx_.admin->hello();
+        try {
+          m = self->ctx_.admin->hello();
+        } catch (const std::exception& e) {  // never out of the io thread
+          log().error("admin: no hello for a dashboard behind: {}", e.what());
+          return;
+        }
       }
       self->queue_.push_back(std::move(m));
       self->signal_.cancel();
@@ -79,12 +84,15 @@ class AdminSession : public std::enable_shared_from_this<AdminSession> {
     beast::get_lowest_layer(ws_).expires_never();
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     log().info("admin: a dashboard connected from {}", address_);
-    queue_.push_back(ctx_.admin->hello());
+    // Registered before the hello is built, so that no live message falls
+    // between them; those queued before it are older than it (their seq is
+    // not above the hello's) and the page drops them.
     {
       std::lock_guard lock(ctx_.admins.mutex);
       std::erase_if(ctx_.admins.sessions, [](const auto& w) { return w.expired(); });
       ctx_.admins.sessions.push_back(weak_from_this());
     }
+    queue_.push_front(ctx_.admin->hello());
     net::co_spawn(ws_.get_executor(), write_loop(shared_from_this()), LogCompletion{"admin write"});
     for (;;) {
       buffer.clear();

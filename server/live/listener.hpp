@@ -26,7 +26,6 @@ struct WorkerInfo {
   agg::MemberId member = 0;  ///< the member it flies (or flew) as
   std::string name;          ///< the workerId ("" for an anonymous visitor)
   std::string assignment;    ///< study: the assignment ("" in the demo)
-  std::string address;       ///< the client's address
   double connected_s = 0;    ///< how long it has been open
   double latency_ms = -1;    ///< the last WebSocket ping's round trip (-1: none yet)
 };

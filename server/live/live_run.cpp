@@ -66,11 +66,12 @@ std::int64_t LiveRun::log_run_start(const sim::Scenario& scenario, const std::st
                             static_cast<std::int64_t>(run.arena.seed), "live"});
 }
 
-std::int64_t LiveRun::begin(const sim::Scenario& scenario, const std::string& aggregator) {
+std::int64_t LiveRun::begin(const sim::Scenario& scenario, const std::string& aggregator,
+                            const std::string& ending) {
   agg::make_aggregator(aggregator, config_.run.params);  // throws on an unknown one
   const std::int64_t id = log_run_start(scenario, aggregator);
   std::lock_guard lock(inputs_mutex_);
-  commands_.push_back({&scenario, aggregator, id, {}});
+  commands_.push_back({&scenario, aggregator, id, ending});
   active_ = true;
   run_id_.store(id);
   return id;
@@ -90,7 +91,7 @@ agg::MemberId LiveRun::member_of(const std::string& name) {
 }
 
 void LiveRun::start_flight(const Command& c) {
-  if (flight_ && !flight_->over) end_flight("completed");
+  if (flight_ && !flight_->over) end_flight(c.outcome.empty() ? "completed" : c.outcome);
   auto f = std::make_unique<Flight>();
   f->scenario = c.scenario;
   f->run = c.run;

@@ -121,10 +121,12 @@ class LiveRun {
   Lease join(const std::string& name);
   VoteResult vote(agg::MemberId member, agg::Action action);
 
-  /// Ends the current run (logged with `outcome` "completed", or "goal") and
-  /// starts one of `scenario` with `aggregator`; returns its run id. From any
-  /// thread; the loop takes it at its next step. Throws on an unknown aggregator.
-  std::int64_t begin(const sim::Scenario& scenario, const std::string& aggregator);
+  /// Ends the current run (logged with outcome `ending`, or "goal" when it
+  /// reached it) and starts one of `scenario` with `aggregator`; returns its
+  /// run id. From any thread; the loop takes it at its next step. Throws on an
+  /// unknown aggregator.
+  std::int64_t begin(const sim::Scenario& scenario, const std::string& aggregator,
+                     const std::string& ending = "completed");
   /// Ends the current run with `outcome`; the loop idles until begin().
   void end(const std::string& outcome);
   /// The member id `name` has (or will get when it joins): the same in every run.
@@ -182,7 +184,7 @@ class LiveRun {
     const sim::Scenario* scenario = nullptr;  // null: end the run
     std::string aggregator;
     std::int64_t run = 0;
-    std::string outcome;
+    std::string outcome;  // end: the run's; begin: the previous run's
   };
   // One run being flown (control loop only).
   struct Flight {

@@ -157,6 +157,13 @@ HttpResponse Router::handle(const HttpRequest& req) const {
   }
   const auto file = resolve_static(root_, req.target);
   if (!file) return text(404, "not found\n");
+  // The dashboard's page by another spelling (/admin/%69ndex.html, ...) is still its.
+  std::error_code ec;
+  if (admin_ && *file == std::filesystem::weakly_canonical(root_ / "admin" / "index.html", ec)) {
+    HttpResponse out = admin_(req);
+    out.headers.emplace_back("Cache-Control", "no-store");
+    return out;
+  }
   std::ifstream in(*file, std::ios::binary);
   if (!in) return text(404, "not found\n");
   std::stringstream body;

@@ -87,12 +87,6 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   net::awaitable<void> run(Request req) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
-    {
-      boost::system::error_code ec;
-      const auto ep = beast::get_lowest_layer(ws_).socket().remote_endpoint(ec);
-      std::lock_guard lock(info_mutex_);
-      if (!ec) info_.address = ep.address().to_string();
-    }
     // The round trip of our own pings (payload ping_payload) is the latency
     // the dashboard shows; the pongs of Beast's keep-alive pings are not ours.
     ws_.control_callback([this](websocket::frame_type kind, beast::string_view payload) {
@@ -306,7 +300,10 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
         break;
       }
       if (!next) {
-        if (self->ping_due_) {  // idle and due: measure the round trip
+        // Idle and due: measure the round trip (unless the last ping is still
+        // unanswered, for less than 30 s: its time would be lost).
+        if (self->ping_due_ &&
+            (!self->ping_out_ || Clock::now() - self->ping_sent_ > std::chrono::seconds(30))) {
           self->ping_due_ = false;
           self->ping_out_ = true;
           self->ping_sent_ = Clock::now();
@@ -345,7 +342,7 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   bool ping_due_ = false;        // strand: the broadcast asks the writer for a ping
   bool ping_out_ = false;        // strand: sent, no pong yet
   mutable std::mutex info_mutex_;
-  WorkerInfo info_;  // name, assignment, address, latency (guarded by info_mutex_)
+  WorkerInfo info_;  // name, assignment, latency (guarded by info_mutex_)
 };
 
 void StudyLink::phase(const study::PhaseView& view) {
@@ -360,13 +357,21 @@ void StudyLink::close(const std::string& code, const std::string& message) {
   });
 }
 
+namespace {
+
+// The open sessions, held for a moment outside the registry's lock.
+void open_sessions(SessionContext& ctx, std::vector<std::shared_ptr<WorkerSession>>& live) {
+  live.clear();
+  std::lock_guard lock(ctx.workers.mutex);
+  for (const auto& w : ctx.workers.sessions)
+    if (auto s = w.lock()) live.push_back(std::move(s));
+}
+
+}  // namespace
+
 std::vector<WorkerInfo> worker_infos(SessionContext& ctx) {
   std::vector<std::shared_ptr<WorkerSession>> live;
-  {
-    std::lock_guard lock(ctx.workers.mutex);
-    for (const auto& w : ctx.workers.sessions)
-      if (auto s = w.lock()) live.push_back(std::move(s));
-  }
+  open_sessions(ctx, live);
   std::vector<WorkerInfo> out;
   out.reserve(live.size());
   for (const auto& s : live) out.push_back(s->info());
@@ -376,11 +381,7 @@ std::vector<WorkerInfo> worker_infos(SessionContext& ctx) {
 int close_workers(SessionContext& ctx, const std::function<bool(const WorkerInfo&)>& match,
                   const std::string& message) {
   std::vector<std::shared_ptr<WorkerSession>> live;
-  {
-    std::lock_guard lock(ctx.workers.mutex);
-    for (const auto& w : ctx.workers.sessions)
-      if (auto s = w.lock()) live.push_back(std::move(s));
-  }
+  open_sessions(ctx, live);
   int closed = 0;
   for (const auto& s : live) {
     if (!match(s->info())) continue;
@@ -409,12 +410,7 @@ net::awaitable<void> broadcast_state(SessionContext& ctx) {
     timer.expires_at(next);
     co_await timer.async_wait(use_awaitable);
     const std::shared_ptr<const LiveState> st = ctx.run.state();
-    live.clear();
-    {
-      std::lock_guard lock(ctx.workers.mutex);
-      for (const auto& w : ctx.workers.sessions)
-        if (auto s = w.lock()) live.push_back(std::move(s));
-    }
+    open_sessions(ctx, live);
     // Each session is pinged once every ping_ticks broadcasts, a slice of
     // them at each, so that the pings spread over the period.
     ++tick;

@@ -310,11 +310,15 @@ bool Lobby::next_run(double now) {
   std::lock_guard lock(mutex_);
   if (flight_ != Flight::flying) return false;
   flight_plan_[run_index_].duration_s = runs_.elapsed_s();  // what it flew
+  next_in_plan(now, "skipped");
+  return true;
+}
+
+void Lobby::next_in_plan(double now, const std::string& ending) {
   if (++run_index_ < flight_plan_.size())
-    begin_run(now);
+    begin_run(now, ending);
   else
     finish_flight(now, true);
-  return true;
 }
 
 std::int64_t Lobby::switch_aggregator(const std::string& aggregator, double now) {
@@ -330,7 +334,7 @@ std::int64_t Lobby::switch_aggregator(const std::string& aggregator, double now)
   flight_plan_.insert(flight_plan_.begin() + static_cast<std::ptrdiff_t>(run_index_) + 1,
                       std::move(rest));
   ++run_index_;
-  begin_run(now);
+  begin_run(now, "switched");
   return run_;
 }
 
@@ -359,8 +363,9 @@ std::vector<Lobby::AssignmentView> Lobby::assignments(double now) const {
   out.reserve(entries_.size());
   for (const auto& [key, e] : entries_) {
     if (e.phase == Phase::preview) continue;
-    out.push_back({e.assignment, e.worker, e.reason, e.phase, e.since, e.first_seen, e.votes,
-                   cents(earned(e, now)), runs_.member_of(e.worker)});
+    if (!e.member) e.member = runs_.member_of(e.worker);  // the same in every run: asked once
+    out.push_back(
+        {e.assignment, e.worker, e.phase, e.first_seen, cents(earned(e, now)), *e.member});
   }
   std::sort(out.begin(), out.end(), [](const AssignmentView& a, const AssignmentView& b) {
     return a.first_seen < b.first_seen;
@@ -415,13 +420,7 @@ void Lobby::tick(double now) {
   if (flight_ == Flight::calling && now >= call_deadline_) start_flight(now);
   if (flight_ == Flight::flying) {
     const PlanRun& r = flight_plan_[run_index_];
-    if (runs_.elapsed_s() >= r.duration_s || runs_.finished()) {
-      ++run_index_;
-      if (run_index_ < flight_plan_.size())
-        begin_run(now);
-      else
-        finish_flight(now, true);
-    }
+    if (runs_.elapsed_s() >= r.duration_s || runs_.finished()) next_in_plan(now, "completed");
   }
   if (settings_.auto_call && flight_ == Flight::idle && !plan_.empty() &&
       count(Phase::lobby) + bots_ >= settings_.min_crowd && count(Phase::lobby) > 0)
@@ -482,8 +481,8 @@ void Lobby::start_flight(double now) {
   begin_run(now);
 }
 
-void Lobby::begin_run(double now) {
-  run_ = runs_.begin(flight_plan_[run_index_]);
+void Lobby::begin_run(double now, const std::string& ending) {
+  run_ = runs_.begin(flight_plan_[run_index_], ending);
   for (auto& [key, e] : entries_) {
     if (e.phase == Phase::flying || (e.phase == Phase::called && e.ready)) {
       // Flying already (logged in this run too), or confirmed since the last run began.

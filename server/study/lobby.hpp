@@ -77,8 +77,9 @@ class Connection {
 class RunControl {
  public:
   virtual ~RunControl() = default;
-  /// Ends the current run, if any, and starts this one; returns its run id.
-  virtual std::int64_t begin(const PlanRun& run) = 0;
+  /// Ends the current run, if any (its outcome `ending`: completed, or
+  /// switched or skipped by the admin), and starts this one; returns its run id.
+  virtual std::int64_t begin(const PlanRun& run, const std::string& ending) = 0;
   virtual void end(const std::string& outcome) = 0;
   virtual double elapsed_s() const = 0;  ///< of the current run
   virtual bool finished() const = 0;     ///< the current run reached its goal
@@ -153,10 +154,9 @@ class Lobby {
   PlanView plan() const;
   /// One assignment as the dashboard's crowd table shows it.
   struct AssignmentView {
-    std::string assignment, worker, reason;
+    std::string assignment, worker;
     Phase phase = Phase::preview;
-    double since = 0, first_seen = 0;  ///< unix seconds
-    std::int64_t votes = 0;
+    double first_seen = 0;     ///< unix seconds
     double earned_usd = 0;     ///< owed so far, by the pay rules (the page's figure)
     agg::MemberId member = 0;  ///< the member id it flies as
   };
@@ -199,6 +199,7 @@ class Lobby {
     double call_deadline = 0;   // to confirm the last call
     std::int64_t away_run = 0;  // the run this worker was flying when it went away
     std::set<std::int64_t> runs_flown;
+    mutable std::optional<agg::MemberId> member;  // runs_.member_of(worker), asked once
     std::optional<ExitStatus> exit;
     std::int64_t expires = 0;  // the token's
     std::shared_ptr<Connection> connection;
@@ -212,7 +213,8 @@ class Lobby {
   int call_lobby(double now);            // calls everyone in the lobby: the flight is calling
   void come_back(Entry& e, double now);  // a heartbeat from an away worker
   void start_flight(double now);
-  void begin_run(double now);
+  void begin_run(double now, const std::string& ending = "completed");
+  void next_in_plan(double now, const std::string& ending);  // the next run, or the flight's end
   void fly(Entry& e, Trigger t, double now);
   void finish_flight(double now, bool completed);
   double waited(const Entry& e, double now) const;

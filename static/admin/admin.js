@@ -431,7 +431,9 @@ function renderLobby() {
 // The crowd table: one row per member, kept across messages (so a button under the pointer is
 // not replaced while it is clicked), sortable by any column.
 
-const crowdRows = new Map();  // member -> {tr, cells, kick, ban}
+const crowdRows = new Map();  // rowKey -> {tr, cells, kick, ban}
+// A study lists one row per assignment (a returning worker has two, as one member).
+const rowKey = (c) => (c.assignment ? 'a:' + c.assignment : 'm:' + c.member);
 let sortKey = null, sortDir = 1;
 
 const SORT_VALUE = {
@@ -470,8 +472,9 @@ function askReason(what) {
   return reason.trim();
 }
 
-function crowdRow(member) {
-  let row = crowdRows.get(member);
+function crowdRow(first) {
+  const key = rowKey(first), member = first.member, assignment = first.assignment || '';
+  let row = crowdRows.get(key);
   if (row) return row;
   const cells = {};
   const tr = el('tr', { dataset: { member: String(member) } });
@@ -495,16 +498,17 @@ function crowdRow(member) {
   const kick = el('button', { type: 'button', class: 'kick', text: 'Kick' });
   const ban = el('button', { type: 'button', class: 'ban', text: 'Ban' });
   kick.addEventListener('click', async () => {
-    const c = live.crowd.find((x) => x.member === member);
+    const c = live.crowd.find((x) => rowKey(x) === key);
     const who = c ? c.name : 'member ' + member;
     const reason = askReason(`kick ${who}`);
     if (reason === null) return;
     kick.disabled = true;
-    showControlAnswer(await control('kick', { member, reason }), `kick ${who}`);
+    const target = assignment ? { assignment } : { member };
+    showControlAnswer(await control('kick', { ...target, reason }), `kick ${who}`);
     kick.disabled = false;
   });
   ban.addEventListener('click', async () => {
-    const c = live.crowd.find((x) => x.member === member);
+    const c = live.crowd.find((x) => rowKey(x) === key);
     if (!c || !c.name) return;
     const reason = askReason(`ban ${c.name}`);
     if (reason === null) return;
@@ -514,7 +518,7 @@ function crowdRow(member) {
   });
   cells.actions.append(kick, ' ', ban);
   row = { tr, cells, kick, ban };
-  crowdRows.set(member, row);
+  crowdRows.set(key, row);
   return row;
 }
 
@@ -523,8 +527,8 @@ function renderCrowd() {
   const t = live.run && num(live.run.t_s) ? live.run.t_s : null;
   const seen = new Set();
   for (const c of crowd) {
-    seen.add(c.member);
-    const { tr, cells, ban } = crowdRow(c.member);
+    seen.add(rowKey(c));
+    const { tr, cells, ban, kick } = crowdRow(c);
     setText(cells.worker, c.name || `member ${c.member}`);
     setText(cells.sub, [c.kind === 'bot' ? 'bot' : '', c.assignment || ''].filter(Boolean).join(' · '));
     setText(cells.phaseBadge, c.phase || '–');
@@ -545,14 +549,14 @@ function renderCrowd() {
     setText(cells.connected_s, clock(c.connected_s));
     ban.hidden = !(live.mode === 'study' && c.kind !== 'bot' && c.name);
     // Nothing left to kick, or a simulated member (the server refuses those).
-    crowdRows.get(c.member).kick.disabled = TERMINAL.has(c.phase) || c.kind === 'bot';
+    kick.disabled = TERMINAL.has(c.phase) || c.kind === 'bot';
   }
-  for (const [member, row] of crowdRows) {
-    if (!seen.has(member)) { row.tr.remove(); crowdRows.delete(member); }
+  for (const [key, row] of crowdRows) {
+    if (!seen.has(key)) { row.tr.remove(); crowdRows.delete(key); }
   }
   const order = sortKey ? crowd.slice().sort(compareBy(sortKey)) : crowd;
   const body = $('crowd').tBodies[0];
-  const wanted = order.map((c) => crowdRows.get(c.member).tr);
+  const wanted = order.map((c) => crowdRows.get(rowKey(c)).tr);
   const current = Array.from(body.children);
   if (wanted.length !== current.length || wanted.some((tr, i) => tr !== current[i])) {
     body.replaceChildren(...wanted);  // only when the order changed
@@ -933,6 +937,7 @@ function drawTimeline(canvas, f) {
   // Votes.
   const lane = (rowH - 2) / ACTIONS.length;
   let drawn = 0;
+  const perRow = {};  // label -> votes drawn on its row (for the tests: canvas.dataset.rows)
   for (const [t, member, action] of f.votes) {
     const k = rowIndex.get(member);
     const a = ACTIONS.indexOf(action);
@@ -940,7 +945,9 @@ function drawTimeline(canvas, f) {
     ctx.fillStyle = ACTION_COLOUR[action];
     ctx.fillRect(X(t) - 1, rowY(k) + 1 + a * lane, 3, lane - 0.5);
     drawn++;
+    perRow[f.rows[k].label] = (perRow[f.rows[k].label] || 0) + 1;
   }
+  canvas.dataset.rows = JSON.stringify(perRow);
 
   // Decisions: each holds until the next.
   ctx.fillStyle = '#eef0f4';

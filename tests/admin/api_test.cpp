@@ -30,8 +30,8 @@ struct Flights final : study::RunControl {
   std::function<const sim::Scenario&(const std::string&)> scenario;
   Flights(LiveRun& r, std::function<const sim::Scenario&(const std::string&)> s)
       : run(r), scenario(std::move(s)) {}
-  std::int64_t begin(const study::PlanRun& r) override {
-    return run.begin(scenario(r.scenario), r.aggregator);
+  std::int64_t begin(const study::PlanRun& r, const std::string& ending) override {
+    return run.begin(scenario(r.scenario), r.aggregator, ending);
   }
   void end(const std::string& outcome) override { run.end(outcome); }
   double elapsed_s() const override { return run.time_s(); }
@@ -191,19 +191,46 @@ TEST_CASE("every admin route needs the token; wrong ones are limited per address
       {"POST", "/api/admin/aggregator"}, {"POST", "/api/admin/hold"},
       {"POST", "/api/admin/kick"},       {"POST", "/api/admin/ban"},
       {"POST", "/api/admin/plan"},       {"GET", "/api/admin/nothing"}};
+  // Bodies that would do something with the token.
+  const std::map<std::string, std::string> bodies = {
+      {"/api/admin/start", R"({"aggregator":"mob"})"},
+      {"/api/admin/end", "{}"},
+      {"/api/admin/aggregator", R"({"name":"mob"})"},
+      {"/api/admin/hold", R"({"on":true})"},
+      {"/api/admin/kick", R"({"member":7,"reason":"x"})"},
+      {"/api/admin/ban", R"({"worker":"W9","reason":"x"})"}};
+  const auto body_of = [&](const std::string& target) {
+    const auto b = bodies.find(target);
+    return b == bodies.end() ? std::string("{}") : b->second;
+  };
+  REQUIRE(s.until([&] { return s.run->state()->active; }));
+  const std::int64_t run = s.run->run_id();
   int from = 0;
   for (const auto& [method, target] : routes) {
     INFO(method << " " << target);
     // Each from its own address, so that the limit does not step in here.
     const std::string address = "10.1.0." + std::to_string(++from);
-    const HttpResponse none = s.call(method, target, "", "{}", address);
+    const HttpResponse none = s.call(method, target, "", body_of(target), address);
     CHECK(none.status == 401);
     CHECK(header(none, "WWW-Authenticate") == "Bearer");
-    CHECK(s.call(method, target, token + "x", "{}", address).status == 401);
-    CHECK(s.call(method, target, token.substr(1), "{}", address).status == 401);
-    CHECK(s.call(method, target, token, "{}", address).status != 401);
+    CHECK(s.call(method, target, token + "x", body_of(target), address).status == 401);
+    CHECK(s.call(method, target, token.substr(1), body_of(target), address).status == 401);
   }
   CHECK(s.dash->auth_failures() == 3 * routes.size());
+  // Nothing a refused request asked was done, nor logged.
+  CHECK_FALSE(s.run->held());
+  CHECK(s.run->run_id() == run);
+  CHECK(s.run->state()->active);
+  CHECK(s.kicked.empty());
+  CHECK(s.banned.empty());
+  CHECK(s.count("SELECT COUNT(*) FROM admin_actions") == 0);
+  from = 0;
+  for (const auto& [method, target] : routes) {  // with the token, each is answered
+    INFO(method << " " << target);
+    CHECK(
+        s.call(method, target, token, body_of(target), "10.1.0." + std::to_string(++from)).status !=
+        401);
+  }
   // Ten failures from one address: 429 with Retry-After, even with the token.
   for (int i = 0; i < 10; ++i)
     CHECK(s.call("GET", "/api/admin/runs", "guess", "", "10.9.9.9").status == 401);
@@ -211,8 +238,6 @@ TEST_CASE("every admin route needs the token; wrong ones are limited per address
   CHECK(limited.status == 429);
   CHECK(std::stoi(header(limited, "Retry-After")) > 0);
   CHECK(s.call("GET", "/api/admin/runs", token, "", "10.9.9.8").status == 200);
-  // Nothing a refused request asked was done.
-  CHECK_FALSE(s.run->held());
 
   // The page: only with the token in the URL; a login page (401) without.
   const HttpResponse page = s.call("GET", "/admin?token=" + token, "");
@@ -247,7 +272,7 @@ TEST_CASE("demo controls: hold, switch, end, start, kick, ban; each logged", "[a
   CHECK(s.post("aggregator", {{"name", "kemeny"}}, 400)["error"].get<std::string>().find("borda") !=
         std::string::npos);
   CHECK(s.count("SELECT COUNT(*) FROM runs WHERE id = " + std::to_string(first) +
-                " AND outcome IS NOT NULL") == 1);
+                " AND outcome = 'switched'") == 1);
 
   s.post("end", json::object());
   CHECK(s.until([&] { return !s.run->state()->active; }));
@@ -271,6 +296,19 @@ TEST_CASE("demo controls: hold, switch, end, start, kick, ban; each logged", "[a
   s.post("call", json::object(), 409);  // the demo has no lobby
   s.post("plan", {{"runs", json::array()}}, 409);
 
+  // A misspelt or mistyped field is refused, never ignored; a scenario is a
+  // name from config/scenarios, never a path; member ids are 32-bit.
+  CHECK(s.post("end", {{"release_loby", true}}, 400)["error"].get<std::string>().find(
+            "release_lobby") != std::string::npos);
+  s.post("hold", {{"on", 1}}, 400);
+  s.post("start", {{"scenario", 5}}, 400);
+  s.post("start", {{"scenario", "../config/scenarios/figure-of-eight"}}, 400);
+  s.post("start", {{"scenario", "/etc/hostname"}}, 400);
+  s.post("kick", {{"member", 4294967296LL}, {"reason", "overflow"}}, 400);
+  s.post("kick", {{"member", -1}, {"reason", "negative"}}, 400);
+  s.post("kick", {{"assignment", 7}, {"reason", "typed"}}, 400);
+  CHECK(s.kicked.size() == 1);
+
   // Wrong method, wrong body, unknown action.
   CHECK(s.call("GET", "/api/admin/hold").status == 405);
   CHECK(s.call("POST", "/api/admin/runs").status == 405);
@@ -280,7 +318,7 @@ TEST_CASE("demo controls: hold, switch, end, start, kick, ban; each logged", "[a
 
   // Every control that got past the token is in admin_actions, with what it
   // did; those during a run are also events of that run.
-  CHECK(s.count("SELECT COUNT(*) FROM admin_actions") == 17);
+  CHECK(s.count("SELECT COUNT(*) FROM admin_actions") == 25);
   CHECK(s.count("SELECT COUNT(*) FROM admin_actions WHERE action = 'kick' AND "
                 "json_extract(data, '$.answer.ok') = 1 AND address = '10.0.0.1'") == 1);
   CHECK(s.count("SELECT COUNT(*) FROM admin_actions WHERE action = 'aggregator' AND run = " +
@@ -291,7 +329,7 @@ TEST_CASE("demo controls: hold, switch, end, start, kick, ban; each logged", "[a
 
 TEST_CASE("the live view: the crowd, the log's votes once each, the hello", "[admin]") {
   Server s("live");
-  s.workers = {{true, 7, "W1", "", "127.0.0.1", 12.5, 1.25}, {false, 9, "W2", "", "", 1, -1}};
+  s.workers = {{true, 7, "W1", "", 12.5, 1.25}, {false, 9, "W2", "", 1, -1}};
   std::vector<json> deltas;
   std::set<std::tuple<double, agg::MemberId, std::string>> seen;
   std::size_t votes = 0;
@@ -349,11 +387,45 @@ TEST_CASE("the live view: the crowd, the log's votes once each, the hello", "[ad
   r.assignments_posted = 9;
   r.committed_usd = 5.4;
   s.recruiting = r;
-  const json recruiting = json::parse(*s.dash->tick())["recruit"];
+  const json with_recruit = json::parse(*s.dash->tick());
+  for (const json& v : with_recruit["votes"]) {
+    ++votes;
+    seen.insert({v[0].get<double>(), v[1].get<agg::MemberId>(), v[2].get<std::string>()});
+  }
+  const json& recruiting = with_recruit["recruit"];
   CHECK(recruiting["hits_open"] == 2);
   CHECK(recruiting["assignments_posted"] == 9);
   CHECK(recruiting["committed_usd"] == 5.4);
   CHECK(recruiting["budget_usd"] == s.config.mturk.budget_usd);
+  const std::int64_t run_id = s.run->run_id();
+  // Once the run has ended and its last rows are committed, every vote has
+  // been sent, once.
+  s.post("end", json::object());
+  REQUIRE(s.until([&] { return !s.run->state()->active; }));
+  std::this_thread::sleep_for(300ms);  // the store's 100 ms
+  std::size_t after = votes;
+  for (int i = 0; i < 2; ++i)
+    for (const json& v : json::parse(*s.dash->tick())["votes"]) {
+      ++after;
+      seen.insert({v[0].get<double>(), v[1].get<agg::MemberId>(), v[2].get<std::string>()});
+    }
+  CHECK(after == seen.size());
+  CHECK(static_cast<double>(after) ==
+        s.count("SELECT COUNT(*) FROM votes WHERE accepted AND run = " + std::to_string(run_id)));
+}
+
+TEST_CASE("a workerId that is not UTF-8 cannot stop the live view", "[admin]") {
+  Server s("utf8");
+  s.workers = {{true, 7, "W\xff", "", 3, 2}};
+  std::string m;
+  REQUIRE_NOTHROW(m = *s.dash->tick());
+  CHECK(m.find("W\xEF\xBF\xBD") != std::string::npos);  // U+FFFD in its place
+  REQUIRE_NOTHROW(m = *s.dash->hello());
+  CHECK(json::parse(m)["type"] == "hello");
+  // A body that is not UTF-8 is not JSON: refused, and nothing else happens.
+  CHECK(s.call("POST", "/api/admin/kick", token, "{\"member\":7,\"reason\":\"\xff\"}").status ==
+        400);
+  CHECK(s.kicked.empty());
 }
 
 TEST_CASE("nobody watching: nothing read or sent; the first hello catches up, once", "[admin]") {
@@ -502,5 +574,9 @@ TEST_CASE("study controls: call, switch during a flight, plan, next, end", "[adm
   REQUIRE(s.until([&] { return !s.run->state()->active; }));
   s.post("end", json::object(), 409);
   CHECK(s.count("SELECT COUNT(*) FROM runs") == 3);
+  CHECK(s.count("SELECT COUNT(*) FROM runs WHERE id = " + std::to_string(first) +
+                " AND outcome = 'switched'") == 1);
+  CHECK(s.count("SELECT COUNT(*) FROM runs WHERE id = " + std::to_string(first + 1) +
+                " AND outcome = 'skipped'") == 1);
   CHECK(s.count("SELECT COUNT(*) FROM admin_actions WHERE action = 'plan'") == 3);
 }

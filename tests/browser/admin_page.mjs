@@ -1,4 +1,4 @@
-// End-to-end: the admin dashboard (issue 12, specs/admin-api.md) in Debian's chromium against a
+// End-to-end: the admin dashboard (issue 12; the README's "The admin dashboard") in Debian's chromium against a
 // real study server, driven as a researcher would: log in with the printed URL (the token
 // leaves the address bar), see three workers fill the lobby, call the flight, watch them fly
 // (the crowd table, sorted; their votes on the live Figure 4 timeline; the metrics), switch the
@@ -155,9 +155,16 @@ try {
     const t = document.getElementById('timeline').dataset;
     return Number(t.votes) > 0 && Number(t.members) >= 3;
   }, null, { timeout: 5000 }).catch(() => {});
+  await page.waitForFunction(() => {
+    const rows = JSON.parse(document.getElementById('timeline').dataset.rows || '{}');
+    return ['W1', 'W2', 'W3'].every((w) => rows[w] > 0);
+  }, null, { timeout: 5000 }).catch(() => {});
   const drawn = await page.evaluate(() => ({ ...document.getElementById('timeline').dataset }));
+  const perRow = JSON.parse(drawn.rows || '{}');
   check(Number(drawn.votes) > 0 && Number(drawn.members) >= 3,
         `timeline: the votes are drawn, a row per member (${drawn.votes} votes on ${drawn.members} rows)`);
+  check(['W1', 'W2', 'W3'].every((w) => perRow[w] > 0),
+        `timeline: each member's row has their votes (${drawn.rows})`);
   const metricShown = () => page.evaluate(() => Array.from(
     document.querySelectorAll('#metrics tr[data-metric] .value')).some((td) => /\d/.test(td.textContent)));
   if (!(await metricShown())) await fly(workers, 4000);
@@ -300,8 +307,11 @@ try {
         `csv: saved as ${download.suggestedFilename()}`);
   check(lines.length > 0 && /action/.test(lines[0]) && !/^\d/.test(lines[0]),
         `csv: the first line names the columns (${lines[0]})`);
-  check(row && lines.length - 1 === row.votes,
-        `csv: ${lines.length - 1} rows, the run's votes count (${row ? row.votes : '-'})`);
+  // Every vote of the run, accepted or not, as the file has them.
+  const stored = Number(execFileSync('sqlite3', [db, `SELECT COUNT(*) FROM votes WHERE run = ${id}`])
+    .toString().trim());
+  check(stored > 0 && lines.length - 1 === stored,
+        `csv: ${lines.length - 1} rows, the run's stored votes (${stored})`);
 
   // A wrong token: 401 and the login page; the API without a token: 401.
   const wrong = await context.newPage();

@@ -1,4 +1,6 @@
 // Routing without sockets: static files, MIME types, traversal in any spelling.
+#include <unistd.h>
+
 #include <catch2/catch.hpp>
 #include <fstream>
 
@@ -100,4 +102,24 @@ TEST_CASE("the dashboard's routes go to the admin handler, and only those", "[ht
   CHECK(Router::is_admin_route("/api/admin/runs"));
   CHECK(router.handle(req("GET", "/administrator")).status == 404);
   CHECK(seen.size() == 7);
+
+  // The page's file by any other spelling goes to the handler too; its assets do not.
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("crowddrone-router-admin-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir / "admin");
+  std::ofstream(dir / "admin" / "index.html") << "page";
+  std::ofstream(dir / "admin" / "admin.js") << "code";
+  Router with_files(
+      dir, [] { return std::string("{}"); }, [] { return std::string("{}"); });
+  with_files.set_admin([](const HttpRequest&) {
+    HttpResponse out;
+    out.status = 418;
+    return out;
+  });
+  CHECK(with_files.handle(req("GET", "/admin/%69ndex.html")).status == 418);
+  CHECK(with_files.handle(req("GET", "/admin/index.html/")).status == 418);
+  const HttpResponse js = with_files.handle(req("GET", "/admin/admin.js"));
+  CHECK(js.status == 200);
+  CHECK(js.body == "code");
+  std::filesystem::remove_all(dir);
 }

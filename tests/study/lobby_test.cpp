@@ -29,10 +29,12 @@ struct Recorder final : Connection {
 struct Runs final : RunControl {
   std::vector<PlanRun> begun;
   std::vector<std::string> ended;
+  std::vector<std::string> endings;  // of the run before each begun
   double t = 0;
   bool goal = false;
-  std::int64_t begin(const PlanRun& r) override {
+  std::int64_t begin(const PlanRun& r, const std::string& ending) override {
     begun.push_back(r);
+    endings.push_back(ending);
     t = 0;
     return static_cast<std::int64_t>(begun.size());
   }
@@ -157,6 +159,7 @@ TEST_CASE("lobby: accept, call, confirm, two runs, done with the code", "[study]
   fly_until(114, 150);
   REQUIRE(runs.begun.size() == 2);
   CHECK(runs.begun[1].aggregator == "borda");
+  CHECK(runs.endings[1] == "completed");  // the first ran its time
   CHECK(a->last() == Phase::flying);
   fly_until(150, 180);
   REQUIRE(runs.ended == std::vector<std::string>{"completed"});
@@ -387,6 +390,9 @@ TEST_CASE(
   REQUIRE(lobby.next_run(120));
   REQUIRE(runs.begun.size() == 3);
   CHECK(runs.begun[2].aggregator == "majority");
+  // The runs the admin cut short say so: switched, then skipped.
+  CHECK(runs.endings[1] == "switched");
+  CHECK(runs.endings[2] == "skipped");
   CHECK(lobby.plan().runs[1].duration_s == Approx(5));  // what it flew
 
   // The crowd as the dashboard lists it: by arrival, with phase and pay.

@@ -337,7 +337,15 @@ TEST_CASE("bots wait in the lobby, answer the call and fly the plan", "[study]")
   const nlohmann::json flying = until_phase(w, "flying");
   REQUIRE(flying.is_object());
   CHECK(flying["crowd_flying"] == 3);
-  CHECK(w.until("state")["crowd"] == 3);
+  // The state counts the worker and the bots once the control loop has taken
+  // the run (its first state may still be the idle one's).
+  int crowd = -1;
+  for (int i = 0; i < 20 && crowd != 3; ++i) {
+    const nlohmann::json st = w.until("state");
+    if (st.is_null()) break;
+    crowd = st["crowd"].get<int>();
+  }
+  CHECK(crowd == 3);
   REQUIRE(until_phase(w, "done", 8000ms).is_object());
   server.stop(SIGTERM);
   Db log(db);
