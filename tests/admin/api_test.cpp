@@ -307,7 +307,7 @@ TEST_CASE("demo controls: hold, switch, end, start, kick, ban; each logged", "[a
   s.post("kick", {{"member", 4294967296LL}, {"reason", "overflow"}}, 400);
   s.post("kick", {{"member", -1}, {"reason", "negative"}}, 400);
   s.post("kick", {{"assignment", 7}, {"reason", "typed"}}, 400);
-  CHECK(s.kicked.size() == 1);
+  CHECK(s.kicked.size() == 2);  // members 7 and 8 above; none of these reached the listener
 
   // Wrong method, wrong body, unknown action.
   CHECK(s.call("GET", "/api/admin/hold").status == 405);
