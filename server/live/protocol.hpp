@@ -58,7 +58,8 @@ std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool i
 struct AdminAuthMessage {
   std::string token;
 };
-/// Parses it; the error reply (bad_json, bad_message: code "unauthorized") otherwise.
+/// Parses it. Anything else (a binary frame, not JSON, another type, no
+/// string token) is the error reply, code "unauthorized".
 std::variant<AdminAuthMessage, Error> parse_admin_auth(std::string_view payload, bool is_text);
 
 /// The error replies the server sends on its own account.

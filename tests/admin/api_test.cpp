@@ -404,11 +404,13 @@ TEST_CASE("the live view: the crowd, the log's votes once each, the hello", "[ad
   REQUIRE(s.until([&] { return !s.run->state()->active; }));
   std::this_thread::sleep_for(300ms);  // the store's 100 ms
   std::size_t after = votes;
-  for (int i = 0; i < 2; ++i)
-    for (const json& v : json::parse(*s.dash->tick())["votes"]) {
+  for (int i = 0; i < 2; ++i) {
+    const json m = json::parse(*s.dash->tick());  // kept: the loop reads into it
+    for (const json& v : m["votes"]) {
       ++after;
       seen.insert({v[0].get<double>(), v[1].get<agg::MemberId>(), v[2].get<std::string>()});
     }
+  }
   CHECK(after == seen.size());
   CHECK(static_cast<double>(after) ==
         s.count("SELECT COUNT(*) FROM votes WHERE accepted AND run = " + std::to_string(run_id)));

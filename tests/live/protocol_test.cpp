@@ -154,3 +154,22 @@ TEST_CASE("a state encodes once and differs per worker only in 'you'", "[protoco
   CHECK(je["leader"].is_null());
   CHECK_FALSE(je["progress"].contains("next_ring"));
 }
+
+TEST_CASE("a dashboard's first message: the token, or unauthorized", "[protocol][admin]") {
+  const auto token = [](std::string_view text, bool is_text = true) {
+    const auto r = parse_admin_auth(text, is_text);
+    if (const auto* m = std::get_if<AdminAuthMessage>(&r)) return m->token;
+    CHECK(std::get<Error>(r).code == "unauthorized");
+    return std::string("<refused>");
+  };
+  CHECK(token(R"({"type":"auth","token":"abc"})") == "abc");
+  CHECK(token(R"({"token":"abc","type":"auth","extra":1})") == "abc");
+  CHECK(token(R"({"type":"auth","token":""})").empty());  // empty: the gate says no
+  CHECK(token(R"({"type":"auth","token":"abc"})", false) == "<refused>");
+  CHECK(token("not json") == "<refused>");
+  CHECK(token("[1,2]") == "<refused>");
+  CHECK(token(R"({"type":"vote","token":"abc"})") == "<refused>");
+  CHECK(token(R"({"type":7,"token":"abc"})") == "<refused>");
+  CHECK(token(R"({"type":"auth","token":42})") == "<refused>");
+  CHECK(token(R"({"type":"auth"})") == "<refused>");
+}
