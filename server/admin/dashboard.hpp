@@ -7,7 +7,7 @@
 // the recruiting loop's counters, and the log itself: the run being flown is
 // read back from the SQLite file as the store commits it (RunCursor), so the
 // votes on the timeline and the metrics are those of the log, and the control
-// loop does no work at all for the dashboard. A clock thread builds one live
+// loop does nothing for the dashboard beyond reading the hold flag. A clock thread builds one live
 // message 4 times a second and hands it to every dashboard.
 //
 // Controls are POSTs, each written to admin_actions (and, during a run, as an
