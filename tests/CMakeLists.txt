@@ -62,7 +62,7 @@ target_compile_definitions(lab_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOU
 catch_discover_tests(lab_test TEST_PREFIX "lab/")
 
 add_executable(live_unit_test live/config_test.cpp live/live_run_test.cpp live/outbound_test.cpp
-  live/protocol_test.cpp live/router_test.cpp)
+  live/protocol_test.cpp live/router_test.cpp live/guard_test.cpp)
 target_link_libraries(live_unit_test PRIVATE crowddrone::live catch_main crowddrone_warnings)
 target_compile_definitions(live_unit_test PRIVATE
   CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
@@ -132,6 +132,17 @@ target_link_libraries(live_test PRIVATE crowddrone::sim SQLite::SQLite3 Boost::s
 target_compile_definitions(live_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(live_test crowddrone)
 catch_discover_tests(live_test TEST_PREFIX "live/socket/" PROPERTIES RUN_SERIAL TRUE)
+
+# Facing the internet: TLS (a certificate made by the openssl command),
+# origins, per-address limits, malformed input.
+find_package(OpenSSL REQUIRED)
+add_executable(security_test live/security_test.cpp)
+target_include_directories(security_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(security_test PRIVATE SQLite::SQLite3 Boost::system OpenSSL::SSL
+  OpenSSL::Crypto nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
+target_compile_definitions(security_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
+add_dependencies(security_test crowddrone)
+catch_discover_tests(security_test TEST_PREFIX "live/security/" PROPERTIES RUN_SERIAL TRUE)
 
 # The worker page, the study's page and the dashboard in a real browser (Debian's
 # chromium, driven by playwright-core).

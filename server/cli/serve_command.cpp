@@ -283,7 +283,26 @@ int serve_command(std::span<const std::string> args) {
             {"timeouts", counters.timeouts.load()},
             {"refused", counters.refused.load()},
             {"accept_errors", counters.accept_errors.load()},
-            {"replies_dropped", counters.replies_dropped.load()}};
+            {"replies_dropped", counters.replies_dropped.load()},
+            {"bad_requests", counters.bad_requests.load()},
+            {"messages_dropped", counters.messages_dropped.load()},
+            {"closed_for_bad_messages", counters.closed_bad.load()},
+            {"tls_failures", counters.tls_failures.load()}};
+        if (http) {
+          // Each kind's budget: open now, its limit, and refusals since start.
+          const AddressBook& book = http->book();
+          nlohmann::ordered_json limits;
+          const auto kind = [&](ConnectionKind k, int budget) {
+            limits[to_string(k)] = {
+                {"open", book.open(k)}, {"budget", budget}, {"refused", book.refused(k)}};
+          };
+          kind(ConnectionKind::http, book.caps().max_http);
+          kind(ConnectionKind::worker, book.caps().max_workers);
+          kind(ConnectionKind::viewer, book.caps().max_viewers);
+          kind(ConnectionKind::admin, book.caps().max_admins);
+          limits["members_refused"] = book.members_refused();
+          j["limits"] = std::move(limits);
+        }
         if (dashboard)
           j["admin"] = {{"dashboards", http->admins()},
                         {"auth_failures", dashboard->auth_failures()}};
@@ -369,6 +388,7 @@ int serve_command(std::span<const std::string> args) {
     return 1;
   }
   const std::string host = config.server.bind == "0.0.0.0" ? "127.0.0.1" : config.server.bind;
+  const std::string scheme = http->tls() ? "https://" : "http://";
   if (studying)
     std::cout << "CrowdDrone study: " << config.study.plan.size() << " runs in the plan"
               << (config.run.bots.empty() ? "" : ", bots " + config.run.bots) << ", logging to "
@@ -378,9 +398,12 @@ int serve_command(std::span<const std::string> args) {
               << (config.run.bots.empty() ? "" : ", bots " + config.run.bots) << ", logging to "
               << config.database << " (run " << run.run_id() << ")\n";
   // As Jupyter does: the dashboard's URL with its token, on a line of its own.
-  std::cout << "Admin: http://" << host << ":" << http->port() << "/admin?token=" << admin_token
+  std::cout << "Admin: " << scheme << host << ":" << http->port() << "/admin?token=" << admin_token
             << "\n";
-  std::cout << "Open http://" << host << ":" << http->port() << "/ (Ctrl-C stops)\n" << std::flush;
+  if (http->redirect_port() != 0)
+    std::cout << "Redirecting http://" << host << ":" << http->redirect_port() << " to HTTPS\n";
+  std::cout << "Open " << scheme << host << ":" << http->port() << "/ (Ctrl-C stops)\n"
+            << std::flush;
   // The lobby's clock: timeouts, calls, the plan's runs.
   std::jthread ticker;
   if (lobby)

@@ -1,11 +1,13 @@
 # The live process: listener and sessions (all of Beast, in the *session.cpp,
 # viewer.cpp and listener.cpp files), protocol, router, video, the control
-# loop, the configuration and the log.
+# loop, the configuration and the log. TLS from OpenSSL (through Asio).
+find_package(OpenSSL REQUIRED)
 add_library(crowddrone_live
   admin_feed.hpp
   admin_session.cpp
   config.cpp config.hpp
   counters.hpp
+  guard.cpp guard.hpp
   http_session.cpp
   listener.cpp listener.hpp
   live_run.cpp live_run.hpp
@@ -21,4 +23,4 @@ add_library(crowddrone::live ALIAS crowddrone_live)
 target_include_directories(crowddrone_live PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_live
   PUBLIC crowddrone::store crowddrone::study crowddrone::sim nlohmann_json::nlohmann_json spdlog::spdlog
-  PRIVATE Boost::system Threads::Threads crowddrone_warnings)
+  PRIVATE Boost::system OpenSSL::SSL OpenSSL::Crypto Threads::Threads crowddrone_warnings)

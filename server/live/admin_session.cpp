@@ -21,39 +21,45 @@ namespace crowddrone::server {
 namespace websocket = beast::websocket;
 using net::use_awaitable;
 
-class AdminSession : public std::enable_shared_from_this<AdminSession> {
+template <class Stream>
+class AdminSession final : public AdminHandle,
+                           public std::enable_shared_from_this<AdminSession<Stream>> {
  public:
   static constexpr std::size_t max_queued = 64;
   static constexpr auto auth_within = std::chrono::seconds(5);
 
-  AdminSession(SessionContext& ctx, beast::tcp_stream stream, std::string address)
+  AdminSession(SessionContext& ctx, Stream stream, AddressBook::Slot slot, std::string address)
       : ws_(std::move(stream)),
         signal_(ws_.get_executor()),
         ctx_(ctx),
+        slot_(std::move(slot)),
         address_(std::move(address)) {
     signal_.expires_at(net::steady_timer::time_point::max());
   }
 
   // From any thread.
-  void push(std::shared_ptr<const std::string> message) {
-    net::post(ws_.get_executor(), [self = shared_from_this(), m = std::move(message)]() mutable {
-      if (self->closed_) return;
-      if (self->queue_.size() >= max_queued) {  // behind: start it over
-        self->queue_.clear();
-        try {
-          m = self->ctx_.admin->hello();
-        } catch (const std::exception& e) {  // never out of the io thread
-          log().error("admin: no hello for a dashboard behind: {}", e.what());
-          return;
-        }
-      }
-      self->queue_.push_back(std::move(m));
-      self->signal_.cancel();
-    });
+  void push(std::shared_ptr<const std::string> message) override {
+    net::post(ws_.get_executor(),
+              [self = this->shared_from_this(), m = std::move(message)]() mutable {
+                if (self->closed_) return;
+                if (self->queue_.size() >= max_queued) {  // behind: start it over
+                  self->queue_.clear();
+                  try {
+                    m = self->ctx_.admin->hello();
+                  } catch (const std::exception& e) {  // never out of the io thread
+                    log().error("admin: no hello for a dashboard behind: {}", e.what());
+                    return;
+                  }
+                }
+                self->queue_.push_back(std::move(m));
+                self->signal_.cancel();
+              });
   }
 
   net::awaitable<void> run(Request req) {
     ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
+    ws_.set_option(websocket::stream_base::decorator(
+        [](websocket::response_type& res) { res.set(http::field::server, "crowddrone"); }));
     beast::get_lowest_layer(ws_).expires_after(auth_within);
     co_await ws_.async_accept(req, use_awaitable);
     beast::flat_buffer buffer;
@@ -90,10 +96,11 @@ class AdminSession : public std::enable_shared_from_this<AdminSession> {
     {
       std::lock_guard lock(ctx_.admins.mutex);
       std::erase_if(ctx_.admins.sessions, [](const auto& w) { return w.expired(); });
-      ctx_.admins.sessions.push_back(weak_from_this());
+      ctx_.admins.sessions.push_back(std::weak_ptr<AdminHandle>(this->shared_from_this()));
     }
     queue_.push_front(ctx_.admin->hello());
-    net::co_spawn(ws_.get_executor(), write_loop(shared_from_this()), LogCompletion{"admin write"});
+    net::co_spawn(ws_.get_executor(), write_loop(this->shared_from_this()),
+                  LogCompletion{"admin write"});
     for (;;) {
       buffer.clear();
       co_await ws_.async_read(buffer, net::redirect_error(use_awaitable, ec));
@@ -122,16 +129,17 @@ class AdminSession : public std::enable_shared_from_this<AdminSession> {
     if (ec && !is_ordinary_close(ec)) log().debug("admin write: {}", ec.message());
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<Stream> ws_;
   net::steady_timer signal_;  // never expires: the writer's condition variable
   SessionContext& ctx_;
+  AddressBook::Slot slot_;  // the session's place in the dashboards' budget
   std::string address_;
   std::deque<std::shared_ptr<const std::string>> queue_;  // strand
   bool closed_ = false;                                   // strand
 };
 
 void publish_to_admins(SessionContext& ctx, const std::shared_ptr<const std::string>& message) {
-  std::vector<std::shared_ptr<AdminSession>> live;
+  std::vector<std::shared_ptr<AdminHandle>> live;
   {
     std::lock_guard lock(ctx.admins.mutex);
     for (const auto& w : ctx.admins.sessions)
@@ -140,10 +148,17 @@ void publish_to_admins(SessionContext& ctx, const std::shared_ptr<const std::str
   for (const auto& s : live) s->push(message);
 }
 
-net::awaitable<void> serve_admin(SessionContext& ctx, beast::tcp_stream stream, Request req,
-                                 std::string address) {
-  auto session = std::make_shared<AdminSession>(ctx, std::move(stream), std::move(address));
+template <class Stream>
+net::awaitable<void> serve_admin(SessionContext& ctx, Stream stream, Request req,
+                                 AddressBook::Slot slot, std::string client) {
+  auto session = std::make_shared<AdminSession<Stream>>(ctx, std::move(stream), std::move(slot),
+                                                        std::move(client));
   co_await session->run(std::move(req));
 }
+
+template net::awaitable<void> serve_admin(SessionContext&, PlainStream, Request, AddressBook::Slot,
+                                          std::string);
+template net::awaitable<void> serve_admin(SessionContext&, TlsStream, Request, AddressBook::Slot,
+                                          std::string);
 
 }  // namespace crowddrone::server

@@ -1,5 +1,6 @@
 #include "server/live/config.hpp"
 
+#include <boost/asio/ip/address.hpp>
 #include <fstream>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -66,6 +67,25 @@ std::string as_string(const json& v) {
   if (!v.is_string()) throw std::invalid_argument("expected a string");
   return v.get<std::string>();
 }
+// An array of strings, or one string of comma-separated ones (as a flag gives it).
+std::vector<std::string> as_string_list(const json& v) {
+  std::vector<std::string> out;
+  if (v.is_string()) {
+    std::string_view rest = v.get_ref<const std::string&>();
+    while (!rest.empty()) {
+      const std::size_t comma = std::min(rest.find(','), rest.size());
+      if (comma > 0) out.emplace_back(rest.substr(0, comma));
+      rest.remove_prefix(std::min(comma + 1, rest.size()));
+    }
+    return out;
+  }
+  if (!v.is_array()) throw std::invalid_argument("expected an array of strings");
+  for (const json& e : v) {
+    if (!e.is_string()) throw std::invalid_argument("expected an array of strings");
+    out.push_back(e.get<std::string>());
+  }
+  return out;
+}
 bool as_bool(const json& v) {
   if (!v.is_boolean()) throw std::invalid_argument("expected true or false");
   return v.get<bool>();
@@ -113,6 +133,46 @@ const std::vector<Key>& keys() {
       {"server.max_connections",
        [](Config& c, const json& v) {
          c.server.max_connections = static_cast<int>(as_integer(v, 1, 100000));
+       }},
+      {"server.max_http",
+       [](Config& c, const json& v) {
+         c.server.max_http = static_cast<int>(as_integer(v, 1, 100000));
+       }},
+      {"server.max_workers",
+       [](Config& c, const json& v) {
+         c.server.max_workers = static_cast<int>(as_integer(v, 0, 100000));
+       }},
+      {"server.max_viewers",
+       [](Config& c, const json& v) {
+         c.server.max_viewers = static_cast<int>(as_integer(v, 0, 100000));
+       }},
+      {"server.header_timeout_s",
+       [](Config& c, const json& v) { c.server.header_timeout_s = as_number(v, 0.1, 3600); }},
+      {"server.tls_cert", [](Config& c, const json& v) { c.server.tls_cert = as_string(v); }},
+      {"server.tls_key", [](Config& c, const json& v) { c.server.tls_key = as_string(v); }},
+      {"server.redirect_http_port",
+       [](Config& c, const json& v) {
+         c.server.redirect_http_port = static_cast<int>(as_integer(v, 0, 65535));
+       }},
+      {"server.allowed_origins",
+       [](Config& c, const json& v) {
+         std::vector<std::string> list = as_string_list(v);
+         for (const std::string& o : list)
+           if (o != "*" && !o.starts_with("https://") && !o.starts_with("http://"))
+             throw std::invalid_argument("expected origins such as https://study.example.org, "
+                                         "or *");
+         c.server.allowed_origins = std::move(list);
+       }},
+      {"server.trusted_proxies",
+       [](Config& c, const json& v) {
+         std::vector<std::string> list = as_string_list(v);
+         for (std::string& a : list) {
+           boost::system::error_code ec;
+           const auto address = boost::asio::ip::make_address(a, ec);
+           if (ec) throw std::invalid_argument("expected IP addresses ('" + a + "' is not one)");
+           a = address.to_string();
+         }
+         c.server.trusted_proxies = std::move(list);
        }},
       {"server.request_timeout_s",
        [](Config& c, const json& v) { c.server.request_timeout_s = as_number(v, 0.1, 3600); }},
@@ -289,6 +349,32 @@ const std::vector<Key>& keys() {
        [](Config& c, const json& v) {
          c.limits.vote_burst = static_cast<int>(as_integer(v, 1, 1000));
        }},
+      {"limits.messages_per_s",
+       [](Config& c, const json& v) { c.limits.messages_per_s = as_number(v, 0.1, 100000); }},
+      {"limits.message_burst",
+       [](Config& c, const json& v) {
+         c.limits.message_burst = static_cast<int>(as_integer(v, 1, 100000));
+       }},
+      {"limits.bad_messages",
+       [](Config& c, const json& v) {
+         c.limits.bad_messages = static_cast<int>(as_integer(v, 1, 100000));
+       }},
+      {"limits.http_per_address",
+       [](Config& c, const json& v) {
+         c.limits.http_per_address = static_cast<int>(as_integer(v, 0, 100000));
+       }},
+      {"limits.workers_per_address",
+       [](Config& c, const json& v) {
+         c.limits.workers_per_address = static_cast<int>(as_integer(v, 0, 100000));
+       }},
+      {"limits.viewers_per_address",
+       [](Config& c, const json& v) {
+         c.limits.viewers_per_address = static_cast<int>(as_integer(v, 0, 100000));
+       }},
+      {"limits.members_per_minute",
+       [](Config& c, const json& v) {
+         c.limits.members_per_minute = static_cast<int>(as_integer(v, 0, 100000));
+       }},
   };
   return table;
 }
@@ -346,11 +432,27 @@ void set_config_value(Config& config, const std::string& key, const std::string&
   if (v.is_discarded() || v.is_object() || v.is_array()) v = value;
   if (v.is_number() || v.is_boolean()) {
     // A key that wants a string takes the text as given ("seed" excepted).
-    for (const char* s :
-         {"server.bind", "server.static_dir", "server.log_level", "database", "run.scenario",
-          "run.aggregator", "run.bots", "study.plan", "study.secret", "admin.token",
-          "mturk.endpoint", "mturk.profile", "mturk.url", "mturk.title", "mturk.description",
-          "mturk.keywords", "mturk.locale"})
+    for (const char* s : {"server.bind",
+                          "server.static_dir",
+                          "server.log_level",
+                          "server.tls_cert",
+                          "server.tls_key",
+                          "server.allowed_origins",
+                          "server.trusted_proxies",
+                          "database",
+                          "run.scenario",
+                          "run.aggregator",
+                          "run.bots",
+                          "study.plan",
+                          "study.secret",
+                          "admin.token",
+                          "mturk.endpoint",
+                          "mturk.profile",
+                          "mturk.url",
+                          "mturk.title",
+                          "mturk.description",
+                          "mturk.keywords",
+                          "mturk.locale"})
       if (key == s) v = value;
   }
   apply(config, key, v, "");
@@ -358,6 +460,10 @@ void set_config_value(Config& config, const std::string& key, const std::string&
 
 void validate(const Config& c) {
   if (std::string why = check_run(c); !why.empty()) throw ConfigError("run." + why);
+  if (c.server.tls_cert.empty() != c.server.tls_key.empty())
+    throw ConfigError("server.tls_cert and server.tls_key: expected both (HTTPS) or neither");
+  if (c.server.redirect_http_port != 0 && c.server.tls_cert.empty())
+    throw ConfigError("server.redirect_http_port: expected server.tls_cert and tls_key too");
 }
 
 }  // namespace crowddrone::server

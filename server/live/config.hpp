@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "aggregators/aggregator.hpp"
 #include "server/mturk/settings.hpp"
@@ -24,12 +25,25 @@ struct Config {
     int port = 8080;  ///< 0 picks a free port (tests)
     int threads = 2;  ///< io_context threads
     std::string static_dir = "static";
-    int max_connections = 3000;     ///< beyond it new clients get 503
-    double request_timeout_s = 10;  ///< for a request's header and body
+    int max_connections = 4000;     ///< all sockets at once; beyond it new clients get 503
+    int max_http = 1000;            ///< HTTP connections not (yet) upgraded
+    int max_workers = 3000;         ///< worker WebSockets
+    int max_viewers = 500;          ///< MJPEG viewers
+    double header_timeout_s = 5;    ///< for a request's header (and between requests)
+    double request_timeout_s = 10;  ///< for a request's body, and each write
     int max_request_body_bytes = 8192;
     int max_ws_frame_bytes = 4096;  ///< a larger frame closes with 1009
     double state_hz = 10;
     std::string log_level = "info";  ///< trace, debug, info, warn, error, critical, off
+    /// HTTPS and WSS: a PEM certificate chain and its key (both, or neither:
+    /// plain HTTP). Read again on SIGHUP.
+    std::string tls_cert, tls_key;
+    int redirect_http_port = 0;  ///< with TLS: plain HTTP here is redirected (0: none)
+    /// Origins a WebSocket's page may come from ("https://host[:port]", "*"
+    /// any); empty: the origin of the request's own Host.
+    std::vector<std::string> allowed_origins;
+    /// Peers whose X-Forwarded-For names the client (a reverse proxy).
+    std::vector<std::string> trusted_proxies;
   } server;
   std::string database = "crowddrone.db";
   /// The run: the aggregator's parameters and the arena's settings are the
@@ -54,9 +68,17 @@ struct Config {
   struct Admin {
     std::string token;  ///< bearer token of /api/admin/*; empty: a random one per start
   } admin;
+  /// What one worker, one connection and one client address may use.
   struct Limits {
-    double votes_per_s = 10;  ///< per worker, sustained
-    int vote_burst = 10;      ///< per worker, at once
+    double votes_per_s = 10;      ///< per worker, sustained
+    int vote_burst = 10;          ///< per worker, at once
+    double messages_per_s = 20;   ///< per WebSocket, every kind (pings, bad ones too)
+    int message_burst = 40;       ///< per WebSocket, at once
+    int bad_messages = 20;        ///< per WebSocket: then it is closed (1008)
+    int http_per_address = 64;    ///< HTTP connections at once per client address (0: any)
+    int workers_per_address = 8;  ///< worker WebSockets at once per client address (0: any)
+    int viewers_per_address = 8;  ///< MJPEG viewers at once per client address (0: any)
+    int members_per_minute = 20;  ///< new members per client address per minute (0: any)
   } limits;
 };
 

@@ -1,7 +1,8 @@
-// One HTTP connection: reads requests (with limits and a timeout), answers
+// One HTTP connection: reads requests (with limits and timeouts), answers
 // them through the socket-free Router, and hands the stream to a worker,
 // dashboard or viewer session when the request asks for /ws, /ws/admin or
-// /stream.mjpg. A response with a stream (a CSV export) goes out chunked.
+// /stream.mjpg, once its page's origin and its address's caps allow. A
+// response with a stream (a CSV export) goes out chunked.
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/use_awaitable.hpp>
 #include <boost/asio/write.hpp>
@@ -18,23 +19,42 @@ namespace {
 using net::use_awaitable;
 using tcp = net::ip::tcp;
 
-// Counts a connection for as long as it lives.
-class ConnectionGuard {
- public:
-  explicit ConnectionGuard(ServerCounters& counters) : c_(counters) { c_.connections.fetch_add(1); }
-  ~ConnectionGuard() { c_.connections.fetch_sub(1); }
-  ConnectionGuard(const ConnectionGuard&) = delete;
-  ConnectionGuard& operator=(const ConnectionGuard&) = delete;
-
- private:
-  ServerCounters& c_;
-};
-
 http::response<http::string_body> plain(http::status status, unsigned version, std::string body) {
   http::response<http::string_body> res{status, version};
   res.set(http::field::content_type, "text/plain; charset=utf-8");
   res.body() = std::move(body);
   return res;
+}
+
+std::chrono::steady_clock::duration seconds(double s) {
+  return std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(s));
+}
+
+// A request the parser could not read as HTTP (not the client going away).
+bool is_malformed(const boost::system::error_code& ec) {
+  return ec.category() == http::make_error_code(http::error::bad_target).category() &&
+         ec != http::error::end_of_stream && ec != http::error::partial_message &&
+         ec != http::error::need_more && ec != http::error::body_limit &&
+         ec != http::error::header_limit;
+}
+
+// Logs one refusal in `every` (a flood of them is one line a while).
+void log_refusal(std::atomic<std::uint64_t>& count, std::uint64_t every, const std::string& text) {
+  if (count.fetch_add(1) % every == 0) log().info("{} ({} so far)", text, count.load());
+}
+
+std::atomic<std::uint64_t> origins_refused{0};
+
+template <class Stream>
+net::awaitable<void> shutdown(Stream& stream) {
+  boost::system::error_code ec;
+  if constexpr (is_tls<Stream>) {
+    beast::get_lowest_layer(stream).expires_after(std::chrono::seconds(2));
+    co_await stream.async_shutdown(net::redirect_error(use_awaitable, ec));
+  } else {
+    stream.socket().shutdown(tcp::socket::shutdown_send, ec);
+  }
 }
 
 }  // namespace
@@ -43,7 +63,8 @@ bool is_ordinary_close(const boost::system::error_code& ec) {
   return ec == net::error::eof || ec == net::error::operation_aborted ||
          ec == net::error::connection_reset || ec == net::error::broken_pipe ||
          ec == net::error::not_connected || ec == beast::error::timeout ||
-         ec == http::error::end_of_stream || ec == beast::websocket::error::closed;
+         ec == http::error::end_of_stream || ec == beast::websocket::error::closed ||
+         ec == net::ssl::error::stream_truncated;
 }
 
 void LogCompletion::operator()(const std::exception_ptr& e) const {
@@ -60,68 +81,115 @@ void LogCompletion::operator()(const std::exception_ptr& e) const {
   }
 }
 
-net::awaitable<void> serve_http(SessionContext& ctx, beast::tcp_stream stream) {
+template <class Stream>
+net::awaitable<void> serve_http(SessionContext& ctx, Stream stream, AddressBook::Slot slot,
+                                std::string peer) {
   const ConnectionGuard guard(ctx.counters);
   const Config::Server& cfg = ctx.config.server;
-  const auto timeout = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-      std::chrono::duration<double>(cfg.request_timeout_s));
-  std::string address;
-  {
-    boost::system::error_code ec;
-    const auto ep = stream.socket().remote_endpoint(ec);
-    if (!ec) address = ep.address().to_string();
-  }
+  const auto header_timeout = seconds(cfg.header_timeout_s);
+  const auto timeout = seconds(cfg.request_timeout_s);
+  auto& lowest = beast::get_lowest_layer(stream);
   beast::flat_buffer buffer;
+  boost::system::error_code ec;
   for (;;) {
     http::request_parser<http::string_body> parser;
     parser.header_limit(8 * 1024);
     parser.body_limit(static_cast<std::uint64_t>(cfg.max_request_body_bytes));
-    stream.expires_after(timeout);
-    boost::system::error_code ec;
-    co_await http::async_read(stream, buffer, parser, net::redirect_error(use_awaitable, ec));
+    // The header (and the wait for it between requests) has the shorter time.
+    lowest.expires_after(header_timeout);
+    co_await http::async_read_header(stream, buffer, parser,
+                                     net::redirect_error(use_awaitable, ec));
+    if (!ec && !parser.is_done()) {
+      lowest.expires_after(timeout);
+      co_await http::async_read(stream, buffer, parser, net::redirect_error(use_awaitable, ec));
+    }
     if (ec) {
       if (ec == beast::error::timeout) ctx.counters.timeouts.fetch_add(1);
-      if (ec == http::error::body_limit || ec == http::error::header_limit) {
-        auto res = plain(http::status::payload_too_large, 11, "request too large\n");
-        res.set(http::field::connection, "close");
-        res.prepare_payload();
-        co_await http::async_write(stream, res, net::redirect_error(use_awaitable, ec));
-      } else if (!is_ordinary_close(ec)) {
-        log().debug("http: bad request: {}", ec.message());
+      std::optional<http::response<http::string_body>> answer;
+      if (ec == http::error::body_limit || ec == http::error::header_limit)
+        answer = plain(http::status::payload_too_large, 11, "request too large\n");
+      else if (is_malformed(ec))
+        answer = plain(http::status::bad_request, 11, "bad request: " + ec.message() + "\n");
+      else if (!is_ordinary_close(ec))
+        log().debug("http: {}: {}", peer, ec.message());
+      if (answer) {
+        ctx.counters.bad_requests.fetch_add(1);
+        answer->set(http::field::connection, "close");
+        answer->prepare_payload();
+        lowest.expires_after(timeout);
+        co_await http::async_write(stream, *answer, net::redirect_error(use_awaitable, ec));
       }
       break;
     }
     Request req = parser.release();
+    const auto respond = [&](http::status status, std::string body) -> net::awaitable<bool> {
+      auto res = plain(status, req.version(), std::move(body));
+      res.keep_alive(req.keep_alive());
+      res.prepare_payload();
+      lowest.expires_after(timeout);
+      co_await http::async_write(stream, res, net::redirect_error(use_awaitable, ec));
+      co_return !ec && res.keep_alive();
+    };
+    if (req.version() >= 11 && req.find(http::field::host) == req.end()) {
+      ctx.counters.bad_requests.fetch_add(1);
+      req.keep_alive(false);
+      co_await respond(http::status::bad_request, "bad request: HTTP/1.1 needs a Host header\n");
+      break;
+    }
     const std::string_view target(req.target().data(), req.target().size());
     const std::string_view path = target.substr(0, target.find('?'));
-    if (path == "/ws" && beast::websocket::is_upgrade(req)) {
-      stream.expires_never();  // the WebSocket's own timeouts take over
-      co_await serve_worker(ctx, std::move(stream), std::move(req));
+    const bool worker = path == "/ws" && beast::websocket::is_upgrade(req);
+    const bool admin = path == "/ws/admin" && beast::websocket::is_upgrade(req) && ctx.admin;
+    const bool viewer = path == "/stream.mjpg" && req.method() == http::verb::get;
+    if (worker || admin || viewer) {
+      const std::string client =
+          client_address(peer, std::string_view(req["X-Forwarded-For"]), cfg.trusted_proxies);
+      const std::string_view origin = req[http::field::origin];
+      if ((worker || admin) &&
+          !origin_allowed(origin, req[http::field::host], is_tls<Stream>, cfg.allowed_origins)) {
+        log_refusal(origins_refused, 100,
+                    "origin: refused a WebSocket from " + client + " opened by a page of " +
+                        std::string(origin));
+        req.keep_alive(false);
+        co_await respond(http::status::forbidden, "this page's origin may not connect\n");
+        break;
+      }
+      const ConnectionKind kind = worker  ? ConnectionKind::worker
+                                  : admin ? ConnectionKind::admin
+                                          : ConnectionKind::viewer;
+      AddressBook::Taken taken = ctx.book.take(kind, client);
+      if (!taken.slot) {
+        req.keep_alive(false);
+        const bool address = taken.refusal == AddressBook::Refusal::address;
+        co_await respond(
+            address ? http::status::too_many_requests : http::status::service_unavailable,
+            address ? "too many connections from your address\n" : "the server is at capacity\n");
+        break;
+      }
+      slot = std::move(taken.slot);  // the HTTP budget's place is given back
+      lowest.expires_never();        // the session's own timeouts take over
+      if (worker)
+        co_await serve_worker(ctx, std::move(stream), std::move(req), std::move(slot), client);
+      else if (admin)
+        co_await serve_admin(ctx, std::move(stream), std::move(req), std::move(slot), client);
+      else
+        co_await serve_viewer(ctx, std::move(stream), std::move(slot));
       co_return;
     }
-    if (path == "/ws/admin" && beast::websocket::is_upgrade(req) && ctx.admin != nullptr) {
-      stream.expires_never();
-      co_await serve_admin(ctx, std::move(stream), std::move(req), std::move(address));
-      co_return;
-    }
-    if (path == "/stream.mjpg" && req.method() == http::verb::get) {
-      co_await serve_viewer(ctx, std::move(stream));
-      co_return;
-    }
-    const HttpResponse r =
-        ctx.router.handle({std::string(req.method_string()), std::string(target),
-                           std::string(req[http::field::authorization]), req.body(), address});
+    const HttpResponse r = ctx.router.handle(
+        {std::string(req.method_string()), std::string(target),
+         std::string(req[http::field::authorization]), req.body(),
+         client_address(peer, std::string_view(req["X-Forwarded-For"]), cfg.trusted_proxies)});
     const bool head = req.method() == http::verb::head;
     if (r.stream && !head) {
       // Chunked: one chunk at a time, each under the request's timeout.
       http::response<http::empty_body> res{static_cast<http::status>(r.status), req.version()};
-      res.set(http::field::server, "crowddrone");
       res.set(http::field::content_type, r.content_type);
       for (const auto& [k, v] : r.headers) res.set(k, v);
       res.keep_alive(req.keep_alive());
       res.chunked(true);
       http::response_serializer<http::empty_body> sr{res};
-      stream.expires_after(timeout);
+      lowest.expires_after(timeout);
       co_await http::async_write_header(stream, sr, net::redirect_error(use_awaitable, ec));
       std::string chunk;
       bool more = true;
@@ -134,7 +202,7 @@ net::awaitable<void> serve_http(SessionContext& ctx, beast::tcp_stream stream) {
           break;  // closing the connection tells the client the body is cut short
         }
         if (chunk.empty()) continue;
-        stream.expires_after(timeout);
+        lowest.expires_after(timeout);
         co_await net::async_write(stream, http::make_chunk(net::buffer(chunk)),
                                   net::redirect_error(use_awaitable, ec));
       }
@@ -145,18 +213,22 @@ net::awaitable<void> serve_http(SessionContext& ctx, beast::tcp_stream stream) {
       continue;
     }
     http::response<http::string_body> res{static_cast<http::status>(r.status), req.version()};
-    res.set(http::field::server, "crowddrone");
     res.set(http::field::content_type, r.content_type);
     for (const auto& [k, v] : r.headers) res.set(k, v);
     res.keep_alive(req.keep_alive());
     if (!head) res.body() = r.body;
     res.prepare_payload();
     if (head) res.content_length(r.body.size());
+    lowest.expires_after(timeout);
     co_await http::async_write(stream, res, net::redirect_error(use_awaitable, ec));
     if (ec || !res.keep_alive()) break;
   }
-  boost::system::error_code ignored;
-  stream.socket().shutdown(tcp::socket::shutdown_send, ignored);
+  if (!ec || ec == http::error::end_of_stream) co_await shutdown(stream);
 }
+
+template net::awaitable<void> serve_http(SessionContext&, PlainStream, AddressBook::Slot,
+                                         std::string);
+template net::awaitable<void> serve_http(SessionContext&, TlsStream, AddressBook::Slot,
+                                         std::string);
 
 }  // namespace crowddrone::server

@@ -1,15 +1,22 @@
-// The accept loop: each connection gets its own strand and an HTTP session;
-// past server.max_connections a client gets a 503 built by Beast. An accept
-// error (EMFILE when descriptors run out, ...) is logged and retried after a
-// pause, never the end of the loop.
+// The accept loop: each connection gets its own strand and an HTTP session
+// (after the TLS handshake, with a certificate). Past server.max_connections,
+// or the HTTP budget, or its address's cap, a client gets a 503 built by
+// Beast, unless its request is GET /api/health: that is answered, so that a
+// monitor sees a full server as full, not as down. An accept error (EMFILE
+// when descriptors run out, ...) is logged and retried after a pause, never
+// the end of the loop. MJPEG viewers run on a thread of their own; with TLS,
+// plain HTTP on server.redirect_http_port is redirected to HTTPS; SIGHUP
+// reads the certificate again.
 #include "server/live/listener.hpp"
 
+#include <openssl/ssl.h>
 #include <algorithm>
 #include <atomic>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/signal_set.hpp>
+#include <boost/asio/ssl/context.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/asio/use_awaitable.hpp>
@@ -24,6 +31,68 @@ namespace crowddrone::server {
 namespace {
 using net::use_awaitable;
 using tcp = net::ip::tcp;
+namespace ssl = net::ssl;
+
+// A listening socket on bind:port (throws naming the address when it cannot).
+void open_acceptor(tcp::acceptor& acceptor, const std::string& bind, int port) {
+  boost::system::error_code ec;
+  const auto address = net::ip::make_address(bind, ec);
+  if (ec) throw std::runtime_error("server.bind: bad address '" + bind + "'");
+  const tcp::endpoint ep(address, static_cast<unsigned short>(port));
+  acceptor.open(ep.protocol(), ec);
+  if (!ec) acceptor.set_option(net::socket_base::reuse_address(true), ec);
+  if (!ec) acceptor.bind(ep, ec);
+  if (!ec) acceptor.listen(net::socket_base::max_listen_connections, ec);
+  if (ec)
+    throw std::runtime_error("cannot listen on " + bind + ":" + std::to_string(port) + ": " +
+                             ec.message());
+}
+
+// The server's TLS: 1.2 and 1.3 only, forward-secret AEAD suites (Mozilla's
+// "intermediate" list for 1.2; OpenSSL's defaults for 1.3), the chain and
+// key from PEM files. Throws std::runtime_error naming the file.
+std::shared_ptr<ssl::context> make_tls(const Config::Server& cfg) {
+  auto tls = std::make_shared<ssl::context>(ssl::context::tls_server);
+  tls->set_options(ssl::context::default_workarounds | ssl::context::no_sslv2 |
+                   ssl::context::no_sslv3 | ssl::context::no_tlsv1 | ssl::context::no_tlsv1_1 |
+                   ssl::context::single_dh_use | ssl::context::no_compression);
+  SSL_CTX* native = tls->native_handle();
+  SSL_CTX_set_min_proto_version(native, TLS1_2_VERSION);
+  SSL_CTX_set_cipher_list(native,
+                          "ECDHE-ECDSA-AES128-GCM-SHA256:ECDHE-RSA-AES128-GCM-SHA256:"
+                          "ECDHE-ECDSA-AES256-GCM-SHA384:ECDHE-RSA-AES256-GCM-SHA384:"
+                          "ECDHE-ECDSA-CHACHA20-POLY1305:ECDHE-RSA-CHACHA20-POLY1305");
+  boost::system::error_code ec;
+  tls->use_certificate_chain_file(cfg.tls_cert, ec);
+  if (ec)
+    throw std::runtime_error("server.tls_cert: cannot use '" + cfg.tls_cert + "': " + ec.message());
+  tls->use_private_key_file(cfg.tls_key, ssl::context::pem, ec);
+  if (ec)
+    throw std::runtime_error("server.tls_key: cannot use '" + cfg.tls_key + "': " + ec.message());
+  if (SSL_CTX_check_private_key(native) != 1)
+    throw std::runtime_error("server.tls_key: '" + cfg.tls_key + "' is not the key of '" +
+                             cfg.tls_cert + "'");
+  return tls;
+}
+
+AddressBook::Caps caps_of(const Config& c) {
+  AddressBook::Caps caps;
+  caps.max_http = c.server.max_http;
+  caps.max_workers = c.server.max_workers;
+  caps.max_viewers = c.server.max_viewers;
+  caps.http_per_address = c.limits.http_per_address;
+  caps.workers_per_address = c.limits.workers_per_address;
+  caps.viewers_per_address = c.limits.viewers_per_address;
+  caps.members_per_minute = c.limits.members_per_minute;
+  return caps;
+}
+
+std::string peer_of(const tcp::socket& socket) {
+  boost::system::error_code ec;
+  const auto ep = socket.remote_endpoint(ec);
+  return ec ? std::string() : ep.address().to_string();
+}
+
 }  // namespace
 
 struct Listener::Impl {
@@ -31,30 +100,57 @@ struct Listener::Impl {
   Config config;
   std::atomic<int> refusing{0};
   net::io_context ioc;
+  net::io_context video{1};
   tcp::acceptor acceptor;
+  tcp::acceptor redirect;  // plain HTTP to HTTPS (open with TLS and redirect_http_port)
+  AddressBook book;
   SessionContext ctx;
+  mutable std::mutex tls_mutex;
+  std::shared_ptr<ssl::context> tls;  // null: plain HTTP
 
   Impl(const Config& c, LiveRun& r, FrameHub& f, const Router& ro, ServerCounters& co,
        study::Lobby* lobby)
-      : config(c), ioc(c.server.threads), acceptor(ioc), ctx{config, r,  f,  ro,     co,
-                                                             lobby,  {}, {}, nullptr} {
-    boost::system::error_code ec;
-    const auto address = net::ip::make_address(c.server.bind, ec);
-    if (ec) throw std::runtime_error("server.bind: bad address '" + c.server.bind + "'");
-    const tcp::endpoint ep(address, static_cast<unsigned short>(c.server.port));
-    acceptor.open(ep.protocol(), ec);
-    if (!ec) acceptor.set_option(net::socket_base::reuse_address(true), ec);
-    if (!ec) acceptor.bind(ep, ec);
-    if (!ec) acceptor.listen(net::socket_base::max_listen_connections, ec);
-    if (ec)
-      throw std::runtime_error("cannot listen on " + c.server.bind + ":" +
-                               std::to_string(c.server.port) + ": " + ec.message());
+      : config(c),
+        ioc(c.server.threads),
+        acceptor(ioc),
+        redirect(ioc),
+        book(caps_of(c)),
+        ctx{config, r, f, ro, co, lobby, book, &video, {}, {}, nullptr} {
+    if (!c.server.tls_cert.empty()) tls = make_tls(c.server);
+    open_acceptor(acceptor, c.server.bind, c.server.port);
+    if (tls && c.server.redirect_http_port != 0)
+      open_acceptor(redirect, c.server.bind, c.server.redirect_http_port);
   }
 
-  // Past the limit: a complete 503 (Beast sets its length), then a short
-  // drain of what the client sent so that closing does not reset the answer.
-  // Plain socket operations under one deadline: nothing here waits long.
-  static net::awaitable<void> refuse(tcp::socket accepted, std::atomic<int>& refusing) {
+  std::shared_ptr<ssl::context> current_tls() const {
+    std::lock_guard lock(tls_mutex);
+    return tls;
+  }
+
+  // SIGHUP: the certificate files again (a renewed certificate); a bad pair
+  // is logged and the one in use kept. Connections open keep theirs.
+  void reload_tls() {
+    if (config.server.tls_cert.empty()) {
+      log().info("SIGHUP: no certificate to reload (plain HTTP)");
+      return;
+    }
+    try {
+      auto next = make_tls(config.server);
+      std::lock_guard lock(tls_mutex);
+      tls = std::move(next);
+      log().info("SIGHUP: certificate reloaded from {}", config.server.tls_cert);
+    } catch (const std::exception& e) {
+      log().error("SIGHUP: kept the certificate in use: {}", e.what());
+    }
+  }
+
+  // Past a limit: a complete 503 (Beast sets its length), or the health
+  // report when that is what was asked (plain HTTP only: a TLS client is
+  // closed), then a short drain of what the client sent so that closing does
+  // not reset the answer. Plain socket operations under one deadline:
+  // nothing here waits long.
+  static net::awaitable<void> refuse(tcp::socket accepted, std::atomic<int>& refusing,
+                                     const Router* router) {
     struct InFlight {
       std::atomic<int>& n;
       ~InFlight() { n.fetch_sub(1); }
@@ -67,13 +163,30 @@ struct Listener::Impl {
         [weak = std::weak_ptr<tcp::socket>(socket)](const boost::system::error_code& e) {
           if (auto s = weak.lock(); s && !e) s->cancel();
         });
+    boost::system::error_code ec;
     http::response<http::string_body> res{http::status::service_unavailable, 11};
     res.set(http::field::content_type, "text/plain; charset=utf-8");
     res.set(http::field::retry_after, "5");
-    res.set(http::field::connection, "close");
     res.body() = "server is at capacity\n";
+    if (router != nullptr) {
+      beast::flat_buffer buffer;
+      http::request_parser<http::empty_body> parser;
+      parser.header_limit(4096);
+      co_await http::async_read_header(*socket, buffer, parser,
+                                       net::redirect_error(use_awaitable, ec));
+      if (ec) co_return;
+      const auto& req = parser.get();
+      if (req.method() == http::verb::get &&
+          std::string_view(req.target().data(), req.target().size()) == "/api/health") {
+        const HttpResponse r = router->handle({"GET", "/api/health", "", "", ""});
+        res.result(static_cast<http::status>(r.status));
+        res.set(http::field::content_type, r.content_type);
+        res.erase(http::field::retry_after);
+        res.body() = r.body;
+      }
+    }
+    res.set(http::field::connection, "close");
     res.prepare_payload();
-    boost::system::error_code ec;
     co_await http::async_write(*socket, res, net::redirect_error(use_awaitable, ec));
     if (!ec) socket->shutdown(tcp::socket::shutdown_send, ec);
     char sink[1024];
@@ -105,8 +218,16 @@ struct Listener::Impl {
         continue;
       }
       const auto ex = socket.get_executor();
-      if (ctx.counters.connections.load() >= config.server.max_connections) {
-        if (ctx.counters.refused.fetch_add(1) % 1000 == 0)
+      std::string peer = peer_of(socket);
+      AddressBook::Taken taken;
+      const bool full = ctx.counters.connections.load() >= config.server.max_connections;
+      if (!full) {
+        const auto& proxies = config.server.trusted_proxies;
+        const bool proxy = std::find(proxies.begin(), proxies.end(), peer) != proxies.end();
+        taken = book.take(ConnectionKind::http, peer, proxy);
+      }
+      if (!taken.slot) {
+        if (ctx.counters.refused.fetch_add(1) % 1000 == 0 && full)
           log().warn("refused a client: {} connections is server.max_connections ({} refused)",
                      config.server.max_connections, ctx.counters.refused.load());
         // A few refusals at a time get their 503; past that, a flood of
@@ -118,13 +239,89 @@ struct Listener::Impl {
           socket.close(ignored);
           continue;
         }
-        net::co_spawn(ex, refuse(std::move(socket), refusing), LogCompletion{"refuse"});
+        net::co_spawn(ex, refuse(std::move(socket), refusing, tls ? nullptr : &ctx.router),
+                      LogCompletion{"refuse"});
         continue;
       }
-      net::co_spawn(ex, serve_http(ctx, beast::tcp_stream(std::move(socket))),
-                    LogCompletion{"http session"});
+      if (auto t = current_tls()) {
+        net::co_spawn(
+            ex, serve_tls(std::move(socket), std::move(t), std::move(taken.slot), std::move(peer)),
+            LogCompletion{"https session"});
+        continue;
+      }
+      net::co_spawn(
+          ex,
+          serve_http(ctx, PlainStream(std::move(socket)), std::move(taken.slot), std::move(peer)),
+          LogCompletion{"http session"});
     }
   }
+
+  // The handshake, under the header's timeout, then HTTP over TLS.
+  net::awaitable<void> serve_tls(tcp::socket socket, std::shared_ptr<ssl::context> context,
+                                 AddressBook::Slot slot, std::string peer) {
+    TlsStream stream(std::move(socket), *context);
+    beast::get_lowest_layer(stream).expires_after(
+        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+            std::chrono::duration<double>(config.server.header_timeout_s)));
+    boost::system::error_code ec;
+    co_await stream.async_handshake(ssl::stream_base::server,
+                                    net::redirect_error(use_awaitable, ec));
+    if (ec) {
+      ctx.counters.tls_failures.fetch_add(1);
+      log().debug("tls: handshake with {} failed: {}", peer, ec.message());
+      co_return;
+    }
+    co_await serve_http(ctx, std::move(stream), std::move(slot), std::move(peer));
+  }
+
+  // server.redirect_http_port: every request is sent to the same target over
+  // HTTPS on the server's port (301), one request per connection.
+  net::awaitable<void> redirect_loop() {
+    for (;;) {
+      boost::system::error_code ec;
+      tcp::socket socket = co_await redirect.async_accept(net::make_strand(ioc),
+                                                          net::redirect_error(use_awaitable, ec));
+      if (ec == net::error::operation_aborted) co_return;
+      if (ec) continue;
+      AddressBook::Taken taken = book.take(ConnectionKind::http, peer_of(socket));
+      if (!taken.slot) continue;  // closed at once
+      net::co_spawn(socket.get_executor(),
+                    redirect_one(PlainStream(std::move(socket)), std::move(taken.slot)),
+                    LogCompletion{"redirect"});
+    }
+  }
+
+  net::awaitable<void> redirect_one(PlainStream stream, AddressBook::Slot slot) {
+    const ConnectionGuard guard(ctx.counters);
+    beast::flat_buffer buffer;
+    http::request_parser<http::empty_body> parser;
+    parser.header_limit(8 * 1024);
+    stream.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+        std::chrono::duration<double>(config.server.header_timeout_s)));
+    boost::system::error_code ec;
+    co_await http::async_read_header(stream, buffer, parser,
+                                     net::redirect_error(use_awaitable, ec));
+    if (ec) co_return;
+    const auto& req = parser.get();
+    const std::string_view host_port = req[http::field::host];
+    http::response<http::string_body> res{http::status::moved_permanently, req.version()};
+    res.set(http::field::content_type, "text/plain; charset=utf-8");
+    res.set(http::field::connection, "close");
+    const std::string location = https_location(host_port, req.target(), port());
+    if (location.empty()) {
+      res.result(http::status::bad_request);
+      res.body() = "bad request: no Host to redirect to\n";
+    } else {
+      res.set(http::field::location, location);
+      res.body() = "This server speaks HTTPS: " + location + "\n";
+    }
+    res.prepare_payload();
+    co_await http::async_write(stream, res, net::redirect_error(use_awaitable, ec));
+    stream.socket().shutdown(tcp::socket::shutdown_send, ec);
+    (void)slot;
+  }
+
+  unsigned short port() const { return acceptor.local_endpoint().port(); }
 };
 
 Listener::Listener(const Config& config, LiveRun& run, FrameHub& frames, const Router& router,
@@ -133,7 +330,17 @@ Listener::Listener(const Config& config, LiveRun& run, FrameHub& frames, const R
 
 Listener::~Listener() { stop(); }
 
-unsigned short Listener::port() const { return impl_->acceptor.local_endpoint().port(); }
+unsigned short Listener::port() const { return impl_->port(); }
+
+unsigned short Listener::redirect_port() const {
+  return impl_->redirect.is_open() ? impl_->redirect.local_endpoint().port() : 0;
+}
+
+bool Listener::tls() const { return impl_->current_tls() != nullptr; }
+
+void Listener::reload_tls() { impl_->reload_tls(); }
+
+const AddressBook& Listener::book() const { return impl_->book; }
 
 boost::asio::any_io_executor Listener::executor() { return impl_->ioc.get_executor(); }
 
@@ -172,23 +379,43 @@ void Listener::ban_name(const std::string& name) {
 void Listener::run(bool handle_signals) {
   Impl& s = *impl_;
   net::co_spawn(s.ioc, s.listen(), LogCompletion{"accept loop"});
+  if (s.redirect.is_open()) net::co_spawn(s.ioc, s.redirect_loop(), LogCompletion{"redirect"});
   net::co_spawn(net::make_strand(s.ioc), broadcast_state(s.ctx), LogCompletion{"state broadcast"});
   net::signal_set signals(s.ioc);
+  std::function<void()> wait_signal;
   if (handle_signals) {
     signals.add(SIGINT);
     signals.add(SIGTERM);
-    signals.async_wait([this](const boost::system::error_code& ec, int sig) {
-      if (ec) return;
-      log().info("signal {}: stopping", sig);
-      stop();
-    });
+    signals.add(SIGHUP);
+    wait_signal = [&] {
+      signals.async_wait([&, this](const boost::system::error_code& ec, int sig) {
+        if (ec) return;
+        if (sig == SIGHUP) {
+          s.reload_tls();
+          wait_signal();
+          return;
+        }
+        log().info("signal {}: stopping", sig);
+        stop();
+      });
+    };
+    wait_signal();
   }
+  // The video thread runs until stop(), viewers or not.
+  auto video_work = net::make_work_guard(s.video);
+  std::thread video([&] { s.video.run(); });
   std::vector<std::thread> threads;
   for (int i = 1; i < s.config.server.threads; ++i) threads.emplace_back([&] { s.ioc.run(); });
   s.ioc.run();
   for (auto& t : threads) t.join();
+  video_work.reset();
+  s.video.stop();
+  video.join();
 }
 
-void Listener::stop() { impl_->ioc.stop(); }
+void Listener::stop() {
+  impl_->ioc.stop();
+  impl_->video.stop();
+}
 
 }  // namespace crowddrone::server

@@ -1,6 +1,7 @@
-// The network front end: HTTP, the worker WebSocket at /ws, the dashboard's
-// at /ws/admin and the MJPEG stream at /stream.mjpg, on one io_context with
-// `server.threads` threads.
+// The network front end: HTTP (or HTTPS, with server.tls_cert), the worker
+// WebSocket at /ws, the dashboard's at /ws/admin and the MJPEG stream at
+// /stream.mjpg, on one io_context with `server.threads` threads (and the
+// video on a thread of its own).
 // All of Boost.Beast lives in server/live/*.cpp behind this plain interface.
 #pragma once
 
@@ -13,6 +14,7 @@
 
 #include "server/live/config.hpp"
 #include "server/live/counters.hpp"
+#include "server/live/guard.hpp"
 #include "server/live/live_run.hpp"
 #include "server/live/router.hpp"
 #include "server/live/video.hpp"
@@ -42,6 +44,15 @@ class Listener {
   Listener(const Listener&) = delete;
   Listener& operator=(const Listener&) = delete;
   unsigned short port() const;
+  /// The port plain HTTP is redirected from (0: none).
+  unsigned short redirect_port() const;
+  /// Whether it serves HTTPS.
+  bool tls() const;
+  /// Reads the certificate files again (what SIGHUP does); a bad pair is
+  /// logged and the certificate in use kept.
+  void reload_tls();
+  /// The connection budgets and per-address caps, for /api/health.
+  const AddressBook& book() const;
   /// The io_context's executor, for other coroutines of the process (the
   /// recruiting loop) to run beside the sessions.
   boost::asio::any_io_executor executor();
@@ -61,7 +72,8 @@ class Listener {
   /// Refuses the workerId `name` from now on (the demo's ban, not persisted).
   void ban_name(const std::string& name);
 
-  /// Serves until stop() or, when `handle_signals`, SIGINT/SIGTERM.
+  /// Serves until stop() or, when `handle_signals`, SIGINT/SIGTERM (and
+  /// SIGHUP reloads the certificate).
   void run(bool handle_signals);
   void stop();
 

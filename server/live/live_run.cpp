@@ -90,6 +90,11 @@ agg::MemberId LiveRun::member_of(const std::string& name) {
   return it->second;
 }
 
+bool LiveRun::knows(const std::string& name) const {
+  std::lock_guard lock(inputs_mutex_);
+  return names_.contains(name);
+}
+
 void LiveRun::start_flight(const Command& c) {
   if (flight_ && !flight_->over) end_flight(c.outcome.empty() ? "completed" : c.outcome);
   auto f = std::make_unique<Flight>();

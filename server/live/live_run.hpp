@@ -131,6 +131,8 @@ class LiveRun {
   void end(const std::string& outcome);
   /// The member id `name` has (or will get when it joins): the same in every run.
   agg::MemberId member_of(const std::string& name);
+  /// Whether `name` has a member already (it joined, or member_of named it).
+  bool knows(const std::string& name) const;
   /// The admin holds the drone (votes still counted and logged, no decision
   /// executed) or releases it; it stays held across runs until released.
   void hold(bool on) { held_.store(on); }

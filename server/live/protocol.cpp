@@ -45,6 +45,9 @@ std::variant<AdminAuthMessage, Error> parse_admin_auth(std::string_view payload,
 }
 
 Error rate_limited() { return error("rate_limited", "too many votes: they are dropped"); }
+Error too_many_messages() {
+  return error("too_many_messages", "too many messages: they are dropped unread");
+}
 Error not_joined() { return error("not_joined", "this worker is not in the run"); }
 Error not_flying() { return error("not_flying", "votes count only while flying"); }
 

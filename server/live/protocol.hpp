@@ -40,6 +40,13 @@ using ClientMessage = std::variant<Vote, Ping, Ready>;
 ///   unknown_type  a 'type' other than vote, ping or ready
 ///   bad_vote      a vote whose action is not forward, backward, left or right
 ///   rate_limited  votes beyond the per-worker limit (told once per flood)
+///   too_many_messages  messages of any kind beyond limits.messages_per_s:
+///                 dropped unread (told once per flood)
+///   bad_messages  limits.bad_messages invalid messages: closed
+///   bad_worker_id the URL's workerId is not valid UTF-8, too long, has
+///                 control characters or is an anonymous-N name: closed
+///   too_many_members  (demo) the address made limits.members_per_minute
+///                 new members within a minute: closed
 ///   not_joined    the worker is not in the run (it ended)
 ///   not_flying    (study) a vote outside the flying phase
 ///   bad_token     (study) a known assignment without its session token: closed
@@ -64,6 +71,7 @@ std::variant<AdminAuthMessage, Error> parse_admin_auth(std::string_view payload,
 
 /// The error replies the server sends on its own account.
 Error rate_limited();
+Error too_many_messages();
 Error not_joined();
 Error not_flying();
 

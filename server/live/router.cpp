@@ -1,6 +1,7 @@
 #include "server/live/router.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <sstream>
 
@@ -104,6 +105,31 @@ std::string query_param(std::string_view target, std::string_view name, std::siz
 
 std::string worker_id_from_target(std::string_view target) {
   return query_param(target, "workerId", 64);
+}
+
+std::string https_location(std::string_view host, std::string_view target,
+                           unsigned short https_port) {
+  // The host without its port: "name", "1.2.3.4" or "[v6]".
+  std::string_view name = host;
+  if (name.starts_with('[')) {
+    const std::size_t close = name.find(']');
+    if (close == std::string_view::npos) return {};
+    name = name.substr(0, close + 1);
+  } else {
+    name = name.substr(0, name.find(':'));
+  }
+  if (name.empty()) return {};
+  for (const char c : name) {
+    const bool ok = std::isalnum(static_cast<unsigned char>(c)) != 0 || c == '.' || c == '-' ||
+                    c == '[' || c == ']' || c == ':';
+    if (!ok) return {};
+  }
+  std::string out = "https://" + std::string(name);
+  if (https_port != 443) out += ":" + std::to_string(https_port);
+  if (target.empty() || target[0] != '/') return out + "/";
+  for (const char c : target)
+    if (static_cast<unsigned char>(c) <= 0x20 || c == 0x7f) return out + "/";
+  return out + std::string(target);
 }
 
 std::string_view mime_type(const std::filesystem::path& file) {

@@ -53,6 +53,12 @@ std::string query_param(std::string_view target, std::string_view name,
 /// "" for an anonymous visitor (none given, empty, or longer than 64 bytes).
 std::string worker_id_from_target(std::string_view target);
 
+/// Where a plain-HTTP request for `target` on `host` (its Host header, maybe
+/// with a port) is redirected: the same host and target over HTTPS on
+/// `https_port` (no port when 443). "" when `host` is empty or not a host.
+std::string https_location(std::string_view host, std::string_view target,
+                           unsigned short https_port);
+
 /// Content-Type by extension; application/octet-stream for unknown ones.
 std::string_view mime_type(const std::filesystem::path& file);
 

@@ -4,19 +4,25 @@
 //   worker_session.cpp  the worker WebSocket (/ws) and the state broadcast
 //   admin_session.cpp   a dashboard's WebSocket (/ws/admin)
 //   viewer.cpp          one MJPEG viewer (/stream.mjpg)
+// Each session is a template over its stream, plain TCP (PlainStream) or TLS
+// over it (TlsStream), instantiated for both in its own file; the registries
+// hold them through a plain interface (WorkerHandle, AdminHandle).
 // Internal to server/live/: only the listener and the sessions include it.
 #pragma once
 
 #include <boost/asio/awaitable.hpp>
 #include <boost/asio/co_spawn.hpp>
+#include <boost/asio/io_context.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/ssl/ssl_stream.hpp>
 #include <exception>
 #include <functional>
 #include <memory>
 #include <mutex>
 #include <set>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "server/live/admin_feed.hpp"
@@ -24,6 +30,7 @@
 
 #include "server/live/config.hpp"
 #include "server/live/counters.hpp"
+#include "server/live/guard.hpp"
 #include "server/live/live_run.hpp"
 #include "server/live/router.hpp"
 #include "server/live/video.hpp"
@@ -35,20 +42,50 @@ namespace net = boost::asio;
 namespace beast = boost::beast;
 namespace http = beast::http;
 
-class WorkerSession;
-class AdminSession;
+using PlainStream = beast::tcp_stream;
+using TlsStream = beast::ssl_stream<beast::tcp_stream>;
+template <class Stream>
+inline constexpr bool is_tls = std::is_same_v<Stream, TlsStream>;
+
+/// An open worker session, as the broadcast, the dashboard and the lobby see it.
+class WorkerHandle {
+ public:
+  virtual ~WorkerHandle() = default;
+  virtual agg::MemberId member() const = 0;
+  /// Whether the broadcast sends this worker the state (demo: always; study: while flying).
+  virtual bool wants_state() const = 0;
+  /// What the dashboard shows of this session, from any thread.
+  virtual WorkerInfo info() const = 0;
+  /// From any thread: the newest state (replaces an unsent one), and with
+  /// `ping` a WebSocket ping to measure the round trip.
+  virtual void send_state(std::shared_ptr<const std::string> msg, bool ping) = 0;
+  /// From any thread: a ping only (a session the state is not sent to).
+  virtual void request_ping() = 0;
+  /// From any thread: close, telling the page why (the demo's kick).
+  virtual void close_from_outside(std::string code, std::string message) = 0;
+  /// On the session's strand: the lobby's phase change, and its refusal.
+  virtual void on_phase(study::Phase phase, std::string text) = 0;
+  virtual void on_close(const std::string& code, const std::string& message) = 0;
+};
+
+/// A dashboard's session: `push` queues a message, from any thread.
+class AdminHandle {
+ public:
+  virtual ~AdminHandle() = default;
+  virtual void push(std::shared_ptr<const std::string> message) = 0;
+};
 
 /// Every open worker session, for the state broadcast; and the demo's bans.
 struct WorkerRegistry {
   std::mutex mutex;
-  std::vector<std::weak_ptr<WorkerSession>> sessions;
+  std::vector<std::weak_ptr<WorkerHandle>> sessions;
   std::set<std::string> banned;  ///< workerIds refused (demo; a study bans in its lobby)
 };
 
 /// Every authorized dashboard, for Listener::publish_admin.
 struct AdminRegistry {
   std::mutex mutex;
-  std::vector<std::weak_ptr<AdminSession>> sessions;
+  std::vector<std::weak_ptr<AdminHandle>> sessions;
 };
 
 /// Shared by every session of one server; outlives them all.
@@ -59,6 +96,10 @@ struct SessionContext {
   const Router& router;
   ServerCounters& counters;
   study::Lobby* lobby;  ///< the study's; null in demo mode
+  AddressBook& book;    ///< connection budgets and per-address caps
+  /// Where plain MJPEG viewers are moved to (their own thread), so that
+  /// writing video never delays a vote; null: they stay where they are.
+  net::io_context* video = nullptr;
   WorkerRegistry workers;
   AdminRegistry admins;
   AdminFeed* admin = nullptr;  ///< the dashboard; null: /ws/admin is 404
@@ -66,14 +107,36 @@ struct SessionContext {
 
 using Request = http::request<http::string_body>;
 
-/// Serves HTTP requests on `stream` until it closes, upgrading to a worker
-/// or viewer session when asked.
-net::awaitable<void> serve_http(SessionContext& ctx, beast::tcp_stream stream);
-/// The WebSocket of one worker, from its upgrade request.
-net::awaitable<void> serve_worker(SessionContext& ctx, beast::tcp_stream stream, Request req);
+/// Counts a connection (ServerCounters::connections) for as long as it lives.
+class ConnectionGuard {
+ public:
+  explicit ConnectionGuard(ServerCounters& counters) : c_(counters) { c_.connections.fetch_add(1); }
+  ~ConnectionGuard() { c_.connections.fetch_sub(1); }
+  ConnectionGuard(const ConnectionGuard&) = delete;
+  ConnectionGuard& operator=(const ConnectionGuard&) = delete;
+
+ private:
+  ServerCounters& c_;
+};
+
+/// Serves HTTP requests on `stream` (its place in the HTTP budget: `slot`;
+/// the peer's address: `peer`) until it closes, upgrading to a worker,
+/// dashboard or viewer session when asked.
+template <class Stream>
+net::awaitable<void> serve_http(SessionContext& ctx, Stream stream, AddressBook::Slot slot,
+                                std::string peer);
+/// The WebSocket of one worker, from its upgrade request; `client` is its address.
+template <class Stream>
+net::awaitable<void> serve_worker(SessionContext& ctx, Stream stream, Request req,
+                                  AddressBook::Slot slot, std::string client);
 /// A dashboard's WebSocket: the token first, then the live view (pushed).
-net::awaitable<void> serve_admin(SessionContext& ctx, beast::tcp_stream stream, Request req,
-                                 std::string address);
+template <class Stream>
+net::awaitable<void> serve_admin(SessionContext& ctx, Stream stream, Request req,
+                                 AddressBook::Slot slot, std::string client);
+/// One MJPEG viewer.
+template <class Stream>
+net::awaitable<void> serve_viewer(SessionContext& ctx, Stream stream, AddressBook::Slot slot);
+
 /// The WorkerInfo of every open worker session.
 std::vector<WorkerInfo> worker_infos(SessionContext& ctx);
 /// Closes the worker sessions for which `match` is true, with `message`.
@@ -81,8 +144,6 @@ int close_workers(SessionContext& ctx, const std::function<bool(const WorkerInfo
                   const std::string& message);
 /// Queues `message` on every dashboard.
 void publish_to_admins(SessionContext& ctx, const std::shared_ptr<const std::string>& message);
-/// One MJPEG viewer.
-net::awaitable<void> serve_viewer(SessionContext& ctx, beast::tcp_stream stream);
 /// Sends every worker the state at server.state_hz (runs forever).
 net::awaitable<void> broadcast_state(SessionContext& ctx);
 

@@ -11,6 +11,10 @@
 // sends the phase messages, takes the member's lease only while flying (so
 // only flyers vote and get the state), and reports heartbeats (any message)
 // and confirmations to the lobby.
+//
+// Inbound, every message (pings and bad ones too) passes a token bucket
+// (limits.messages_per_s); those over it are dropped unparsed, and a session
+// that sends limits.bad_messages invalid ones is closed (1008).
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/use_awaitable.hpp>
@@ -26,37 +30,56 @@ namespace crowddrone::server {
 
 namespace websocket = beast::websocket;
 using net::use_awaitable;
-using WsStream = websocket::stream<beast::tcp_stream>;
-
-class WorkerSession;
 
 // The lobby's handle on a session: posts to the session's strand (the lobby
 // calls it under its own lock).
 class StudyLink final : public study::Connection {
  public:
-  StudyLink(std::weak_ptr<WorkerSession> session, net::any_io_executor ex)
+  StudyLink(std::weak_ptr<WorkerHandle> session, net::any_io_executor ex)
       : session_(std::move(session)), ex_(std::move(ex)) {}
-  void phase(const study::PhaseView& view) override;
-  void close(const std::string& code, const std::string& message) override;
+  void phase(const study::PhaseView& view) override {
+    net::post(ex_, [s = session_, phase = view.phase, text = protocol::encode(view)]() mutable {
+      if (auto self = s.lock()) self->on_phase(phase, std::move(text));
+    });
+  }
+  void close(const std::string& code, const std::string& message) override {
+    net::post(ex_, [s = session_, code, message] {
+      if (auto self = s.lock()) self->on_close(code, message);
+    });
+  }
 
  private:
-  std::weak_ptr<WorkerSession> session_;
+  std::weak_ptr<WorkerHandle> session_;
   net::any_io_executor ex_;
 };
 
-class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
+// The Server header Beast puts on its handshake answer names its version
+// (it adds one whenever none is set): ours names no version.
+struct NoServerHeader {
+  void operator()(websocket::response_type& res) const {
+    res.set(http::field::server, "crowddrone");
+  }
+};
+
+template <class Stream>
+class WorkerSession final : public WorkerHandle,
+                            public std::enable_shared_from_this<WorkerSession<Stream>> {
  public:
-  WorkerSession(SessionContext& ctx, beast::tcp_stream stream)
-      : ws_(std::move(stream)), signal_(ws_.get_executor()), ctx_(ctx) {
+  WorkerSession(SessionContext& ctx, Stream stream, AddressBook::Slot slot, std::string client)
+      : ws_(std::move(stream)),
+        signal_(ws_.get_executor()),
+        ctx_(ctx),
+        slot_(std::move(slot)),
+        client_(std::move(client)),
+        messages_(ctx.config.limits.messages_per_s, ctx.config.limits.message_burst) {
     signal_.expires_at(net::steady_timer::time_point::max());
   }
-  ~WorkerSession() { end_membership(); }
+  ~WorkerSession() override { end_membership(); }
   WorkerSession(const WorkerSession&) = delete;
   WorkerSession& operator=(const WorkerSession&) = delete;
 
-  agg::MemberId member() const { return member_.load(std::memory_order_relaxed); }
-  /// What the dashboard shows of this session, from any thread.
-  WorkerInfo info() const {
+  agg::MemberId member() const override { return member_.load(std::memory_order_relaxed); }
+  WorkerInfo info() const override {
     std::lock_guard lock(info_mutex_);
     WorkerInfo w = info_;
     w.joined = wants_state();
@@ -64,21 +87,18 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     w.connected_s = std::chrono::duration<double>(Clock::now() - opened_).count();
     return w;
   }
-  /// Whether the broadcast sends this worker the state (demo: always; study: while flying).
-  bool wants_state() const { return wants_state_.load(std::memory_order_relaxed); }
+  bool wants_state() const override { return wants_state_.load(std::memory_order_relaxed); }
 
-  // From any thread: this worker's newest state (replaces an unsent one),
-  // and with `ping` a WebSocket ping to measure the round trip.
-  void send_state(std::shared_ptr<const std::string> msg, bool ping) {
-    net::post(ws_.get_executor(), [self = shared_from_this(), m = std::move(msg), ping]() mutable {
-      self->out_.state(std::move(m));
-      self->ping_due_ = self->ping_due_ || ping;
-      self->signal_.cancel();
-    });
+  void send_state(std::shared_ptr<const std::string> msg, bool ping) override {
+    net::post(ws_.get_executor(),
+              [self = this->shared_from_this(), m = std::move(msg), ping]() mutable {
+                self->out_.state(std::move(m));
+                self->ping_due_ = self->ping_due_ || ping;
+                self->signal_.cancel();
+              });
   }
-  // From any thread: a ping only (a session the state is not sent to).
-  void request_ping() {
-    net::post(ws_.get_executor(), [self = shared_from_this()] {
+  void request_ping() override {
+    net::post(ws_.get_executor(), [self = this->shared_from_this()] {
       self->ping_due_ = true;
       self->signal_.cancel();
     });
@@ -86,6 +106,7 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
 
   net::awaitable<void> run(Request req) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.set_option(websocket::stream_base::decorator(NoServerHeader{}));
     ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
     // The round trip of our own pings (payload ping_payload) is the latency
     // the dashboard shows; the pongs of Beast's keep-alive pings are not ours.
@@ -105,12 +126,19 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     {
       std::lock_guard lock(ctx_.workers.mutex);
       std::erase_if(ctx_.workers.sessions, [](const auto& w) { return w.expired(); });
-      ctx_.workers.sessions.push_back(weak_from_this());
+      ctx_.workers.sessions.push_back(std::weak_ptr<WorkerHandle>(this->shared_from_this()));
     }
-    net::co_spawn(ws_.get_executor(), write_loop(shared_from_this()),
+    net::co_spawn(ws_.get_executor(), write_loop(this->shared_from_this()),
                   LogCompletion{"worker write"});
+    // The worker id of the URL, whole (a longer one is refused, not cut).
+    const std::string name = query_param(req.target(), "workerId", 4096);
+    if (const std::string why = check_worker_id(name); !why.empty()) {
+      log().info("join: refused a worker id from {}: {}", client_, why);
+      on_close("bad_worker_id", "This link's workerId cannot be used: " + why + ".");
+      co_await drain();
+      co_return;
+    }
     if (ctx_.lobby == nullptr) {
-      const std::string name = worker_id_from_target(req.target());
       bool banned = false;
       {
         std::lock_guard lock(ctx_.workers.mutex);
@@ -118,6 +146,14 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
       }
       if (banned) {
         on_close("banned", "You cannot take part: the operator removed you.");
+        co_await drain();
+        co_return;
+      }
+      // A new member (an anonymous visitor, or a name not seen before)
+      // counts against the address's members per minute.
+      if ((name.empty() || !ctx_.run.knows(name)) && !ctx_.book.new_member(client_)) {
+        on_close("too_many_members",
+                 "Too many new members from your address: try again in a minute.");
         co_await drain();
         co_return;
       }
@@ -135,7 +171,7 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
       w.scenario = ctx_.run.scenario().name;
       reply(protocol::encode(w));
     } else {
-      admit(req.target());
+      admit(req.target(), name);
     }
     beast::flat_buffer buffer;
     boost::system::error_code ec;
@@ -159,7 +195,7 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
 
   // On the strand: a phase change from the lobby. Flying takes the lease
   // (the member's id is the worker's in every run); any other phase ends it.
-  void on_phase(study::Phase phase, std::string text) {
+  void on_phase(study::Phase phase, std::string text) override {
     if (closed_) return;
     reply(std::move(text));
     if (phase == study::Phase::flying && !lease_) {
@@ -173,15 +209,14 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     }
   }
 
-  // From any thread: close this session, telling the page why (the demo's kick).
-  void close_from_outside(std::string code, std::string message) {
-    net::post(ws_.get_executor(), [self = shared_from_this(), c = std::move(code),
+  void close_from_outside(std::string code, std::string message) override {
+    net::post(ws_.get_executor(), [self = this->shared_from_this(), c = std::move(code),
                                    m = std::move(message)] { self->on_close(c, m); });
   }
 
   // On the strand: the session is closed, telling the page why (the lobby's
   // refusal, or a takeover by another tab).
-  void on_close(const std::string& code, const std::string& message) {
+  void on_close(const std::string& code, const std::string& message) override {
     if (closed_) return;
     reply(protocol::encode(protocol::Error{code, message}));
     closing_ = true;
@@ -202,12 +237,12 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   }
 
   // Study: the page's MTurk parameters and token go to the lobby.
-  void admit(std::string_view target) {
+  void admit(std::string_view target, const std::string& worker) {
     const study::Visit visit{
-        query_param(target, "workerId", 64), query_param(target, "assignmentId", 128),
-        query_param(target, "hitId", 128), query_param(target, "turkSubmitTo", 256),
-        query_param(target, "token", 128)};
-    link_ = std::make_shared<StudyLink>(weak_from_this(), ws_.get_executor());
+        worker, query_param(target, "assignmentId", 128), query_param(target, "hitId", 128),
+        query_param(target, "turkSubmitTo", 256), query_param(target, "token", 128)};
+    link_ = std::make_shared<StudyLink>(std::weak_ptr<WorkerHandle>(this->shared_from_this()),
+                                        ws_.get_executor());
     const study::Admission a = ctx_.lobby->attach(visit, link_, study::unix_now());
     if (!a.ok) {
       log().info("study: refused {} / {}: {}", visit.worker, visit.assignment, a.error_code);
@@ -258,8 +293,28 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   }
 
   void handle(const std::string& payload, bool is_text) {
+    if (closing_) return;
+    if (!messages_.take()) {  // over the rate: dropped unread, told once per flood
+      ctx_.counters.messages_dropped.fetch_add(1);
+      if (!told_flooding_) {
+        told_flooding_ = true;
+        log().info("{} (member {}): over {} messages/s, dropping", client_, lease_.member(),
+                   ctx_.config.limits.messages_per_s);
+        reply(protocol::encode(protocol::too_many_messages()));
+      }
+      return;
+    }
+    told_flooding_ = false;
     auto parsed = protocol::parse_client(payload, is_text);
-    if (const auto* e = std::get_if<protocol::Error>(&parsed)) return reply_error(*e);
+    if (const auto* e = std::get_if<protocol::Error>(&parsed)) {
+      reply_error(*e);
+      if (++bad_ >= ctx_.config.limits.bad_messages) {
+        ctx_.counters.closed_bad.fetch_add(1);
+        log().info("{} (member {}): {} invalid messages, closed", client_, lease_.member(), bad_);
+        on_close("bad_messages", "Too many invalid messages: the connection is closed.");
+      }
+      return;
+    }
     const auto& msg = std::get<protocol::ClientMessage>(parsed);
     const bool study = ctx_.lobby != nullptr && !assignment_.empty();
     if (study) ctx_.lobby->heartbeat(assignment_, study::unix_now());  // any message is one
@@ -324,9 +379,14 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
     if (ec && !is_ordinary_close(ec)) log().debug("worker write: {}", ec.message());
   }
 
-  WsStream ws_;
+  websocket::stream<Stream> ws_;
   net::steady_timer signal_;  // never expires: the writer's condition variable
   SessionContext& ctx_;
+  AddressBook::Slot slot_;  // the session's place in the worker budget
+  const std::string client_;
+  TokenBucket messages_;  // strand
+  int bad_ = 0;           // strand: invalid messages so far
+  bool told_flooding_ = false;
   LiveRun::Lease lease_;
   bool counted_ = false;
   bool closed_ = false;
@@ -345,22 +405,10 @@ class WorkerSession : public std::enable_shared_from_this<WorkerSession> {
   WorkerInfo info_;  // name, assignment, latency (guarded by info_mutex_)
 };
 
-void StudyLink::phase(const study::PhaseView& view) {
-  net::post(ex_, [s = session_, phase = view.phase, text = protocol::encode(view)]() mutable {
-    if (auto self = s.lock()) self->on_phase(phase, std::move(text));
-  });
-}
-
-void StudyLink::close(const std::string& code, const std::string& message) {
-  net::post(ex_, [s = session_, code, message] {
-    if (auto self = s.lock()) self->on_close(code, message);
-  });
-}
-
 namespace {
 
 // The open sessions, held for a moment outside the registry's lock.
-void open_sessions(SessionContext& ctx, std::vector<std::shared_ptr<WorkerSession>>& live) {
+void open_sessions(SessionContext& ctx, std::vector<std::shared_ptr<WorkerHandle>>& live) {
   live.clear();
   std::lock_guard lock(ctx.workers.mutex);
   for (const auto& w : ctx.workers.sessions)
@@ -370,7 +418,7 @@ void open_sessions(SessionContext& ctx, std::vector<std::shared_ptr<WorkerSessio
 }  // namespace
 
 std::vector<WorkerInfo> worker_infos(SessionContext& ctx) {
-  std::vector<std::shared_ptr<WorkerSession>> live;
+  std::vector<std::shared_ptr<WorkerHandle>> live;
   open_sessions(ctx, live);
   std::vector<WorkerInfo> out;
   out.reserve(live.size());
@@ -380,7 +428,7 @@ std::vector<WorkerInfo> worker_infos(SessionContext& ctx) {
 
 int close_workers(SessionContext& ctx, const std::function<bool(const WorkerInfo&)>& match,
                   const std::string& message) {
-  std::vector<std::shared_ptr<WorkerSession>> live;
+  std::vector<std::shared_ptr<WorkerHandle>> live;
   open_sessions(ctx, live);
   int closed = 0;
   for (const auto& s : live) {
@@ -391,17 +439,25 @@ int close_workers(SessionContext& ctx, const std::function<bool(const WorkerInfo
   return closed;
 }
 
-net::awaitable<void> serve_worker(SessionContext& ctx, beast::tcp_stream stream, Request req) {
-  auto session = std::make_shared<WorkerSession>(ctx, std::move(stream));
+template <class Stream>
+net::awaitable<void> serve_worker(SessionContext& ctx, Stream stream, Request req,
+                                  AddressBook::Slot slot, std::string client) {
+  auto session = std::make_shared<WorkerSession<Stream>>(ctx, std::move(stream), std::move(slot),
+                                                         std::move(client));
   co_await session->run(std::move(req));
 }
+
+template net::awaitable<void> serve_worker(SessionContext&, PlainStream, Request, AddressBook::Slot,
+                                           std::string);
+template net::awaitable<void> serve_worker(SessionContext&, TlsStream, Request, AddressBook::Slot,
+                                           std::string);
 
 net::awaitable<void> broadcast_state(SessionContext& ctx) {
   net::steady_timer timer(co_await net::this_coro::executor);
   const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(1.0 / ctx.config.server.state_hz));
   auto next = std::chrono::steady_clock::now();
-  std::vector<std::shared_ptr<WorkerSession>> live;
+  std::vector<std::shared_ptr<WorkerHandle>> live;
   // The dashboard's latency column: every worker pinged about every 5 s.
   const auto ping_ticks = static_cast<std::size_t>(std::max(1.0, 5.0 * ctx.config.server.state_hz));
   std::size_t tick = 0;

@@ -128,7 +128,8 @@ TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajec
 TEST_CASE("bad WebSocket input: errors for bad messages, 1009 for big frames, floods limited",
           "[ws]") {
   const fs::path dir = fresh_dir("bad");
-  ServerProcess server(dir / "run.db", {});
+  // The vote flood below is within the messages' own limit (tested apart).
+  ServerProcess server(dir / "run.db", {"--set", "limits.message_burst=100"});
   {
     Client c(server.port(), "/ws");
     REQUIRE(c.until("welcome").is_object());
@@ -216,7 +217,7 @@ TEST_CASE("HTTP: static files with their types, no way out of static/, 404 and 4
 TEST_CASE("slow requests time out, and past the connection limit clients get 503", "[http]") {
   const fs::path dir = fresh_dir("limits");
   ServerProcess server(dir / "run.db",
-                       {"--set", "server.request_timeout_s=1,server.max_connections=4"});
+                       {"--set", "server.header_timeout_s=1,server.max_connections=4"});
   const auto t0 = std::chrono::steady_clock::now();
   const std::string partial = raw_http(server.port(), "GET / HTTP/1.1\r\nHost:", 5000ms);
   const double waited =

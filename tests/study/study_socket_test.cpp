@@ -358,7 +358,9 @@ TEST_CASE("bots wait in the lobby, answer the call and fly the plan", "[study]")
 TEST_CASE("100 workers arriving while the flight is called: nobody admitted twice or lost",
           "[study]") {
   const fs::path db = fresh_dir("study-race") / "s.db";
-  ServerProcess server(db, study_args("study.call_response_s=3,study.plan=figure-of-eight:mob:60"));
+  // A hundred workers from one address: past the default cap per address.
+  ServerProcess server(db, study_args("study.call_response_s=3,study.plan=figure-of-eight:mob:60,"
+                                      "limits.workers_per_address=0"));
   const unsigned short port = server.port();
   constexpr int n = 100;
   std::vector<std::unique_ptr<Client>> clients(n);

@@ -42,11 +42,13 @@ class ServerProcess {
     if (posix_spawnp(&pid_, args[0].c_str(), &fa, nullptr, argv.data(), environ) != 0)
       throw std::runtime_error("cannot start the server");
     posix_spawn_file_actions_destroy(&fa);
-    const std::string open = "Open http://127.0.0.1:";
+    // "Open http://127.0.0.1:PORT/" (or https://).
+    const std::string open = "://127.0.0.1:";
     for (int i = 0; i < 500 && port_ == 0; ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
       const std::string text = read(out_);
-      const auto at = text.find(open);
+      const auto line = text.find("Open http");
+      const auto at = line == std::string::npos ? line : text.find(open, line);
       const auto end = at == std::string::npos ? at : text.find('/', at + open.size());
       if (end != std::string::npos)
         port_ = static_cast<unsigned short>(
@@ -69,6 +71,7 @@ class ServerProcess {
   ServerProcess& operator=(const ServerProcess&) = delete;
 
   unsigned short port() const { return port_; }
+  pid_t pid() const { return pid_; }
   std::string stderr_text() const { return read(out_ + ".err"); }
 
   /// Sends `sig` and waits; returns the exit status (128 + signal if killed).

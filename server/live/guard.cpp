@@ -1,0 +1,238 @@
+#include "server/live/guard.hpp"
+
+#include <algorithm>
+#include <boost/asio/ip/address.hpp>
+#include <nlohmann/json.hpp>
+
+#include "server/live/log.hpp"
+
+namespace crowddrone::server {
+
+namespace {
+
+std::string lower(std::string_view s) {
+  std::string out(s);
+  std::transform(out.begin(), out.end(), out.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return out;
+}
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
+  return s;
+}
+
+// The address in its one spelling ("::ffff:1.2.3.4" stays as Asio prints it),
+// or nullopt when `text` is none.
+std::optional<std::string> normal_address(std::string_view text) {
+  boost::system::error_code ec;
+  const auto a = boost::asio::ip::make_address(std::string(text), ec);
+  if (ec) return std::nullopt;
+  return a.to_string();
+}
+
+bool trusted(const std::string& address, const std::vector<std::string>& proxies) {
+  return std::find(proxies.begin(), proxies.end(), address) != proxies.end();
+}
+
+// "scheme://host[:port]" without the scheme's default port, lower case.
+std::string normal_origin(std::string_view origin) {
+  std::string o = lower(trim(origin));
+  while (!o.empty() && o.back() == '/') o.pop_back();
+  if (o.starts_with("http://") && o.ends_with(":80")) o.resize(o.size() - 3);
+  if (o.starts_with("https://") && o.ends_with(":443")) o.resize(o.size() - 4);
+  return o;
+}
+
+}  // namespace
+
+std::string client_address(const std::string& peer, std::string_view forwarded_for,
+                           const std::vector<std::string>& trusted_proxies) {
+  if (!trusted(peer, trusted_proxies)) return peer;
+  // Right to left: each hop appended the address it saw; the first one no
+  // proxy of ours added is the client.
+  std::string_view rest = forwarded_for;
+  while (!rest.empty()) {
+    const std::size_t comma = rest.rfind(',');
+    const std::string_view hop =
+        trim(comma == std::string_view::npos ? rest : rest.substr(comma + 1));
+    rest = comma == std::string_view::npos ? std::string_view{} : rest.substr(0, comma);
+    const auto a = normal_address(hop);
+    if (!a) return peer;
+    if (!trusted(*a, trusted_proxies)) return *a;
+  }
+  return peer;
+}
+
+bool origin_allowed(std::string_view origin, std::string_view host, bool tls,
+                    const std::vector<std::string>& allowed) {
+  if (origin.empty()) return true;
+  const std::string o = normal_origin(origin);
+  if (allowed.empty()) {
+    if (host.empty()) return false;
+    return o == normal_origin(std::string(tls ? "https://" : "http://") + std::string(host));
+  }
+  return std::any_of(allowed.begin(), allowed.end(),
+                     [&](const std::string& a) { return a == "*" || normal_origin(a) == o; });
+}
+
+std::string check_worker_id(std::string_view id) {
+  if (id.size() > 64) return "a worker id has at most 64 bytes";
+  for (const char c : id)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f)
+      return "a worker id has no control characters";
+  try {
+    (void)nlohmann::json(std::string(id)).dump();  // throws on invalid UTF-8
+  } catch (const nlohmann::json::type_error&) {
+    return "a worker id must be valid UTF-8";
+  }
+  if (id.starts_with("anonymous-")) return "anonymous-N names belong to visitors without an id";
+  return {};
+}
+
+bool TokenBucket::take(Clock::time_point now) {
+  const double dt = std::chrono::duration<double>(now - last_).count();
+  last_ = now;
+  tokens_ = std::min(burst_, tokens_ + std::max(0.0, dt) * rate_);
+  if (tokens_ < 1.0) return false;
+  tokens_ -= 1.0;
+  return true;
+}
+
+const char* to_string(ConnectionKind kind) {
+  switch (kind) {
+    case ConnectionKind::http: return "http";
+    case ConnectionKind::worker: return "worker";
+    case ConnectionKind::viewer: return "viewer";
+    case ConnectionKind::admin: return "admin";
+  }
+  return "?";
+}
+
+AddressBook::Slot& AddressBook::Slot::operator=(Slot&& other) noexcept {
+  if (this != &other) {
+    release();
+    book_ = std::exchange(other.book_, nullptr);
+    kind_ = other.kind_;
+    address_ = std::move(other.address_);
+  }
+  return *this;
+}
+
+void AddressBook::Slot::release() {
+  if (book_ != nullptr) std::exchange(book_, nullptr)->give_back(kind_, address_);
+}
+
+int AddressBook::cap(ConnectionKind kind) const {
+  switch (kind) {
+    case ConnectionKind::http: return caps_.max_http;
+    case ConnectionKind::worker: return caps_.max_workers;
+    case ConnectionKind::viewer: return caps_.max_viewers;
+    case ConnectionKind::admin: return caps_.max_admins;
+  }
+  return 0;
+}
+
+int AddressBook::per_address(ConnectionKind kind) const {
+  switch (kind) {
+    case ConnectionKind::http: return caps_.http_per_address;
+    case ConnectionKind::worker: return caps_.workers_per_address;
+    case ConnectionKind::viewer: return caps_.viewers_per_address;
+    case ConnectionKind::admin: return caps_.admins_per_address;
+  }
+  return 0;
+}
+
+AddressBook::Taken AddressBook::take(ConnectionKind kind, const std::string& address, bool exempt) {
+  const auto k = static_cast<int>(kind);
+  std::lock_guard lock(mutex_);
+  if (open_[k] >= cap(kind)) {
+    if (refused_[k]++ % 1000 == 0)
+      log().warn("limits: refused a {} connection from {}: {} open is the budget ({} refused)",
+                 to_string(kind), address, open_[k], refused_[k]);
+    return {{}, Refusal::budget};
+  }
+  const int per = per_address(kind);
+  auto it = entries_.find(address);
+  if (!exempt && per > 0 && it != entries_.end() && it->second.open[k] >= per) {
+    if (refused_[k]++ % 1000 == 0)
+      log().warn("limits: refused a {} connection from {}: {} open from that address ({} refused)",
+                 to_string(kind), address, per, refused_[k]);
+    return {{}, Refusal::address};
+  }
+  if (it == entries_.end()) {
+    if (entries_.size() >= caps_.max_addresses) prune(std::chrono::steady_clock::now());
+    it = entries_.try_emplace(address).first;
+  }
+  ++it->second.open[k];
+  ++open_[k];
+  return {Slot(this, kind, address), Refusal::none};
+}
+
+void AddressBook::give_back(ConnectionKind kind, const std::string& address) {
+  const auto k = static_cast<int>(kind);
+  std::lock_guard lock(mutex_);
+  --open_[k];
+  auto it = entries_.find(address);
+  if (it == entries_.end()) return;
+  --it->second.open[k];
+  const Entry& e = it->second;
+  if (e.members.empty() &&
+      std::all_of(std::begin(e.open), std::end(e.open), [](int n) { return n == 0; }))
+    entries_.erase(it);
+}
+
+bool AddressBook::new_member(const std::string& address,
+                             std::chrono::steady_clock::time_point now) {
+  if (caps_.members_per_minute <= 0) return true;
+  std::lock_guard lock(mutex_);
+  if (entries_.size() >= caps_.max_addresses && !entries_.contains(address)) {
+    prune(now);
+    // Still full: as many addresses as that are not one client's members.
+    if (entries_.size() >= caps_.max_addresses) return true;
+  }
+  Entry& e = entries_[address];
+  std::erase_if(e.members, [now](auto t) { return now - t >= std::chrono::seconds(60); });
+  if (static_cast<int>(e.members.size()) >= caps_.members_per_minute) {
+    if (members_refused_++ % 100 == 0)
+      log().warn("limits: refused a new member from {}: {} within a minute ({} refused)", address,
+                 caps_.members_per_minute, members_refused_);
+    return false;
+  }
+  e.members.push_back(now);
+  return true;
+}
+
+void AddressBook::prune(std::chrono::steady_clock::time_point now) {
+  for (auto it = entries_.begin(); it != entries_.end();) {
+    Entry& e = it->second;
+    std::erase_if(e.members, [now](auto t) { return now - t >= std::chrono::seconds(60); });
+    const bool idle = e.members.empty() && std::all_of(std::begin(e.open), std::end(e.open),
+                                                       [](int n) { return n == 0; });
+    it = idle ? entries_.erase(it) : std::next(it);
+  }
+}
+
+int AddressBook::open(ConnectionKind kind) const {
+  std::lock_guard lock(mutex_);
+  return open_[static_cast<int>(kind)];
+}
+
+int AddressBook::open(ConnectionKind kind, const std::string& address) const {
+  std::lock_guard lock(mutex_);
+  const auto it = entries_.find(address);
+  return it == entries_.end() ? 0 : it->second.open[static_cast<int>(kind)];
+}
+
+std::uint64_t AddressBook::refused(ConnectionKind kind) const {
+  std::lock_guard lock(mutex_);
+  return refused_[static_cast<int>(kind)];
+}
+
+std::uint64_t AddressBook::members_refused() const {
+  std::lock_guard lock(mutex_);
+  return members_refused_;
+}
+
+}  // namespace crowddrone::server
