@@ -1,8 +1,10 @@
 # The MTurk requester API: the AWS Signature Version 4 signer, the credentials
-# chain, the HTTPS client (Beast over Asio SSL, in client.cpp alone), and the
-# recruiting loop. HMAC-SHA256, SHA-256 and TLS from OpenSSL.
+# chain, the API's answers read without a socket, the HTTPS client (Beast over
+# Asio SSL, in client.cpp alone), and the recruiting loop. HMAC-SHA256, SHA-256
+# and TLS from OpenSSL.
 find_package(OpenSSL REQUIRED)
 add_library(crowddrone_mturk
+  answer.cpp answer.hpp
   client.cpp client.hpp
   credentials.cpp credentials.hpp
   recruiter.cpp recruiter.hpp

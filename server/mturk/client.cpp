@@ -67,23 +67,9 @@ std::string host_header(const Endpoint& e) {
   return default_port ? host : host + ":" + e.port;
 }
 
-// The answer's error as the API states it. __type may carry a namespace
-// ("com.amazonaws...#RequestError"); Message is spelled "message" by AWS's
-// own authentication errors.
+// The answer's error as the API states it (answer.hpp).
 ApiError error_of(const std::string& operation, const Answer& a) {
-  const json j = json::parse(a.body, nullptr, /*allow_exceptions=*/false);
-  std::string type, message;
-  if (j.is_object()) {
-    if (j.contains("__type") && j["__type"].is_string()) type = j["__type"].get<std::string>();
-    for (const char* key : {"Message", "message"})
-      if (message.empty() && j.contains(key) && j[key].is_string())
-        message = j[key].get<std::string>();
-  }
-  if (const auto hash = type.rfind('#'); hash != std::string::npos) type = type.substr(hash + 1);
-  if (type.empty())
-    type = a.status >= 500 ? "ServiceUnavailable" : "HTTP" + std::to_string(a.status);
-  if (message.empty()) message = "HTTP " + std::to_string(a.status) + " with no message";
-  return ApiError(operation, a.status, type, message, a.request_id);
+  return answer_error(operation, a.status, a.body, a.request_id);
 }
 
 bool retryable(const ApiError& e, bool network_fatal) {
@@ -101,50 +87,6 @@ bool retryable(const ApiError& e, bool network_fatal) {
          std::find(std::begin(throttles), std::end(throttles), e.type) != std::end(throttles);
 }
 
-// Numbers the API sends as numbers (times, counts) or strings (amounts).
-double number(const json& j, const char* key) {
-  if (!j.contains(key) || j[key].is_null()) return 0;
-  const json& v = j[key];
-  if (v.is_number()) return v.get<double>();
-  if (v.is_string()) return std::stod(v.get<std::string>());
-  throw std::invalid_argument(std::string(key) + " is not a number");
-}
-std::string text(const json& j, const char* key) {
-  if (!j.contains(key) || j[key].is_null()) return {};
-  if (!j[key].is_string()) throw std::invalid_argument(std::string(key) + " is not a string");
-  return j[key].get<std::string>();
-}
-
-Hit hit_of(const json& j) {
-  Hit h;
-  h.id = text(j, "HITId");
-  h.type_id = text(j, "HITTypeId");
-  h.group_id = text(j, "HITGroupId");
-  h.title = text(j, "Title");
-  h.status = text(j, "HITStatus");
-  h.question = text(j, "Question");
-  h.max_assignments = static_cast<int>(number(j, "MaxAssignments"));
-  h.reward_usd = number(j, "Reward");
-  h.created_at = number(j, "CreationTime");
-  h.expires_at = number(j, "Expiration");
-  h.pending = static_cast<int>(number(j, "NumberOfAssignmentsPending"));
-  h.available = static_cast<int>(number(j, "NumberOfAssignmentsAvailable"));
-  h.completed = static_cast<int>(number(j, "NumberOfAssignmentsCompleted"));
-  return h;
-}
-
-Assignment assignment_of(const json& j) {
-  Assignment a;
-  a.id = text(j, "AssignmentId");
-  a.worker = text(j, "WorkerId");
-  a.hit = text(j, "HITId");
-  a.status = text(j, "AssignmentStatus");
-  a.answer = text(j, "Answer");
-  a.accepted_at = number(j, "AcceptTime");
-  a.submitted_at = number(j, "SubmitTime");
-  return a;
-}
-
 json requirement_json(const QualificationRequirement& q) {
   json r = {{"QualificationTypeId", q.type_id}, {"Comparator", q.comparator}};
   if (!q.integers.empty()) r["IntegerValues"] = q.integers;
@@ -155,16 +97,6 @@ json requirement_json(const QualificationRequirement& q) {
   }
   if (!q.actions_guarded.empty()) r["ActionsGuarded"] = q.actions_guarded;
   return r;
-}
-
-// A typed view of an answer that does not have the API's shape.
-template <class F>
-auto parsed(const std::string& operation, F&& f) {
-  try {
-    return f();
-  } catch (const std::exception& e) {
-    throw ApiError(operation, 200, "BadAnswer", std::string("unexpected answer: ") + e.what(), "");
-  }
 }
 
 }  // namespace
@@ -213,25 +145,6 @@ Endpoint parse_endpoint(std::string_view url) {
                                   std::string(url));
   }
   return e;
-}
-
-ApiError::ApiError(std::string op, int status, std::string t, std::string m, std::string id)
-    : std::runtime_error("MTurk " + op + ": " + t + ": " + m +
-                         (status > 0 ? " (HTTP " + std::to_string(status) +
-                                           (id.empty() ? "" : ", request " + id) + ")"
-                                     : "") +
-                         (t == "InvalidSignatureException" || t == "UnrecognizedClientException"
-                              ? "; check the access key and secret (AWS_ACCESS_KEY_ID, "
-                                "AWS_SECRET_ACCESS_KEY or the profile in the credentials file)"
-                              : "")),
-      operation(std::move(op)),
-      http_status(status),
-      type(std::move(t)),
-      message(std::move(m)),
-      request_id(std::move(id)) {}
-
-bool ApiError::token_already_used() const {
-  return type == "RequestError" && message.find("UniqueRequestToken") != std::string::npos;
 }
 
 struct Client::Impl {
@@ -352,15 +265,16 @@ net::awaitable<json> Client::call(std::string operation, json request) {
       Answer a = co_await impl->post(req);
       rec.status = a.status;
       if (a.status == 200) {
-        json answer = json::parse(a.body, nullptr, /*allow_exceptions=*/false);
-        if (answer.is_object()) {
+        try {
+          json answer = answer_object(operation, a.body, a.request_id);
           rec.error.clear();
           rec.message.clear();
           rec.response = std::move(a.body);
           finish();
           co_return answer;
+        } catch (const ApiError& e) {
+          error.emplace(e);
         }
-        error.emplace(operation, 200, "BadAnswer", "the answer is not a JSON object", a.request_id);
       } else {
         error.emplace(error_of(operation, a));
       }
@@ -420,13 +334,13 @@ net::awaitable<Hit> Client::create_hit(const HitSpec& spec) {
   }
   if (!spec.unique_token.empty()) r["UniqueRequestToken"] = spec.unique_token;
   const json a = co_await call("CreateHIT", std::move(r));
-  co_return parsed("CreateHIT", [&] { return hit_of(a.at("HIT")); });
+  co_return hit_answer("CreateHIT", a);
 }
 
 net::awaitable<Hit> Client::get_hit(const std::string& hit) {
   json r = {{"HITId", hit}};
   const json a = co_await call("GetHIT", std::move(r));
-  co_return parsed("GetHIT", [&] { return hit_of(a.at("HIT")); });
+  co_return hit_answer("GetHIT", a);
 }
 
 net::awaitable<std::vector<Hit>> Client::list_hits() {
@@ -436,11 +350,9 @@ net::awaitable<std::vector<Hit>> Client::list_hits() {
     json r = {{"MaxResults", 100}};
     if (!next.empty()) r["NextToken"] = next;
     const json a = co_await call("ListHITs", std::move(r));
-    parsed("ListHITs", [&] {
-      for (const json& h : a.value("HITs", json::array())) hits.push_back(hit_of(h));
-      next = text(a, "NextToken");
-      return 0;
-    });
+    Page<Hit> page = hits_page(a);
+    hits.insert(hits.end(), page.items.begin(), page.items.end());
+    next = std::move(page.next_token);
   } while (!next.empty());
   co_return hits;
 }
@@ -464,11 +376,9 @@ net::awaitable<std::vector<Assignment>> Client::list_assignments(const std::stri
               {"AssignmentStatuses", {"Submitted", "Approved", "Rejected"}}};
     if (!next.empty()) r["NextToken"] = next;
     const json a = co_await call("ListAssignmentsForHIT", std::move(r));
-    parsed("ListAssignmentsForHIT", [&] {
-      for (const json& x : a.value("Assignments", json::array())) out.push_back(assignment_of(x));
-      next = text(a, "NextToken");
-      return 0;
-    });
+    Page<Assignment> page = assignments_page(a);
+    out.insert(out.end(), page.items.begin(), page.items.end());
+    next = std::move(page.next_token);
   } while (!next.empty());
   co_return out;
 }
@@ -507,12 +417,9 @@ net::awaitable<std::vector<WorkerBlock>> Client::list_worker_blocks() {
     json r = {{"MaxResults", 100}};
     if (!next.empty()) r["NextToken"] = next;
     const json a = co_await call("ListWorkerBlocks", std::move(r));
-    parsed("ListWorkerBlocks", [&] {
-      for (const json& b : a.value("WorkerBlocks", json::array()))
-        out.push_back({text(b, "WorkerId"), text(b, "Reason")});
-      next = text(a, "NextToken");
-      return 0;
-    });
+    Page<WorkerBlock> page = worker_blocks_page(a);
+    out.insert(out.end(), page.items.begin(), page.items.end());
+    next = std::move(page.next_token);
   } while (!next.empty());
   co_return out;
 }
@@ -527,21 +434,15 @@ net::awaitable<std::vector<NotifyFailure>> Client::notify_workers(
         workers.begin() + static_cast<std::ptrdiff_t>(std::min(workers.size(), i + 100)));
     json r = {{"Subject", subject}, {"MessageText", message}, {"WorkerIds", batch}};
     const json a = co_await call("NotifyWorkers", std::move(r));
-    parsed("NotifyWorkers", [&] {
-      for (const json& f : a.value("NotifyWorkersFailureStatuses", json::array()))
-        failures.push_back({text(f, "WorkerId"), text(f, "NotifyWorkersFailureCode"),
-                            text(f, "NotifyWorkersFailureMessage")});
-      return 0;
-    });
+    const std::vector<NotifyFailure> batch_failures = notify_failures(a);
+    failures.insert(failures.end(), batch_failures.begin(), batch_failures.end());
   }
   co_return failures;
 }
 
 net::awaitable<Balance> Client::account_balance() {
   const json a = co_await call("GetAccountBalance", json::object());
-  co_return parsed("GetAccountBalance", [&] {
-    return Balance{number(a, "AvailableBalance"), number(a, "OnHoldBalance")};
-  });
+  co_return balance_answer(a);
 }
 
 net::awaitable<std::string> Client::qualification_type(const std::string& name,
@@ -551,17 +452,12 @@ net::awaitable<std::string> Client::qualification_type(const std::string& name,
                 {"Query", name},
                 {"MaxResults", 100}};
   const json found = co_await call("ListQualificationTypes", std::move(query));
-  const std::string id = parsed("ListQualificationTypes", [&] {
-    for (const json& q : found.value("QualificationTypes", json::array()))
-      if (text(q, "Name") == name) return text(q, "QualificationTypeId");
-    return std::string();
-  });
+  const std::string id = qualification_type_named(found, name);
   if (!id.empty()) co_return id;
   json creation = {
       {"Name", name}, {"Description", description}, {"QualificationTypeStatus", "Active"}};
   const json made = co_await call("CreateQualificationType", std::move(creation));
-  co_return parsed("CreateQualificationType",
-                   [&] { return text(made.at("QualificationType"), "QualificationTypeId"); });
+  co_return created_qualification_type(made);
 }
 
 net::awaitable<void> Client::associate_qualification(const std::string& type,

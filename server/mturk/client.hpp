@@ -36,6 +36,7 @@
 #include <string_view>
 #include <vector>
 
+#include "server/mturk/answer.hpp"
 #include "server/mturk/sigv4.hpp"
 
 namespace crowddrone::server {
@@ -65,20 +66,6 @@ struct Endpoint {
 /// scheme, a path, http:// to a host that is not 127.0.0.0/8, ::1 or localhost).
 Endpoint parse_endpoint(std::string_view url);
 
-/// The API refused a call (or no answer came after every retry).
-struct ApiError : std::runtime_error {
-  ApiError(std::string operation, int http_status, std::string type, std::string message,
-           std::string request_id);
-  std::string operation;
-  int http_status = 0;  ///< 0: no answer (network)
-  std::string type;     ///< RequestError, ServiceFault, InvalidSignatureException, ...; "network"
-  std::string message;  ///< the API's Message
-  std::string request_id;
-  /// SendBonus (or CreateHIT) refused because its UniqueRequestToken was
-  /// already used: what was asked was done by the earlier call.
-  bool token_already_used() const;
-};
-
 struct RetryPolicy {
   int max_attempts = 6;  ///< 1 + retries
   double base_s = 0.25;  ///< the first retry waits up to this, doubling each time
@@ -92,7 +79,7 @@ struct ClientConfig {
   double timeout_s = 30;  ///< per attempt: connect, TLS, write and read
 };
 
-// The API's shapes, as far as CrowdDrone uses them. Times are unix seconds.
+// What the client sends (the answers' shapes are in answer.hpp).
 
 struct QualificationRequirement {
   std::string type_id;
@@ -121,34 +108,6 @@ struct HitSpec {
 
 /// The ExternalQuestion XML for `url` in a frame of `frame_height` pixels.
 std::string external_question(const std::string& url, int frame_height);
-
-struct Hit {
-  std::string id, type_id, group_id, title, status;  ///< status: Assignable, Unassignable, ...
-  std::string question;
-  int max_assignments = 0;
-  double reward_usd = 0;
-  double created_at = 0, expires_at = 0;
-  int pending = 0, available = 0, completed = 0;  ///< NumberOfAssignments*
-};
-
-struct Assignment {
-  std::string id, worker, hit, status;  ///< status: Submitted, Approved, Rejected
-  std::string answer;                   ///< the QuestionFormAnswers XML
-  double accepted_at = 0, submitted_at = 0;
-};
-
-struct Balance {
-  double available_usd = 0;
-  double on_hold_usd = 0;
-};
-
-struct WorkerBlock {
-  std::string worker, reason;
-};
-
-struct NotifyFailure {
-  std::string worker, code, message;
-};
 
 /// One finished call, as mturk_calls keeps it.
 struct CallRecord {
