@@ -8,7 +8,8 @@ add_library(crowddrone_cli
   replay_command.cpp
   report_command.cpp
   serve_command.cpp
-  simulate_command.cpp)
+  simulate_command.cpp
+  vote_lines.cpp vote_lines.hpp)
 add_library(crowddrone::cli ALIAS crowddrone_cli)
 target_include_directories(crowddrone_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_cli
