@@ -46,11 +46,15 @@ std::string make_token(std::string_view secret, std::string_view worker,
 
 bool check_token(std::string_view secret, std::string_view worker, std::string_view assignment,
                  std::string_view token, std::int64_t now_unix_s) {
+  // The expiry: at most 20 characters, the length of the lowest std::int64_t
+  // ("-9223372036854775808").
   const std::size_t dot = token.find('.');
-  if (dot == std::string_view::npos || dot == 0 || dot > 19) return false;
+  if (dot == std::string_view::npos || dot == 0 || dot > 20) return false;
   std::int64_t expires = 0;
   const auto [end, ec] = std::from_chars(token.data(), token.data() + dot, expires);
   if (ec != std::errc() || end != token.data() + dot) return false;
+  // One spelling per token: the expiry as make_token writes it ("020" is not "20").
+  if (token.substr(0, dot) != std::to_string(expires)) return false;
   const bool signature_ok =
       constant_time_equal(token.substr(dot + 1), mac(secret, worker, assignment, expires));
   return signature_ok && now_unix_s < expires;
