@@ -9,6 +9,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(CROWDDRONE_BUILD_TESTS "Build the Catch2 tests" ON)
 option(CROWDDRONE_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(CROWDDRONE_BUILD_FUZZERS "Build only the libFuzzer harnesses of tests/fuzz (the fuzz preset)" OFF)
 
 # Warnings as errors for the project's own code only (never for dependencies).
 add_library(crowddrone_warnings INTERFACE)
@@ -22,6 +23,11 @@ target_compile_options(crowddrone_warnings INTERFACE
 
 add_subdirectory(aggregators)
 add_subdirectory(sim)
+# The fuzz preset builds the harnesses and the few sources they call: no server, tests or benchmarks.
+if(CROWDDRONE_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
 add_subdirectory(server)
 
 if(CROWDDRONE_BUILD_TESTS)

@@ -191,3 +191,10 @@ add_test(NAME mturk/aws-sdk-js COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/mturk
 set_tests_properties(mturk/aws-sdk-js PROPERTIES
   ENVIRONMENT "FAKE_MTURK_BIN=$<TARGET_FILE:fake_mturk_server>"
   TIMEOUT 120)
+
+# What the libFuzzer harnesses of tests/fuzz found, one test each (the fuzz
+# preset builds the harnesses and this file too: scripts/fuzz).
+add_executable(fuzz_regressions_test fuzz/regressions_test.cpp)
+target_link_libraries(fuzz_regressions_test PRIVATE crowddrone::cli crowddrone::study catch_main
+  crowddrone_warnings)
+catch_discover_tests(fuzz_regressions_test TEST_PREFIX "fuzz/")
