@@ -144,6 +144,16 @@ target_compile_definitions(security_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:c
 add_dependencies(security_test crowddrone)
 catch_discover_tests(security_test TEST_PREFIX "live/security/" PROPERTIES RUN_SERIAL TRUE)
 
+# Faults: SIGKILL under load, a full file system, SIGSTOP, a reconnect storm,
+# a burst of pings, a worker that never reads.
+add_executable(fault_test live/fault_test.cpp)
+target_include_directories(fault_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(fault_test PRIVATE SQLite::SQLite3 Boost::system
+  nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
+target_compile_definitions(fault_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
+add_dependencies(fault_test crowddrone)
+catch_discover_tests(fault_test TEST_PREFIX "live/fault/" PROPERTIES RUN_SERIAL TRUE)
+
 # The worker page, the study's page and the dashboard in a real browser (Debian's
 # chromium, driven by playwright-core).
 find_program(NODE node REQUIRED)

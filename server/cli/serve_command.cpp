@@ -2,6 +2,8 @@
 // config/crowddrone.json, then --config FILE, then the flags.
 #include <sys/resource.h>
 
+#include <csignal>
+
 #include <deque>
 #include <iostream>
 #include <map>
@@ -188,6 +190,11 @@ int serve_command(std::span<const std::string> args) {
       scenarios.get(studying ? config.study.plan[order.front()].scenario : config.run.scenario);
 
   set_log_level(config.server.log_level);
+  // A file grown past RLIMIT_FSIZE is a failed write (EFBIG) the store
+  // reports, as on a full disk, not the end of the process; a client gone
+  // mid-write is an error on its socket, not SIGPIPE.
+  std::signal(SIGXFSZ, SIG_IGN);
+  std::signal(SIGPIPE, SIG_IGN);
   // Thousands of workers and viewers need as many descriptors: take the hard
   // limit, and never admit more connections than it leaves room for (the
   // store, the listener and the refusals need some too).

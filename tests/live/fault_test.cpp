@@ -1,0 +1,312 @@
+// Faults, over loopback against the real binary, each asserting what is
+// kept: SIGKILL under a voting crowd, a file system that fills up at run time
+// (RLIMIT_FSIZE: writes past the size fail as on a full disk), the process
+// stopped and continued, a reconnect storm, a burst of pings, and a worker
+// that never reads.
+#include <sys/resource.h>
+
+#include <atomic>
+#include <boost/asio/co_spawn.hpp>
+#include <boost/asio/detached.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/use_awaitable.hpp>
+#include <fstream>
+#include <random>
+#include <thread>
+
+#include "tests/support/loopback.hpp"
+#include "tests/support/server_process.hpp"
+
+using namespace loopback;
+
+namespace {
+
+// Every client of these tests is 127.0.0.1: the caps per address are lifted.
+std::vector<std::string> open_limits(const std::string& more = "") {
+  std::string sets =
+      "limits.workers_per_address=0,limits.http_per_address=0,limits.members_per_minute=0,"
+      "server.max_http=5000,server.max_workers=5000,server.max_connections=6000";
+  if (!more.empty()) sets += "," + more;
+  return {"--set", sets};
+}
+
+// As many descriptors as the hard limit allows (a crowd of sockets).
+void raise_descriptors() {
+  rlimit r{};
+  getrlimit(RLIMIT_NOFILE, &r);
+  r.rlim_cur = r.rlim_max;
+  setrlimit(RLIMIT_NOFILE, &r);
+}
+
+// N WebSocket workers on one io_context thread: each connects, reads all it
+// is sent, and (when voting) votes about every 1.5 s until stop().
+class Crowd {
+ public:
+  Crowd(unsigned short port, int n, bool voting) : port_(port), voting_(voting) {
+    for (int i = 0; i < n; ++i) net::co_spawn(ioc_, worker(i), net::detached);
+    thread_ = std::thread([this] { ioc_.run(); });
+  }
+  ~Crowd() { stop(); }
+  void stop() {
+    stopping_ = true;
+    ioc_.stop();
+    if (thread_.joinable()) thread_.join();
+  }
+  std::atomic<int> welcomed{0}, closed{0}, failed{0};
+  std::atomic<long> acks{0}, states{0};
+
+ private:
+  net::awaitable<void> worker(int i) {
+    try {
+      // Shared with the voting coroutine, which may outlive this one.
+      auto ws =
+          std::make_shared<websocket::stream<beast::tcp_stream>>(co_await net::this_coro::executor);
+      co_await beast::get_lowest_layer(*ws).async_connect(
+          tcp::endpoint(net::ip::make_address("127.0.0.1"), port_), net::use_awaitable);
+      co_await ws->async_handshake("127.0.0.1", "/ws?workerId=F" + std::to_string(i),
+                                   net::use_awaitable);
+      if (voting_) net::co_spawn(co_await net::this_coro::executor, vote(ws, i), net::detached);
+      beast::flat_buffer b;
+      for (;;) {
+        b.clear();
+        co_await ws->async_read(b, net::use_awaitable);
+        const std::string m = beast::buffers_to_string(b.data());
+        if (m.find("\"welcome\"") != std::string::npos) ++welcomed;
+        if (m.find("\"vote_ack\"") != std::string::npos) ++acks;
+        if (m.find("\"state\"") != std::string::npos) ++states;
+      }
+    } catch (const boost::system::system_error& e) {
+      if (e.code() == websocket::error::closed || e.code() == net::error::eof)
+        ++closed;
+      else if (!stopping_)
+        ++failed;
+    }
+  }
+
+  // A member function, not a lambda: a coroutine lambda's captures die with
+  // the temporary closure.
+  net::awaitable<void> vote(std::shared_ptr<websocket::stream<beast::tcp_stream>> ws, int i) {
+    try {
+      std::mt19937 rng(static_cast<unsigned>(i));
+      std::uniform_real_distribution<double> gap(1.0, 2.0);
+      net::steady_timer t(co_await net::this_coro::executor);
+      static const char* actions[] = {"forward", "left", "right", "backward"};
+      for (int k = 0; !stopping_; ++k) {
+        t.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+            std::chrono::duration<double>(gap(rng))));
+        co_await t.async_wait(net::use_awaitable);
+        const std::string v = std::string(R"({"type":"vote","action":")") + actions[k % 4] + "\"}";
+        co_await ws->async_write(net::buffer(v), net::use_awaitable);
+      }
+    } catch (const boost::system::system_error&) {
+      // the socket closed: the reader counts it
+    }
+  }
+
+  net::io_context ioc_;
+  std::thread thread_;
+  unsigned short port_;
+  bool voting_;
+  std::atomic<bool> stopping_{false};
+};
+
+nlohmann::json health(unsigned short port) {
+  const std::string r = get(port, "/api/health");
+  const auto body = r.find("\r\n\r\n");
+  if (body == std::string::npos) return nullptr;
+  return nlohmann::json::parse(r.substr(body + 4), nullptr, false);
+}
+
+template <class Pred>
+bool wait_for(Pred pred, std::chrono::milliseconds limit) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < end) {
+    if (pred()) return true;
+    std::this_thread::sleep_for(50ms);
+  }
+  return pred();
+}
+
+long rss_kib(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
+  return -1;
+}
+
+}  // namespace
+
+TEST_CASE("SIGKILL under 500 voting workers: every row reported committed is in the file",
+          "[fault]") {
+  raise_descriptors();
+  const fs::path dir = fresh_dir("kill500");
+  double committed = 0;
+  {
+    ServerProcess server(dir / "run.db", open_limits());
+    Crowd crowd(server.port(), 500, /*voting=*/true);
+    REQUIRE(wait_for([&] { return crowd.welcomed.load() == 500; }, 20s));
+    std::this_thread::sleep_for(3s);  // votes flowing
+    const auto h = health(server.port());
+    REQUIRE(h.is_object());
+    committed = h["store"]["rows_written"].get<double>();
+    CHECK(h["votes"]["accepted"].get<double>() > 500);
+    CHECK(crowd.failed.load() == 0);
+    CHECK(server.stop(SIGKILL) == 128 + SIGKILL);
+    crowd.stop();
+  }
+  Db db(dir / "run.db");
+  CHECK(db.text("PRAGMA integrity_check") == "ok");
+  double rows = 0;
+  for (const char* table :
+       {"runs", "workers", "votes", "decisions", "weights", "trajectory", "events"})
+    rows += db.scalar(std::string("SELECT COUNT(*) FROM ") + table);
+  INFO("health said " << committed << " rows committed; the file has " << rows);
+  CHECK(committed > 1000);
+  CHECK(rows >= committed);
+  CHECK(db.scalar("SELECT COUNT(DISTINCT worker) FROM votes") > 400);
+}
+
+TEST_CASE("a file system that fills up: the drone flies on and health reports the loss",
+          "[fault]") {
+  const fs::path dir = fresh_dir("full");
+  // Writes past 300 kB fail (EFBIG), as on a full disk.
+  ServerProcess server(dir / "run.db", {"--bots", "optimal:3"}, {"prlimit", "--fsize=300000"});
+  Client w(server.port(), "/ws?workerId=FULL");
+  REQUIRE(w.until("welcome").is_object());
+  nlohmann::json h;
+  REQUIRE(wait_for(
+      [&] {
+        h = health(server.port());
+        return h.is_object() && h["status"] == "degraded";
+      },
+      40s));
+  INFO(h.dump());
+  CHECK_FALSE(h["store"]["last_error"].get<std::string>().empty());
+  // The drone flies on: time advances, the pose moves, votes are acknowledged.
+  const double t0 = h["t"].get<double>();
+  const nlohmann::json s0 = w.until("state");
+  std::this_thread::sleep_for(1500ms);
+  w.vote("forward");
+  CHECK(w.until("vote_ack").is_object());
+  const nlohmann::json s1 = w.until("state");
+  REQUIRE(s0.is_object());
+  REQUIRE(s1.is_object());
+  CHECK(s1["t"].get<double>() > s0["t"].get<double>() + 1.0);
+  CHECK(s1["pose"] != s0["pose"]);
+  const auto later = health(server.port());
+  CHECK(later["t"].get<double>() > t0);
+  CHECK(later["status"] == "degraded");  // for good: rows were lost
+  // What the file kept is a valid database.
+  server.stop(SIGTERM);
+  Db db(dir / "run.db");
+  CHECK(db.text("PRAGMA integrity_check") == "ok");
+  CHECK(db.scalar("SELECT COUNT(*) FROM trajectory") > 0);
+}
+
+TEST_CASE("SIGSTOP for 5 s then SIGCONT: workers recover without reconnecting", "[fault]") {
+  const fs::path dir = fresh_dir("stop");
+  ServerProcess server(dir / "run.db", {"--bots", "optimal:2"});
+  Client w(server.port(), "/ws?workerId=PAUSED");
+  REQUIRE(w.until("welcome").is_object());
+  REQUIRE(w.until("state").is_object());
+  REQUIRE(::kill(server.pid(), SIGSTOP) == 0);
+  std::this_thread::sleep_for(5s);
+  REQUIRE(::kill(server.pid(), SIGCONT) == 0);
+  w.vote("left");
+  CHECK(w.until("vote_ack", 5000ms).is_object());
+  const auto st = w.until("state", 3000ms);
+  REQUIRE(st.is_object());
+  CHECK(st["crowd"].get<int>() == 3);  // nobody was dropped
+  CHECK(health(server.port())["status"] == "ok");
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("a reconnect storm of 2,000 workers: all are back, none lost", "[fault]") {
+  raise_descriptors();
+  const fs::path dir = fresh_dir("storm");
+  ServerProcess server(dir / "run.db", open_limits());
+  {
+    Crowd first(server.port(), 2000, /*voting=*/false);
+    REQUIRE(wait_for([&] { return first.welcomed.load() == 2000; }, 60s));
+  }                                                   // all 2,000 drop at once...
+  Crowd again(server.port(), 2000, /*voting=*/true);  // ...and come back at once
+  CHECK(wait_for([&] { return again.welcomed.load() == 2000; }, 60s));
+  CHECK(again.failed.load() == 0);
+  CHECK(wait_for([&] { return health(server.port())["workers"] == 2000; }, 20s));
+  const auto h = health(server.port());
+  CHECK(h["members"]["connected"] == 2000);  // same names, same members
+  CHECK(h["status"] == "ok");
+  again.stop();
+  CHECK(server.stop(SIGTERM) == 0);
+  Db db(dir / "run.db");
+  CHECK(db.scalar("SELECT COUNT(DISTINCT name) FROM workers") == 2000);
+}
+
+TEST_CASE("10,000 pings in a burst: dropped past the limit, the run and others unharmed",
+          "[fault]") {
+  const fs::path dir = fresh_dir("pings");
+  ServerProcess server(dir / "run.db", {"--bots", "optimal:2"});
+  Client other(server.port(), "/ws?workerId=OTHER");
+  REQUIRE(other.until("welcome").is_object());
+  Client flood(server.port(), "/ws?workerId=FLOOD");
+  REQUIRE(flood.until("welcome").is_object());
+  const auto before = health(server.port());
+  for (int i = 0; i < 10000; ++i) flood.send(R"({"type":"ping"})");
+  other.vote("forward");
+  CHECK(other.until("vote_ack").is_object());
+  nlohmann::json h;
+  CHECK(wait_for(
+      [&] {
+        h = health(server.port());
+        return h["messages_dropped"].get<double>() >= 9000;
+      },
+      10s));
+  std::this_thread::sleep_for(2s);  // a window of 2,000 steps or more around the burst
+  h = health(server.port());
+  INFO(h.dump());
+  // The control loop kept its steps: hardly any more late than before.
+  const double late = h["control_loop"]["late_steps"].get<double>() -
+                      before["control_loop"]["late_steps"].get<double>();
+  const double steps =
+      h["control_loop"]["steps"].get<double>() - before["control_loop"]["steps"].get<double>();
+  CHECK(late < 0.05 * steps);
+  // What it was answered: the burst's worth of pongs, and one notice.
+  int pongs = 0, told = 0;
+  const auto end = std::chrono::steady_clock::now() + 1500ms;
+  while (std::chrono::steady_clock::now() < end) {
+    const std::string m = flood.read(500ms);
+    if (m.find("\"pong\"") != std::string::npos) ++pongs;
+    if (m.find("too_many_messages") != std::string::npos) ++told;
+  }
+  CHECK(pongs > 0);
+  CHECK(pongs <= 41);
+  CHECK(told == 1);
+  std::this_thread::sleep_for(1s);  // the bucket refills
+  flood.send(R"({"type":"ping"})");
+  CHECK(flood.until("pong").is_object());  // the flooder's socket lives on
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("a worker that never reads for a minute: memory stays bounded", "[fault]") {
+  const fs::path dir = fresh_dir("noread");
+  ServerProcess server(dir / "run.db", {"--bots", "optimal:2", "--set", "server.state_hz=20"});
+  // Connected and then never read from again; it votes now and then, so
+  // that replies queue too.
+  Client deaf(server.port(), "/ws?workerId=DEAF");
+  REQUIRE(deaf.until("welcome").is_object());
+  Client reader(server.port(), "/ws?workerId=READER");
+  REQUIRE(reader.until("welcome").is_object());
+  std::this_thread::sleep_for(3s);
+  const long start = rss_kib(server.pid());
+  for (int s = 0; s < 60; ++s) {
+    deaf.vote(s % 2 == 0 ? "left" : "right");
+    for (int i = 0; i < 20; ++i) reader.read(60ms);  // the other one keeps up
+  }
+  const long end = rss_kib(server.pid());
+  INFO("RSS " << start << " kB after 3 s, " << end << " kB after a minute more");
+  CHECK(end - start < 16 * 1024);
+  reader.vote("forward");
+  CHECK(reader.until("vote_ack").is_object());
+  CHECK(server.stop(SIGTERM) == 0);
+}
