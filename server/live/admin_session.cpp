@@ -56,7 +56,9 @@ class AdminSession final : public AdminHandle,
               });
   }
 
-  net::awaitable<void> run(Request req) {
+  // `self` keeps the session alive for as long as it runs.
+  net::awaitable<void> run(std::shared_ptr<AdminSession> self, Request req) {
+    const auto keep = std::move(self);
     ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, "crowddrone"); }));
@@ -153,7 +155,7 @@ net::awaitable<void> serve_admin(SessionContext& ctx, Stream stream, Request req
                                  AddressBook::Slot slot, std::string client) {
   auto session = std::make_shared<AdminSession<Stream>>(ctx, std::move(stream), std::move(slot),
                                                         std::move(client));
-  co_await session->run(std::move(req));
+  return session->run(session, std::move(req));
 }
 
 template net::awaitable<void> serve_admin(SessionContext&, PlainStream, Request, AddressBook::Slot,

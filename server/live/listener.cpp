@@ -285,8 +285,8 @@ struct Listener::Impl {
       if (ec) continue;
       AddressBook::Taken taken = book.take(ConnectionKind::http, peer_of(socket));
       if (!taken.slot) continue;  // closed at once
-      net::co_spawn(socket.get_executor(),
-                    redirect_one(PlainStream(std::move(socket)), std::move(taken.slot)),
+      const auto ex = socket.get_executor();
+      net::co_spawn(ex, redirect_one(PlainStream(std::move(socket)), std::move(taken.slot)),
                     LogCompletion{"redirect"});
     }
   }

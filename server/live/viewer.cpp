@@ -33,6 +33,9 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
         counters_(counters) {
     signal_.expires_at(net::steady_timer::time_point::max());
   }
+  ~Viewer() = default;
+  Viewer(const Viewer&) = delete;
+  Viewer& operator=(const Viewer&) = delete;
 
   // From the render thread: queued on the viewer's strand.
   void offer(const Frame& frame) override {
@@ -97,8 +100,12 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
   std::optional<ConnectionGuard> counted_;
 };
 
+net::awaitable<void> nothing() { co_return; }
+
 }  // namespace
 
+// Not a coroutine itself: it hands back the viewer's own (or, once the
+// viewer runs on the video thread, one that is done at once).
 template <class Stream>
 net::awaitable<void> serve_viewer(SessionContext& ctx, Stream stream, AddressBook::Slot slot) {
   if constexpr (!is_tls<Stream>) {
@@ -108,19 +115,18 @@ net::awaitable<void> serve_viewer(SessionContext& ctx, Stream stream, AddressBoo
       tcp::socket& from = stream.socket();
       boost::system::error_code ec;
       const auto protocol = from.local_endpoint(ec).protocol();
-      if (ec) co_return;
       tcp::socket moved(net::make_strand(*ctx.video));
-      moved.assign(protocol, from.release(), ec);
-      if (ec) co_return;
+      if (!ec) moved.assign(protocol, from.release(), ec);
+      if (ec) return nothing();
       auto viewer =
           std::make_shared<Viewer<Stream>>(Stream(std::move(moved)), std::move(slot), ctx.counters);
       viewer->count_connection();  // serve_http's count ends when it returns
       net::co_spawn(viewer->executor(), viewer->run(ctx.frames, viewer), LogCompletion{"viewer"});
-      co_return;
+      return nothing();
     }
   }
   auto viewer = std::make_shared<Viewer<Stream>>(std::move(stream), std::move(slot), ctx.counters);
-  co_await viewer->run(ctx.frames, viewer);
+  return viewer->run(ctx.frames, viewer);
 }
 
 template net::awaitable<void> serve_viewer(SessionContext&, PlainStream, AddressBook::Slot);

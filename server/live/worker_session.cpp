@@ -104,7 +104,9 @@ class WorkerSession final : public WorkerHandle,
     });
   }
 
-  net::awaitable<void> run(Request req) {
+  // `self` keeps the session alive for as long as it runs.
+  net::awaitable<void> run(std::shared_ptr<WorkerSession> self, Request req) {
+    const auto keep = std::move(self);
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.set_option(websocket::stream_base::decorator(NoServerHeader{}));
     ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
@@ -294,8 +296,10 @@ class WorkerSession final : public WorkerHandle,
 
   void handle(const std::string& payload, bool is_text) {
     if (closing_) return;
-    if (!messages_.take()) {  // over the rate: dropped unread, told once per flood
+    const auto now = Clock::now();
+    if (!messages_.take(now)) {  // over the rate: dropped unread, told once per flood
       ctx_.counters.messages_dropped.fetch_add(1);
+      last_drop_ = now;
       if (!told_flooding_) {
         told_flooding_ = true;
         log().info("{} (member {}): over {} messages/s, dropping", client_, lease_.member(),
@@ -304,7 +308,8 @@ class WorkerSession final : public WorkerHandle,
       }
       return;
     }
-    told_flooding_ = false;
+    // A flood is over after a second without a drop.
+    if (told_flooding_ && now - last_drop_ > std::chrono::seconds(1)) told_flooding_ = false;
     auto parsed = protocol::parse_client(payload, is_text);
     if (const auto* e = std::get_if<protocol::Error>(&parsed)) {
       reply_error(*e);
@@ -384,9 +389,10 @@ class WorkerSession final : public WorkerHandle,
   SessionContext& ctx_;
   AddressBook::Slot slot_;  // the session's place in the worker budget
   const std::string client_;
-  TokenBucket messages_;  // strand
-  int bad_ = 0;           // strand: invalid messages so far
-  bool told_flooding_ = false;
+  TokenBucket messages_;         // strand
+  int bad_ = 0;                  // strand: invalid messages so far
+  bool told_flooding_ = false;   // strand
+  Clock::time_point last_drop_;  // strand
   LiveRun::Lease lease_;
   bool counted_ = false;
   bool closed_ = false;
@@ -444,7 +450,7 @@ net::awaitable<void> serve_worker(SessionContext& ctx, Stream stream, Request re
                                   AddressBook::Slot slot, std::string client) {
   auto session = std::make_shared<WorkerSession<Stream>>(ctx, std::move(stream), std::move(slot),
                                                          std::move(client));
-  co_await session->run(std::move(req));
+  return session->run(session, std::move(req));
 }
 
 template net::awaitable<void> serve_worker(SessionContext&, PlainStream, Request, AddressBook::Slot,
