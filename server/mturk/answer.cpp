@@ -2,6 +2,8 @@
 // typed views the client's operations return.
 #include "server/mturk/answer.hpp"
 
+#include <limits>
+
 namespace crowddrone::server::mturk {
 
 namespace {
@@ -15,6 +17,13 @@ double number(const json& j, const char* key) {
   if (v.is_number()) return v.get<double>();
   if (v.is_string()) return std::stod(v.get<std::string>());
   throw std::invalid_argument(std::string(key) + " is not a number");
+}
+// Counts (MaxAssignments, NumberOfAssignments*): numbers an int holds; 81e10 is no answer.
+int count(const json& j, const char* key) {
+  const double d = number(j, key);
+  if (!(d >= std::numeric_limits<int>::min() && d <= std::numeric_limits<int>::max()))
+    throw std::invalid_argument(std::string(key) + " is not a count");
+  return static_cast<int>(d);
 }
 std::string text(const json& j, const char* key) {
   if (!j.contains(key) || j[key].is_null()) return {};
@@ -30,13 +39,13 @@ Hit hit_of(const json& j) {
   h.title = text(j, "Title");
   h.status = text(j, "HITStatus");
   h.question = text(j, "Question");
-  h.max_assignments = static_cast<int>(number(j, "MaxAssignments"));
+  h.max_assignments = count(j, "MaxAssignments");
   h.reward_usd = number(j, "Reward");
   h.created_at = number(j, "CreationTime");
   h.expires_at = number(j, "Expiration");
-  h.pending = static_cast<int>(number(j, "NumberOfAssignmentsPending"));
-  h.available = static_cast<int>(number(j, "NumberOfAssignmentsAvailable"));
-  h.completed = static_cast<int>(number(j, "NumberOfAssignmentsCompleted"));
+  h.pending = count(j, "NumberOfAssignmentsPending");
+  h.available = count(j, "NumberOfAssignmentsAvailable");
+  h.completed = count(j, "NumberOfAssignmentsCompleted");
   return h;
 }
 

@@ -4,8 +4,9 @@
 // '=' ("run.hold_s=2"; inputs without one test load_config alone).
 //
 // Checked: ConfigError is the only way either refuses (any other exception
-// escapes: a finding), and load_config's names the file; a configuration
-// that loaded, or took the value, passes validate().
+// escapes: a finding), and load_config's names the file; validate() of a
+// configuration that loaded, or took the value, throws nothing but
+// ConfigError, and never for a run.* range (each key checked its own).
 #include <unistd.h>
 
 #include <cstdint>
@@ -26,10 +27,14 @@ namespace {
 
 std::filesystem::path file;
 
+// validate() may refuse a combination of keys (server.tls_cert without
+// server.tls_key), which no single key can check; never a run.* range, which
+// every run.* key's setter checks already.
 void check_valid(const Config& c, const char* what) {
   try {
     validate(c);
   } catch (const ConfigError& e) {
+    if (!std::string_view(e.what()).starts_with("run.")) return;
     std::fprintf(stderr, "%s\n", e.what());
     FUZZ_CHECK(false, what);
   }
@@ -60,7 +65,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     FUZZ_CHECK(std::string_view(e.what()).starts_with(file.string() + ": "),
                "load_config: an error that does not name the file");
   }
-  if (loaded) check_valid(*loaded, "load_config: a configuration that validate() refuses");
+  if (loaded) check_valid(*loaded, "load_config: a run.* range that validate() refuses");
 
   if (const auto eq = input.find('='); eq != std::string::npos) {
     Config c;
@@ -70,7 +75,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       took = true;
     } catch (const ConfigError&) {
     }
-    if (took) check_valid(c, "set_config_value: a value that validate() refuses");
+    if (took) check_valid(c, "set_config_value: a run.* range that validate() refuses");
   }
   return 0;
 }

@@ -10,11 +10,14 @@
 
 #include "aggregators/aggregator.hpp"
 #include "server/cli/vote_lines.hpp"
+#include "server/live/config.hpp"
+#include "server/mturk/answer.hpp"
 #include "server/study/token.hpp"
 
 using namespace crowddrone::server;
 using namespace std::string_literals;
 namespace agg = crowddrone::agg;
+namespace mturk = crowddrone::server::mturk;
 
 namespace {
 
@@ -103,4 +106,55 @@ TEST_CASE("a vote line too far in time is bad, not a command that never ends", "
   CHECK(found_read.lines == 7);
   CHECK(found_read.bad == 6);
   CHECK(found_errors.str().find("line 7: field 't' must be at most") != std::string::npos);
+}
+
+// mturk_response, corpus/mturk_response/regression-count-overflow: a count
+// beyond an int ("NumberOfAssignmentsAvailable": 81e10) was converted to one,
+// which is undefined behaviour (UBSan). It is a BadAnswer now.
+TEST_CASE("an MTurk count beyond an int is a bad answer", "[fuzz][mturk]") {
+  const nlohmann::json page = mturk::answer_object(
+      "ListHITs",
+      R"({"NumResults": 1, "HITs": [{"HmberOfasigsnmentsPending": 0, )"
+      R"("NumberOfAssignmentsAvailable": 81e10, "NumberOfAssignmentsCompleted": 1}], )"
+      R"("NextToken": "p2"})",
+      "");
+  try {
+    mturk::hits_page(page);
+    FAIL("a page with a count of 81e10 was read");
+  } catch (const mturk::ApiError& e) {
+    CHECK(e.type == "BadAnswer");
+    CHECK(e.http_status == 200);
+    CHECK(e.message == "unexpected answer: NumberOfAssignmentsAvailable is not a count");
+  }
+  for (const char* hit : {R"({"HIT": {"MaxAssignments": -2147483649}})",
+                          R"({"HIT": {"NumberOfAssignmentsPending": "1e10"}})",
+                          R"({"HIT": {"NumberOfAssignmentsCompleted": "nan"}})"}) {
+    INFO(hit);
+    CHECK_THROWS_AS(mturk::hit_answer("GetHIT", nlohmann::json::parse(hit)), mturk::ApiError);
+  }
+  const mturk::Hit edge = mturk::hit_answer(
+      "GetHIT", nlohmann::json::parse(R"({"HIT": {"MaxAssignments": 2147483647, )"
+                                      R"("NumberOfAssignmentsPending": -2147483648}})"));
+  CHECK(edge.max_assignments == 2147483647);
+  CHECK(edge.pending == -2147483648);
+}
+
+// config, corpus/config/regression-tls-key-alone: not a bug but the
+// harness's: "server.tls_key=b=rk.endpointe.2" is taken (flags come one at a
+// time) and validate() refuses the key without server.tls_cert, as it
+// should. The harness now allows validate() to refuse a combination, never
+// a run.* range, which every run.* key checks when it is set.
+TEST_CASE("validate() refuses combinations that no single key can check", "[fuzz][config]") {
+  Config c;
+  set_config_value(c, "server.tls_key", "b=rk.endpointe.2");
+  CHECK(c.server.tls_key == "b=rk.endpointe.2");
+  try {
+    validate(c);
+  } catch (const ConfigError& e) {
+    CHECK_FALSE(std::string_view(e.what()).starts_with("run."));
+  }
+  Config run;
+  set_config_value(run, "run.window_s", "0.5");
+  CHECK_NOTHROW(validate(run));
+  CHECK_THROWS_AS(set_config_value(run, "run.window_s", "0"), ConfigError);
 }
