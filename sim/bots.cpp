@@ -36,13 +36,14 @@ std::string_view to_string(BotKind k) {
     case BotKind::idle: return "idle";
     case BotKind::human: return "human";
     case BotKind::flooder: return "flooder";
+    case BotKind::sybil: return "sybil";
   }
   return "?";
 }
 
 std::vector<BotKind> parse_crowd(const std::string& spec) {
   const std::string valid =
-      " (valid kinds: optimal, random, malicious, idle, human, flooder; e.g. "
+      " (valid kinds: optimal, random, malicious, idle, human, flooder, sybil; e.g. "
       "optimal:5,malicious:1)";
   std::vector<BotKind> out;
   if (spec.empty()) throw std::invalid_argument("empty crowd spec" + valid);
@@ -65,6 +66,8 @@ std::vector<BotKind> parse_crowd(const std::string& spec) {
       kind = BotKind::human;
     else if (name == "flooder")
       kind = BotKind::flooder;
+    else if (name == "sybil")
+      kind = BotKind::sybil;
     else
       throw parse_error({"unknown crowd member kind '", name, "'", valid});
     int count = 1;
@@ -90,6 +93,7 @@ Bot::Bot(BotKind kind, std::uint64_t seed) : kind_(kind), rng_(seed) {
   multiplier_ = std::uniform_real_distribution<>(1.0, 3.0)(rng_);
   next_vote_s_ = std::uniform_real_distribution<>(0.2, 2.0)(rng_);
   if (kind_ == BotKind::flooder) next_vote_s_ = 0.1;
+  if (kind_ == BotKind::sybil) next_vote_s_ = std::uniform_real_distribution<>(0, 1.0 / 9)(rng_);
   if (kind_ == BotKind::human) {
     const bool late = std::uniform_real_distribution<>(0, 1)(rng_) < human_.late_join_fraction;
     const double join =
@@ -105,8 +109,13 @@ std::optional<agg::Action> Bot::poll(double t_s, const Observation& o) {
   if (kind_ == BotKind::human) return poll_human(t_s, o);
   if (kind_ == BotKind::idle || t_s < next_vote_s_) return std::nullopt;
   // A flooder votes at the rate limit (10/s); everyone else waits U(0.2, 2) s.
-  next_vote_s_ = kind_ == BotKind::flooder ? next_vote_s_ + 0.1
-                                           : t_s + std::uniform_real_distribution<>(0.2, 2.0)(rng_);
+  // A sybil, just under it (9/s).
+  if (kind_ == BotKind::flooder)
+    next_vote_s_ += 0.1;
+  else if (kind_ == BotKind::sybil)
+    next_vote_s_ += 1.0 / 9;
+  else
+    next_vote_s_ = t_s + std::uniform_real_distribution<>(0.2, 2.0)(rng_);
   return decide(o);
 }
 
@@ -145,6 +154,7 @@ std::optional<agg::Action> Bot::poll_human(double t_s, const Observation& o) {
 
 agg::Action Bot::decide(const Observation& o) {
   if (kind_ == BotKind::random) return static_cast<agg::Action>(rng_() % 4);
+  if (kind_ == BotKind::sybil) return agg::Action::backward;
   return pursue(o, kind_ == BotKind::malicious || kind_ == BotKind::flooder);
 }
 

@@ -19,6 +19,9 @@
 //    HumanModel below and the README for where each number comes from).
 //  - flooder: a malicious member voting at the rate limit (10 votes/s),
 //    the single fast voter the paper says Mob falls to.
+//  - sybil: one of many identities of one attacker, voting backward at
+//    9 votes/s (just under the limit): the Sybil attack measured over
+//    loopback against the live server, flown in the evaluation.
 #pragma once
 
 #include <cstdint>
@@ -35,7 +38,7 @@
 
 namespace crowddrone::sim {
 
-enum class BotKind { optimal, random, malicious, idle, human, flooder };
+enum class BotKind { optimal, random, malicious, idle, human, flooder, sybil };
 
 /// The human-like member's parameters (README, "Simulated crowd members").
 struct HumanModel {

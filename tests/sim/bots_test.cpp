@@ -175,3 +175,25 @@ TEST_CASE("simulated humans who leave during a long pause reach the aggregator a
   CHECK(away_seen > 10);
   CHECK(back_seen > 0);
 }
+
+TEST_CASE("a sybil votes backward at 9 votes/s, whatever it sees", "[sim]") {
+  CHECK(parse_crowd("optimal:3,sybil:50").size() == 53);
+  Scenario s;
+  s.kind = "dynamic-blocked-path";
+  s.interior = {-2, 42, -11, 11};
+  s.start = {0, 0};
+  s.goal = {40, 0};
+  Progress progress;
+  const DroneState ahead = facing({0, 0}, 0.0);
+  Bot bot(BotKind::sybil, 7);
+  int votes = 0, backward = 0;
+  for (double t = 0; t < 10; t += 0.001)
+    if (auto a = bot.poll(t, {s, progress, ahead})) {
+      ++votes;
+      backward += *a == agg::Action::backward ? 1 : 0;
+    }
+  CHECK(votes >= 89);
+  CHECK(votes <= 91);
+  CHECK(backward == votes);
+  CHECK(to_string(BotKind::sybil) == "sybil");
+}
