@@ -195,6 +195,10 @@ int serve_command(std::span<const std::string> args) {
   // mid-write is an error on its socket, not SIGPIPE.
   std::signal(SIGXFSZ, SIG_IGN);
   std::signal(SIGPIPE, SIG_IGN);
+  // SIGHUP reloads the certificate while serving (the listener's signal
+  // set); before and after, it must not end the process mid-start or
+  // mid-flush (a certbot hook at the wrong moment).
+  std::signal(SIGHUP, SIG_IGN);
   // Thousands of workers and viewers need as many descriptors: take the hard
   // limit, and never admit more connections than it leaves room for (the
   // store, the listener and the refusals need some too).
@@ -416,7 +420,11 @@ int serve_command(std::span<const std::string> args) {
   if (lobby)
     ticker = std::jthread([&](const std::stop_token& stop) {
       while (!stop.stop_requested()) {
-        lobby->tick(study::unix_now());
+        try {
+          lobby->tick(study::unix_now());
+        } catch (const std::exception& e) {  // never out of the thread (std::terminate)
+          log().error("study: the lobby's clock failed: {}", e.what());
+        }
         std::this_thread::sleep_for(std::chrono::milliseconds(100));
       }
     });
@@ -427,6 +435,7 @@ int serve_command(std::span<const std::string> args) {
              config.server.bind, http->port(), run.run_id(), config.database, config.server.threads,
              config.server.max_connections);
   http->run(/*handle_signals=*/true);
+  std::signal(SIGHUP, SIG_IGN);
   dashboard->stop();
   // The loop's coroutine is suspended in the stopped io_context; the recruiter
   // goes while the io_context still exists (its destruction frees the coroutine).

@@ -77,16 +77,23 @@ bool origin_allowed(std::string_view origin, std::string_view host, bool tls,
                      [&](const std::string& a) { return a == "*" || normal_origin(a) == o; });
 }
 
-std::string check_worker_id(std::string_view id) {
-  if (id.size() > 64) return "a worker id has at most 64 bytes";
-  for (const char c : id)
+std::string check_url_text(std::string_view value, std::size_t max_bytes, std::string_view what) {
+  const std::string name(what);
+  if (value.size() > max_bytes)
+    return name + " has at most " + std::to_string(max_bytes) + " bytes";
+  for (const char c : value)
     if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f)
-      return "a worker id has no control characters";
+      return name + " has no control characters";
   try {
-    (void)nlohmann::json(std::string(id)).dump();  // throws on invalid UTF-8
+    (void)nlohmann::json(std::string(value)).dump();  // throws on invalid UTF-8
   } catch (const nlohmann::json::type_error&) {
-    return "a worker id must be valid UTF-8";
+    return name + " must be valid UTF-8";
   }
+  return {};
+}
+
+std::string check_worker_id(std::string_view id) {
+  if (std::string why = check_url_text(id, 64, "a worker id"); !why.empty()) return why;
   if (id.starts_with("anonymous-")) return "anonymous-N names belong to visitors without an id";
   return {};
 }

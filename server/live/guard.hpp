@@ -42,9 +42,14 @@ std::string client_address(const std::string& peer, std::string_view forwarded_f
 bool origin_allowed(std::string_view origin, std::string_view host, bool tls,
                     const std::vector<std::string>& allowed);
 
+/// Why a value from a page's URL (`what`: its name, for the message) cannot
+/// be used, or "" when it can: valid UTF-8 without control characters, at
+/// most `max_bytes`.
+std::string check_url_text(std::string_view value, std::size_t max_bytes, std::string_view what);
+
 /// Why a worker id given in a page's URL cannot be flown as, or "" when it
-/// can: it must be valid UTF-8 without control characters, at most 64 bytes,
-/// and not of the form anonymous-N (the names of visitors without one).
+/// can: check_url_text with 64 bytes, and not of the form anonymous-N (the
+/// names of visitors without one).
 std::string check_worker_id(std::string_view id);
 
 /// A token bucket: `rate` per second sustained, `burst` at once.

@@ -46,6 +46,17 @@ void log_refusal(std::atomic<std::uint64_t>& count, std::uint64_t every, const s
 
 std::atomic<std::uint64_t> origins_refused{0};
 
+// Every X-Forwarded-For line, in order, as one list: a proxy that adds its
+// own line must not leave the client's line to be read alone.
+std::string forwarded_for(const Request& req) {
+  std::string out;
+  for (auto [it, end] = req.equal_range("X-Forwarded-For"); it != end; ++it) {
+    if (!out.empty()) out += ',';
+    out.append(it->value().data(), it->value().size());
+  }
+  return out;
+}
+
 template <class Stream>
 net::awaitable<void> shutdown(Stream& stream) {
   boost::system::error_code ec;
@@ -142,8 +153,7 @@ net::awaitable<void> serve_http(SessionContext& ctx, Stream stream, AddressBook:
     const bool admin = path == "/ws/admin" && beast::websocket::is_upgrade(req) && ctx.admin;
     const bool viewer = path == "/stream.mjpg" && req.method() == http::verb::get;
     if (worker || admin || viewer) {
-      const std::string client =
-          client_address(peer, std::string_view(req["X-Forwarded-For"]), cfg.trusted_proxies);
+      const std::string client = client_address(peer, forwarded_for(req), cfg.trusted_proxies);
       const std::string_view origin = req[http::field::origin];
       if ((worker || admin) &&
           !origin_allowed(origin, req[http::field::host], is_tls<Stream>, cfg.allowed_origins)) {
@@ -176,10 +186,10 @@ net::awaitable<void> serve_http(SessionContext& ctx, Stream stream, AddressBook:
         co_await serve_viewer(ctx, std::move(stream), std::move(slot));
       co_return;
     }
-    const HttpResponse r = ctx.router.handle(
-        {std::string(req.method_string()), std::string(target),
-         std::string(req[http::field::authorization]), req.body(),
-         client_address(peer, std::string_view(req["X-Forwarded-For"]), cfg.trusted_proxies)});
+    const HttpResponse r =
+        ctx.router.handle({std::string(req.method_string()), std::string(target),
+                           std::string(req[http::field::authorization]), req.body(),
+                           client_address(peer, forwarded_for(req), cfg.trusted_proxies)});
     const bool head = req.method() == http::verb::head;
     if (r.stream && !head) {
       // Chunked: one chunk at a time, each under the request's timeout.

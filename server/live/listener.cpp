@@ -20,6 +20,7 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/asio/use_awaitable.hpp>
+#include <optional>
 #include <thread>
 #include <vector>
 
@@ -97,27 +98,34 @@ std::string peer_of(const tcp::socket& socket) {
 
 struct Listener::Impl {
   static constexpr int max_refusing = 16;  // 503s being written at once
+  // What the sessions use comes first: the io_contexts, destroyed before it,
+  // destroy the sessions still suspended in them (a Slot gives its place
+  // back to the book; a session reads ctx).
   Config config;
   std::atomic<int> refusing{0};
+  AddressBook book;
+  mutable std::mutex tls_mutex;
+  std::shared_ptr<ssl::context> tls;  // null: plain HTTP (set once; replaced on SIGHUP)
+  const bool serving_tls;
+  SessionContext ctx;
   net::io_context ioc;
   net::io_context video{1};
   tcp::acceptor acceptor;
   tcp::acceptor redirect;  // plain HTTP to HTTPS (open with TLS and redirect_http_port)
-  AddressBook book;
-  SessionContext ctx;
-  mutable std::mutex tls_mutex;
-  std::shared_ptr<ssl::context> tls;  // null: plain HTTP
+  unsigned short bound_port = 0;
 
   Impl(const Config& c, LiveRun& r, FrameHub& f, const Router& ro, ServerCounters& co,
        study::Lobby* lobby)
       : config(c),
+        book(caps_of(c)),
+        tls(c.server.tls_cert.empty() ? nullptr : make_tls(c.server)),
+        serving_tls(tls != nullptr),
+        ctx{config, r, f, ro, co, lobby, book, &video, {}, {}, nullptr},
         ioc(c.server.threads),
         acceptor(ioc),
-        redirect(ioc),
-        book(caps_of(c)),
-        ctx{config, r, f, ro, co, lobby, book, &video, {}, {}, nullptr} {
-    if (!c.server.tls_cert.empty()) tls = make_tls(c.server);
+        redirect(ioc) {
     open_acceptor(acceptor, c.server.bind, c.server.port);
+    bound_port = acceptor.local_endpoint().port();
     if (tls && c.server.redirect_http_port != 0)
       open_acceptor(redirect, c.server.bind, c.server.redirect_http_port);
   }
@@ -233,13 +241,14 @@ struct Listener::Impl {
         // A few refusals at a time get their 503; past that, a flood of
         // clients is closed at once, so that refusing cannot use up the
         // descriptors the limit keeps in reserve.
-        if (refusing.fetch_add(1) >= max_refusing) {
-          refusing.fetch_sub(1);
+        // A plaintext 503 is no answer to a TLS client: closed too.
+        if (serving_tls || refusing.fetch_add(1) >= max_refusing) {
+          if (!serving_tls) refusing.fetch_sub(1);
           boost::system::error_code ignored;
           socket.close(ignored);
           continue;
         }
-        net::co_spawn(ex, refuse(std::move(socket), refusing, tls ? nullptr : &ctx.router),
+        net::co_spawn(ex, refuse(std::move(socket), refusing, &ctx.router),
                       LogCompletion{"refuse"});
         continue;
       }
@@ -259,6 +268,8 @@ struct Listener::Impl {
   // The handshake, under the header's timeout, then HTTP over TLS.
   net::awaitable<void> serve_tls(tcp::socket socket, std::shared_ptr<ssl::context> context,
                                  AddressBook::Slot slot, std::string peer) {
+    // Counted from the accept: a handshake holds a descriptor too.
+    std::optional<ConnectionGuard> counted(std::in_place, ctx.counters);
     TlsStream stream(std::move(socket), *context);
     beast::get_lowest_layer(stream).expires_after(
         std::chrono::duration_cast<std::chrono::steady_clock::duration>(
@@ -271,6 +282,7 @@ struct Listener::Impl {
       log().debug("tls: handshake with {} failed: {}", peer, ec.message());
       co_return;
     }
+    counted.reset();  // serve_http counts it from here
     co_await serve_http(ctx, std::move(stream), std::move(slot), std::move(peer));
   }
 
@@ -282,7 +294,12 @@ struct Listener::Impl {
       tcp::socket socket = co_await redirect.async_accept(net::make_strand(ioc),
                                                           net::redirect_error(use_awaitable, ec));
       if (ec == net::error::operation_aborted) co_return;
-      if (ec) continue;
+      if (ec) {  // out of descriptors: wait as the main loop does
+        net::steady_timer pause(ioc);
+        pause.expires_after(std::chrono::milliseconds(100));
+        co_await pause.async_wait(net::redirect_error(use_awaitable, ec));
+        continue;
+      }
       AddressBook::Taken taken = book.take(ConnectionKind::http, peer_of(socket));
       if (!taken.slot) continue;  // closed at once
       const auto ex = socket.get_executor();
@@ -321,7 +338,7 @@ struct Listener::Impl {
     (void)slot;
   }
 
-  unsigned short port() const { return acceptor.local_endpoint().port(); }
+  unsigned short port() const { return bound_port; }
 };
 
 Listener::Listener(const Config& config, LiveRun& run, FrameHub& frames, const Router& router,

@@ -58,7 +58,7 @@ std::string encode(const Welcome& m) {
                  {"stream", m.stream},
                  {"mode", m.mode}};
   if (!m.token.empty()) j["token"] = m.token;
-  return j.dump();
+  return j.dump(-1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
 std::string encode(const study::PhaseView& m) {
@@ -87,17 +87,22 @@ std::string encode(const study::PhaseView& m) {
                 {"scenario", m.run->scenario},
                 {"aggregator", m.run->aggregator},
                 {"remaining_s", m.run->remaining_s}};
-  return j.dump();
+  return j.dump(-1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
 std::string encode(const VoteAck& m) {
-  return ordered_json{{"type", "vote_ack"}, {"action", agg::to_string(m.action)}}.dump();
+  return ordered_json{{"type", "vote_ack"}, {"action", agg::to_string(m.action)}}.dump(
+      -1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
-std::string encode(const Pong&) { return ordered_json{{"type", "pong"}}.dump(); }
+std::string encode(const Pong&) {
+  return ordered_json{{"type", "pong"}}.dump(-1, ' ', false,
+                                             ordered_json::error_handler_t::replace);
+}
 
 std::string encode(const Error& m) {
-  return ordered_json{{"type", "error"}, {"code", m.code}, {"message", m.message}}.dump();
+  return ordered_json{{"type", "error"}, {"code", m.code}, {"message", m.message}}.dump(
+      -1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
 StateEncoder::StateEncoder(const State& s) {
@@ -130,7 +135,7 @@ std::string StateEncoder::encode(const std::optional<You>& you) {
   ordered_json& slot = message_["you"];
   if (!you) {
     slot = nullptr;
-    return message_.dump();
+    return message_.dump(-1, ' ', false, ordered_json::error_handler_t::replace);
   }
   // Set in place: the object's members stay allocated from one worker to the next.
   if (!slot.is_object())
@@ -142,7 +147,7 @@ std::string StateEncoder::encode(const std::optional<You>& you) {
     slot["last_vote"] = nullptr;
   slot["weight"] = std::round(you->weight * 1e4) / 1e4;
   slot["leader"] = you->leader;
-  return message_.dump();
+  return message_.dump(-1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
 }  // namespace crowddrone::server::protocol

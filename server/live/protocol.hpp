@@ -45,6 +45,7 @@ using ClientMessage = std::variant<Vote, Ping, Ready>;
 ///   bad_messages  limits.bad_messages invalid messages: closed
 ///   bad_worker_id the URL's workerId is not valid UTF-8, too long, has
 ///                 control characters or is an anonymous-N name: closed
+///   bad_request   (study) another parameter of the URL is not such text: closed
 ///   too_many_members  (demo) the address made limits.members_per_minute
 ///                 new members within a minute: closed
 ///   not_joined    the worker is not in the run (it ended)

@@ -4,10 +4,12 @@
 // for 30 s is dropped, so a slow viewer costs the others nothing. A plain
 // viewer is moved to the video io_context (its own thread), so that writing
 // frames never waits behind, or delays, a worker's vote.
+#include <unistd.h>
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/asio/use_awaitable.hpp>
+
 #include <deque>
 #include <optional>
 
@@ -116,8 +118,14 @@ net::awaitable<void> serve_viewer(SessionContext& ctx, Stream stream, AddressBoo
       boost::system::error_code ec;
       const auto protocol = from.local_endpoint(ec).protocol();
       tcp::socket moved(net::make_strand(*ctx.video));
-      if (!ec) moved.assign(protocol, from.release(), ec);
       if (ec) return nothing();
+      const auto fd = from.release(ec);
+      if (ec) return nothing();
+      moved.assign(protocol, fd, ec);
+      if (ec) {
+        ::close(fd);
+        return nothing();
+      }
       auto viewer =
           std::make_shared<Viewer<Stream>>(Stream(std::move(moved)), std::move(slot), ctx.counters);
       viewer->count_connection();  // serve_http's count ends when it returns

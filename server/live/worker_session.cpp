@@ -19,6 +19,7 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/use_awaitable.hpp>
 #include <boost/beast/websocket.hpp>
+#include <tuple>
 
 #include "server/live/log.hpp"
 #include "server/live/outbound.hpp"
@@ -107,6 +108,14 @@ class WorkerSession final : public WorkerHandle,
   // `self` keeps the session alive for as long as it runs.
   net::awaitable<void> run(std::shared_ptr<WorkerSession> self, Request req) {
     const auto keep = std::move(self);
+    // However run() ends (an exception too), the writer is told to stop.
+    struct StopWriter {
+      WorkerSession& s;
+      ~StopWriter() {
+        s.closed_ = true;
+        s.signal_.cancel();
+      }
+    } stop_writer{*this};
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.set_option(websocket::stream_base::decorator(NoServerHeader{}));
     ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
@@ -240,9 +249,21 @@ class WorkerSession final : public WorkerHandle,
 
   // Study: the page's MTurk parameters and token go to the lobby.
   void admit(std::string_view target, const std::string& worker) {
+    // Every parameter is text that goes back out (to the page, the log, the
+    // dashboard): checked as the worker id is, whole, before the lobby sees it.
     const study::Visit visit{
-        worker, query_param(target, "assignmentId", 128), query_param(target, "hitId", 128),
-        query_param(target, "turkSubmitTo", 256), query_param(target, "token", 128)};
+        worker, query_param(target, "assignmentId", 4096), query_param(target, "hitId", 4096),
+        query_param(target, "turkSubmitTo", 4096), query_param(target, "token", 4096)};
+    const std::tuple<const std::string*, std::size_t, const char*> fields[] = {
+        {&visit.assignment, 128, "assignmentId"},
+        {&visit.hit, 128, "hitId"},
+        {&visit.submit_to, 256, "turkSubmitTo"},
+        {&visit.token, 128, "token"}};
+    for (const auto& [value, max, what] : fields)
+      if (const std::string why = check_url_text(*value, max, what); !why.empty()) {
+        log().info("study: refused a visit from {}: {}", client_, why);
+        return on_close("bad_request", "This link cannot be used: " + why + ".");
+      }
     link_ = std::make_shared<StudyLink>(std::weak_ptr<WorkerHandle>(this->shared_from_this()),
                                         ws_.get_executor());
     const study::Admission a = ctx_.lobby->attach(visit, link_, study::unix_now());

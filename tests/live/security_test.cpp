@@ -188,6 +188,9 @@ TEST_CASE("HTTPS and WSS with a verified certificate, reloaded on SIGHUP, and th
   {
     TlsClient old(server.port(), {cert}, TLS1_1_VERSION);
     CHECK(old.ec);
+    // The same client capped at 1.2 gets in: it is the server that refuses 1.1.
+    TlsClient twelve(server.port(), {cert}, TLS1_2_VERSION);
+    CHECK_FALSE(twelve.ec);
   }
   CHECK(status_line(raw_from(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n", "127.0.0.1")) ==
         0);
@@ -300,8 +303,16 @@ TEST_CASE("Sybil limits: worker sockets and new members per address, logged", "[
   From elsewhere(server.port(), "/ws", "127.0.0.3");  // another client is not held back
   CHECK_FALSE(elsewhere.ec);
   CHECK(elsewhere.until("welcome").is_object());
-  // New members per minute: the 4th made this minute is the last.
+  // New members per minute: the 4th made this minute is the last. (The
+  // three closed sockets' places come back once the server has read their
+  // close: wait for it.)
   open.clear();
+  for (int i = 0; i < 50; ++i) {
+    const std::string h = get(server.port(), "/api/health");
+    const auto j = nlohmann::json::parse(h.substr(h.find("\r\n\r\n") + 4), nullptr, false);
+    if (!j.is_discarded() && j["limits"]["worker"]["open"] == 1) break;
+    std::this_thread::sleep_for(100ms);
+  }
   From member4(server.port(), "/ws", "127.0.0.2");
   CHECK(member4.until("welcome").is_object());
   From member5(server.port(), "/ws", "127.0.0.2");

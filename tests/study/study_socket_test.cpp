@@ -418,3 +418,25 @@ TEST_CASE("100 workers arriving while the flight is called: nobody admitted twic
   CHECK(log.scalar("SELECT COUNT(*) FROM assignment_runs") == flying);
   CHECK(log.scalar("SELECT COUNT(DISTINCT member) FROM assignment_runs") == flying);
 }
+
+TEST_CASE("a visit whose parameters are not text is refused, and the study lives on", "[study]") {
+  const fs::path db = fresh_dir("study-bad-visit") / "s.db";
+  ServerProcess server(db, study_args(""));
+  // Not UTF-8, a control character, and an assignment id longer than MTurk's.
+  for (const std::string& bad :
+       {std::string("/ws?workerId=W1&assignmentId=%C3%28&hitId=H&turkSubmitTo=x"),
+        std::string("/ws?workerId=W1&assignmentId=A1&hitId=%0A&turkSubmitTo=x"),
+        "/ws?workerId=W1&assignmentId=" + std::string(200, 'a') + "&hitId=H&turkSubmitTo=x"}) {
+    INFO(bad);
+    Client c(server.port(), bad);
+    const nlohmann::json e = c.until("error");
+    REQUIRE(e.is_object());
+    CHECK(e["code"] == "bad_request");
+  }
+  // The lobby works for the next worker, and nothing of the bad visits is kept.
+  Client ok(server.port(), target("W2", "A2"));
+  CHECK(until_phase(ok, "").is_object());
+  CHECK(server.stop(SIGTERM) == 0);
+  Db log(db);
+  CHECK(log.scalar("SELECT COUNT(*) FROM assignments") == 1);
+}
