@@ -103,10 +103,6 @@ std::string query_param(std::string_view target, std::string_view name, std::siz
   return {};
 }
 
-std::string worker_id_from_target(std::string_view target) {
-  return query_param(target, "workerId", 64);
-}
-
 std::string https_location(std::string_view host, std::string_view target,
                            unsigned short https_port) {
   // The host without its port: "name", "1.2.3.4" or "[v6]".

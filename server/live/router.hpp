@@ -49,10 +49,6 @@ std::optional<std::filesystem::path> resolve_static(const std::filesystem::path&
 std::string query_param(std::string_view target, std::string_view name,
                         std::size_t max_bytes = 256);
 
-/// The worker a page names in its URL (?workerId=..., as MTurk passes it), or
-/// "" for an anonymous visitor (none given, empty, or longer than 64 bytes).
-std::string worker_id_from_target(std::string_view target);
-
 /// Where a plain-HTTP request for `target` on `host` (its Host header, maybe
 /// with a port) is redirected: the same host and target over HTTPS on
 /// `https_port` (no port when 443). "" when `host` is empty or not a host.

@@ -1,5 +1,5 @@
 // HTTP routing and target decoding (server/live/router.hpp): resolve_static,
-// query_param, worker_id_from_target and Router::handle on a throwaway static
+// query_param, https_location and Router::handle on a throwaway static
 // directory made once per process under /tmp (index.html, sub/a.js,
 // admin/index.html, a link to a secret outside it, the secret itself beside it).
 //
@@ -10,13 +10,14 @@
 //
 // Checked: nothing throws; a resolved file is a regular file under the
 // root, never the secret; query_param's value never holds a NUL, is at most
-// max_bytes, and is "" without a '?'; worker_id_from_target is
-// query_param(target, "workerId", 64); handle answers 200 exactly for the
+// max_bytes, and is "" without a '?'; https_location is "" or an https://
+// URL without spaces or control characters; handle answers 200 exactly for the
 // API, the admin routes and the files resolve_static finds (with their bytes
 // and MIME type) and 404 or 405 otherwise; the admin handler sees only what
 // is its own.
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <cstdlib>
@@ -100,9 +101,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   FUZZ_CHECK(value.size() <= max_bytes, "query_param: longer than max_bytes");
   FUZZ_CHECK(target.find('?') != std::string_view::npos || value.empty(),
              "query_param: a value without a query");
-  const std::string worker = worker_id_from_target(target);
-  FUZZ_CHECK(worker == query_param(target, "workerId", 64), "worker_id_from_target");
-  FUZZ_CHECK(worker.size() <= 64, "worker_id_from_target: longer than 64 bytes");
+  // The target as both a Host header and a target: a redirect never leaves
+  // the https scheme, and never carries a byte that could split the header.
+  const std::string location = https_location(target, target, 8443);
+  FUZZ_CHECK(location.empty() || location.starts_with("https://"), "https_location: scheme");
+  FUZZ_CHECK(
+      std::none_of(location.begin(), location.end(),
+                   [](char c) { return static_cast<unsigned char>(c) <= 0x20 || c == 0x7f; }),
+      "https_location: a space or control character");
 
   Router router(
       root, [] { return std::string("{\"status\":\"ok\"}"); }, [] { return std::string("{}"); });

@@ -50,16 +50,17 @@ TEST_CASE("static paths never leave the static directory", "[http]") {
   CHECK(mime_type("a.unknown") == "application/octet-stream");
 }
 
-TEST_CASE("the worker is named by the page's workerId, or is anonymous", "[http]") {
-  CHECK(worker_id_from_target("/ws?workerId=A1B2&assignmentId=X") == "A1B2");
-  CHECK(worker_id_from_target("/ws?assignmentId=X&workerId=W9") == "W9");
-  CHECK(worker_id_from_target("/ws") == "");
-  CHECK(worker_id_from_target("/ws?workerId=") == "");
-  CHECK(worker_id_from_target("/ws?workerId=" + std::string(65, 'x')) == "");
-  CHECK(worker_id_from_target("/ws?workerId=" + std::string(64, 'x')) == std::string(64, 'x'));
+TEST_CASE("query parameters: exact names, decoded, bounded", "[http]") {
+  CHECK(query_param("/ws?workerId=A1B2&assignmentId=X", "workerId", 64) == "A1B2");
+  CHECK(query_param("/ws?assignmentId=X&workerId=W9", "workerId", 64) == "W9");
+  CHECK(query_param("/ws", "workerId", 64) == "");
+  CHECK(query_param("/ws?workerId=", "workerId", 64) == "");
+  CHECK(query_param("/ws?workerId=" + std::string(65, 'x'), "workerId", 64) == "");
+  CHECK(query_param("/ws?workerId=" + std::string(64, 'x'), "workerId", 64) ==
+        std::string(64, 'x'));
   // Exact names only, and values decoded.
-  CHECK(worker_id_from_target("/ws?fooworkerId=EVIL") == "");
-  CHECK(worker_id_from_target("/ws?x=1&workerId=A%42+C") == "AB C");
+  CHECK(query_param("/ws?fooworkerId=EVIL", "workerId", 64) == "");
+  CHECK(query_param("/ws?x=1&workerId=A%42+C", "workerId", 64) == "AB C");
   CHECK(query_param("/?turkSubmitTo=https%3A%2F%2Fwww.mturk.com&b=2", "turkSubmitTo") ==
         "https://www.mturk.com");
   CHECK(query_param("/?a=%4", "a") == "");   // a truncated escape
