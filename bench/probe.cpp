@@ -51,6 +51,17 @@ struct Report {
   long states = 0, honest_failures = 0;
   std::map<std::string, std::map<int, long>> http_status;  // target -> status -> count
   std::vector<double> http_ms;
+  // An attacking connection, counted while it is open.
+  struct Open {
+    explicit Open(Report& report) : r(report) {
+      r.attack_connects++;
+      r.attack_open++;
+    }
+    ~Open() { r.attack_open--; }
+    Open(const Open&) = delete;
+    Open& operator=(const Open&) = delete;
+    Report& r;
+  };
 };
 
 Clock::time_point deadline(const Options& o) {
@@ -79,12 +90,7 @@ awaitable<void> slowloris(const Options& o, Report& r, Clock::time_point end) {
   while (Clock::now() < end) {
     try {
       tcp::socket s = co_await connect_from(o, o.from);
-      r.attack_connects++;
-      r.attack_open++;
-      struct Open {
-        Report& r;
-        ~Open() { r.attack_open--; }
-      } open{r};
+      const Report::Open open(r);
       const std::string start = "GET / HTTP/1.1\r\nHost: x\r\n";
       co_await net::async_write(s, net::buffer(start), use_awaitable);
       while (Clock::now() < end) {
@@ -107,12 +113,7 @@ awaitable<void> attack_ws(const Options& o, Report& r, Clock::time_point end, bo
     // Shared with the reader, which may outlive this frame.
     auto ws = std::make_shared<Ws>(co_await connect_from(o, o.from));
     co_await ws->async_handshake("127.0.0.1", "/ws", use_awaitable);
-    r.attack_connects++;
-    r.attack_open++;
-    struct Open {
-      Report& r;
-      ~Open() { r.attack_open--; }
-    } open{r};
+    const Report::Open open(r);
     if (bad) {
       net::co_spawn(
           co_await net::this_coro::executor,
@@ -148,12 +149,7 @@ awaitable<void> attack_viewer(const Options& o, Report& r, Clock::time_point end
     tcp::socket s = co_await connect_from(o, o.from);
     const std::string req = "GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n";
     co_await net::async_write(s, net::buffer(req), use_awaitable);
-    r.attack_connects++;
-    r.attack_open++;
-    struct Open {
-      Report& r;
-      ~Open() { r.attack_open--; }
-    } open{r};
+    const Report::Open open(r);
     std::vector<char> buf(256 * 1024);
     while (Clock::now() < end) co_await s.async_read_some(net::buffer(buf), use_awaitable);
   } catch (...) {

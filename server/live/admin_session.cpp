@@ -12,6 +12,7 @@
 #include <boost/beast/websocket.hpp>
 #include <deque>
 
+#include "server/live/close_code.hpp"
 #include "server/live/log.hpp"
 #include "server/live/protocol.hpp"
 #include "server/live/session.hpp"
@@ -62,6 +63,10 @@ class AdminSession final : public AdminHandle,
     ws_.read_message_max(static_cast<std::size_t>(ctx_.config.server.max_ws_frame_bytes));
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, "crowddrone"); }));
+    ws_.control_callback([this](websocket::frame_type kind, beast::string_view) {
+      if (kind == websocket::frame_type::close && ws_.reason().code >= 5000)
+        ws_.next_layer().answer_protocol_error();
+    });
     beast::get_lowest_layer(ws_).expires_after(auth_within);
     co_await ws_.async_accept(req, use_awaitable);
     beast::flat_buffer buffer;
@@ -131,7 +136,7 @@ class AdminSession final : public AdminHandle,
     if (ec && !is_ordinary_close(ec)) log().debug("admin write: {}", ec.message());
   }
 
-  websocket::stream<Stream> ws_;
+  websocket::stream<CloseCodeGuard<Stream>> ws_;
   net::steady_timer signal_;  // never expires: the writer's condition variable
   SessionContext& ctx_;
   AddressBook::Slot slot_;  // the session's place in the dashboards' budget

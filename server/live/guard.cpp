@@ -23,17 +23,27 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-// The address in its one spelling ("::ffff:1.2.3.4" stays as Asio prints it),
-// or nullopt when `text` is none.
-std::optional<std::string> normal_address(std::string_view text) {
+// The address in its one spelling, an IPv4-mapped IPv6 address
+// ("::ffff:1.2.3.4", as a listener on "::" sees an IPv4 client) as the IPv4
+// address; nullopt when `text` is none.
+std::optional<boost::asio::ip::address> parse_address(std::string_view text) {
   boost::system::error_code ec;
   const auto a = boost::asio::ip::make_address(std::string(text), ec);
   if (ec) return std::nullopt;
-  return a.to_string();
+  if (a.is_v6() && a.to_v6().is_v4_mapped())
+    return boost::asio::ip::make_address_v4(boost::asio::ip::v4_mapped, a.to_v6());
+  return a;
+}
+
+std::optional<std::string> normal_address(std::string_view text) {
+  const auto a = parse_address(text);
+  return a ? std::optional<std::string>(a->to_string()) : std::nullopt;
 }
 
 bool trusted(const std::string& address, const std::vector<std::string>& proxies) {
-  return std::find(proxies.begin(), proxies.end(), address) != proxies.end();
+  return std::any_of(proxies.begin(), proxies.end(), [&](const std::string& p) {
+    return normal_address(p).value_or(p) == address;
+  });
 }
 
 // "scheme://host[:port]" without the scheme's default port, lower case.
@@ -47,8 +57,9 @@ std::string normal_origin(std::string_view origin) {
 
 }  // namespace
 
-std::string client_address(const std::string& peer, std::string_view forwarded_for,
+std::string client_address(const std::string& peer_address, std::string_view forwarded_for,
                            const std::vector<std::string>& trusted_proxies) {
+  const std::string peer = normal_address(peer_address).value_or(peer_address);
   if (!trusted(peer, trusted_proxies)) return peer;
   // Right to left: each hop appended the address it saw; the first one no
   // proxy of ours added is the client.
@@ -151,8 +162,19 @@ int AddressBook::per_address(ConnectionKind kind) const {
   return 0;
 }
 
-AddressBook::Taken AddressBook::take(ConnectionKind kind, const std::string& address, bool exempt) {
+std::string address_group(const std::string& address) {
+  const auto a = parse_address(address);
+  if (!a) return address;
+  if (a->is_v4()) return a->to_string();
+  // One IPv6 subscriber holds a /64 (RFC 6177): its addresses are one client.
+  auto bytes = a->to_v6().to_bytes();
+  std::fill(bytes.begin() + 8, bytes.end(), 0);
+  return boost::asio::ip::address_v6(bytes).to_string() + "/64";
+}
+
+AddressBook::Taken AddressBook::take(ConnectionKind kind, const std::string& client, bool exempt) {
   const auto k = static_cast<int>(kind);
+  const std::string address = address_group(client);
   std::lock_guard lock(mutex_);
   if (open_[k] >= cap(kind)) {
     if (refused_[k]++ % 1000 == 0)
@@ -190,9 +212,10 @@ void AddressBook::give_back(ConnectionKind kind, const std::string& address) {
     entries_.erase(it);
 }
 
-bool AddressBook::new_member(const std::string& address,
+bool AddressBook::new_member(const std::string& client,
                              std::chrono::steady_clock::time_point now) {
   if (caps_.members_per_minute <= 0) return true;
+  const std::string address = address_group(client);
   std::lock_guard lock(mutex_);
   if (entries_.size() >= caps_.max_addresses && !entries_.contains(address)) {
     prune(now);
@@ -226,9 +249,9 @@ int AddressBook::open(ConnectionKind kind) const {
   return open_[static_cast<int>(kind)];
 }
 
-int AddressBook::open(ConnectionKind kind, const std::string& address) const {
+int AddressBook::open(ConnectionKind kind, const std::string& client) const {
   std::lock_guard lock(mutex_);
-  const auto it = entries_.find(address);
+  const auto it = entries_.find(address_group(client));
   return it == entries_.end() ? 0 : it->second.open[static_cast<int>(kind)];
 }
 

@@ -29,9 +29,14 @@ namespace crowddrone::server {
 /// The client's address: `peer` itself, or, when `peer` is one of
 /// `trusted_proxies`, the right-most address of `forwarded_for` (the
 /// X-Forwarded-For header) that is not itself a trusted proxy. An unparsable
-/// forwarded address is ignored (the peer's is used).
+/// forwarded address is ignored (the peer's is used). An IPv4-mapped IPv6
+/// address ("::ffff:1.2.3.4") is given as the IPv4 one.
 std::string client_address(const std::string& peer, std::string_view forwarded_for,
                            const std::vector<std::string>& trusted_proxies);
+
+/// What the caps per address count as one client: an IPv4 address, or an
+/// IPv6 address's /64 ("2001:db8:1:2::/64"); anything else as it is.
+std::string address_group(const std::string& address);
 
 /// Whether a WebSocket upgrade whose page sent `origin` may proceed. No
 /// Origin (not a browser: a browser always sends one) may. With `allowed`
@@ -112,8 +117,9 @@ class AddressBook {
     Slot slot;  ///< empty when refused
     Refusal refusal = Refusal::none;
   };
-  /// A place for one connection of `kind` from `address`; `exempt` (a
-  /// trusted proxy) skips the per-address cap.
+  /// A place for one connection of `kind` from `address` (counted by its
+  /// address_group, as new_member and open); `exempt` (a trusted proxy)
+  /// skips the per-address cap.
   Taken take(ConnectionKind kind, const std::string& address, bool exempt = false);
 
   /// A new member from `address` at `now`: false when the address made

@@ -21,6 +21,7 @@
 #include <boost/beast/websocket.hpp>
 #include <tuple>
 
+#include "server/live/close_code.hpp"
 #include "server/live/log.hpp"
 #include "server/live/outbound.hpp"
 #include "server/live/protocol.hpp"
@@ -122,6 +123,8 @@ class WorkerSession final : public WorkerHandle,
     // The round trip of our own pings (payload ping_payload) is the latency
     // the dashboard shows; the pongs of Beast's keep-alive pings are not ours.
     ws_.control_callback([this](websocket::frame_type kind, beast::string_view payload) {
+      if (kind == websocket::frame_type::close && ws_.reason().code >= 5000)
+        ws_.next_layer().answer_protocol_error();
       if (kind != websocket::frame_type::pong || !ping_out_ ||
           std::string_view(payload.data(), payload.size()) != ping_payload)
         return;
@@ -405,7 +408,7 @@ class WorkerSession final : public WorkerHandle,
     if (ec && !is_ordinary_close(ec)) log().debug("worker write: {}", ec.message());
   }
 
-  websocket::stream<Stream> ws_;
+  websocket::stream<CloseCodeGuard<Stream>> ws_;
   net::steady_timer signal_;  // never expires: the writer's condition variable
   SessionContext& ctx_;
   AddressBook::Slot slot_;  // the session's place in the worker budget

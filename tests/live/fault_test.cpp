@@ -10,6 +10,7 @@
 #include <boost/asio/detached.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/use_awaitable.hpp>
+#include <cstdlib>
 #include <fstream>
 #include <random>
 #include <thread>
@@ -312,7 +313,14 @@ TEST_CASE("10,000 pings in a burst: dropped past the limit, the run and others u
 
 TEST_CASE("a worker that never reads for a minute: memory stays bounded", "[fault]") {
   const fs::path dir = fresh_dir("noread");
-  ServerProcess server(dir / "run.db", {"--bots", "optimal:2", "--set", "server.state_hz=20"});
+  // Under AddressSanitizer freed memory is held back (a quarantine of 256 MiB)
+  // and RSS grows with every allocation, bounded queue or not: the server of
+  // this test runs without it, so that RSS measures what the server keeps.
+  const char* asan = std::getenv("ASAN_OPTIONS");
+  const std::string options =
+      "ASAN_OPTIONS=" + std::string(asan != nullptr ? asan : "") + ":quarantine_size_mb=0";
+  ServerProcess server(dir / "run.db", {"--bots", "optimal:2", "--set", "server.state_hz=20"},
+                       {"env", options});
   // Connected and then never read from again; it votes now and then, so
   // that replies queue too.
   Client deaf(server.port(), "/ws?workerId=DEAF");

@@ -21,6 +21,37 @@ TEST_CASE("client_address: the peer, or what a trusted proxy forwarded", "[guard
   CHECK(client_address("127.0.0.1", "garbage", proxies) == "127.0.0.1");
   CHECK(client_address("127.0.0.1", " 2001:db8::1 ", proxies) == "2001:db8::1");
   CHECK(client_address("127.0.0.1", "198.51.100.1", {}) == "127.0.0.1");  // no proxies trusted
+  // A listener on "::" sees IPv4 clients as IPv4-mapped addresses: one spelling.
+  CHECK(client_address("::ffff:203.0.113.9", "", proxies) == "203.0.113.9");
+  CHECK(client_address("::ffff:127.0.0.1", "198.51.100.1", proxies) == "198.51.100.1");
+  CHECK(client_address("127.0.0.1", "::ffff:198.51.100.2", proxies) == "198.51.100.2");
+  CHECK(client_address("::1", "198.51.100.1", {"::ffff:127.0.0.1", "0:0:0:0:0:0:0:1"}) ==
+        "198.51.100.1");  // proxies in any spelling
+}
+
+TEST_CASE("address_group: an IPv4 address, or an IPv6 address's /64", "[guard]") {
+  CHECK(address_group("203.0.113.9") == "203.0.113.9");
+  CHECK(address_group("::ffff:203.0.113.9") == "203.0.113.9");
+  CHECK(address_group("2001:db8:1:2:aaaa:bbbb:cccc:dddd") == "2001:db8:1:2::/64");
+  CHECK(address_group("2001:db8:1:2::1") == address_group("2001:db8:1:2:ffff::9"));
+  CHECK(address_group("2001:db8:1:3::1") != address_group("2001:db8:1:2::1"));
+  CHECK(address_group("not an address") == "not an address");
+  // The caps count a /64 as one client.
+  AddressBook::Caps caps;
+  caps.workers_per_address = 2;
+  caps.members_per_minute = 2;
+  AddressBook book(caps);
+  auto a = book.take(ConnectionKind::worker, "2001:db8:1:2::1");
+  auto b = book.take(ConnectionKind::worker, "2001:db8:1:2::2");
+  REQUIRE(a.slot);
+  REQUIRE(b.slot);
+  CHECK(book.take(ConnectionKind::worker, "2001:db8:1:2::3").refusal ==
+        AddressBook::Refusal::address);
+  CHECK(book.take(ConnectionKind::worker, "2001:db8:1:99::3").slot);  // another /64
+  CHECK(book.open(ConnectionKind::worker, "2001:db8:1:2::77") == 2);
+  CHECK(book.new_member("2001:db8:5::1"));
+  CHECK(book.new_member("2001:db8:5::2"));
+  CHECK_FALSE(book.new_member("2001:db8:5::3"));
 }
 
 TEST_CASE("origin_allowed: the page's own host by default, or the configured list", "[guard]") {

@@ -63,32 +63,6 @@ struct From {
   void send(const std::string& text) { ws.write(net::buffer(text), ec); }
 };
 
-// Raw bytes from the local address `from`; everything answered until close.
-std::string raw_from(unsigned short port, const std::string& bytes, const std::string& from,
-                     std::chrono::milliseconds wait = 3000ms) {
-  net::io_context ioc;
-  beast::tcp_stream s(ioc);
-  s.socket().open(tcp::v4());
-  s.socket().bind(tcp::endpoint(net::ip::make_address(from), 0));
-  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
-  net::write(s, net::buffer(bytes));
-  std::string out;
-  char chunk[4096];
-  s.expires_after(wait);
-  for (;;) {
-    beast::error_code ec;
-    const std::size_t n = s.read_some(net::buffer(chunk), ec);
-    out.append(chunk, n);
-    if (ec) break;
-  }
-  return out;
-}
-
-int status_line(const std::string& response) {
-  if (response.rfind("HTTP/1.", 0) != 0 || response.size() < 12) return 0;
-  return std::stoi(response.substr(9, 3));
-}
-
 unsigned short free_port() {
   net::io_context ioc;
   tcp::acceptor a(ioc, tcp::endpoint(net::ip::make_address("127.0.0.1"), 0));
@@ -192,8 +166,7 @@ TEST_CASE("HTTPS and WSS with a verified certificate, reloaded on SIGHUP, and th
     TlsClient twelve(server.port(), {cert}, TLS1_2_VERSION);
     CHECK_FALSE(twelve.ec);
   }
-  CHECK(status_line(raw_from(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n", "127.0.0.1")) ==
-        0);
+  CHECK(status_of(raw_http(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n")) == 0);
   // A client that does not trust the certificate fails verification.
   {
     const fs::path other = dir / "other.pem", other_key = dir / "other-key.pem";
@@ -202,11 +175,9 @@ TEST_CASE("HTTPS and WSS with a verified certificate, reloaded on SIGHUP, and th
     CHECK(c.ec);
   }
   // Plain HTTP on the redirect port: to the same target over HTTPS.
-  const std::string moved = raw_from(
-      redirect,
-      "GET /?workerId=A HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(redirect) + "\r\n\r\n",
-      "127.0.0.1");
-  CHECK(status_line(moved) == 301);
+  const std::string moved = raw_http(redirect, "GET /?workerId=A HTTP/1.1\r\nHost: 127.0.0.1:" +
+                                                   std::to_string(redirect) + "\r\n\r\n");
+  CHECK(status_of(moved) == 301);
   CHECK_THAT(moved, Catch::Contains("Location: https://127.0.0.1:" + std::to_string(server.port()) +
                                     "/?workerId=A"));
   // A renewed certificate: SIGHUP, and new connections get it.
@@ -348,25 +319,24 @@ TEST_CASE("HTTP connections per address, and /api/health answered past the limit
   };
   for (int i = 0; i < 3; ++i) hold("127.0.0.5");
   std::string refused;
-  for (int i = 0; i < 20 && status_line(refused) != 503; ++i) {
+  for (int i = 0; i < 20 && status_of(refused) != 503; ++i) {
     std::this_thread::sleep_for(100ms);
-    refused = raw_from(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n", "127.0.0.5");
+    refused = raw_http(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n", 3000ms, "127.0.0.5");
   }
-  CHECK(status_line(refused) == 503);
-  CHECK(
-      status_line(raw_from(server.port(), "GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n",
-                           "127.0.0.6")) == 200);
+  CHECK(status_of(refused) == 503);
+  CHECK(status_of(raw_http(server.port(), "GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n",
+                           3000ms, "127.0.0.6")) == 200);
   // Every connection taken: pages get 503, the health report still answers.
   for (int i = 0; i < 3; ++i) hold("127.0.0.7");
   std::string page;
-  for (int i = 0; i < 20 && status_line(page) != 503; ++i) {
+  for (int i = 0; i < 20 && status_of(page) != 503; ++i) {
     std::this_thread::sleep_for(100ms);
-    page = raw_from(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n", "127.0.0.8");
+    page = raw_http(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n", 3000ms, "127.0.0.8");
   }
-  CHECK(status_line(page) == 503);
+  CHECK(status_of(page) == 503);
   const std::string health =
-      raw_from(server.port(), "GET /api/health HTTP/1.1\r\nHost: x\r\n\r\n", "127.0.0.8");
-  CHECK(status_line(health) == 200);
+      raw_http(server.port(), "GET /api/health HTTP/1.1\r\nHost: x\r\n\r\n", 3000ms, "127.0.0.8");
+  CHECK(status_of(health) == 200);
   CHECK_THAT(health, Catch::Contains("\"limits\""));
   idle.clear();
   CHECK(server.stop(SIGTERM) == 0);
@@ -427,14 +397,13 @@ TEST_CASE("malformed HTTP is 400, and no Server banner", "[http]") {
   const fs::path dir = fresh_dir("http400");
   ServerProcess server(dir / "run.db", {});
   const unsigned short port = server.port();
-  CHECK(status_line(raw_from(port, "GARBAGE\r\n\r\n", "127.0.0.1")) == 400);
-  CHECK(status_line(raw_from(port, "GET / HTTP/1.1\r\nConnection: close\r\n\r\n", "127.0.0.1")) ==
+  CHECK(status_of(raw_http(port, "GARBAGE\r\n\r\n")) == 400);
+  CHECK(status_of(raw_http(port, "GET / HTTP/1.1\r\nConnection: close\r\n\r\n")) ==
         400);  // HTTP/1.1 without Host
-  const std::string old = raw_from(port, "GET / HTTP/1.0\r\n\r\n", "127.0.0.1");
-  CHECK(status_line(old) == 200);  // HTTP/1.0 needs none
-  const std::string page =
-      raw_from(port, "GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n", "127.0.0.1");
-  CHECK(status_line(page) == 200);
+  const std::string old = raw_http(port, "GET / HTTP/1.0\r\n\r\n");
+  CHECK(status_of(old) == 200);  // HTTP/1.0 needs none
+  const std::string page = raw_http(port, "GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  CHECK(status_of(page) == 200);
   CHECK_THAT(page, !Catch::Contains("Server:"));
   CHECK_THAT(page, !Catch::Contains("Beast"));
   CHECK(server.stop(SIGTERM) == 0);
@@ -466,4 +435,27 @@ TEST_CASE("worker ids: decoded once, invalid UTF-8 and anonymous-N refused", "[i
   CHECK(db.scalar("SELECT COUNT(*) FROM workers WHERE name = '<b>'") == 1);
   CHECK(db.scalar("SELECT COUNT(*) FROM workers WHERE name = 'W1'") == 1);
   CHECK(db.scalar("SELECT COUNT(*) FROM workers WHERE name LIKE 'anonymous-%'") == 0);
+}
+
+TEST_CASE("a close code past 4999 is answered with 1002, a private one echoed", "[ws]") {
+  const fs::path dir = fresh_dir("closecode");
+  ServerProcess server(dir / "run.db", {});
+  const unsigned short port = server.port();
+  // The close reply's code, as the client's closing handshake reads it.
+  const auto answer = [&](const std::string& target, std::uint16_t code) {
+    From c(port, target);
+    REQUIRE_FALSE(c.ec);
+    c.ws.close(websocket::close_reason(code), c.ec);
+    return static_cast<int>(c.ws.reason().code);
+  };
+  CHECK(answer("/ws?workerId=C1", 5000) == 1002);
+  CHECK(answer("/ws?workerId=C2", 65535) == 1002);
+  CHECK(answer("/ws?workerId=C3", 4999) == 4999);  // 4000-4999: private use, echoed
+  CHECK(answer("/ws?workerId=C4", 1000) == 1000);
+  CHECK(answer("/ws/admin", 5000) == 1002);
+  CHECK(answer("/ws/admin", 3000) == 3000);
+  // The server lives on.
+  From after(port, "/ws?workerId=C5");
+  CHECK(after.until("welcome").is_object());
+  CHECK(server.stop(SIGTERM) == 0);
 }

@@ -65,12 +65,15 @@ struct Client {
   void vote(const std::string& action) { send(R"({"type":"vote","action":")" + action + "\"}"); }
 };
 
-// Sends raw bytes and returns everything the server answers until it closes
-// or `wait` passes.
+// Sends raw bytes from the local address `from` and returns everything the
+// server answers until it closes or `wait` passes.
 inline std::string raw_http(unsigned short port, const std::string& bytes,
-                            std::chrono::milliseconds wait = 3000ms) {
+                            std::chrono::milliseconds wait = 3000ms,
+                            const std::string& from = "127.0.0.1") {
   net::io_context ioc;
   beast::tcp_stream s(ioc);
+  s.socket().open(tcp::v4());
+  s.socket().bind(tcp::endpoint(net::ip::make_address(from), 0));
   s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
   net::write(s, net::buffer(bytes));
   std::string out;
@@ -85,8 +88,9 @@ inline std::string raw_http(unsigned short port, const std::string& bytes,
   return out;
 }
 
+// The status of an HTTP/1.x response, 0 if there is none.
 inline int status_of(const std::string& response) {
-  if (response.rfind("HTTP/1.1 ", 0) != 0) return 0;
+  if (response.rfind("HTTP/1.", 0) != 0 || response.size() < 12) return 0;
   return std::stoi(response.substr(9, 3));
 }
 
