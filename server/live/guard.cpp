@@ -212,8 +212,7 @@ void AddressBook::give_back(ConnectionKind kind, const std::string& address) {
     entries_.erase(it);
 }
 
-bool AddressBook::new_member(const std::string& client,
-                             std::chrono::steady_clock::time_point now) {
+bool AddressBook::new_member(const std::string& client, std::chrono::steady_clock::time_point now) {
   if (caps_.members_per_minute <= 0) return true;
   const std::string address = address_group(client);
   std::lock_guard lock(mutex_);
