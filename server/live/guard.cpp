@@ -59,7 +59,7 @@ std::string normal_origin(std::string_view origin) {
 
 std::string client_address(const std::string& peer_address, std::string_view forwarded_for,
                            const std::vector<std::string>& trusted_proxies) {
-  const std::string peer = normal_address(peer_address).value_or(peer_address);
+  std::string peer = normal_address(peer_address).value_or(peer_address);
   if (!trusted(peer, trusted_proxies)) return peer;
   // Right to left: each hop appended the address it saw; the first one no
   // proxy of ours added is the client.
