@@ -11,6 +11,7 @@
 
 #include <openssl/ssl.h>
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -97,7 +98,7 @@ std::string peer_of(const tcp::socket& socket) {
 }  // namespace
 
 struct Listener::Impl {
-  static constexpr int max_refusing = 16;  // 503s being written at once
+  static constexpr int max_refusing = 64;  // refusals under way at once
   // What the sessions use comes first: the io_contexts, destroyed before it,
   // destroy the sessions still suspended in them (a Slot gives its place
   // back to the book; a session reads ctx).
@@ -152,11 +153,15 @@ struct Listener::Impl {
     }
   }
 
-  // Past a limit: a complete 503 (Beast sets its length), or the health
-  // report when that is what was asked (plain HTTP only: a TLS client is
-  // closed), then a short drain of what the client sent so that closing does
-  // not reset the answer. Plain socket operations under one deadline:
-  // nothing here waits long.
+  // Past a limit: a 503 (Beast sets its length), or the health report when
+  // that is what was asked (plain HTTP only: a TLS client is closed), so that
+  // a monitor sees a full server as full, not as down. A refusal holds its
+  // place among max_refusing only until the request line is there (100 ms
+  // at most: a client sends it with its first packet), so that a flood of
+  // slow clients cannot keep the health report from a monitor: a 503 is
+  // written and the connection closed at once (what the client had sent is
+  // read first, so that the close does not reset the answer); only the
+  // health report reads the whole request, and drains, under 1 s.
   static net::awaitable<void> refuse(tcp::socket accepted, std::atomic<int>& refusing,
                                      const Router* router) {
     struct InFlight {
@@ -166,34 +171,50 @@ struct Listener::Impl {
     // Shared with the deadline's handler, which may run after this frame ends.
     const auto socket = std::make_shared<tcp::socket>(std::move(accepted));
     net::steady_timer deadline(socket->get_executor());
-    deadline.expires_after(std::chrono::seconds(1));
-    deadline.async_wait(
-        [weak = std::weak_ptr<tcp::socket>(socket)](const boost::system::error_code& e) {
-          if (auto s = weak.lock(); s && !e) s->cancel();
-        });
+    const auto cancel_at = [&](std::chrono::milliseconds after) {
+      deadline.expires_after(after);
+      deadline.async_wait(
+          [weak = std::weak_ptr<tcp::socket>(socket)](const boost::system::error_code& e) {
+            if (auto s = weak.lock(); s && !e) s->cancel();
+          });
+    };
     boost::system::error_code ec;
     http::response<http::string_body> res{http::status::service_unavailable, 11};
     res.set(http::field::content_type, "text/plain; charset=utf-8");
     res.set(http::field::retry_after, "5");
-    res.body() = "server is at capacity\n";
-    if (router != nullptr) {
-      beast::flat_buffer buffer;
-      http::request_parser<http::empty_body> parser;
-      parser.header_limit(4096);
-      co_await http::async_read_header(*socket, buffer, parser,
-                                       net::redirect_error(use_awaitable, ec));
-      if (ec) co_return;
-      const auto& req = parser.get();
-      if (req.method() == http::verb::get &&
-          std::string_view(req.target().data(), req.target().size()) == "/api/health") {
-        const HttpResponse r = router->handle({"GET", "/api/health", "", "", ""});
-        res.result(static_cast<http::status>(r.status));
-        res.set(http::field::content_type, r.content_type);
-        res.erase(http::field::retry_after);
-        res.body() = r.body;
-      }
-    }
     res.set(http::field::connection, "close");
+    res.body() = "server is at capacity\n";
+    res.prepare_payload();
+    cancel_at(std::chrono::milliseconds(100));
+    co_await socket->async_wait(tcp::socket::wait_read, net::redirect_error(use_awaitable, ec));
+    static constexpr std::string_view health_line = "GET /api/health HTTP/1.";
+    std::array<char, health_line.size()> line{};
+    const std::size_t n =
+        ec ? 0 : socket->receive(net::buffer(line), tcp::socket::message_peek, ec);
+    deadline.cancel();
+    if (ec || n == 0) co_return;  // nothing sent, or closed: nothing to answer
+    // (The line may have come in part; what came must be its beginning.)
+    if (router == nullptr || health_line.substr(0, n) != std::string_view(line.data(), n)) {
+      std::vector<char> sent(std::min<std::size_t>(socket->available(ec), 64 * 1024));
+      if (!sent.empty()) socket->receive(net::buffer(sent), 0, ec);
+      // One short answer into an empty send buffer: written at once or not at all.
+      socket->non_blocking(true, ec);
+      http::write(*socket, res, ec);
+      socket->shutdown(tcp::socket::shutdown_both, ec);
+      co_return;
+    }
+    cancel_at(std::chrono::seconds(1));
+    beast::flat_buffer buffer;
+    http::request_parser<http::empty_body> parser;
+    parser.header_limit(4096);
+    co_await http::async_read_header(*socket, buffer, parser,
+                                     net::redirect_error(use_awaitable, ec));
+    if (ec) co_return;
+    const HttpResponse r = router->handle({"GET", "/api/health", "", "", ""});
+    res.result(static_cast<http::status>(r.status));
+    res.set(http::field::content_type, r.content_type);
+    res.erase(http::field::retry_after);
+    res.body() = r.body;
     res.prepare_payload();
     co_await http::async_write(*socket, res, net::redirect_error(use_awaitable, ec));
     if (!ec) socket->shutdown(tcp::socket::shutdown_send, ec);

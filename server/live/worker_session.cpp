@@ -166,8 +166,7 @@ class WorkerSession final : public WorkerHandle,
       // A new member (an anonymous visitor, or a name not seen before)
       // counts against the address's members per minute.
       if ((name.empty() || !ctx_.run.knows(name)) && !ctx_.book.new_member(client_)) {
-        on_close("too_many_members",
-                 "Too many new members from your address: try again in a minute.");
+        on_close("too_many_members", too_many_members);
         co_await drain();
         co_return;
       }
@@ -240,6 +239,8 @@ class WorkerSession final : public WorkerHandle,
  private:
   using Clock = std::chrono::steady_clock;
   static constexpr std::string_view ping_payload = "crowddrone";
+  static constexpr const char* too_many_members =
+      "Too many new members from your address: try again in a minute.";
 
   // Reads until the close the writer sends is answered (a refused session).
   net::awaitable<void> drain() {
@@ -267,6 +268,9 @@ class WorkerSession final : public WorkerHandle,
         log().info("study: refused a visit from {}: {}", client_, why);
         return on_close("bad_request", "This link cannot be used: " + why + ".");
       }
+    // A new assignment counts against the address's members per minute.
+    if (ctx_.lobby->would_admit_new(visit) && !ctx_.book.new_member(client_))
+      return on_close("too_many_members", too_many_members);
     link_ = std::make_shared<StudyLink>(std::weak_ptr<WorkerHandle>(this->shared_from_this()),
                                         ws_.get_executor());
     const study::Admission a = ctx_.lobby->attach(visit, link_, study::unix_now());

@@ -127,6 +127,13 @@ void Lobby::restore(const std::vector<StoredAssignment>& assignments,
   }
 }
 
+bool Lobby::would_admit_new(const Visit& v) const {
+  std::lock_guard lock(mutex_);
+  if (v.assignment == preview_assignment) return false;
+  if (v.assignment.empty() || v.worker.empty()) return settings_.allow_anonymous;
+  return !entries_.contains(v.assignment);
+}
+
 Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& connection, double now) {
   std::lock_guard lock(mutex_);
   Admission a;

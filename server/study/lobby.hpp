@@ -111,6 +111,10 @@ class Lobby {
   /// A page connects. A new assignment gets a token; a known one must present
   /// its token; a second connection takes over from the first (closed).
   Admission attach(const Visit& visit, const std::shared_ptr<Connection>& connection, double now);
+  /// Whether attach would make a new assignment of this visit (not a
+  /// preview, not one the lobby holds, not an anonymous visit it refuses):
+  /// what the caps per client address count as a new member.
+  bool would_admit_new(const Visit& visit) const;
   /// The session ends (only the assignment's current connection counts).
   void detach(const std::string& assignment, const Connection* connection);
 

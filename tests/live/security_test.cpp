@@ -8,8 +8,10 @@
 #include <openssl/x509.h>
 #include <signal.h>
 
+#include <atomic>
 #include <boost/asio/ssl.hpp>
 #include <boost/beast/ssl.hpp>
+#include <deque>
 #include <fstream>
 #include <thread>
 
@@ -339,6 +341,57 @@ TEST_CASE("HTTP connections per address, and /api/health answered past the limit
   CHECK(status_of(health) == 200);
   CHECK_THAT(health, Catch::Contains("\"limits\""));
   idle.clear();
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("a flood of slow clients past every budget: the health report still answers",
+          "[limits]") {
+  const fs::path dir = fresh_dir("http-flood");
+  ServerProcess server(dir / "run.db",
+                       {"--set", "limits.http_per_address=0,server.max_connections=10"});
+  const auto open_from = [&](net::io_context& ioc, const std::string& from) {
+    auto s = std::make_unique<tcp::socket>(ioc);
+    s->open(tcp::v4());
+    s->bind(tcp::endpoint(net::ip::make_address(from), 0));
+    s->connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()));
+    return s;
+  };
+  net::io_context ioc;
+  std::vector<std::unique_ptr<tcp::socket>> held;
+  for (int i = 0; i < 10; ++i) held.push_back(open_from(ioc, "127.0.0.5"));  // every place
+  // Slowloris, as if from many addresses: a request begun and never ended,
+  // reconnecting as fast as the server lets go.
+  std::atomic<bool> stop{false};
+  std::atomic<long> flood_connects{0};
+  std::thread flood([&] {
+    net::io_context fioc;
+    std::deque<std::unique_ptr<tcp::socket>> open;
+    while (!stop) {
+      try {
+        open.push_back(open_from(fioc, "127.0.0.9"));
+        net::write(*open.back(), net::buffer(std::string("GET / HTTP/1.1\r\nHost: x\r\n")));
+        ++flood_connects;
+      } catch (const std::exception&) {
+      }
+      if (open.size() > 300) open.pop_front();
+    }
+  });
+  std::this_thread::sleep_for(500ms);
+  int answered = 0;
+  for (int i = 0; i < 20; ++i) {
+    const std::string health =
+        raw_http(server.port(), "GET /api/health HTTP/1.1\r\nHost: x\r\n\r\n", 3000ms, "127.0.0.8");
+    if (status_of(health) == 200) ++answered;
+    std::this_thread::sleep_for(50ms);
+  }
+  const std::string page = raw_http(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n");
+  stop = true;
+  flood.join();
+  INFO(flood_connects.load() << " slow connections; health answered " << answered << " of 20");
+  CHECK(flood_connects.load() > 200);  // the flood was one
+  CHECK(answered >= 18);
+  CHECK((status_of(page) == 503 || page.empty()));  // a page past the budget: 503 or closed
+  held.clear();
   CHECK(server.stop(SIGTERM) == 0);
 }
 

@@ -360,7 +360,7 @@ TEST_CASE("100 workers arriving while the flight is called: nobody admitted twic
   const fs::path db = fresh_dir("study-race") / "s.db";
   // A hundred workers from one address: past the default cap per address.
   ServerProcess server(db, study_args("study.call_response_s=3,study.plan=figure-of-eight:mob:60,"
-                                      "limits.workers_per_address=0"));
+                                      "limits.workers_per_address=0,limits.members_per_minute=0"));
   const unsigned short port = server.port();
   constexpr int n = 100;
   std::vector<std::unique_ptr<Client>> clients(n);
@@ -439,4 +439,29 @@ TEST_CASE("a visit whose parameters are not text is refused, and the study lives
   CHECK(server.stop(SIGTERM) == 0);
   Db log(db);
   CHECK(log.scalar("SELECT COUNT(*) FROM assignments") == 1);
+}
+
+TEST_CASE("new assignments from one address count against its members per minute", "[study]") {
+  const fs::path db = fresh_dir("study-members") / "s.db";
+  ServerProcess server(db, study_args("limits.members_per_minute=2"));
+  const unsigned short port = server.port();
+  Client a(port, target("W1", "A1"));
+  const std::string token = a.until("welcome").value("token", "");
+  REQUIRE_FALSE(token.empty());
+  Client b(port, target("W2", "A2"));
+  REQUIRE(b.until("welcome").is_object());
+  // A third new assignment within the minute is refused ...
+  Client c(port, target("W3", "A3"));
+  const nlohmann::json e = c.until("error");
+  REQUIRE(e.is_object());
+  CHECK(e["code"] == "too_many_members");
+  // ... a preview is not an assignment, and a worker coming back is not new.
+  Client preview(port, "/ws?assignmentId=ASSIGNMENT_ID_NOT_AVAILABLE&hitId=HIT1");
+  CHECK(until_phase(preview, "preview").is_object());
+  a.ws.close(websocket::close_code::normal);
+  Client again(port, target("W1", "A1", token));
+  CHECK(again.until("welcome").is_object());
+  CHECK(server.stop(SIGTERM) == 0);
+  Db log(db);
+  CHECK(log.scalar("SELECT COUNT(*) FROM assignments") == 2);
 }
