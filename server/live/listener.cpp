@@ -195,7 +195,7 @@ struct Listener::Impl {
     if (ec || n == 0) co_return;  // nothing sent, or closed: nothing to answer
     // (The line may have come in part; what came must be its beginning.)
     if (router == nullptr || health_line.substr(0, n) != std::string_view(line.data(), n)) {
-      std::vector<char> sent(std::min<std::size_t>(socket->available(ec), 64 * 1024));
+      std::vector<char> sent(std::min<std::size_t>(socket->available(ec), std::size_t{64} << 10));
       if (!sent.empty()) socket->receive(net::buffer(sent), 0, ec);
       // One short answer into an empty send buffer: written at once or not at all.
       socket->non_blocking(true, ec);
