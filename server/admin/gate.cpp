@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <stdexcept>
 
+#include "server/live/guard.hpp"
 #include "server/study/token.hpp"
 
 namespace crowddrone::server::admin {
@@ -17,7 +18,9 @@ std::optional<std::string_view> Gate::bearer(std::string_view header) {
   return header.substr(scheme.size());
 }
 
-AdminAuth Gate::check(std::string_view presented, const std::string& address, double now) {
+AdminAuth Gate::check(std::string_view presented, const std::string& client, double now) {
+  // Counted per client as the connection caps count (an IPv6 /64 is one).
+  const std::string address = address_group(client);
   std::lock_guard lock(mutex_);
   auto it = entries_.find(address);
   if (it != entries_.end() && now - it->second.window_start >= limits_.window_s) {
@@ -38,7 +41,7 @@ AdminAuth Gate::check(std::string_view presented, const std::string& address, do
 
 double Gate::retry_after_s(const std::string& address, double now) const {
   std::lock_guard lock(mutex_);
-  const auto it = entries_.find(address);
+  const auto it = entries_.find(address_group(address));
   if (it == entries_.end() || it->second.failures < limits_.max_failures) return 0;
   return std::max(0.0, it->second.window_start + limits_.window_s - now);
 }

@@ -89,16 +89,23 @@ AddressBook::Caps caps_of(const Config& c) {
   return caps;
 }
 
+// The peer's address, an IPv4-mapped one (a listener on "::") as IPv4.
 std::string peer_of(const tcp::socket& socket) {
   boost::system::error_code ec;
   const auto ep = socket.remote_endpoint(ec);
-  return ec ? std::string() : ep.address().to_string();
+  if (ec) return {};
+  const auto a = ep.address();
+  if (a.is_v6() && a.to_v6().is_v4_mapped())
+    return net::ip::make_address_v4(net::ip::v4_mapped, a.to_v6()).to_string();
+  return a.to_string();
 }
 
 }  // namespace
 
 struct Listener::Impl {
-  static constexpr int max_refusing = 64;  // refusals under way at once
+  // Refusals under way at once: fewer than the descriptors serve keeps in
+  // reserve past max_connections (64), which the store and the rest need too.
+  static constexpr int max_refusing = 32;
   // What the sessions use comes first: the io_contexts, destroyed before it,
   // destroy the sessions still suspended in them (a Slot gives its place
   // back to the book; a session reads ctx).
@@ -156,12 +163,13 @@ struct Listener::Impl {
   // Past a limit: a 503 (Beast sets its length), or the health report when
   // that is what was asked (plain HTTP only: a TLS client is closed), so that
   // a monitor sees a full server as full, not as down. A refusal holds its
-  // place among max_refusing only until the request line is there (100 ms
-  // at most: a client sends it with its first packet), so that a flood of
-  // slow clients cannot keep the health report from a monitor: a 503 is
-  // written and the connection closed at once (what the client had sent is
-  // read first, so that the close does not reset the answer); only the
-  // health report reads the whole request, and drains, under 1 s.
+  // place among max_refusing only until its first bytes are there (100 ms
+  // at most: a client sends its request line in its first packet), so that
+  // clients that begin a request and never end it cannot keep the health
+  // report from a monitor: unless the bytes are "GET /api/health HTTP/1.", a
+  // 503 is written and the connection closed at once (what the client had
+  // sent is read first, so that the close does not reset the answer). Only
+  // the health report reads the whole request, and drains, within 1 s.
   static net::awaitable<void> refuse(tcp::socket accepted, std::atomic<int>& refusing,
                                      const Router* router) {
     struct InFlight {
@@ -171,12 +179,15 @@ struct Listener::Impl {
     // Shared with the deadline's handler, which may run after this frame ends.
     const auto socket = std::make_shared<tcp::socket>(std::move(accepted));
     net::steady_timer deadline(socket->get_executor());
+    // Each deadline has its number: one that expired while the next was
+    // being set (its handler already queued) cancels nothing.
+    const auto armed = std::make_shared<int>(0);
     const auto cancel_at = [&](std::chrono::milliseconds after) {
       deadline.expires_after(after);
-      deadline.async_wait(
-          [weak = std::weak_ptr<tcp::socket>(socket)](const boost::system::error_code& e) {
-            if (auto s = weak.lock(); s && !e) s->cancel();
-          });
+      deadline.async_wait([weak = std::weak_ptr<tcp::socket>(socket), armed,
+                           mine = ++*armed](const boost::system::error_code& e) {
+        if (auto s = weak.lock(); s && !e && *armed == mine) s->cancel();
+      });
     };
     boost::system::error_code ec;
     http::response<http::string_body> res{http::status::service_unavailable, 11};
@@ -193,8 +204,9 @@ struct Listener::Impl {
         ec ? 0 : socket->receive(net::buffer(line), tcp::socket::message_peek, ec);
     deadline.cancel();
     if (ec || n == 0) co_return;  // nothing sent, or closed: nothing to answer
-    // (The line may have come in part; what came must be its beginning.)
-    if (router == nullptr || health_line.substr(0, n) != std::string_view(line.data(), n)) {
+    // A monitor's request line comes whole in its first packet; anything
+    // else (a line begun and not ended too) is answered 503 at once.
+    if (router == nullptr || std::string_view(line.data(), n) != health_line) {
       std::vector<char> sent(std::min<std::size_t>(socket->available(ec), std::size_t{64} << 10));
       if (!sent.empty()) socket->receive(net::buffer(sent), 0, ec);
       // One short answer into an empty send buffer: written at once or not at all.

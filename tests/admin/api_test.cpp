@@ -179,6 +179,13 @@ TEST_CASE("the gate: constant-time token, failures per address, a bounded table"
   CHECK_FALSE(admin::Gate::bearer("bearer abc"));
   CHECK_FALSE(admin::Gate::bearer("Basic abc"));
   CHECK_THROWS(admin::Gate("", {}));
+  // One IPv6 client holds a /64: its addresses share one count.
+  admin::Gate six("s3cret-token", {2, 60, 4});
+  CHECK(six.check("x", "2001:db8:1:2::1", 0) == AdminAuth::wrong);
+  CHECK(six.check("x", "2001:db8:1:2::2", 0) == AdminAuth::wrong);
+  CHECK(six.check("s3cret-token", "2001:db8:1:2::3", 1) == AdminAuth::limited);
+  CHECK(six.retry_after_s("2001:db8:1:2::99", 1) > 0);
+  CHECK(six.check("s3cret-token", "2001:db8:1:3::1", 1) == AdminAuth::ok);  // another /64
 }
 
 TEST_CASE("every admin route needs the token; wrong ones are limited per address", "[admin]") {

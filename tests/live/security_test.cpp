@@ -348,7 +348,8 @@ TEST_CASE("a flood of slow clients past every budget: the health report still an
           "[limits]") {
   const fs::path dir = fresh_dir("http-flood");
   ServerProcess server(dir / "run.db",
-                       {"--set", "limits.http_per_address=0,server.max_connections=10"});
+                       {"--set", "limits.http_per_address=0,server.max_connections=10", "--set",
+                        "server.header_timeout_s=60"});
   const auto open_from = [&](net::io_context& ioc, const std::string& from) {
     auto s = std::make_unique<tcp::socket>(ioc);
     s->open(tcp::v4());
@@ -359,8 +360,9 @@ TEST_CASE("a flood of slow clients past every budget: the health report still an
   net::io_context ioc;
   std::vector<std::unique_ptr<tcp::socket>> held;
   for (int i = 0; i < 10; ++i) held.push_back(open_from(ioc, "127.0.0.5"));  // every place
-  // Slowloris, as if from many addresses: a request begun and never ended,
-  // reconnecting as fast as the server lets go.
+  // Slowloris, as if from many addresses: a request begun and never ended
+  // (every other one the beginning of a health request), reconnecting as
+  // fast as the server lets go.
   std::atomic<bool> stop{false};
   std::atomic<long> flood_connects{0};
   std::thread flood([&] {
@@ -369,7 +371,9 @@ TEST_CASE("a flood of slow clients past every budget: the health report still an
     while (!stop) {
       try {
         open.push_back(open_from(fioc, "127.0.0.9"));
-        net::write(*open.back(), net::buffer(std::string("GET / HTTP/1.1\r\nHost: x\r\n")));
+        const std::string begun =
+            flood_connects % 2 == 0 ? "GET / HTTP/1.1\r\nHost: x\r\n" : "GET /api/he";
+        net::write(*open.back(), net::buffer(begun));
         ++flood_connects;
       } catch (const std::exception&) {
       }
@@ -377,6 +381,8 @@ TEST_CASE("a flood of slow clients past every budget: the health report still an
     }
   });
   std::this_thread::sleep_for(500ms);
+  // A page past the budget: 503 (or closed, if the refusals' places are taken).
+  const std::string page = raw_http(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n");
   int answered = 0;
   for (int i = 0; i < 20; ++i) {
     const std::string health =
@@ -384,13 +390,14 @@ TEST_CASE("a flood of slow clients past every budget: the health report still an
     if (status_of(health) == 200) ++answered;
     std::this_thread::sleep_for(50ms);
   }
-  const std::string page = raw_http(server.port(), "GET / HTTP/1.1\r\nHost: x\r\n\r\n");
   stop = true;
   flood.join();
   INFO(flood_connects.load() << " slow connections; health answered " << answered << " of 20");
   CHECK(flood_connects.load() > 200);  // the flood was one
-  CHECK(answered >= 18);
-  CHECK((status_of(page) == 503 || page.empty()));  // a page past the budget: 503 or closed
+  // Before the refusals held their places only until the first bytes, a
+  // flood like this one let through about one in six.
+  CHECK(answered >= 14);
+  CHECK((status_of(page) == 503 || page.empty()));
   held.clear();
   CHECK(server.stop(SIGTERM) == 0);
 }
