@@ -395,7 +395,8 @@ TEST_CASE("closing one of a worker's two sockets leaves the other in the run", "
 
 TEST_CASE("the accept loop survives running out of descriptors", "[http]") {
   const fs::path dir = fresh_dir("emfile");
-  // 128 descriptors: max_connections is clamped to what they leave room for.
+  // 128 descriptors: max_connections is clamped to what they leave room for
+  // (the reserve covers the refusals under way, the store and the rest).
   ServerProcess server(dir / "run.db", {"--set", "server.request_timeout_s=2"},
                        {"prlimit", "--nofile=128:128"});
   CHECK_THAT(server.stderr_text(), Catch::Contains("server.max_connections lowered"));
@@ -416,6 +417,10 @@ TEST_CASE("the accept loop survives running out of descriptors", "[http]") {
     if (!answered) std::this_thread::sleep_for(100ms);
   }
   CHECK(answered);
+  // 200 clients against 64 places: the refusals stayed within the reserve
+  // (with as many refusals as the reserve, the process ran out, and the
+  // sanitizers, which need descriptors of their own, failed it).
+  CHECK_THAT(server.stderr_text(), !Catch::Contains("Too many open files"));
   CHECK(server.stop(SIGTERM) == 0);
 }
 
