@@ -35,11 +35,6 @@ std::optional<boost::asio::ip::address> parse_address(std::string_view text) {
   return a;
 }
 
-std::optional<std::string> normal_address(std::string_view text) {
-  const auto a = parse_address(text);
-  return a ? std::optional<std::string>(a->to_string()) : std::nullopt;
-}
-
 bool trusted(const std::string& address, const std::vector<std::string>& proxies) {
   return std::any_of(proxies.begin(), proxies.end(), [&](const std::string& p) {
     return normal_address(p).value_or(p) == address;
@@ -56,6 +51,11 @@ std::string normal_origin(std::string_view origin) {
 }
 
 }  // namespace
+
+std::optional<std::string> normal_address(std::string_view text) {
+  const auto a = parse_address(text);
+  return a ? std::optional<std::string>(a->to_string()) : std::nullopt;
+}
 
 std::string client_address(const std::string& peer_address, std::string_view forwarded_for,
                            const std::vector<std::string>& trusted_proxies) {

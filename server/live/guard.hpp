@@ -34,6 +34,11 @@ namespace crowddrone::server {
 std::string client_address(const std::string& peer, std::string_view forwarded_for,
                            const std::vector<std::string>& trusted_proxies);
 
+/// An address in its one spelling, an IPv4-mapped IPv6 address
+/// ("::ffff:1.2.3.4", as a listener on "::" sees an IPv4 client) as the IPv4
+/// one; nullopt when `text` is not an address.
+std::optional<std::string> normal_address(std::string_view text);
+
 /// What the caps per address count as one client: an IPv4 address, or an
 /// IPv6 address's /64 ("2001:db8:1:2::/64"); anything else as it is.
 std::string address_group(const std::string& address);

@@ -93,11 +93,7 @@ AddressBook::Caps caps_of(const Config& c) {
 std::string peer_of(const tcp::socket& socket) {
   boost::system::error_code ec;
   const auto ep = socket.remote_endpoint(ec);
-  if (ec) return {};
-  const auto a = ep.address();
-  if (a.is_v6() && a.to_v6().is_v4_mapped())
-    return net::ip::make_address_v4(net::ip::v4_mapped, a.to_v6()).to_string();
-  return a.to_string();
+  return ec ? std::string() : normal_address(ep.address().to_string()).value_or(std::string());
 }
 
 }  // namespace
