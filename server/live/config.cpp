@@ -1,5 +1,6 @@
 #include "server/live/config.hpp"
 
+#include <boost/asio/ip/address.hpp>
 #include <fstream>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -7,7 +8,6 @@
 #include <vector>
 
 #include "aggregators/aggregator.hpp"
-#include "server/live/guard.hpp"
 #include "sim/bots.hpp"
 
 namespace crowddrone::server {
@@ -167,9 +167,10 @@ const std::vector<Key>& keys() {
        [](Config& c, const json& v) {
          std::vector<std::string> list = as_string_list(v);
          for (std::string& a : list) {
-           const auto address = normal_address(a);
-           if (!address) throw std::invalid_argument("expected IP addresses ('" + a + "' is not one)");
-           a = *address;
+           boost::system::error_code ec;
+           const auto address = boost::asio::ip::make_address(a, ec);
+           if (ec) throw std::invalid_argument("expected IP addresses ('" + a + "' is not one)");
+           a = address.to_string();
          }
          c.server.trusted_proxies = std::move(list);
        }},
