@@ -61,10 +61,12 @@ function show(state) {
   $('progress').textContent = p.next_ring !== undefined
     ? `Rings passed: ${p.rings_passed} · next ring ${p.next_ring}, ${p.distance_m.toFixed(1)} m away`
     : (p.finished ? 'Goal reached!' : `Distance to goal: ${p.distance_m.toFixed(1)} m · walls: ${p.walls}`);
-  if (state.you) {
-    $('you-detail').textContent = `pilot #${state.you.id} · weight ${state.you.weight.toFixed(2)}` +
-      (state.you.leader ? ' · you are the leader' : '');
-  }
+}
+
+// The worker's own part: sent apart from the state, and only when it changes.
+function showYou(you) {
+  $('you-detail').textContent = `pilot #${you.id} · weight ${you.weight.toFixed(2)}` +
+    (you.leader ? ' · you are the leader' : '');
 }
 
 // The camera streams only where the page shows it: a lobby of a hundred waiting workers
@@ -153,6 +155,7 @@ function connect() {
     let msg;
     try { msg = JSON.parse(ev.data); } catch (e) { return; }
     if (msg.type === 'state') show(msg);
+    else if (msg.type === 'you') showYou(msg);
     else if (msg.type === 'vote_ack') $('my-vote').textContent = names[msg.action] + ' ✓';
     else if (msg.type === 'error') onError(msg);
     else if (msg.type === 'phase') onPhase(msg);

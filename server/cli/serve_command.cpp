@@ -277,6 +277,12 @@ int serve_command(std::span<const std::string> args) {
               {"last_frame_ms", video.last_frame_ms()},
               {"sent", counters.frames_sent.load()},
               {"skipped", counters.frames_skipped.load()},
+              {"idle", video.idle()},
+              {"vote_to_frame_ms",
+               {{"p50", rs.frame_p50_ms},
+                {"p95", rs.frame_p95_ms},
+                {"p99", rs.frame_p99_ms},
+                {"samples", rs.frame_samples}}},
               {"error", video.error()}}},
             {"store",
              {{"degraded", ss.degraded},
@@ -333,7 +339,7 @@ int serve_command(std::span<const std::string> args) {
         }
         return j.dump();
       },
-      [&] { return protocol::StateEncoder(run.state()->shared).encode(std::nullopt); });
+      [&] { return protocol::encode(run.state()->shared); });
 
   try {
     http = std::make_unique<Listener>(config, run, frames, router, counters, lobby.get());

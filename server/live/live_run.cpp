@@ -10,7 +10,7 @@
 namespace crowddrone::server {
 
 void LatencyHistogram::add(double us) {
-  const auto bin = static_cast<std::size_t>(std::max(0.0, us) / 10.0);
+  const auto bin = static_cast<std::size_t>(std::max(0.0, us) / bin_us_);
   bins_[std::min(bin, bins_.size() - 1)] += 1;
   ++count_;
 }
@@ -21,9 +21,9 @@ double LatencyHistogram::percentile(double p) const {
   std::uint64_t seen = 0;
   for (std::size_t i = 0; i < bins_.size(); ++i) {
     seen += bins_[i];
-    if (seen >= rank) return (static_cast<double>(i) + 1) * 10.0;  // the bin's upper edge
+    if (seen >= rank) return (static_cast<double>(i) + 1) * bin_us_;  // the bin's upper edge
   }
-  return static_cast<double>(bins_.size()) * 10.0;
+  return static_cast<double>(bins_.size()) * bin_us_;
 }
 
 LiveRun::Lease& LiveRun::Lease::operator=(Lease&& other) noexcept {
@@ -231,6 +231,17 @@ std::shared_ptr<const LiveState> LiveRun::state() const {
   return state_;
 }
 
+void LiveRun::frame_encoded(std::uint64_t step, Clock::time_point at) {
+  std::lock_guard lock(pose_mutex_);
+  for (; !unseen_.empty() && unseen_.front().step <= step; unseen_.pop_front())
+    to_frame_.add(std::chrono::duration<double, std::micro>(at - unseen_.front().arrived).count());
+}
+
+void LiveRun::frame_skipped(std::uint64_t step) {
+  std::lock_guard lock(pose_mutex_);
+  while (!unseen_.empty() && unseen_.front().step <= step) unseen_.pop_front();
+}
+
 LivePose LiveRun::pose() const {
   std::lock_guard lock(pose_mutex_);
   return pose_;
@@ -244,6 +255,13 @@ LiveRun::Stats LiveRun::stats() const {
     s.votes_rejected = rejected_;
     s.humans_connected = humans_connected_;
     s.members_tracked = members_.size();
+  }
+  {
+    std::lock_guard lock(pose_mutex_);
+    s.frame_p50_ms = to_frame_.percentile(50) / 1000;
+    s.frame_p95_ms = to_frame_.percentile(95) / 1000;
+    s.frame_p99_ms = to_frame_.percentile(99) / 1000;
+    s.frame_samples = to_frame_.count();
   }
   std::lock_guard lock(state_mutex_);
   s.latency_p50_us = latency_.percentile(50);
@@ -366,12 +384,16 @@ void LiveRun::loop() {
       ++steps_;
       late_steps_ += late ? 1 : 0;
     }
-    batch.clear();
     t_.store(arena.time_s(), std::memory_order_relaxed);
     {
       std::lock_guard lock(pose_mutex_);
-      pose_ = {arena.time_s(), arena.drone().position_m, arena.drone().yaw_rad()};
+      const auto step = static_cast<std::uint64_t>(k);
+      pose_ = {arena.time_s(), arena.drone().position_m, arena.drone().yaw_rad(), step};
+      for (const Input& in : batch)
+        if (!in.leave && flying) unseen_.push_back({step, in.arrived});
+      while (unseen_.size() > max_unseen) unseen_.pop_front();
     }
+    batch.clear();
     if (k % publish_every == 0) publish();
     if (k % watch_every == 0) watch_store();
   }

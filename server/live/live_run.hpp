@@ -65,20 +65,24 @@ struct LivePose {
   double t_s = 0;
   sim::Vec3 position_m;
   double yaw_rad = 0;
+  std::uint64_t step = 0;  ///< the control loop's step that left the drone here
 };
 
 enum class VoteResult { accepted, rate_limited, not_joined, finished };
 
-/// Vote-to-decision latency: from a vote's arrival to the end of the step
-/// that counted it, in microseconds; a fixed histogram, no allocation.
+/// A latency distribution: a fixed histogram of 2000 bins of `bin_us`
+/// microseconds each (the last bin is the overflow), no allocation.
+/// Vote to decision uses 10 us bins (up to 20 ms), vote to frame 250 us (0.5 s).
 class LatencyHistogram {
  public:
+  explicit LatencyHistogram(double bin_us = 10) : bin_us_(bin_us) {}
   void add(double us);
-  double percentile(double p) const;  ///< microseconds
+  double percentile(double p) const;  ///< microseconds, the bin's upper edge
   std::uint64_t count() const { return count_; }
 
  private:
-  std::array<std::uint64_t, 2000> bins_{};  // 10 us each, up to 20 ms; the last bin is overflow
+  double bin_us_;
+  std::array<std::uint64_t, 2000> bins_{};
   std::uint64_t count_ = 0;
 };
 
@@ -142,6 +146,13 @@ class LiveRun {
 
   std::shared_ptr<const LiveState> state() const;
   LivePose pose() const;
+  /// The camera: a JPEG of the pose of `step` was encoded at `at`. Every vote
+  /// counted at or before that step has now been seen: its arrival-to-frame
+  /// time is a sample of the vote-to-frame latency.
+  void frame_encoded(std::uint64_t step, std::chrono::steady_clock::time_point at);
+  /// The camera drew nothing for the pose of `step` (nobody watches): the
+  /// votes counted up to it will never be seen, and give no sample.
+  void frame_skipped(std::uint64_t step);
   std::int64_t run_id() const { return run_id_.load(); }
   /// The current run's scenario (or the idle one).
   const sim::Scenario& scenario() const { return *state()->scenario; }
@@ -152,6 +163,9 @@ class LiveRun {
     std::uint64_t votes_accepted = 0, votes_rejected = 0;
     double latency_p50_us = 0, latency_p99_us = 0;
     std::uint64_t latency_samples = 0;
+    /// A vote's arrival to the first encoded frame whose pose follows the decision it fed.
+    double frame_p50_ms = 0, frame_p95_ms = 0, frame_p99_ms = 0;
+    std::uint64_t frame_samples = 0;
     std::uint64_t steps = 0, late_steps = 0;  ///< steps that started > 1 ms behind the clock
     std::size_t humans_connected = 0;
     std::size_t members_tracked = 0;  ///< connected, or gone less than a window ago
@@ -241,8 +255,17 @@ class LiveRun {
   LatencyHistogram latency_;  // guarded by state_mutex_
   std::uint64_t steps_ = 0, late_steps_ = 0;
 
+  // The arrivals of the votes counted at each step, until a frame shows
+  // them (bounded: past max_unseen the oldest are dropped unmeasured).
+  struct Unseen {
+    std::uint64_t step;
+    Clock::time_point arrived;
+  };
+  static constexpr std::size_t max_unseen = 1 << 17;
   mutable std::mutex pose_mutex_;
   LivePose pose_;
+  std::deque<Unseen> unseen_;       // guarded by pose_mutex_
+  LatencyHistogram to_frame_{250};  // guarded by pose_mutex_
 
   std::atomic<double> t_{0.0};
   std::atomic<bool> stop_{false};

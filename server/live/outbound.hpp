@@ -1,9 +1,11 @@
 // What a worker session has to send, in the order it is sent: replies
 // (welcome, vote_ack, pong, errors) first and in order, then the newest
-// state. Replies are bounded (a worker that sends but never reads cannot grow
-// memory: past the limit the newest reply is refused); the state is one
-// latest-wins slot, so a state never evicts a reply, and a slow worker is
-// only ever sent the newest state. No locking: the session's strand owns it.
+// "you" (the worker's own part, when it changed), then the newest state.
+// Replies are bounded (a worker that sends but never reads cannot grow
+// memory: past the limit the newest reply is refused); "you" and the state
+// are latest-wins slots, so a state never evicts a reply, and a slow worker
+// is only ever sent the newest of each. No locking: the session's strand
+// owns it.
 #pragma once
 
 #include <cstddef>
@@ -29,13 +31,21 @@ class Outbound {
   }
   /// Replaces the state not yet sent, if any.
   void state(std::shared_ptr<const std::string> text) { state_ = std::move(text); }
+  /// Replaces the "you" not yet sent, if any.
+  void you(std::string text) { you_ = std::move(text); }
 
-  bool empty() const { return replies_.empty() && !state_; }
-  /// The next message to write: the oldest reply, else the state; nullopt when empty.
+  bool empty() const { return replies_.empty() && !you_ && !state_; }
+  /// The next message to write: the oldest reply, else "you", else the
+  /// state; nullopt when empty.
   std::optional<Message> next() {
     if (!replies_.empty()) {
       Message m = std::move(replies_.front());
       replies_.pop_front();
+      return m;
+    }
+    if (you_) {
+      Message m = std::move(*you_);
+      you_.reset();
       return m;
     }
     if (state_) return Message(std::move(state_));
@@ -45,6 +55,7 @@ class Outbound {
  private:
   std::size_t max_replies_;
   std::deque<std::string> replies_;
+  std::optional<std::string> you_;
   std::shared_ptr<const std::string> state_;
 };
 

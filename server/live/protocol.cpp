@@ -105,8 +105,8 @@ std::string encode(const Error& m) {
       -1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
-StateEncoder::StateEncoder(const State& s) {
-  ordered_json& j = message_;
+std::string encode(const State& s) {
+  ordered_json j;
   j["type"] = "state";
   j["t"] = std::round(s.t_s * 1000) / 1000;
   j["pose"] = {
@@ -128,26 +128,19 @@ StateEncoder::StateEncoder(const State& s) {
                            {"finished", s.finished}};
   if (s.next_ring) progress["next_ring"] = *s.next_ring;
   j["progress"] = std::move(progress);
-  j["you"] = nullptr;
+  return j.dump(-1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
-std::string StateEncoder::encode(const std::optional<You>& you) {
-  ordered_json& slot = message_["you"];
-  if (!you) {
-    slot = nullptr;
-    return message_.dump(-1, ' ', false, ordered_json::error_handler_t::replace);
-  }
-  // Set in place: the object's members stay allocated from one worker to the next.
-  if (!slot.is_object())
-    slot = ordered_json{{"id", 0}, {"last_vote", nullptr}, {"weight", 0.0}, {"leader", false}};
-  slot["id"] = you->id;
-  if (you->last_vote)
-    slot["last_vote"] = agg::to_string(*you->last_vote);
-  else
-    slot["last_vote"] = nullptr;
-  slot["weight"] = std::round(you->weight * 1e4) / 1e4;
-  slot["leader"] = you->leader;
-  return message_.dump(-1, ' ', false, ordered_json::error_handler_t::replace);
+double you_weight(double weight) { return std::round(weight * 1e4) / 1e4; }
+
+std::string encode(const You& m) {
+  return ordered_json{{"type", "you"},
+                      {"id", m.id},
+                      {"last_vote", m.last_vote ? ordered_json(agg::to_string(*m.last_vote))
+                                                : ordered_json(nullptr)},
+                      {"weight", you_weight(m.weight)},
+                      {"leader", m.leader}}
+      .dump(-1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
 }  // namespace crowddrone::server::protocol

@@ -6,7 +6,10 @@
 //   client -> server   {"type":"vote","action":"forward"}   {"type":"ping"}
 //                      {"type":"ready"}   (study: answers a call)
 //   server -> client   {"type":"welcome","id":..,"scenario":..,"stream":..,"mode":..,"token":..}
-//                      {"type":"state",...,"you":{...}}   (10 Hz; in a study, while flying)
+//                      {"type":"state",...}   (10 Hz; in a study, while flying): the
+//                      same bytes for every worker, serialized once per tick
+//                      {"type":"you","id":..,"last_vote":..,"weight":..,"leader":..}
+//                      (the worker's own part: before a state, when it changed)
 //                      {"type":"phase","phase":"lobby",...}   (study: on every change, and 1/s)
 //                      {"type":"vote_ack","action":..}    {"type":"pong"}
 //                      {"type":"error","code":..,"message":..}
@@ -108,30 +111,27 @@ struct State {
   bool finished = false;
 };
 
-/// The personal part: the worker's own last vote, weight and leader flag.
+/// The personal part: the worker's own last vote, weight and leader flag,
+/// sent as its own message only when it changes. The weight is kept to four
+/// decimals (as sent), so a drift below that is no change.
 struct You {
   agg::MemberId id = 0;
   std::optional<agg::Action> last_vote;
   double weight = 0;
   bool leader = false;
+  bool operator==(const You&) const = default;
 };
+/// Rounds a weight as a You carries it.
+double you_weight(double weight);
 
 std::string encode(const Welcome& m);
 std::string encode(const VoteAck& m);
 std::string encode(const Pong& m);
 std::string encode(const Error& m);
 std::string encode(const study::PhaseView& m);
-
-/// Encodes one state for many workers: the shared part is built once, and
-/// each call sets only "you" (null for /api/state) and serializes. Not
-/// thread-safe: one encoder per broadcast.
-class StateEncoder {
- public:
-  explicit StateEncoder(const State& state);
-  std::string encode(const std::optional<You>& you);
-
- private:
-  nlohmann::ordered_json message_;
-};
+/// The state message: one serialization per tick, shared by every worker
+/// (and /api/state).
+std::string encode(const State& m);
+std::string encode(const You& m);
 
 }  // namespace crowddrone::server::protocol

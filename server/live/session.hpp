@@ -56,9 +56,12 @@ class WorkerHandle {
   virtual bool wants_state() const = 0;
   /// What the dashboard shows of this session, from any thread.
   virtual WorkerInfo info() const = 0;
-  /// From any thread: the newest state (replaces an unsent one), and with
-  /// `ping` a WebSocket ping to measure the round trip.
-  virtual void send_state(std::shared_ptr<const std::string> msg, bool ping) = 0;
+  /// From any thread: the newest state (replaces an unsent one; the same
+  /// buffer for every worker), the worker's own part (sent only when it
+  /// differs from the last one sent), and with `ping` a WebSocket ping to
+  /// measure the round trip.
+  virtual void send_state(std::shared_ptr<const std::string> msg, const protocol::You& you,
+                          bool ping) = 0;
   /// From any thread: a ping only (a session the state is not sent to).
   virtual void request_ping() = 0;
   /// From any thread: close, telling the page why (the demo's kick).

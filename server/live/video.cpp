@@ -1,5 +1,6 @@
 #include "server/live/video.hpp"
 
+#include <algorithm>
 #include <chrono>
 
 #include "sim/jpeg.hpp"
@@ -8,8 +9,31 @@
 namespace crowddrone::server {
 
 void FrameHub::add(const std::weak_ptr<FrameSink>& sink) {
-  std::lock_guard lock(mutex_);
-  sinks_.push_back(sink);
+  {
+    std::lock_guard lock(mutex_);
+    sinks_.push_back(sink);
+  }
+  added_.notify_all();
+}
+
+bool FrameHub::any_live() const {
+  return std::any_of(sinks_.begin(), sinks_.end(),
+                     [](const std::weak_ptr<FrameSink>& w) { return !w.expired(); });
+}
+
+bool FrameHub::wait_for_viewer(std::chrono::milliseconds timeout) {
+  std::unique_lock lock(mutex_);
+  added_.wait_for(lock, timeout, [this] { return woken_ || any_live(); });
+  woken_ = false;
+  return any_live();
+}
+
+void FrameHub::wake() {
+  {
+    std::lock_guard lock(mutex_);
+    woken_ = true;
+  }
+  added_.notify_all();
 }
 
 void FrameHub::publish(const Frame& frame) {
@@ -38,7 +62,7 @@ std::size_t FrameHub::viewers() const {
   return n;
 }
 
-VideoPipeline::VideoPipeline(const Config& config, const LiveRun& run, FrameHub& hub)
+VideoPipeline::VideoPipeline(const Config& config, LiveRun& run, FrameHub& hub)
     : config_(config), run_(run), hub_(hub) {
   thread_ = std::thread([this] { loop(); });
 }
@@ -47,6 +71,7 @@ VideoPipeline::~VideoPipeline() { stop(); }
 
 void VideoPipeline::stop() {
   stop_.store(true);
+  hub_.wake();
   if (thread_.joinable()) thread_.join();
 }
 
@@ -72,6 +97,16 @@ void VideoPipeline::loop() {
       std::chrono::duration<double>(1.0 / config_.video.fps));
   auto next = Clock::now();
   while (!stop_.load()) {
+    if (hub_.viewers() == 0) {
+      // Nobody watches: draw nothing, and the votes of the steps passed
+      // meanwhile are never seen (no vote-to-frame sample).
+      idle_.store(true);
+      run_.frame_skipped(run_.pose().step);
+      if (!hub_.wait_for_viewer(std::chrono::milliseconds(200))) continue;
+      run_.frame_skipped(run_.pose().step);
+      next = Clock::now();
+    }
+    idle_.store(false);
     const auto t0 = Clock::now();
     // The pose of the latest step (the state's 10 Hz would repeat frames).
     const LivePose pose = run_.pose();
@@ -80,6 +115,7 @@ void VideoPipeline::loop() {
       renderer->render(run_.scenario(), st->progress,
                        sim::onboard_camera(pose.position_m, pose.yaw_rad), image);
       const std::vector<std::uint8_t>& bytes = jpeg.encode(image);
+      run_.frame_encoded(pose.step, Clock::now());
       hub_.publish(std::make_shared<const std::string>(bytes.begin(), bytes.end()));
     } catch (const std::exception& e) {
       std::lock_guard lock(error_mutex_);

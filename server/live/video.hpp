@@ -1,10 +1,17 @@
 // Video: a render thread draws the live arena's camera at the configured
 // frame rate, encodes one JPEG per frame and hands the same immutable buffer
 // to every viewer through the FrameHub. A viewer that cannot keep up skips
-// frames (its sink keeps at most two; latest frame wins).
+// frames (its sink keeps at most two; latest frame wins). With nobody
+// watching the thread draws nothing: it sleeps until a viewer comes.
+//
+// Each encoded frame tells the LiveRun which step's pose it shows, so that
+// the time from a vote's arrival to the first frame that follows its
+// decision is measured (LiveRun::frame_encoded).
 #pragma once
 
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -30,6 +37,10 @@ class FrameSink {
 class FrameHub {
  public:
   void add(const std::weak_ptr<FrameSink>& sink);
+  /// Returns at once if a viewer is live, else when one is added, wake() is
+  /// called or `timeout` passes; whether a viewer is live.
+  bool wait_for_viewer(std::chrono::milliseconds timeout);
+  void wake();
   /// Offers the frame to every live viewer (after releasing the lock).
   void publish(const Frame& frame);
   Frame latest() const;
@@ -37,7 +48,11 @@ class FrameHub {
   std::uint64_t frames() const { return frames_.load(); }
 
  private:
+  bool any_live() const;  // under mutex_
+
   mutable std::mutex mutex_;
+  std::condition_variable added_;
+  bool woken_ = false;
   std::vector<std::weak_ptr<FrameSink>> sinks_;
   Frame latest_;
   std::atomic<std::uint64_t> frames_{0};
@@ -47,20 +62,23 @@ class VideoPipeline {
  public:
   /// Starts the render thread. If no GL context can be made the pipeline
   /// reports it in error() and publishes nothing; the run goes on.
-  VideoPipeline(const Config& config, const LiveRun& run, FrameHub& hub);
+  VideoPipeline(const Config& config, LiveRun& run, FrameHub& hub);
   ~VideoPipeline();
   void stop();
   std::string error() const;
   double last_frame_ms() const { return last_frame_ms_.load(); }
+  /// Nobody watches: nothing is drawn.
+  bool idle() const { return idle_.load(); }
 
  private:
   void loop();
 
   Config config_;
-  const LiveRun& run_;
+  LiveRun& run_;
   FrameHub& hub_;
   std::atomic<bool> stop_{false};
   std::atomic<double> last_frame_ms_{0};
+  std::atomic<bool> idle_{false};
   mutable std::mutex error_mutex_;
   std::string error_;
   std::thread thread_;

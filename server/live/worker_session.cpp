@@ -2,10 +2,13 @@
 // its member through a LiveRun::Lease for exactly as long as it lives, so no
 // path out of it (close, error, exception, shutdown) leaks a member.
 //
-// Outbound, a worker has one latest-wins state slot and a small bounded queue
-// of replies (welcome, phase, vote_ack, pong, errors), drained by one writer
-// coroutine on the session's strand, replies first: a state message can never
-// evict an ack or an error, and a slow worker is sent the newest state only.
+// Outbound, a worker has latest-wins slots for the state and its own "you"
+// and a small bounded queue of replies (welcome, phase, vote_ack, pong,
+// errors), drained by one writer coroutine on the session's strand, replies
+// first: a state message can never evict an ack or an error, and a slow
+// worker is sent the newest state only. The broadcast serializes the state
+// once per tick and hands every worker the same buffer; a worker's "you" is
+// encoded only when it changed.
 //
 // In a study the session is the lobby's Connection for its assignment: it
 // sends the phase messages, takes the member's lease only while flying (so
@@ -91,9 +94,14 @@ class WorkerSession final : public WorkerHandle,
   }
   bool wants_state() const override { return wants_state_.load(std::memory_order_relaxed); }
 
-  void send_state(std::shared_ptr<const std::string> msg, bool ping) override {
+  void send_state(std::shared_ptr<const std::string> msg, const protocol::You& you,
+                  bool ping) override {
     net::post(ws_.get_executor(),
-              [self = this->shared_from_this(), m = std::move(msg), ping]() mutable {
+              [self = this->shared_from_this(), m = std::move(msg), you, ping]() mutable {
+                if (self->sent_you_ != you) {  // the worker's own part, only when it changed
+                  self->sent_you_ = you;
+                  self->out_.you(protocol::encode(you));
+                }
                 self->out_.state(std::move(m));
                 self->ping_due_ = self->ping_due_ || ping;
                 self->signal_.cancel();
@@ -212,6 +220,7 @@ class WorkerSession final : public WorkerHandle,
     if (closed_) return;
     reply(std::move(text));
     if (phase == study::Phase::flying && !lease_) {
+      sent_you_.reset();  // flying again: the page is told who it is again
       lease_ = ctx_.run.join(worker_);
       member_ = lease_.member();
       wants_state_ = true;
@@ -431,6 +440,7 @@ class WorkerSession final : public WorkerHandle,
   std::string assignment_, worker_;       // study
   std::shared_ptr<StudyLink> link_;
   Outbound out_;
+  std::optional<protocol::You> sent_you_;  // strand: the last "you" queued
   const Clock::time_point opened_ = Clock::now();
   Clock::time_point ping_sent_;  // strand
   bool ping_due_ = false;        // strand: the broadcast asks the writer for a ping
@@ -504,7 +514,8 @@ net::awaitable<void> broadcast_state(SessionContext& ctx) {
     // Each session is pinged once every ping_ticks broadcasts, a slice of
     // them at each, so that the pings spread over the period.
     ++tick;
-    protocol::StateEncoder encoder(st->shared);
+    // One serialization per tick, the same immutable buffer for every worker.
+    const auto message = std::make_shared<const std::string>(protocol::encode(st->shared));
     for (std::size_t i = 0; i < live.size(); ++i) {
       const auto& s = live[i];
       const bool ping = (i + tick) % ping_ticks == 0;
@@ -516,10 +527,10 @@ net::awaitable<void> broadcast_state(SessionContext& ctx) {
       you.id = s->member();
       if (auto m = st->members.find(you.id); m != st->members.end()) {
         you.last_vote = m->second.last_vote;
-        you.weight = m->second.weight;
+        you.weight = protocol::you_weight(m->second.weight);
       }
       you.leader = st->shared.leader == you.id;
-      s->send_state(std::make_shared<const std::string>(encoder.encode(you)), ping);
+      s->send_state(message, you, ping);
     }
   }
 }

@@ -24,6 +24,10 @@ try {
   await page.waitForFunction(() => document.getElementById('crowd').textContent === '3',
                              null, { timeout: 5000 });
   check(true, 'the crowd size counts the worker and the two bots');
+  // The worker's own part comes in its own message ("you"), apart from the shared state.
+  await page.waitForFunction(() => /^pilot #\d+ · weight \d+\.\d\d/.test(
+    document.getElementById('you-detail').textContent), null, { timeout: 5000 });
+  check(true, `the page shows who the worker is (${await page.textContent('#you-detail')})`);
   await page.keyboard.press('ArrowUp');
   await page.waitForFunction(() => document.getElementById('my-vote').textContent.includes('✓'),
                              null, { timeout: 5000 });

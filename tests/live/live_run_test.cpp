@@ -107,3 +107,34 @@ TEST_CASE("after the run ends, leases end quietly and votes are refused", "[live
   a.release();  // no crash, no effect
   CHECK(run.stats().humans_connected == 1);
 }
+
+TEST_CASE("vote to frame: a vote is measured at the first frame of a step that counted it",
+          "[live][video]") {
+  LiveRun run(Config{}, figure_of_eight(), nullptr);
+  LiveRun::Lease a = run.join("W1");
+  REQUIRE(eventually([&] { return run.pose().step > 10; }));  // the loop is stepping
+  const std::uint64_t before = run.pose().step;
+  REQUIRE(run.vote(a.member(), agg::Action::forward) == VoteResult::accepted);
+  // The loop counts the vote at its next step (<= 1 ms).
+  REQUIRE(eventually([&] { return run.pose().step > before + 1; }));
+  // A frame of a pose from before the vote shows nothing of it.
+  run.frame_encoded(before, std::chrono::steady_clock::now());
+  CHECK(run.stats().frame_samples == 0);
+  std::this_thread::sleep_for(20ms);
+  run.frame_encoded(run.pose().step, std::chrono::steady_clock::now());
+  const LiveRun::Stats s = run.stats();
+  CHECK(s.frame_samples == 1);
+  CHECK(s.frame_p50_ms >= 20);  // it waited at least the 20 ms before that frame
+  CHECK(s.frame_p50_ms < 2000);
+  CHECK(s.frame_p99_ms >= s.frame_p50_ms);
+  // Once measured, never again.
+  run.frame_encoded(run.pose().step, std::chrono::steady_clock::now());
+  CHECK(run.stats().frame_samples == 1);
+  // A vote nobody saw (no frame drawn for its step) gives no sample.
+  const std::uint64_t now = run.pose().step;
+  REQUIRE(run.vote(a.member(), agg::Action::left) == VoteResult::accepted);
+  REQUIRE(eventually([&] { return run.pose().step > now + 1; }));
+  run.frame_skipped(run.pose().step);
+  run.frame_encoded(run.pose().step, std::chrono::steady_clock::now());
+  CHECK(run.stats().frame_samples == 1);
+}

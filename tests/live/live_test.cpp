@@ -87,7 +87,9 @@ TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajec
     first = c.until("state");
   REQUIRE(first.is_object());
   CHECK(first["crowd"] == 1);
-  CHECK(first["you"]["id"] == welcome["id"]);
+  REQUIRE(c.you.is_object());  // sent before the first state
+  CHECK(c.you["id"] == welcome["id"]);
+  CHECK(c.you["last_vote"].is_null());
   // Let it take off, then vote forward every 0.25 s for 4 s.
   std::this_thread::sleep_for(2500ms);
   const auto before = c.until("state");
@@ -100,7 +102,7 @@ TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajec
   }
   const auto after = c.until("state");
   CHECK(acks == sent);
-  CHECK(after["you"]["last_vote"] == "forward");
+  CHECK(c.you["last_vote"] == "forward");  // the worker's own part changed: sent again
   const double yaw = before["pose"]["yaw"];
   const double dx = after["pose"]["x"].get<double>() - before["pose"]["x"].get<double>();
   const double dy = after["pose"]["y"].get<double>() - before["pose"]["y"].get<double>();
@@ -256,6 +258,57 @@ TEST_CASE("the MJPEG stream parses into decodable 640x480 JPEGs", "[video]") {
     CHECK(im.width == 640);
     CHECK(im.height == 480);
   }
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE(
+    "nobody watching: nothing is drawn; a viewer wakes the camera, and votes are timed "
+    "to the frame that shows them",
+    "[video]") {
+  const fs::path dir = fresh_dir("idle");
+  ServerProcess server(dir / "run.db", {"--bots", "optimal:2", "--aggregator", "mob"});
+  const auto video = [&] {
+    return nlohmann::json::parse(body_of(get(server.port(), "/api/health")))["video"];
+  };
+  nlohmann::json v;
+  for (int i = 0; i < 50 && !(v.is_object() && v["idle"] == true); ++i) {
+    std::this_thread::sleep_for(100ms);
+    v = video();
+  }
+  REQUIRE(v["idle"] == true);
+  const auto idle_frames = v["frames"].get<std::uint64_t>();
+  std::this_thread::sleep_for(1000ms);  // bots fly; 30 frames would be drawn if anyone watched
+  CHECK(video()["frames"].get<std::uint64_t>() == idle_frames);
+  // A worker votes while nobody watches: no sample.
+  Client c(server.port(), "/ws?workerId=IDLE");
+  REQUIRE(c.until("welcome").is_object());
+  c.vote("left");
+  REQUIRE(c.until("vote_ack").is_object());
+  std::this_thread::sleep_for(200ms);
+  CHECK(video()["vote_to_frame_ms"]["samples"] == 0);
+
+  // A viewer reads frames, and votes cast meanwhile are measured.
+  std::thread voter([&] {
+    for (int i = 0; i < 10; ++i) {
+      std::this_thread::sleep_for(150ms);
+      c.vote(i % 2 == 0 ? "forward" : "right");
+    }
+  });
+  const auto frames = read_mjpeg(server.port(), 60);
+  voter.join();
+  CHECK(frames.size() == 60);
+  v = video();
+  CHECK(v["frames"].get<std::uint64_t>() >= idle_frames + 60);
+  const auto samples = v["vote_to_frame_ms"]["samples"].get<std::uint64_t>();
+  CHECK(samples >= 8);  // every vote cast while the viewer read (a last one may be unseen yet)
+  CHECK(samples <= 10);
+  const double p50 = v["vote_to_frame_ms"]["p50"], p99 = v["vote_to_frame_ms"]["p99"];
+  CHECK(p50 > 0);  // a frame takes time to draw and encode: never 0
+  CHECK(p99 >= p50);
+  CHECK(p99 < 1000);
+  // The viewer left: idle again.
+  for (int i = 0; i < 50 && video()["idle"] != true; ++i) std::this_thread::sleep_for(100ms);
+  CHECK(video()["idle"] == true);
   CHECK(server.stop(SIGTERM) == 0);
 }
 

@@ -1,5 +1,5 @@
 // A worker's outbound side: replies are never evicted by state, and only the
-// newest state is ever sent.
+// newest "you" and the newest state are ever sent.
 #include <catch2/catch.hpp>
 
 #include "server/live/outbound.hpp"
@@ -38,4 +38,22 @@ TEST_CASE("replies are bounded: past the limit the newest is refused", "[live][w
   while (auto m = out.next()) sent.push_back(text_of(*m));
   CHECK(sent == std::vector<std::string>{"a", "b", "c", "s"});
   CHECK(out.reply("e"));  // room again
+}
+
+TEST_CASE("the newest 'you' goes out after the replies and before the state", "[live][ws]") {
+  Outbound out(16);
+  out.state(std::make_shared<const std::string>("state 1"));
+  out.you("you 1");
+  CHECK(out.reply("ack"));
+  out.you("you 2");  // changed again before the writer woke: only the newest
+  out.state(std::make_shared<const std::string>("state 2"));
+  CHECK_FALSE(out.empty());
+  std::vector<std::string> sent;
+  while (auto m = out.next()) sent.push_back(text_of(*m));
+  CHECK(sent == std::vector<std::string>{"ack", "you 2", "state 2"});
+  CHECK(out.empty());
+  out.you("you 3");  // alone
+  CHECK_FALSE(out.empty());
+  REQUIRE(out.next().has_value());
+  CHECK(out.empty());
 }

@@ -104,7 +104,7 @@ TEST_CASE("server messages encode as the README documents them", "[protocol]") {
   CHECK(json::parse(encode(Pong{})) == json{{"type", "pong"}});
 }
 
-TEST_CASE("a state encodes once and differs per worker only in 'you'", "[protocol]") {
+TEST_CASE("the state is one message for all; 'you' is a message of its own", "[protocol]") {
   State s;
   s.t_s = 12.34567;
   s.position_m = {1.5, -2.0, 1.3};
@@ -119,37 +119,44 @@ TEST_CASE("a state encodes once and differs per worker only in 'you'", "[protoco
   s.distance_m = 1.23456;
   s.walls = 0;
   s.collisions = 1;
-  StateEncoder enc(s);
+  const json js = json::parse(encode(s));
+  CHECK(js["type"] == "state");
+  CHECK(js["t"] == 12.346);
+  CHECK(js["pose"] == json{{"x", 1.5}, {"y", -2.0}, {"z", 1.3}, {"yaw", 0.25}});
+  CHECK(js["executing"] == json{{"linear", 1}, {"angular", -1}});
+  CHECK(js["crowd"] == 3);
+  CHECK(js["tallies"] == json{{"forward", 2}, {"backward", 0}, {"left", 1}, {"right", 0}});
+  CHECK(js["leader"] == 4);
+  CHECK(js["progress"]["next_ring"] == 5);
+  CHECK(js["progress"]["distance_m"] == 1.23);
+  CHECK_FALSE(js.contains("you"));  // nothing personal: the same bytes go to every worker
+
   You a;
   a.id = 4;
   a.last_vote = agg::Action::forward;
   a.weight = 0.512345;
   a.leader = true;
-  const json ja = json::parse(enc.encode(a));
+  CHECK(json::parse(encode(a)) == json{{"type", "you"},
+                                       {"id", 4},
+                                       {"last_vote", "forward"},
+                                       {"weight", 0.5123},
+                                       {"leader", true}});
   You b;
   b.id = 9;
-  const json jb = json::parse(enc.encode(b));
-  const json none = json::parse(enc.encode(std::nullopt));
-
-  CHECK(ja["type"] == "state");
-  CHECK(ja["t"] == 12.346);
-  CHECK(ja["pose"] == json{{"x", 1.5}, {"y", -2.0}, {"z", 1.3}, {"yaw", 0.25}});
-  CHECK(ja["executing"] == json{{"linear", 1}, {"angular", -1}});
-  CHECK(ja["tallies"] == json{{"forward", 2}, {"backward", 0}, {"left", 1}, {"right", 0}});
-  CHECK(ja["leader"] == 4);
-  CHECK(ja["progress"]["next_ring"] == 5);
-  CHECK(ja["progress"]["distance_m"] == 1.23);
-  CHECK(ja["you"] ==
-        json{{"id", 4}, {"last_vote", "forward"}, {"weight", 0.5123}, {"leader", true}});
-  CHECK(jb["you"] == json{{"id", 9}, {"last_vote", nullptr}, {"weight", 0.0}, {"leader", false}});
-  CHECK(none["you"].is_null());
-  json ja_rest = ja, jb_rest = jb;
-  ja_rest.erase("you");
-  jb_rest.erase("you");
-  CHECK(ja_rest == jb_rest);
+  CHECK(
+      json::parse(encode(b)) ==
+      json{{"type", "you"}, {"id", 9}, {"last_vote", nullptr}, {"weight", 0.0}, {"leader", false}});
+  // A change is what the weight shows at four decimals.
+  CHECK(you_weight(0.512345) == 0.5123);
+  You c = a;
+  c.weight = you_weight(0.51234);
+  a.weight = you_weight(a.weight);
+  CHECK(a == c);
+  c.weight = you_weight(0.5125);
+  CHECK_FALSE(a == c);
 
   State empty;  // nothing executing, no leader, no rings
-  const json je = json::parse(StateEncoder(empty).encode(std::nullopt));
+  const json je = json::parse(encode(empty));
   CHECK(je["executing"].is_null());
   CHECK(je["leader"].is_null());
   CHECK_FALSE(je["progress"].contains("next_ring"));

@@ -106,7 +106,8 @@ TEST_CASE("a study's life: preview, lobby, call, two runs, done, and the submit 
   CHECK(flying["run"]["of"] == 2);
   const nlohmann::json state = w.until("state");
   REQUIRE(state.is_object());
-  const auto member = state["you"]["id"].get<int>();
+  REQUIRE(w.you.is_object());  // the worker's own part, sent before its first state
+  const auto member = w.you["id"].get<int>();
   w.vote("forward");
   CHECK(w.until("vote_ack").is_object());
 
@@ -237,8 +238,9 @@ TEST_CASE(
     for (int i = 0; i < 200 && st.is_object() && st["t"].get<double>() < now_t - 0.05; ++i)
       st = w.until("state");
     REQUIRE(st.is_object());
-    member = st["you"]["id"].get<int>();
-    weight = st["you"]["weight"].get<double>();
+    REQUIRE(w.you.is_object());  // the newest of the worker's own part
+    member = w.you["id"].get<int>();
+    weight = w.you["weight"].get<double>();
     CHECK(weight > 0.8);
   }  // the socket closes
   // Someone who knows the workerId and assignmentId but not the token.
@@ -254,18 +256,23 @@ TEST_CASE(
   REQUIRE(flying.is_object());
   back.vote("forward");  // connected to the aggregator again: its weight is shown
   nlohmann::json state = back.until("state");
-  for (int i = 0; i < 20 && state.is_object() && state["you"]["weight"].get<double>() == 0; ++i)
+  for (int i = 0; i < 20 && state.is_object() &&
+                  (!back.you.is_object() || back.you["weight"].get<double>() == 0);
+       ++i)
     state = back.until("state");
   REQUIRE(state.is_object());
-  CHECK(state["you"]["id"].get<int>() == member);
+  REQUIRE(back.you.is_object());
+  CHECK(back.you["id"].get<int>() == member);
   // The same weight (one election at most since: a fresh member would show 0.75 at most).
-  CHECK(state["you"]["weight"].get<double>() == Approx(weight).margin(0.1));
+  CHECK(back.you["weight"].get<double>() == Approx(weight).margin(0.1));
 
   // A second tab with the token takes over; the first is told and closed.
   Client tab(server.port(), target("W1", "A1", token));
   REQUIRE(until_phase(tab, "flying").is_object());
   CHECK(back.until("error")["code"] == "taken_over");
-  CHECK(tab.until("state")["you"]["id"].get<int>() == member);
+  REQUIRE(tab.until("state").is_object());
+  REQUIRE(tab.you.is_object());
+  CHECK(tab.you["id"].get<int>() == member);
   server.stop(SIGTERM);
 }
 

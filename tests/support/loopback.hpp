@@ -35,6 +35,8 @@ struct Client {
   net::io_context ioc;
   websocket::stream<beast::tcp_stream> ws{ioc};
   beast::flat_buffer buffer;
+  nlohmann::json
+      you;  // the newest "you" message read (the worker's own part), as the page keeps it
 
   Client(unsigned short port, const std::string& target) {
     beast::get_lowest_layer(ws).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
@@ -58,7 +60,9 @@ struct Client {
           end - std::chrono::steady_clock::now()));
       if (m.empty()) return nullptr;
       auto j = nlohmann::json::parse(m, nullptr, false);
-      if (!j.is_discarded() && j.value("type", "") == type) return j;
+      if (j.is_discarded() || !j.is_object()) continue;
+      if (j.value("type", "") == "you") you = j;
+      if (j.value("type", "") == type) return j;
     }
     return nullptr;
   }
