@@ -208,3 +208,13 @@ add_executable(fuzz_regressions_test fuzz/regressions_test.cpp)
 target_link_libraries(fuzz_regressions_test PRIVATE crowddrone::cli crowddrone::study catch_main
   crowddrone_warnings)
 catch_discover_tests(fuzz_regressions_test TEST_PREFIX "fuzz/")
+
+# The shipped reverse proxy (deploy/nginx.conf, deploy/crowddrone-locations.conf)
+# in front of a real server: nginx from scripts/setup, run as the calling user
+# from a temporary prefix, and the worker page in chromium through it.
+find_program(NGINX nginx PATHS /usr/sbin REQUIRED)
+add_test(NAME deploy/nginx-proxy
+  COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/deploy/nginx_proxy.mjs)
+set_tests_properties(deploy/nginx-proxy PROPERTIES
+  ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;NGINX_BIN=${NGINX};CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
+  TIMEOUT 120 RUN_SERIAL TRUE)

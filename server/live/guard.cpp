@@ -76,6 +76,13 @@ std::string client_address(const std::string& peer_address, std::string_view for
   return peer;
 }
 
+bool page_over_tls(const std::string& peer, std::string_view forwarded_proto, bool tls,
+                   const std::vector<std::string>& trusted_proxies) {
+  if (tls) return true;
+  if (!trusted(normal_address(peer).value_or(peer), trusted_proxies)) return false;
+  return lower(trim(forwarded_proto.substr(0, forwarded_proto.find(',')))) == "https";
+}
+
 bool origin_allowed(std::string_view origin, std::string_view host, bool tls,
                     const std::vector<std::string>& allowed) {
   if (origin.empty()) return true;

@@ -43,6 +43,13 @@ std::optional<std::string> normal_address(std::string_view text);
 /// IPv6 address's /64 ("2001:db8:1:2::/64"); anything else as it is.
 std::string address_group(const std::string& address);
 
+/// Whether the client's page came over HTTPS: `tls` (this connection is
+/// TLS), or, when `peer` is one of `trusted_proxies`, the first scheme of its
+/// X-Forwarded-Proto (`forwarded_proto`) is https. What anyone else sends
+/// there is ignored.
+bool page_over_tls(const std::string& peer, std::string_view forwarded_proto, bool tls,
+                   const std::vector<std::string>& trusted_proxies);
+
 /// Whether a WebSocket upgrade whose page sent `origin` may proceed. No
 /// Origin (not a browser: a browser always sends one) may. With `allowed`
 /// empty the page must come from the request's own `host` (scheme http, or

@@ -155,8 +155,10 @@ net::awaitable<void> serve_http(SessionContext& ctx, Stream stream, AddressBook:
     if (worker || admin || viewer) {
       const std::string client = client_address(peer, forwarded_for(req), cfg.trusted_proxies);
       const std::string_view origin = req[http::field::origin];
-      if ((worker || admin) &&
-          !origin_allowed(origin, req[http::field::host], is_tls<Stream>, cfg.allowed_origins)) {
+      if ((worker || admin) && !origin_allowed(origin, req[http::field::host],
+                                               page_over_tls(peer, req["X-Forwarded-Proto"],
+                                                             is_tls<Stream>, cfg.trusted_proxies),
+                                               cfg.allowed_origins)) {
         log_refusal(origins_refused, 100,
                     "origin: refused a WebSocket from " + client + " opened by a page of " +
                         std::string(origin));

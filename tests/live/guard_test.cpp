@@ -54,6 +54,24 @@ TEST_CASE("address_group: an IPv4 address, or an IPv6 address's /64", "[guard]")
   CHECK_FALSE(book.new_member("2001:db8:5::3"));
 }
 
+TEST_CASE("page_over_tls: TLS here, or https forwarded by a trusted proxy only", "[guard]") {
+  const std::vector<std::string> proxies{"127.0.0.1"};
+  CHECK(page_over_tls("203.0.113.9", "", true, {}));
+  CHECK_FALSE(page_over_tls("203.0.113.9", "", false, proxies));
+  CHECK(page_over_tls("127.0.0.1", "https", false, proxies));
+  CHECK(page_over_tls("::ffff:127.0.0.1", " HTTPS ", false, proxies));
+  CHECK(page_over_tls("127.0.0.1", "https, http", false, proxies));  // the first hop's scheme
+  CHECK_FALSE(page_over_tls("127.0.0.1", "http", false, proxies));
+  CHECK_FALSE(page_over_tls("127.0.0.1", "", false, proxies));
+  CHECK_FALSE(page_over_tls("203.0.113.9", "https", false, proxies));  // not our proxy: ignored
+  CHECK_FALSE(page_over_tls("127.0.0.1", "https", false, {}));
+  // Behind nginx with TLS: the default origin check takes the page's https origin.
+  CHECK(origin_allowed("https://study.example.org", "study.example.org",
+                       page_over_tls("127.0.0.1", "https", false, proxies), {}));
+  CHECK_FALSE(origin_allowed("https://study.example.org", "study.example.org",
+                             page_over_tls("203.0.113.9", "https", false, proxies), {}));
+}
+
 TEST_CASE("origin_allowed: the page's own host by default, or the configured list", "[guard]") {
   CHECK(origin_allowed("", "x", false, {}));  // not a browser
   CHECK(origin_allowed("http://127.0.0.1:8080", "127.0.0.1:8080", false, {}));
