@@ -254,6 +254,10 @@ struct Listener::Impl {
         co_await pause.async_wait(net::redirect_error(use_awaitable, ec));
         continue;
       }
+      // Small messages (a vote_ack after a state) go out at once: with Nagle's
+      // algorithm one waits for the client's delayed ACK of the other (up to
+      // 40 ms on Linux).
+      socket.set_option(tcp::no_delay(true), ec);
       const auto ex = socket.get_executor();
       std::string peer = peer_of(socket);
       AddressBook::Taken taken;

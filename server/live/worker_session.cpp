@@ -497,6 +497,7 @@ template net::awaitable<void> serve_worker(SessionContext&, TlsStream, Request, 
                                            std::string);
 
 net::awaitable<void> broadcast_state(SessionContext& ctx) {
+  constexpr std::size_t slice_size = 500;
   net::steady_timer timer(co_await net::this_coro::executor);
   const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(1.0 / ctx.config.server.state_hz));
@@ -516,21 +517,31 @@ net::awaitable<void> broadcast_state(SessionContext& ctx) {
     ++tick;
     // One serialization per tick, the same immutable buffer for every worker.
     const auto message = std::make_shared<const std::string>(protocol::encode(st->shared));
-    for (std::size_t i = 0; i < live.size(); ++i) {
-      const auto& s = live[i];
-      const bool ping = (i + tick) % ping_ticks == 0;
-      if (!s->wants_state()) {
-        if (ping) s->request_ping();
-        continue;
+    // Handed out in slices spread over the first half of the period: a vote
+    // read meanwhile (and its ack) waits behind one slice's writes, not
+    // behind a state for every worker.
+    const std::size_t slices = (live.size() + slice_size - 1) / slice_size;
+    for (std::size_t j = 0; j < slices; ++j) {
+      if (j > 0) {
+        timer.expires_after(period / static_cast<int>(2 * slices));
+        co_await timer.async_wait(use_awaitable);
       }
-      protocol::You you;
-      you.id = s->member();
-      if (auto m = st->members.find(you.id); m != st->members.end()) {
-        you.last_vote = m->second.last_vote;
-        you.weight = protocol::you_weight(m->second.weight);
+      for (std::size_t i = j * slice_size; i < std::min(live.size(), (j + 1) * slice_size); ++i) {
+        const auto& s = live[i];
+        const bool ping = (i + tick) % ping_ticks == 0;
+        if (!s->wants_state()) {
+          if (ping) s->request_ping();
+          continue;
+        }
+        protocol::You you;
+        you.id = s->member();
+        if (auto m = st->members.find(you.id); m != st->members.end()) {
+          you.last_vote = m->second.last_vote;
+          you.weight = protocol::you_weight(m->second.weight);
+        }
+        you.leader = st->shared.leader == you.id;
+        s->send_state(message, you, ping);
       }
-      you.leader = st->shared.leader == you.id;
-      s->send_state(message, you, ping);
     }
   }
 }
