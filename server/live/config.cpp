@@ -186,6 +186,8 @@ const std::vector<Key>& keys() {
        }},
       {"server.state_hz",
        [](Config& c, const json& v) { c.server.state_hz = as_number(v, 0.1, 100); }},
+      {"server.realtime_loop",
+       [](Config& c, const json& v) { c.server.realtime_loop = as_bool(v); }},
       {"server.log_level",
        [](Config& c, const json& v) {
          const std::string level = as_string(v);

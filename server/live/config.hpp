@@ -34,6 +34,10 @@ struct Config {
     int max_request_body_bytes = 8192;
     int max_ws_frame_bytes = 4096;  ///< a larger frame closes with 1009
     double state_hz = 10;
+    /// The control loop asks for real-time priority (SCHED_FIFO 1) where the
+    /// process may have it (CAP_SYS_NICE, or RLIMIT_RTPRIO >= 1), so that a
+    /// busy core delays no step; otherwise it runs at normal priority.
+    bool realtime_loop = true;
     std::string log_level = "info";  ///< trace, debug, info, warn, error, critical, off
     /// HTTPS and WSS: a PEM certificate chain and its key (both, or neither:
     /// plain HTTP). Read again on SIGHUP.

@@ -1,5 +1,8 @@
 #include "server/live/live_run.hpp"
 
+#include <pthread.h>
+#include <sched.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -329,6 +332,23 @@ void LiveRun::watch_store() {
 }
 
 void LiveRun::loop() {
+  ::pthread_setname_np(::pthread_self(), "crowddrone-loop");  // in top -H and perf
+  // Real-time priority where permitted: a step is never queued behind the
+  // sockets' and the camera's threads on a busy core. A loop that cannot
+  // keep up gives it back (a real-time thread that never sleeps would starve
+  // the rest of its core).
+  bool realtime = false;
+  if (config_.server.realtime_loop) {
+    sched_param p{};
+    p.sched_priority = 1;
+    realtime = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &p) == 0;
+    if (realtime)
+      log().info("control loop: real-time priority (SCHED_FIFO 1)");
+    else
+      log().info(
+          "control loop: normal priority (SCHED_FIFO is not permitted: CAP_SYS_NICE or "
+          "RLIMIT_RTPRIO >= 1 would give it)");
+  }
   const sim::ArenaConfig& a = config_.run.arena;
   const auto publish_every =
       std::max<std::int64_t>(1, std::llround(1.0 / (config_.server.state_hz * a.dt_s)));
@@ -346,6 +366,13 @@ void LiveRun::loop() {
       std::this_thread::sleep_until(due);
     else
       late = now - due > std::chrono::milliseconds(1);
+    if (realtime && now - due > std::chrono::milliseconds(20)) {
+      sched_param p{};
+      ::pthread_setschedparam(::pthread_self(), SCHED_OTHER, &p);
+      realtime = false;
+      log().warn("control loop: {:.0f} ms behind the clock; back to normal priority",
+                 std::chrono::duration<double, std::milli>(now - due).count());
+    }
     {
       std::lock_guard lock(inputs_mutex_);
       batch.swap(inputs_);

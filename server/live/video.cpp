@@ -1,5 +1,7 @@
 #include "server/live/video.hpp"
 
+#include <pthread.h>
+
 #include <algorithm>
 #include <chrono>
 
@@ -81,6 +83,7 @@ std::string VideoPipeline::error() const {
 }
 
 void VideoPipeline::loop() {
+  ::pthread_setname_np(::pthread_self(), "crowddrone-draw");  // in top -H and perf
   using Clock = std::chrono::steady_clock;
   std::unique_ptr<sim::Renderer> renderer;
   try {

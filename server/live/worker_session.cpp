@@ -497,7 +497,7 @@ template net::awaitable<void> serve_worker(SessionContext&, TlsStream, Request, 
                                            std::string);
 
 net::awaitable<void> broadcast_state(SessionContext& ctx) {
-  constexpr std::size_t slice_size = 500;
+  constexpr std::size_t slice_size = 200;
   net::steady_timer timer(co_await net::this_coro::executor);
   const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(1.0 / ctx.config.server.state_hz));

@@ -2,6 +2,8 @@
 // and its chunked commits, and what happens when the file goes away.
 #include "server/store/store.hpp"
 
+#include <pthread.h>
+
 #include <openssl/rand.h>
 #include <sqlite3.h>
 #include <sys/stat.h>
@@ -687,6 +689,7 @@ Store::Chunk Store::commit(const rows::Row* first, std::size_t count) {
 }
 
 void Store::writer_loop() {
+  ::pthread_setname_np(::pthread_self(), "crowddrone-log");  // in top -H and perf
   using namespace std::chrono_literals;
   std::vector<rows::Row> batch;  // taken from the queue, oldest first
   std::size_t done = 0;          // batch[0, done) is committed
