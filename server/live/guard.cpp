@@ -80,7 +80,11 @@ bool page_over_tls(const std::string& peer, std::string_view forwarded_proto, bo
                    const std::vector<std::string>& trusted_proxies) {
   if (tls) return true;
   if (!trusted(normal_address(peer).value_or(peer), trusted_proxies)) return false;
-  return lower(trim(forwarded_proto.substr(0, forwarded_proto.find(',')))) == "https";
+  // The right-most entry: the one our proxy wrote (as for X-Forwarded-For).
+  const std::size_t comma = forwarded_proto.rfind(',');
+  return lower(trim(comma == std::string_view::npos ? forwarded_proto
+                                                    : forwarded_proto.substr(comma + 1))) ==
+         "https";
 }
 
 bool origin_allowed(std::string_view origin, std::string_view host, bool tls,

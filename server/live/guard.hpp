@@ -44,9 +44,9 @@ std::optional<std::string> normal_address(std::string_view text);
 std::string address_group(const std::string& address);
 
 /// Whether the client's page came over HTTPS: `tls` (this connection is
-/// TLS), or, when `peer` is one of `trusted_proxies`, the first scheme of its
-/// X-Forwarded-Proto (`forwarded_proto`) is https. What anyone else sends
-/// there is ignored.
+/// TLS), or, when `peer` is one of `trusted_proxies`, the last scheme of its
+/// X-Forwarded-Proto (`forwarded_proto`, the one that proxy wrote) is https.
+/// What anyone else sends there is ignored.
 bool page_over_tls(const std::string& peer, std::string_view forwarded_proto, bool tls,
                    const std::vector<std::string>& trusted_proxies);
 

@@ -234,15 +234,16 @@ std::shared_ptr<const LiveState> LiveRun::state() const {
   return state_;
 }
 
-void LiveRun::frame_encoded(std::uint64_t step, Clock::time_point at) {
+void LiveRun::frame_encoded(std::uint64_t step, Clock::time_point at) { seen(step, at); }
+
+void LiveRun::frame_skipped(std::uint64_t step) { seen(step, std::nullopt); }
+
+void LiveRun::seen(std::uint64_t step, std::optional<Clock::time_point> at) {
   std::lock_guard lock(pose_mutex_);
   for (; !unseen_.empty() && unseen_.front().step <= step; unseen_.pop_front())
-    to_frame_.add(std::chrono::duration<double, std::micro>(at - unseen_.front().arrived).count());
-}
-
-void LiveRun::frame_skipped(std::uint64_t step) {
-  std::lock_guard lock(pose_mutex_);
-  while (!unseen_.empty() && unseen_.front().step <= step) unseen_.pop_front();
+    if (at)
+      to_frame_.add(
+          std::chrono::duration<double, std::micro>(*at - unseen_.front().arrived).count());
 }
 
 LivePose LiveRun::pose() const {
@@ -331,6 +332,19 @@ void LiveRun::watch_store() {
   watched_ = now;
 }
 
+namespace {
+
+// The control loop gives its real-time priority back; returns false (the
+// loop's new `realtime`).
+bool normal_priority(double amount, const char* what) {
+  sched_param p{};
+  ::pthread_setschedparam(::pthread_self(), SCHED_OTHER, &p);
+  log().warn("control loop: {:.0f} {}; back to normal priority", amount, what);
+  return false;
+}
+
+}  // namespace
+
 void LiveRun::loop() {
   ::pthread_setname_np(::pthread_self(), "crowddrone-loop");  // in top -H and perf
   // Real-time priority where permitted: a step is never queued behind the
@@ -358,6 +372,8 @@ void LiveRun::loop() {
   const auto start = Clock::now();
   const auto dt = std::chrono::duration<double>(a.dt_s);
   const auto watch_every = std::max<std::int64_t>(1, std::llround(1.0 / a.dt_s));  // 1 s
+  Clock::duration busy{};  // the loop's work (not its sleep) since `window`
+  auto window = Clock::now();
   for (std::int64_t k = 0; !stop_.load(std::memory_order_relaxed); ++k) {
     const auto due = start + std::chrono::duration_cast<Clock::duration>(k * dt);
     const auto now = Clock::now();
@@ -366,13 +382,10 @@ void LiveRun::loop() {
       std::this_thread::sleep_until(due);
     else
       late = now - due > std::chrono::milliseconds(1);
-    if (realtime && now - due > std::chrono::milliseconds(20)) {
-      sched_param p{};
-      ::pthread_setschedparam(::pthread_self(), SCHED_OTHER, &p);
-      realtime = false;
-      log().warn("control loop: {:.0f} ms behind the clock; back to normal priority",
-                 std::chrono::duration<double, std::milli>(now - due).count());
-    }
+    if (realtime && now - due > std::chrono::milliseconds(20))
+      realtime = normal_priority(std::chrono::duration<double, std::milli>(now - due).count(),
+                                 "ms behind the clock");
+    const auto work_start = Clock::now();
     {
       std::lock_guard lock(inputs_mutex_);
       batch.swap(inputs_);
@@ -423,6 +436,17 @@ void LiveRun::loop() {
     batch.clear();
     if (k % publish_every == 0) publish();
     if (k % watch_every == 0) watch_store();
+    // Busy more than half of a second (steps that keep up, but only just)
+    // is too much for a real-time thread: the rest of its core would starve.
+    busy += Clock::now() - work_start;
+    if (k % watch_every == 0) {
+      const double share =
+          std::chrono::duration<double>(busy).count() /
+          std::max(1e-9, std::chrono::duration<double>(Clock::now() - window).count());
+      if (realtime && share > 0.5) realtime = normal_priority(100 * share, "% of the time busy");
+      busy = {};
+      window = Clock::now();
+    }
   }
   end_flight("stopped");
   publish();

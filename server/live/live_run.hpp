@@ -222,6 +222,8 @@ class LiveRun {
   void loop();
   void publish();
   void watch_store();  // logs the store's problems once a second (control loop)
+  // Votes counted up to `step` are shown (a frame encoded `at`) or never will be.
+  void seen(std::uint64_t step, std::optional<Clock::time_point> at);
 
   std::unordered_map<agg::MemberId, agg::Action> last_votes_;  // control loop only
   StoreStats watched_;                                         // control loop only

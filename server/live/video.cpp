@@ -52,6 +52,11 @@ void FrameHub::publish(const Frame& frame) {
   for (const auto& s : live) s->offer(frame);
 }
 
+void FrameHub::forget_latest() {
+  std::lock_guard lock(mutex_);
+  latest_.reset();
+}
+
 Frame FrameHub::latest() const {
   std::lock_guard lock(mutex_);
   return latest_;
@@ -103,7 +108,7 @@ void VideoPipeline::loop() {
     if (hub_.viewers() == 0) {
       // Nobody watches: draw nothing, and the votes of the steps passed
       // meanwhile are never seen (no vote-to-frame sample).
-      idle_.store(true);
+      if (!idle_.exchange(true)) hub_.forget_latest();
       run_.frame_skipped(run_.pose().step);
       if (!hub_.wait_for_viewer(std::chrono::milliseconds(200))) continue;
       run_.frame_skipped(run_.pose().step);

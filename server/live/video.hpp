@@ -41,6 +41,9 @@ class FrameHub {
   /// called or `timeout` passes; whether a viewer is live.
   bool wait_for_viewer(std::chrono::milliseconds timeout);
   void wake();
+  /// Nobody watches: the last frame is dropped, so that the next viewer is
+  /// not shown an old one (viewer.cpp sends latest() first).
+  void forget_latest();
   /// Offers the frame to every live viewer (after releasing the lock).
   void publish(const Frame& frame);
   Frame latest() const;

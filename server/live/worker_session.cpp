@@ -92,7 +92,8 @@ class WorkerSession final : public WorkerHandle,
     w.connected_s = std::chrono::duration<double>(Clock::now() - opened_).count();
     return w;
   }
-  bool wants_state() const override { return wants_state_.load(std::memory_order_relaxed); }
+  // Acquire: the member id stored before wants_state_ is seen with it.
+  bool wants_state() const override { return wants_state_.load(std::memory_order_acquire); }
 
   void send_state(std::shared_ptr<const std::string> msg, const protocol::You& you,
                   bool ping) override {

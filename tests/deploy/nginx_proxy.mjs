@@ -33,6 +33,7 @@ import { artifacts, check, finish, launch, startServerFor, stopServer, tempDir }
 const nginxBin = process.env.NGINX_BIN || '/usr/sbin/nginx';
 const root = resolve(dirname(fileURLToPath(import.meta.url)), '..', '..');
 const shippedLocations = join(root, 'deploy', 'crowddrone-locations.conf');
+const shippedTls = join(root, 'deploy', 'crowddrone-tls.conf');
 const shippedSite = join(root, 'deploy', 'nginx.conf');
 
 // Every process started here is killed on every way out.
@@ -102,6 +103,7 @@ async function checkShippedSite() {
   const dir = tempDir('crowddrone-nginx-site-');
   mkdirSync(join(dir, 'snippets'));
   copyFileSync(shippedLocations, join(dir, 'snippets', 'crowddrone-locations.conf'));
+  copyFileSync(shippedTls, join(dir, 'snippets', 'crowddrone-tls.conf'));
   const cert = join(dir, 'cert.pem'), key = join(dir, 'key.pem');
   const made = spawnSync('openssl', ['req', '-x509', '-newkey', 'rsa:2048', '-nodes', '-days', '1',
     '-subj', '/CN=drone1.study.example.org', '-keyout', key, '-out', cert], { encoding: 'utf8' });
@@ -121,6 +123,9 @@ async function checkShippedSite() {
 error_log ${dir}/error.log;
 events {}
 http {
+  # What Debian's /etc/nginx/nginx.conf sets at http level, where the site lands.
+  ssl_protocols TLSv1 TLSv1.1 TLSv1.2 TLSv1.3;
+  ssl_prefer_server_ciphers on;
   access_log off;
   client_body_temp_path ${dir}/body;
   proxy_temp_path ${dir}/proxy;
@@ -190,7 +195,9 @@ const sleep = (ms) => new Promise((done) => setTimeout(done, ms));
 // upstream side when it notices a client gone, the server the viewer's place
 // at its next frame.
 async function viewersGone(port) {
-  for (let i = 0; i < 50 && (await health(port)).limits.viewer.open > 0; i++) await sleep(100);
+  let open = 0;
+  for (let i = 0; i < 50 && (open = (await health(port)).limits.viewer.open) > 0; i++) await sleep(100);
+  expect(open === 0, `the earlier viewers are gone before the next check (${open} open)`);
 }
 
 const boundary = Buffer.from('--frame\r\n');

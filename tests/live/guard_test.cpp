@@ -60,7 +60,8 @@ TEST_CASE("page_over_tls: TLS here, or https forwarded by a trusted proxy only",
   CHECK_FALSE(page_over_tls("203.0.113.9", "", false, proxies));
   CHECK(page_over_tls("127.0.0.1", "https", false, proxies));
   CHECK(page_over_tls("::ffff:127.0.0.1", " HTTPS ", false, proxies));
-  CHECK(page_over_tls("127.0.0.1", "https, http", false, proxies));  // the first hop's scheme
+  CHECK(page_over_tls("127.0.0.1", "http, https", false, proxies));        // what our proxy wrote
+  CHECK_FALSE(page_over_tls("127.0.0.1", "https, http", false, proxies));  // a client's own first
   CHECK_FALSE(page_over_tls("127.0.0.1", "http", false, proxies));
   CHECK_FALSE(page_over_tls("127.0.0.1", "", false, proxies));
   CHECK_FALSE(page_over_tls("203.0.113.9", "https", false, proxies));  // not our proxy: ignored

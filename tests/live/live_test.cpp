@@ -87,7 +87,8 @@ TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajec
     first = c.until("state");
   REQUIRE(first.is_object());
   CHECK(first["crowd"] == 1);
-  REQUIRE(c.you.is_object());  // sent before the first state
+  REQUIRE(c.you.is_object());
+  CHECK_FALSE(c.state_before_you);  // the worker's own part comes before its first state
   CHECK(c.you["id"] == welcome["id"]);
   CHECK(c.you["last_vote"].is_null());
   // Let it take off, then vote forward every 0.25 s for 4 s.
@@ -227,25 +228,34 @@ TEST_CASE("slow requests time out, and past the connection limit clients get 503
   CHECK(partial.empty());  // closed without an answer
   CHECK(waited > 0.8);
   CHECK(waited < 3.0);
+  CHECK(server.stop(SIGTERM) == 0);
 
+  // Four idle clients fill the server; their header timeout (10 s here) lasts
+  // past the wait below, however loaded the machine.
+  ServerProcess full(dir / "full.db",
+                     {"--set", "server.header_timeout_s=10,server.max_connections=4"});
   net::io_context ioc;
   std::vector<std::unique_ptr<tcp::socket>> idle;
   for (int i = 0; i < 4; ++i) {
     idle.push_back(std::make_unique<tcp::socket>(ioc));
-    idle.back()->connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()));
+    idle.back()->connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), full.port()));
   }
   // The four are accepted and counted on the server's threads: wait for it
   // (up to 2 s on a loaded machine), rather than for a fixed time.
   std::string refused;
   for (int i = 0; i < 20 && status_of(refused) != 503; ++i) {
     std::this_thread::sleep_for(100ms);
-    refused = get(server.port(), "/");
+    refused = get(full.port(), "/");
   }
   CHECK(status_of(refused) == 503);
   idle.clear();
-  std::this_thread::sleep_for(300ms);
-  CHECK(status_of(get(server.port(), "/")) == 200);  // capacity is back
-  CHECK(server.stop(SIGTERM) == 0);
+  std::string back;
+  for (int i = 0; i < 20 && status_of(back) != 200; ++i) {
+    std::this_thread::sleep_for(100ms);
+    back = get(full.port(), "/");
+  }
+  CHECK(status_of(back) == 200);  // capacity is back
+  CHECK(full.stop(SIGTERM) == 0);
 }
 
 TEST_CASE("the MJPEG stream parses into decodable 640x480 JPEGs", "[video]") {
@@ -303,9 +313,9 @@ TEST_CASE(
   CHECK(samples >= 8);  // every vote cast while the viewer read (a last one may be unseen yet)
   CHECK(samples <= 10);
   const double p50 = v["vote_to_frame_ms"]["p50"], p99 = v["vote_to_frame_ms"]["p99"];
-  CHECK(p50 > 0);  // a frame takes time to draw and encode: never 0
+  CHECK(p50 > 0);
   CHECK(p99 >= p50);
-  CHECK(p99 < 1000);
+  CHECK(p99 < 400);  // the histogram's overflow bin (0.5 s and more) reads 500
   // The viewer left: idle again.
   for (int i = 0; i < 50 && video()["idle"] != true; ++i) std::this_thread::sleep_for(100ms);
   CHECK(video()["idle"] == true);

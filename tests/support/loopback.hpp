@@ -35,8 +35,9 @@ struct Client {
   net::io_context ioc;
   websocket::stream<beast::tcp_stream> ws{ioc};
   beast::flat_buffer buffer;
-  nlohmann::json
-      you;  // the newest "you" message read (the worker's own part), as the page keeps it
+  // The newest "you" message read (the worker's own part), as the page keeps it.
+  nlohmann::json you;
+  bool state_before_you = false;  // a state was read before any "you"
 
   Client(unsigned short port, const std::string& target) {
     beast::get_lowest_layer(ws).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
@@ -62,6 +63,7 @@ struct Client {
       auto j = nlohmann::json::parse(m, nullptr, false);
       if (j.is_discarded() || !j.is_object()) continue;
       if (j.value("type", "") == "you") you = j;
+      if (j.value("type", "") == "state" && you.is_null()) state_before_you = true;
       if (j.value("type", "") == type) return j;
     }
     return nullptr;
