@@ -115,6 +115,11 @@ target_compile_definitions(mturk_cli_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:
 add_dependencies(mturk_cli_test crowddrone)
 catch_discover_tests(mturk_cli_test TEST_PREFIX "mturk/cli/" PROPERTIES RUN_SERIAL TRUE)
 
+# A test name with a ';' is cut there by catch_discover_tests (a CMake list), and
+# ctest then runs a filter that matches no test case: it "passes" without running.
+add_test(NAME tests/no-semicolon-in-test-names
+  COMMAND sh -c "! grep -rnE 'TEST_CASE\\(\"[^\"]*;' '${CMAKE_CURRENT_SOURCE_DIR}' --include=*.cpp")
+
 # The layer check itself must be able to fail: a file that crosses a room is refused.
 add_test(NAME layers/cross-include-is-refused
   COMMAND ${CMAKE_COMMAND} "-DFILES=${CMAKE_CURRENT_SOURCE_DIR}/layers/crosses.cpp"

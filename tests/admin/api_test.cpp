@@ -188,7 +188,7 @@ TEST_CASE("the gate: constant-time token, failures per address, a bounded table"
   CHECK(six.check("s3cret-token", "2001:db8:1:3::1", 1) == AdminAuth::ok);  // another /64
 }
 
-TEST_CASE("every admin route needs the token; wrong ones are limited per address", "[admin]") {
+TEST_CASE("every admin route needs the token, and wrong ones are limited per address", "[admin]") {
   Server s("auth");
   const std::vector<std::pair<std::string, std::string>> routes = {
       {"GET", "/api/admin/overview"},    {"GET", "/api/admin/runs"},
@@ -258,7 +258,7 @@ TEST_CASE("every admin route needs the token; wrong ones are limited per address
   CHECK(s.call("POST", "/admin?token=" + token, "").status == 405);
 }
 
-TEST_CASE("demo controls: hold, switch, end, start, kick, ban; each logged", "[admin]") {
+TEST_CASE("demo controls: hold, switch, end, start, kick, ban, each logged", "[admin]") {
   Server s("demo");
   const std::int64_t first = s.run->run_id();
   REQUIRE(first > 0);
@@ -437,7 +437,8 @@ TEST_CASE("a workerId that is not UTF-8 cannot stop the live view", "[admin]") {
   CHECK(s.kicked.empty());
 }
 
-TEST_CASE("nobody watching: nothing read or sent; the first hello catches up, once", "[admin]") {
+TEST_CASE("nobody watching: nothing read or sent, and the first hello catches up, once",
+          "[admin]") {
   Server s("idle");
   s.dashboards = 0;
   for (int i = 0; i < 6; ++i) {

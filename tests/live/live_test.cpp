@@ -272,7 +272,7 @@ TEST_CASE("the MJPEG stream parses into decodable 640x480 JPEGs", "[video]") {
 }
 
 TEST_CASE(
-    "nobody watching: nothing is drawn; a viewer wakes the camera, and votes are timed "
+    "nobody watching, nothing is drawn: a viewer wakes the camera, and votes are timed "
     "to the frame that shows them",
     "[video]") {
   const fs::path dir = fresh_dir("idle");

@@ -104,7 +104,7 @@ TEST_CASE("server messages encode as the README documents them", "[protocol]") {
   CHECK(json::parse(encode(Pong{})) == json{{"type", "pong"}});
 }
 
-TEST_CASE("the state is one message for all; 'you' is a message of its own", "[protocol]") {
+TEST_CASE("the state is one message for all, and 'you' is a message of its own", "[protocol]") {
   State s;
   s.t_s = 12.34567;
   s.position_m = {1.5, -2.0, 1.3};

@@ -98,7 +98,7 @@ std::string payment_state(const fs::path& db, const std::string& assignment,
 
 }  // namespace
 
-TEST_CASE("hits create posts the study's page; hits pay pays everyone once, even after a crash",
+TEST_CASE("hits create posts the study's page, and hits pay pays everyone once, even after a crash",
           "[mturk][cli]") {
   use_fake_credentials();
   fake_mturk::FakeMturk fake;
