@@ -2,6 +2,7 @@
 add_library(crowddrone_aggregators
   action.cpp
   borda.cpp
+  kemeny.cpp
   latest_votes.cpp
   leader.cpp
   majority.cpp

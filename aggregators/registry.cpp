@@ -3,6 +3,7 @@
 #include <stdexcept>
 
 #include "aggregators/borda.hpp"
+#include "aggregators/kemeny.hpp"
 #include "aggregators/leader.hpp"
 #include "aggregators/majority.hpp"
 #include "aggregators/mob.hpp"
@@ -10,8 +11,8 @@
 namespace crowddrone::agg {
 
 namespace {
-constexpr std::array<std::string_view, 5> names = {"mob", "leader", "majority", "borda",
-                                                   "weighted-borda"};
+constexpr std::array<std::string_view, 6> names = {"mob",   "leader",         "majority",
+                                                   "borda", "weighted-borda", "kemeny"};
 }
 
 std::span<const std::string_view> aggregator_names() { return names; }
@@ -41,6 +42,7 @@ std::unique_ptr<Aggregator> make_aggregator(std::string_view name, const Params&
   if (name == "majority") return std::make_unique<RealTimeMajority>(params);
   if (name == "borda") return std::make_unique<RealTimeBorda>(params, false);
   if (name == "weighted-borda") return std::make_unique<RealTimeBorda>(params, true);
+  if (name == "kemeny") return std::make_unique<RealTimeKemeny>(params);
   std::string list;
   for (std::string_view n : names) list += (list.empty() ? "" : ", ") + std::string(n);
   throw std::invalid_argument("unknown aggregator '" + std::string(name) + "' (valid: " + list +

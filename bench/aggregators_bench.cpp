@@ -136,6 +136,7 @@ BENCHMARK_CAPTURE(BM_aggregator, leader, "leader")->Apply(crowds);
 BENCHMARK_CAPTURE(BM_aggregator, majority, "majority")->Apply(crowds);
 BENCHMARK_CAPTURE(BM_aggregator, borda, "borda")->Apply(crowds);
 BENCHMARK_CAPTURE(BM_aggregator, weighted_borda, "weighted-borda")->Apply(crowds);
+BENCHMARK_CAPTURE(BM_aggregator, kemeny, "kemeny")->Apply(crowds);
 BENCHMARK_CAPTURE(BM_naive, majority_rescan, false)->Apply(naive_crowds);
 BENCHMARK_CAPTURE(BM_naive, borda_rescan, true)->Apply(naive_crowds);
 

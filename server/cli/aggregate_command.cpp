@@ -22,7 +22,7 @@ namespace crowddrone::server {
 namespace {
 
 constexpr OptionSpec aggregate_options[] = {
-    {"aggregator", "NAME", "mob, leader, majority, borda or weighted-borda (required)"},
+    {"aggregator", "NAME", "mob, leader, majority, borda, weighted-borda or kemeny (required)"},
     {"window", "S", "election window d in seconds (default 2)"},
     {"alpha", "A", "weight decay, in [0, 1] (default 0.94)"},
     {"w0", "W", "initial weight of a member (default 0.5)"},

@@ -27,7 +27,7 @@ std::vector<std::string> split(const std::string& s) {
 
 constexpr OptionSpec evaluate_options[] = {
     {"scenarios", "LIST", "names or files (default: every scenario in config/scenarios)"},
-    {"aggregators", "LIST", "default mob,leader,majority,borda,weighted-borda"},
+    {"aggregators", "LIST", "default mob,leader,majority,borda,weighted-borda,kemeny"},
     {"repeats", "N",
      "runs per scenario and aggregator, same seeds across aggregators (default 10)"},
     {"crowd", "SPEC", "simulated crowd (default human:8)"},

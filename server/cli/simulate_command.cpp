@@ -18,7 +18,7 @@ namespace {
 
 constexpr OptionSpec simulate_options[] = {
     {"scenario", "S", "figure-of-eight, dynamic-blocked-path, or a scenario file (required)"},
-    {"aggregator", "A", "mob, leader, majority, borda or weighted-borda (default borda)"},
+    {"aggregator", "A", "mob, leader, majority, borda, weighted-borda or kemeny (default borda)"},
     {"crowd", "SPEC", "simulated members, e.g. optimal:5,malicious:1 (default optimal:5)"},
     {"duration", "T", "run time: 300, 300s, 5m or 1h (default 5m); the DBP goal ends a run early"},
     {"seed", "N", "random seed of the physics, the wall sections and the crowd (default 1)"},

@@ -18,7 +18,8 @@ namespace crowddrone::server {
 
 struct EvalSpec {
   std::vector<std::string> scenarios;  ///< names or files; empty: every config/scenarios/*.json
-  std::vector<std::string> aggregators = {"mob", "leader", "majority", "borda", "weighted-borda"};
+  std::vector<std::string> aggregators = {"mob",   "leader",         "majority",
+                                          "borda", "weighted-borda", "kemeny"};
   int repeats = 10;
   std::string crowd = "human:8";
   double duration_s = 300;

@@ -276,8 +276,8 @@ TEST_CASE("demo controls: hold, switch, end, start, kick, ban, each logged", "[a
   CHECK(second == first + 1);
   CHECK(s.until([&] { return s.run->state()->run == second; }));
   CHECK(s.run->state()->aggregator == "mob");
-  CHECK(s.post("aggregator", {{"name", "kemeny"}}, 400)["error"].get<std::string>().find("borda") !=
-        std::string::npos);
+  CHECK(s.post("aggregator", {{"name", "copeland"}}, 400)["error"].get<std::string>().find(
+            "borda") != std::string::npos);
   CHECK(s.count("SELECT COUNT(*) FROM runs WHERE id = " + std::to_string(first) +
                 " AND outcome = 'switched'") == 1);
 

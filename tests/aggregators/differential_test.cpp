@@ -72,12 +72,12 @@ std::string missing_references(std::span<const std::string_view> names) {
 }
 
 TEST_CASE("every registered aggregator has a naive reference", "[aggregators]") {
-  REQUIRE(agg::aggregator_names().size() >= 5);
+  REQUIRE(agg::aggregator_names().size() >= 6);
   const std::string missing = missing_references(agg::aggregator_names());
   if (!missing.empty()) FAIL(missing);
   // The check itself can fail: a name without a reference is reported.
-  const std::string_view with_new[] = {"mob", "kemeny"};
-  CHECK_THAT(missing_references(with_new), Catch::Contains("aggregator(s) kemeny"));
+  const std::string_view with_new[] = {"mob", "copeland"};
+  CHECK_THAT(missing_references(with_new), Catch::Contains("aggregator(s) copeland"));
 }
 
 TEST_CASE("every aggregator matches its naive reference on 10,000 random streams",

@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 
 #include "aggregators/borda.hpp"
+#include "aggregators/kemeny.hpp"
 #include "aggregators/majority.hpp"
 
 using namespace crowddrone::agg;
@@ -235,9 +236,62 @@ TEST_CASE("Leader: a leader who disconnects loses control at once", "[aggregator
 
 TEST_CASE("make_aggregator: names and parameters", "[aggregators]") {
   for (std::string_view n : aggregator_names()) CHECK(make_aggregator(n)->name() == n);
-  CHECK_THROWS_WITH(make_aggregator("kemeny"),
-                    Catch::Contains("mob, leader, majority, borda, weighted-borda"));
+  CHECK_THROWS_WITH(make_aggregator("copeland"),
+                    Catch::Contains("mob, leader, majority, borda, weighted-borda, kemeny"));
   CHECK_THROWS_WITH(make_aggregator("mob", Params{0.0, 0.94, 0.5}), Catch::Contains("window"));
   CHECK_THROWS_WITH(make_aggregator("mob", Params{2.0, 1.5, 0.5}), Catch::Contains("alpha"));
   CHECK_THROWS_WITH(make_aggregator("mob", Params{2.0, 0.9, -1}), Catch::Contains("w0"));
+}
+
+TEST_CASE("Kemeny: the original code's rank tables and tie rules", "[aggregators][kemeny]") {
+  // A single forward vote: linear <0, .9, 2> is itself a strict ranking
+  // (distance 0) -> forward. Angular <2, 1.9, 2>: (1,0,2) and (2,0,1) are at
+  // distance 0, both put none first -> no turn.
+  CHECK(kemeny_winner({1, 0, 0, 0}) == Decision{1, 0});
+  CHECK(kemeny_winner({0, 1, 0, 0}) == Decision{-1, 0});
+  CHECK(kemeny_winner({0, 0, 1, 0}) == Decision{0, 1});
+  CHECK(kemeny_winner({0, 0, 0, 1}) == Decision{0, -1});
+  // Nobody voting: no motion (the original publishes no component).
+  CHECK(kemeny_winner({0, 0, 0, 0}) == Decision{0, 0});
+  // 1 forward + 1 left, linear: (0,1,2) costs 0 + 1 = 1 and (1,0,2) costs
+  // 1 + 0 = 1; both have a largest single distance of 1; the largest rank of
+  // the top candidate is 2 for forward (the left voter's 2) and 1.9 for none
+  // -> none. The same holds for the angular component: the drone hovers,
+  // where Borda would move and turn at once.
+  CHECK(kemeny_winner({1, 0, 1, 0}) == Decision{0, 0});
+  // 2 forward + 1 left: linear (0,1,2) costs 1, (1,0,2) costs 2 -> forward;
+  // angular (1,0,2) costs 1 + 0, (0,1,2) costs 0 + 2 -> none.
+  CHECK(kemeny_winner({2, 0, 1, 0}) == Decision{1, 0});
+  // 1 forward + 1 backward: every permutation costs 3 in all (its inversions
+  // plus 3 minus them); the largest single distance is 2 for (0,2,1), (1,0,2),
+  // (1,2,0) and (2,0,1); of their top candidates, none has the lowest largest
+  // rank (0.9 against 2) -> none. Angular: both rank none first.
+  CHECK(kemeny_winner({1, 1, 0, 0}) == Decision{0, 0});
+  // n forward + m backward costs n * inversions + m * (3 - inversions): the
+  // majority's own ranking wins.
+  CHECK(kemeny_component(2, 1, 0) == 1);
+  CHECK(kemeny_component(1, 2, 0) == -1);
+  // 3 forward, 1 backward, 5 turning: (1,0,2) costs 3 + 2 + 0 = 5 against
+  // (0,1,2)'s 0 + 3 + 5 = 8 -> none: members who turn hold the motion back.
+  CHECK(kemeny_component(3, 1, 5) == 0);
+  CHECK(kemeny_component(3, 0, 1) == 1);  // (0,1,2): 0 + 1 against (1,0,2): 3 + 0
+}
+
+TEST_CASE("Kemeny decides at every vote, over each member's latest vote in the window",
+          "[aggregators][kemeny]") {
+  RealTimeKemeny k({.window_s = 2.0});
+  // Member 0 forward twice (one latest vote), member 1 left: 1 forward + 1 left -> hover.
+  Collect c = run(k, {{0.1, 0, F}, {0.2, 0, F}, {0.3, 1, L}});
+  REQUIRE(c.out.size() == 3);
+  CHECK(c.out[0].d == Decision{1, 0});
+  CHECK(c.out[2].d == Decision{0, 0});
+  // At 2.25 member 0's vote (0.2) has left the window: only member 1's left at
+  // 0.3 and member 2's left count -> turn left.
+  k.vote(2.25, 2, L, c);
+  CHECK(c.last() == Decision{0, 1});
+  CHECK(k.snapshot().counts == std::array<int, 4>{0, 0, 2, 0});
+  // A member who leaves stops counting.
+  k.leave(2.26, 1, c);
+  k.vote(2.27, 3, R, c);  // 1 left + 1 right: none first in the angular ranking
+  CHECK(c.last() == Decision{0, 0});
 }

@@ -1,5 +1,6 @@
 #include "tests/aggregators/reference.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -36,6 +37,52 @@ int component(const double score[3]) {
   return 0;
 }
 
+// The original code's rank tables for Real-Time Kemeny (lower is preferred),
+// over (fwd, none, back) and (left, none, right).
+std::array<double, 3> kemeny_linear(Action a) {
+  if (a == Action::forward) return {0, 0.9, 2};
+  if (a == Action::backward) return {2, 0.9, 0};
+  return {2, 1.9, 2};  // a turn: no linear motion
+}
+std::array<double, 3> kemeny_angular(Action a) {
+  if (a == Action::left) return {0, 0.9, 2};
+  if (a == Action::right) return {2, 0.9, 0};
+  return {2, 1.9, 2};
+}
+
+// Kemeny-Young over every member's ranking, by brute force over the 3! strict
+// rankings: least summed Kendall tau, then least largest single distance, then
+// least largest rank of the top candidate, then the first in lexicographic order.
+int kemeny(const std::vector<std::array<double, 3>>& ranks) {
+  if (ranks.empty()) return 0;
+  std::array<int, 3> perm = {0, 1, 2};
+  std::optional<std::array<double, 3>> best;  // {sum, largest tau, largest rank of top}
+  int best_top = 1;
+  do {
+    double sum = 0, largest = 0, cost = 0;
+    int top = 0;
+    while (perm[top] != 0) ++top;
+    for (const auto& r : ranks) {
+      int tau = 0;
+      for (int i = 0; i < 3; ++i)
+        for (int j = i + 1; j < 3; ++j) {
+          const bool perm_i_first = perm[i] < perm[j], perm_j_first = perm[j] < perm[i];
+          const bool r_i_first = r[i] < r[j], r_j_first = r[j] < r[i];
+          if ((perm_i_first && r_j_first) || (perm_j_first && r_i_first)) ++tau;
+        }
+      sum += tau;
+      largest = std::max(largest, double(tau));
+      cost = std::max(cost, r[top]);
+    }
+    const std::array<double, 3> key = {sum, largest, cost};
+    if (!best || key < *best) {  // lexicographic comparison; equal keeps the earlier
+      best = key;
+      best_top = top;
+    }
+  } while (std::next_permutation(perm.begin(), perm.end()));
+  return best_top == 0 ? 1 : (best_top == 2 ? -1 : 0);
+}
+
 }  // namespace
 
 std::optional<Reference::Kind> Reference::kind_of(std::string_view name) {
@@ -44,6 +91,7 @@ std::optional<Reference::Kind> Reference::kind_of(std::string_view name) {
   if (name == "majority") return Kind::majority;
   if (name == "borda") return Kind::borda;
   if (name == "weighted-borda") return Kind::weighted_borda;
+  if (name == "kemeny") return Kind::kemeny;
   return std::nullopt;
 }
 
@@ -218,6 +266,17 @@ Decision Reference::borda_decision(double t_s) const {
   return {component(linear), component(angular)};  // Eq. 10 per component
 }
 
+Decision Reference::kemeny_decision(double t_s) const {
+  std::vector<std::array<double, 3>> linear, angular;
+  std::vector<std::optional<Action>> latest = latest_votes_in_window(t_s);
+  for (MemberId u : voters_in_order()) {
+    if (!latest[u]) continue;
+    linear.push_back(kemeny_linear(*latest[u]));
+    angular.push_back(kemeny_angular(*latest[u]));
+  }
+  return {kemeny(linear), kemeny(angular)};
+}
+
 void Reference::vote(double t_s, MemberId m, Action a, std::vector<TimedDecision>& out) {
   advance(t_s, out);
   history_.push_back({t_s, m, a, false});
@@ -231,6 +290,7 @@ void Reference::vote(double t_s, MemberId m, Action a, std::vector<TimedDecision
     case Kind::majority: out.push_back({t_s, majority_decision(t_s, a)}); break;
     case Kind::borda:
     case Kind::weighted_borda: out.push_back({t_s, borda_decision(t_s)}); break;
+    case Kind::kemeny: out.push_back({t_s, kemeny_decision(t_s)}); break;
   }
 }
 

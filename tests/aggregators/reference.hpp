@@ -28,7 +28,7 @@ struct TimedDecision {
 
 class Reference {
  public:
-  /// name: mob, leader, majority, borda or weighted-borda (those of has_reference).
+  /// name: mob, leader, majority, borda, weighted-borda or kemeny (those of has_reference).
   /// Throws std::invalid_argument for another name.
   Reference(std::string_view name, agg::Params p);
 
@@ -50,7 +50,7 @@ class Reference {
     Action a;
     bool leave;
   };
-  enum class Kind { mob, leader, majority, borda, weighted_borda };
+  enum class Kind { mob, leader, majority, borda, weighted_borda, kemeny };
   static std::optional<Kind> kind_of(std::string_view name);
 
   void boundary(double T_s, std::vector<TimedDecision>& out);
@@ -58,6 +58,7 @@ class Reference {
   void leader_boundary(double T_s, std::vector<TimedDecision>& out);
   Decision majority_decision(double t_s, Action counted) const;
   Decision borda_decision(double t_s) const;
+  Decision kemeny_decision(double t_s) const;
 
   // Rescans of the history.
   // Rescans of the whole history, one pass each; results indexed by member.

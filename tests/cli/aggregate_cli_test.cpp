@@ -70,9 +70,9 @@ TEST_CASE("aggregate: a leave stops a member's votes from counting", "[cli]") {
 }
 
 TEST_CASE("aggregate: usage errors exit 2 and say what is valid", "[cli]") {
-  BinaryResult unknown = run_binary("aggregate --aggregator kemeny", "");
+  BinaryResult unknown = run_binary("aggregate --aggregator copeland", "");
   CHECK(unknown.status == 2);
-  CHECK_THAT(unknown.err, Catch::Contains("mob, leader, majority, borda, weighted-borda"));
+  CHECK_THAT(unknown.err, Catch::Contains("mob, leader, majority, borda, weighted-borda, kemeny"));
   BinaryResult missing = run_binary("aggregate", "");
   CHECK(missing.status == 2);
   CHECK_THAT(missing.err, Catch::Contains("--aggregator' is required"));

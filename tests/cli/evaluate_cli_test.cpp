@@ -30,7 +30,7 @@ TEST_CASE("evaluate: bad options are clear usage errors", "[cli][eval]") {
   bad("--sweep evil=0.1", "expected malicious=");
   bad("--sweep malicious=0.1,2", "bad fraction '2'");
   bad("--flooder", "--flooder needs --sweep");
-  bad("--aggregators mob,kemeny", "unknown aggregator 'kemeny'");
+  bad("--aggregators mob,copeland", "unknown aggregator 'copeland'");
   bad("--crowd pilots:3", "unknown crowd member kind");
   bad("--duration forever", "bad duration");
   CHECK(run_binary("evaluate --repeats 1").status == 2);  // --out is required
@@ -41,7 +41,7 @@ TEST_CASE("evaluate writes its report, and report and replay read any log, a liv
           "[cli][eval]") {
   const fs::path dir = fresh("e2e");
   const auto e = run_binary(
-      "evaluate --scenarios figure-of-eight --aggregators mob,majority "
+      "evaluate --scenarios figure-of-eight --aggregators mob,kemeny "
       "--repeats 2 --crowd human:3 --duration 20s --out " +
       (dir / "out").string());
   REQUIRE(e.status == 0);
@@ -51,7 +51,7 @@ TEST_CASE("evaluate writes its report, and report and replay read any log, a liv
 
   const auto rep = run_binary("report --db " + (dir / "out" / "evaluation.db").string() + " --all");
   CHECK(rep.status == 0);
-  CHECK_THAT(rep.out, Catch::Contains("## figure-of-eight") && Catch::Contains("| majority |"));
+  CHECK_THAT(rep.out, Catch::Contains("## figure-of-eight") && Catch::Contains("| kemeny |"));
   const auto one = run_binary("report --db " + (dir / "out" / "evaluation.db").string() +
                               " --run 2 --out " + (dir / "one").string());
   CHECK(one.status == 0);
@@ -67,11 +67,11 @@ TEST_CASE("evaluate writes its report, and report and replay read any log, a liv
   const auto j = nlohmann::json::parse(rp.out);
   // Two worker processes number the runs in the order they start them.
   const std::string original = j["original"]["aggregator"];
-  CHECK((original == "mob" || original == "majority"));
+  CHECK((original == "mob" || original == "kemeny"));
   CHECK(j["replay"]["aggregator"] == "borda");
   CHECK(j["replay"]["metrics"]["votes"] == j["original"]["metrics"]["votes"]);
   CHECK(run_binary("replay --db " + (dir / "out" / "evaluation.db").string() +
-                   " --run 1 --aggregator kemeny")
+                   " --run 1 --aggregator copeland")
             .status == 2);
 
   // A live log: a server with bots for two seconds, then report and replay it.

@@ -66,7 +66,7 @@ TEST_CASE("simulate: bad options and files are clear errors", "[cli]") {
   bad("--scenario figure-of-eight --crowd pilots:3", "unknown crowd member kind 'pilots'");
   bad("--scenario figure-of-eight --duration soon", "bad duration 'soon'");
   bad("--scenario figure-of-eight --duration -5m", "bad duration");
-  bad("--scenario figure-of-eight --aggregator kemeny", "valid: mob, leader");
+  bad("--scenario figure-of-eight --aggregator copeland", "valid: mob, leader");
   bad("--scenario figure-of-eight --seed 1.5", "--seed");
   bad("--crowd optimal:1", "'--scenario' is required");
   bad("--scenario nowhere", "nowhere.json: cannot open the scenario file", 1);

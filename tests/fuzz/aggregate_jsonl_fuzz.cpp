@@ -1,7 +1,7 @@
 // The `aggregate` command's JSON Lines reader (server/cli/vote_lines.hpp):
 // read_vote_lines over the input, into a real aggregator. The first byte
 // picks the aggregator ('0' mob, '1' leader, '2' majority, '3' borda, '4'
-// weighted-borda; any byte, modulo 5) and the rest is the stream.
+// weighted-borda, '5' kemeny; any byte, modulo 6) and the rest is the stream.
 //
 // Checked: nothing throws and every input is read in well under the
 // harness's timeout (libFuzzer's -timeout); every line is counted, and bad

@@ -79,8 +79,8 @@ TEST_CASE("bad configuration values are errors naming the key", "[config]") {
   CHECK_THAT(error_of(R"({"server": {"port": "eighty"}})"),
              Catch::Contains("server.port: expected a whole number"));
   CHECK_THAT(error_of(R"({"server": {"prot": 80}})"), Catch::Contains("unknown key 'server.prot'"));
-  CHECK_THAT(error_of(R"({"run": {"aggregator": "kemeny"}})"),
-             Catch::Contains("run.aggregator: unknown aggregator 'kemeny' (valid: mob"));
+  CHECK_THAT(error_of(R"({"run": {"aggregator": "copeland"}})"),
+             Catch::Contains("run.aggregator: unknown aggregator 'copeland' (valid: mob"));
   CHECK_THAT(error_of(R"({"run": {"bots": "optimal:x"}})"), Catch::Contains("run.bots: bad count"));
   CHECK_THAT(error_of(R"({"video": {"jpeg_quality": 0}})"), Catch::Contains("video.jpeg_quality"));
   CHECK_THAT(error_of("{oops"), Catch::Contains("not valid JSON"));

@@ -32,7 +32,7 @@ TEST_CASE("five optimal members under Borda pass 20 rings in 5 minutes within 1 
 
 TEST_CASE("optimal members reach the DBP goal under every aggregator", "[sim][flight]") {
   const Scenario s = find_scenario("dynamic-blocked-path", config);
-  for (const char* a : {"mob", "leader", "majority", "borda", "weighted-borda"}) {
+  for (const char* a : {"mob", "leader", "majority", "borda", "weighted-borda", "kemeny"}) {
     SimulationSpec spec;
     spec.aggregator = a;
     spec.crowd = parse_crowd("optimal:5");
@@ -50,7 +50,7 @@ TEST_CASE("optimal members reach the DBP goal under every aggregator", "[sim][fl
 TEST_CASE("every aggregator and crowd mix runs both scenarios deterministically", "[sim][flight]") {
   for (const char* scenario : {"figure-of-eight", "dynamic-blocked-path"}) {
     const Scenario s = find_scenario(scenario, config);
-    for (const char* a : {"mob", "leader", "majority", "borda", "weighted-borda"}) {
+    for (const char* a : {"mob", "leader", "majority", "borda", "weighted-borda", "kemeny"}) {
       for (const char* mix : {"optimal:3,random:1,malicious:1,idle:1", "random:4", "idle:3"}) {
         SimulationSpec spec;
         spec.aggregator = a;
