@@ -5,7 +5,7 @@
 // one JSON line; the server-side figures (vote-to-decision latency, CPU, RSS)
 // and the targets come from scripts/load-bench.
 //   load_bench --port P --workers 2000 --viewers 300 --duration 30 [--threads 2]
-//              [--admins 2 --admin-token T]
+//              [--admins 2 --admin-token T] [--host 127.0.0.1]
 //
 // Per vote (steady_clock, taken just before the write), two delays:
 //   ack_ms            vote -> its vote_ack (acks come in order on one socket: a
@@ -411,7 +411,7 @@ double cpu_seconds() {
 int main(int argc, char** argv) {
   int port = 8080, workers = 100, viewers = 10, threads = 1, admins = 0;
   double duration = 20;
-  std::string admin_token;
+  std::string admin_token, host = "127.0.0.1";
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string k = argv[i];
     if (k == "--port")
@@ -428,6 +428,8 @@ int main(int argc, char** argv) {
       admins = std::atoi(argv[i + 1]);
     else if (k == "--admin-token")
       admin_token = argv[i + 1];
+    else if (k == "--host")
+      host = argv[i + 1];
     else {
       std::fprintf(stderr, "unknown option %s\n", argv[i]);
       return 2;
@@ -440,7 +442,13 @@ int main(int argc, char** argv) {
   const auto wall0 = Clock::now();
   const double cpu0 = cpu_seconds();
   net::io_context ioc(threads);
-  const tcp::endpoint ep(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port));
+  boost::system::error_code bad_host;
+  const net::ip::address address = net::ip::make_address(host, bad_host);
+  if (bad_host) {
+    std::fprintf(stderr, "--host: not an IP address: %s\n", host.c_str());
+    return 2;
+  }
+  const tcp::endpoint ep(address, static_cast<unsigned short>(port));
   Totals t;
   std::vector<WorkerStats> ws(static_cast<std::size_t>(workers));
   std::vector<ViewerStats> vs(static_cast<std::size_t>(viewers));
