@@ -3,6 +3,7 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 add_library(crowddrone_lab
   charts.cpp charts.hpp
   evaluation.cpp evaluation.hpp
+  fitting.cpp fitting.hpp
   replay.cpp replay.hpp
   report.cpp report.hpp
   statistics.cpp statistics.hpp)
