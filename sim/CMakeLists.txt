@@ -25,6 +25,7 @@ add_library(crowddrone_sim
   arena.cpp
   bots.cpp
   controller.cpp
+  crowd_model.cpp
   geometry.cpp
   gl_context_osmesa.cpp
   jpeg.cpp
@@ -40,7 +41,6 @@ add_library(crowddrone_sim
 add_library(crowddrone::sim ALIAS crowddrone_sim)
 target_include_directories(crowddrone_sim PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_sim
-  PUBLIC crowddrone::aggregators
-  PRIVATE PkgConfig::ODE PkgConfig::OSMESA ${OpenCV_LIBS} nlohmann_json::nlohmann_json
-          crowddrone_warnings)
+  PUBLIC crowddrone::aggregators nlohmann_json::nlohmann_json  # crowd_model.hpp's JSON
+  PRIVATE PkgConfig::ODE PkgConfig::OSMESA ${OpenCV_LIBS} crowddrone_warnings)
 target_include_directories(crowddrone_sim SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -1,5 +1,6 @@
 #include "sim/bots.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <initializer_list>
@@ -41,18 +42,33 @@ std::string_view to_string(BotKind k) {
   return "?";
 }
 
-std::vector<BotKind> parse_crowd(const std::string& spec) {
+CrowdSpec parse_crowd_spec(const std::string& spec) {
   const std::string valid =
-      " (valid kinds: optimal, random, malicious, idle, human, flooder, sybil; e.g. "
-      "optimal:5,malicious:1)";
-  std::vector<BotKind> out;
+      " (valid kinds: optimal, random, malicious, idle, human, human@MODEL.json, flooder, sybil; "
+      "e.g. optimal:5,malicious:1)";
+  CrowdSpec crowd;
+  std::vector<BotKind>& out = crowd.kinds;
+  bool model_read = false;
   if (spec.empty()) throw std::invalid_argument("empty crowd spec" + valid);
   std::size_t pos = 0;
   while (pos <= spec.size()) {
     const std::size_t comma = std::min(spec.find(',', pos), spec.size());
     const std::string item = spec.substr(pos, comma - pos);
-    const std::size_t colon = item.find(':');
-    const std::string name = item.substr(0, colon);
+    const std::size_t colon = item.rfind(':');
+    std::string name = item.substr(0, colon);
+    if (name.rfind("human@", 0) == 0) {
+      // One model per crowd: a second file must be the same file.
+      const std::string file = name.substr(6);
+      if (file.empty()) throw parse_error({"'human@' needs a model file, e.g. human@model.json:8"});
+      if (model_read && file != crowd.human_file)
+        throw parse_error({"one human model per crowd: '", crowd.human_file, "' and '", file, "'"});
+      if (!model_read) crowd.human = read_human_model(file);
+      crowd.human_file = file;
+      model_read = true;
+      name = "human";
+    } else if (name == "human" && model_read) {
+      throw parse_error({"one human model per crowd: 'human' and 'human@", crowd.human_file, "'"});
+    }
     BotKind kind;
     if (name == "optimal")
       kind = BotKind::optimal;
@@ -81,27 +97,113 @@ std::vector<BotKind> parse_crowd(const std::string& spec) {
     out.insert(out.end(), static_cast<std::size_t>(count), kind);
     pos = comma + 1;
   }
-  return out;
+  return crowd;
 }
+
+std::vector<BotKind> parse_crowd(const std::string& spec) { return parse_crowd_spec(spec).kinds; }
 
 Vec2 pursuit_target(const Observation& o, double lookahead_m) {
   return o.scenario.rules().pursuit_target(o.scenario, o.progress, o.drone.position_m.xy(),
                                            lookahead_m);
 }
 
-Bot::Bot(BotKind kind, std::uint64_t seed) : kind_(kind), rng_(seed) {
+Bot::Bot(BotKind kind, std::uint64_t seed, const HumanModel& human)
+    : kind_(kind), rng_(seed), human_(human) {
   multiplier_ = std::uniform_real_distribution<>(1.0, 3.0)(rng_);
   next_vote_s_ = std::uniform_real_distribution<>(0.2, 2.0)(rng_);
   if (kind_ == BotKind::flooder) next_vote_s_ = 0.1;
   if (kind_ == BotKind::sybil) next_vote_s_ = std::uniform_real_distribution<>(0, 1.0 / 9)(rng_);
   if (kind_ == BotKind::human) {
-    const bool late = std::uniform_real_distribution<>(0, 1)(rng_) < human_.late_join_fraction;
+    if (std::string why = validate(human_); !why.empty())
+      throw std::invalid_argument("human model: " + why);
+    // This member's own pace, reaction and tolerance.
+    pace_ = lognormal_factor(human_.pace_spread);
+    reaction_scale_ = lognormal_factor(human_.reaction_spread);
+    tolerance_rad_ = human_.turn_tolerance_rad * lognormal_factor(human_.tolerance_spread);
+    const bool late = uniform() < human_.late_join_fraction;
     const double join =
         late ? std::uniform_real_distribution<>(0, human_.late_join_max_s)(rng_) : 0;
-    present_ = !late;
-    active_ = !late;
-    phase_end_s_ = late ? join : exponential(human_.active_mean_s);
-    next_vote_s_ = join + exponential(human_.interval_mean_s);
+    if (join > 0) absent_.emplace_back(0.0, join);
+    present_ = join <= 0;
+    planned_phase_end_s_ = join;  // the first spell of voting starts on joining
+  }
+}
+
+// The longest reaction: a member looks at most this long before pressing.
+constexpr double max_reaction_s = 5.0;
+
+double Bot::gap() {
+  const double mean = human_.interval_mean_s * pace_;
+  double g = 0;
+  switch (human_.interval_law) {
+    case IntervalLaw::exponential: g = exponential(mean); break;
+    case IntervalLaw::gamma: {
+      const double k = human_.interval_shape;
+      g = std::gamma_distribution<>(k, mean / k)(rng_);
+      break;
+    }
+    case IntervalLaw::lognormal: {
+      const double sigma = human_.interval_shape;
+      g = std::lognormal_distribution<>(std::log(mean) - sigma * sigma / 2, sigma)(rng_);
+      break;
+    }
+  }
+  return std::max(human_.interval_min_s, g);
+}
+
+// Extends the member's timeline (spells, pauses, planned votes) to `until_s`.
+void Bot::plan_human(double until_s) {
+  for (;;) {
+    if (!planning_active_) {
+      if (planned_phase_end_s_ > until_s) return;
+      const double start = planned_phase_end_s_;  // a spell of voting begins
+      planning_active_ = true;
+      planned_phase_end_s_ = start + exponential(human_.active_mean_s);
+      planned_next_vote_s_ = start + gap();
+    } else if (planned_next_vote_s_ < planned_phase_end_s_) {
+      if (planned_next_vote_s_ > until_s) return;
+      const double reaction = std::min(max_reaction_s, human_.reaction_median_s * reaction_scale_ *
+                                                           lognormal_factor(human_.reaction_sigma));
+      plan_.push_back({planned_next_vote_s_ - reaction, planned_next_vote_s_, std::nullopt});
+      planned_next_vote_s_ += gap();
+    } else {
+      const double len = exponential(human_.pause_mean_s);  // the spell ends: a pause
+      if (len > human_.leave_after_s)
+        absent_.emplace_back(planned_phase_end_s_, planned_phase_end_s_ + len);
+      planning_active_ = false;
+      planned_phase_end_s_ += len;
+    }
+  }
+}
+
+// Decides every planned vote whose moment to look has come, on what is seen now.
+void Bot::decide_human(double t_s, const Observation& o) {
+  std::vector<Planned> repeats;
+  for (Planned& p : plan_) {
+    if (p.action || p.decide_s > t_s) continue;
+    const bool mistake = uniform() < human_.mistake_rate;
+    if (mistake) {
+      p.action = static_cast<agg::Action>(rng_() % 4);
+    } else {
+      const Vec2 at = o.drone.position_m.xy();
+      const Vec2 target = pursuit_target(o);
+      const double error =
+          wrap_angle(std::atan2(target.y - at.y, target.x - at.x) - o.drone.yaw_rad());
+      p.action = std::abs(error) > tolerance_rad_
+                     ? (error > 0 ? agg::Action::left : agg::Action::right)
+                     : agg::Action::forward;
+    }
+    if (human_.sees_drone) {
+      const bool content = o.executing && *o.executing == agg::decision_of(*p.action);
+      if (content && uniform() < human_.content_skip) p.skip = true;
+      if (!content && uniform() < human_.discontent_repeat)
+        repeats.push_back({p.vote_s, p.vote_s + human_.repeat_after_s, p.action});
+    }
+  }
+  for (const Planned& r : repeats) {
+    auto at = std::find_if(plan_.begin(), plan_.end(),
+                           [&](const Planned& p) { return p.vote_s > r.vote_s; });
+    plan_.insert(at, r);
   }
 }
 
@@ -120,34 +222,15 @@ std::optional<agg::Action> Bot::poll(double t_s, const Observation& o) {
 }
 
 std::optional<agg::Action> Bot::poll_human(double t_s, const Observation& o) {
-  // Alternate spells of voting and pauses; a long pause is a departure.
-  while (t_s >= phase_end_s_) {
-    active_ = !active_;
-    const double len = exponential(active_ ? human_.active_mean_s : human_.pause_mean_s);
-    if (active_) {
-      present_ = true;
-      next_vote_s_ = phase_end_s_ + exponential(human_.interval_mean_s);
-    } else {
-      present_ = len < human_.leave_after_s;
-      pending_.clear();
-    }
-    phase_end_s_ += len;
-  }
-  if (!active_) return std::nullopt;
-  // Decisions come at the member's own pace; each is voted after a reaction
-  // delay, so the vote reflects what the member saw then.
-  if (t_s >= next_vote_s_) {
-    const double delay = human_.reaction_median_s *
-                         std::exp(human_.reaction_sigma * std::normal_distribution<>(0, 1)(rng_));
-    const bool mistake = std::uniform_real_distribution<>(0, 1)(rng_) < human_.mistake_rate;
-    pending_.emplace_back(t_s + delay,
-                          mistake ? static_cast<agg::Action>(rng_() % 4) : pursue(o, false));
-    next_vote_s_ = t_s + std::max(0.15, exponential(human_.interval_mean_s));
-  }
-  if (!pending_.empty() && t_s >= pending_.front().first) {
-    const agg::Action a = pending_.front().second;
-    pending_.pop_front();
-    return a;
+  // Votes are planned ahead (the member looks up to max_reaction_s before pressing).
+  plan_human(t_s + max_reaction_s);
+  while (!absent_.empty() && absent_.front().second <= t_s) absent_.pop_front();
+  present_ = absent_.empty() || t_s < absent_.front().first;
+  decide_human(t_s, o);
+  while (!plan_.empty() && plan_.front().vote_s <= t_s) {
+    const Planned p = plan_.front();
+    plan_.pop_front();
+    if (!p.skip) return p.action;
   }
   return std::nullopt;
 }
@@ -169,17 +252,18 @@ agg::Action Bot::pursue(const Observation& o, bool away) {
   return agg::Action::forward;
 }
 
-Crowd::Crowd(const std::vector<BotKind>& kinds, std::uint64_t seed, agg::MemberId first_id)
+Crowd::Crowd(const std::vector<BotKind>& kinds, std::uint64_t seed, agg::MemberId first_id,
+             const HumanModel& human)
     : first_id_(first_id) {
   bots_.reserve(kinds.size());
   for (std::size_t i = 0; i < kinds.size(); ++i)
-    bots_.emplace_back(kinds[i], mix(seed * 1000003 + i));
+    bots_.emplace_back(kinds[i], mix(seed * 1000003 + i), human);
   was_present_.reserve(bots_.size());
   for (const Bot& b : bots_) was_present_.push_back(b.present());
 }
 
 void Crowd::poll(Arena& arena) {
-  const Observation o{arena.scenario(), arena.progress(), arena.drone()};
+  const Observation o{arena.scenario(), arena.progress(), arena.drone(), arena.executing()};
   const double t = arena.time_s();
   for (std::size_t i = 0; i < bots_.size(); ++i) {
     const auto id = first_id_ + static_cast<agg::MemberId>(i);

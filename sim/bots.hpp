@@ -12,11 +12,10 @@
 //    steers away from the path.
 //  - random: one of the four actions, uniformly.
 //  - idle: never votes.
-//  - human: the optimal member's judgement with a human's timing and errors
-//    (a pause longer than leave_after_s is a departure, which Crowd::poll
-//    reports to the arena; the next vote is the return),
-//    so that a crowd reproduces the rates the paper observed (see
-//    HumanModel below and the README for where each number comes from).
+//  - human: the pursuit with a person's timing, tolerance and errors, by a
+//    HumanModel (crowd_model.hpp; its table says where each number comes
+//    from): a pause longer than leave_after_s is a departure, which
+//    Crowd::poll reports to the arena, and the next vote is the return.
 //  - flooder: a malicious member voting at the rate limit (10 votes/s),
 //    the single fast voter the paper says Mob falls to.
 //  - sybil: one of many identities of one attacker, voting backward at
@@ -35,26 +34,26 @@
 #include "aggregators/action.hpp"
 #include "aggregators/aggregator.hpp"
 #include "sim/arena.hpp"
+#include "sim/crowd_model.hpp"
 
 namespace crowddrone::sim {
 
 enum class BotKind { optimal, random, malicious, idle, human, flooder, sybil };
 
-/// The human-like member's parameters (README, "Simulated crowd members").
-struct HumanModel {
-  double reaction_median_s = 0.7;  ///< lognormal delay from seeing to voting
-  double reaction_sigma = 0.4;     ///< of log(delay)
-  double interval_mean_s = 0.87;   ///< exponential gaps between decisions while active (min 0.15 s)
-  double active_mean_s = 12.0;     ///< exponential spells of voting...
-  double pause_mean_s = 8.7;       ///< ...and of not voting: active 58% of the time
-  double leave_after_s = 15.0;     ///< a pause longer than this is a departure (and a return)
-  double late_join_fraction = 0.25;
-  double late_join_max_s = 60.0;  ///< late joiners arrive at U(0, this)
-  double mistake_rate = 0.08;     ///< votes that are a random action
+/// A crowd as written: its members' kinds, and the model its human members
+/// follow (one per crowd).
+struct CrowdSpec {
+  std::vector<BotKind> kinds;
+  HumanModel human;
+  std::string human_file;  ///< where the model came from ("" = the built-in defaults)
 };
 
-/// "optimal:5,malicious:1" -> five optimal members then one malicious.
-/// Throws std::invalid_argument saying what is wrong and what is valid.
+/// "optimal:5,malicious:1" -> five optimal members then one malicious;
+/// "human@model.json:8" -> eight human members following that model file.
+/// Throws std::invalid_argument saying what is wrong and what is valid (and
+/// std::runtime_error for a model file that cannot be read).
+CrowdSpec parse_crowd_spec(const std::string& spec);
+/// The kinds of parse_crowd_spec(spec).
 std::vector<BotKind> parse_crowd(const std::string& spec);
 std::string_view to_string(BotKind k);
 
@@ -63,6 +62,7 @@ struct Observation {
   const Scenario& scenario;
   const Progress& progress;
   const DroneState& drone;
+  std::optional<agg::Decision> executing = std::nullopt;  ///< what the drone does now
 };
 
 /// The point 1.5 m ahead on the optimal path from the drone (pure pursuit), by
@@ -71,7 +71,8 @@ Vec2 pursuit_target(const Observation& o, double lookahead_m = 1.5);
 
 class Bot {
  public:
-  Bot(BotKind kind, std::uint64_t seed);
+  /// `human` is used by a human member only.
+  Bot(BotKind kind, std::uint64_t seed, const HumanModel& human = {});
   /// The vote due at time t, if one is due; advances the bot's own clock.
   std::optional<agg::Action> poll(double t_s, const Observation& o);
   BotKind kind() const { return kind_; }
@@ -82,24 +83,41 @@ class Bot {
   agg::Action decide(const Observation& o);
   agg::Action pursue(const Observation& o, bool away);
   std::optional<agg::Action> poll_human(double t_s, const Observation& o);
+  void plan_human(double until_s);
+  void decide_human(double t_s, const Observation& o);
+  double gap();
   double exponential(double mean) { return std::exponential_distribution<>(1.0 / mean)(rng_); }
+  double uniform() { return std::uniform_real_distribution<>(0, 1)(rng_); }
+  double lognormal_factor(double sigma) {
+    return sigma > 0 ? std::exp(sigma * std::normal_distribution<>(0, 1)(rng_)) : 1.0;
+  }
 
   BotKind kind_;
   std::mt19937_64 rng_;
   double multiplier_;  // U(1, 3): how readily this member turns
   double next_vote_s_;
-  // Human timing.
-  HumanModel human_;
   bool present_ = true;
-  bool active_ = true;
-  double phase_end_s_ = 0;  // when the current active spell or pause ends
-  std::deque<std::pair<double, agg::Action>> pending_;  // decided, voted after the reaction delay
+  // A human member: its model, its own draws, and its plan of votes.
+  HumanModel human_;
+  double pace_ = 1, reaction_scale_ = 1, tolerance_rad_ = 0.4;
+  struct Planned {
+    double decide_s;  // when the member looks (vote_s minus the reaction)
+    double vote_s;    // when the key is pressed
+    std::optional<agg::Action> action;
+    bool skip = false;  // seen the drone doing it already: no press
+  };
+  std::deque<Planned> plan_;                      // by vote_s
+  std::deque<std::pair<double, double>> absent_;  // [from, to): not joined yet, or gone
+  bool planning_active_ = false;                  // the timeline generated so far ends...
+  double planned_phase_end_s_ = 0;                // ...in a spell or pause ending here,
+  double planned_next_vote_s_ = 0;                // with this vote next
 };
 
 /// A crowd of bots; member ids are `first_id` + their position in the spec.
 class Crowd {
  public:
-  Crowd(const std::vector<BotKind>& kinds, std::uint64_t seed, agg::MemberId first_id = 0);
+  Crowd(const std::vector<BotKind>& kinds, std::uint64_t seed, agg::MemberId first_id = 0,
+        const HumanModel& human = {});
 
   /// Submits to the arena every vote due at the arena's current time, and
   /// tells it of every member who has left since the last poll (Arena::member_left).

@@ -35,7 +35,7 @@ SimulationResult simulate(const Scenario& scenario, const SimulationSpec& spec,
   SimulationResult result;
   Tee tee(result.log, also);
   Arena arena(scenario, agg::make_aggregator(spec.aggregator, spec.params), spec.arena, &tee);
-  Crowd crowd(spec.crowd, spec.arena.seed);
+  Crowd crowd(spec.crowd, spec.arena.seed, 0, spec.human);
   const auto steps = static_cast<std::int64_t>(std::llround(spec.duration_s / spec.arena.dt_s));
   for (std::int64_t k = 0; k < steps && !arena.finished(); ++k) {
     crowd.poll(arena);

@@ -16,6 +16,7 @@ struct SimulationSpec {
   std::string aggregator = "borda";
   agg::Params params;
   std::vector<BotKind> crowd;
+  HumanModel human;  ///< what the crowd's human members follow
   double duration_s = 300;
   ArenaConfig arena;  ///< arena.seed also seeds the crowd
 };

@@ -34,6 +34,7 @@ add_test(NAME aggregators/no-allocation-per-vote COMMAND aggregators_alloc_test)
 add_executable(sim_test
   sim/arena_test.cpp
   sim/bots_test.cpp
+  sim/crowd_model_test.cpp
   sim/flight_test.cpp
   sim/metrics_test.cpp
   sim/physics_test.cpp
@@ -55,8 +56,8 @@ target_link_libraries(store_test PRIVATE crowddrone::store SQLite::SQLite3 catch
   crowddrone_warnings)
 catch_discover_tests(store_test TEST_PREFIX "store/")
 
-add_executable(lab_test lab/evaluation_test.cpp lab/statistics_test.cpp)
-target_link_libraries(lab_test PRIVATE crowddrone::lab SQLite::SQLite3 catch_main
+add_executable(lab_test lab/evaluation_test.cpp lab/fitting_test.cpp lab/statistics_test.cpp)
+target_link_libraries(lab_test PRIVATE crowddrone::lab SQLite::SQLite3 Boost::headers catch_main
   crowddrone_warnings)
 target_compile_definitions(lab_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
 catch_discover_tests(lab_test TEST_PREFIX "lab/")

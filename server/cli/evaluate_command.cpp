@@ -33,8 +33,10 @@ constexpr OptionSpec evaluate_options[] = {
     {"crowd", "SPEC", "simulated crowd (default human:8)"},
     {"duration", "T", "each run's length (default 5m)"},
     {"seed", "S", "seed of repeat 0; repeat r uses S + r (default 1)"},
-    {"sweep", "malicious=F,...", "repeat everything with these fractions of malicious members"},
-    {"flooder", "", "with --sweep: add one member voting at the rate limit"},
+    {"sweep", "P=V,...",
+     "repeat everything at each value of P: malicious (the fraction of malicious members) or "
+     "human.NAME (a human model parameter, e.g. human.turn_tolerance_rad=0.2,0.5,1)"},
+    {"flooder", "", "with --sweep malicious=...: add one member voting at the rate limit"},
     {"jobs", "N", "worker processes (default 2: both cores)"},
     {"db", "FILE", "log every run here (default DIR/evaluation.db)"},
     {"out", "DIR", "where report.md, runs.csv and the charts go (required)"},
@@ -49,7 +51,7 @@ int evaluate_command(std::span<const std::string> args) {
   if (opts.has("help")) {
     std::cout << "Usage: crowddrone evaluate --out DIR [--scenarios ..] [--aggregators ..] "
                  "[--repeats N]\n          [--crowd SPEC] [--duration T] [--seed S] [--sweep "
-                 "malicious=0,0.1,..] [--db FILE]\nRuns the paper's comparison headless and "
+                 "P=V,..] [--db FILE]\nRuns the paper's comparison headless and "
                  "writes a report with tables and charts.\n\n"
               << describe(evaluate_options);
     return 0;
@@ -75,12 +77,15 @@ int evaluate_command(std::span<const std::string> args) {
   spec.crowd = opts.get("crowd").value_or("human:8");
   try {
     sim::parse_crowd(spec.crowd);
-    if (auto s = opts.get("sweep")) spec.malicious = parse_sweep(*s);
+    if (auto s = opts.get("sweep")) spec.sweep = parse_sweep(*s);
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
+  } catch (const std::runtime_error& e) {  // a crowd model file that cannot be read
+    throw UsageError(std::string("--crowd: ") + e.what());
   }
   spec.flooder = opts.has("flooder");
-  if (spec.flooder && spec.malicious.empty()) throw UsageError("--flooder needs --sweep");
+  if (spec.flooder && (!spec.sweep || spec.sweep->parameter != "malicious"))
+    throw UsageError("--flooder needs --sweep malicious=...");
   spec.duration_s = parse_duration(opts.get("duration").value_or("5m"));
   const double seed = opts.number("seed", 1);
   if (seed < 0 || seed != std::floor(seed)) throw UsageError("option '--seed' expects N >= 0");

@@ -10,6 +10,7 @@
 #include "server/lab/replay.hpp"
 #include "server/lab/report.hpp"
 #include "server/store/log_reader.hpp"
+#include "server/store/run_params.hpp"
 
 namespace crowddrone::server {
 
@@ -52,7 +53,23 @@ int report_command(std::span<const std::string> args) {
       r.aggregator = s.aggregator;
       r.seed = static_cast<std::uint64_t>(s.seed);
       r.run_id = s.id;
-      r.repeat = seen[s.scenario + "/" + s.aggregator]++;
+      // A swept run says so in its parameters (older logs: "malicious" alone).
+      const RunParams params = decode(s.params_json);
+      const nlohmann::json& sweep =
+          params.extra.contains("sweep") ? params.extra["sweep"] : nlohmann::json();
+      if (sweep.is_object() && sweep.value("parameter", "").size() > 0 && sweep.contains("value") &&
+          sweep["value"].is_number()) {
+        r.swept = sweep["parameter"].get<std::string>();
+        r.point = sweep["value"].get<double>();
+      } else if (params.extra.contains("malicious") && params.extra["malicious"].is_number() &&
+                 params.extra["malicious"].get<double>() >= 0) {
+        r.swept = "malicious";
+        r.point = params.extra["malicious"].get<double>();
+      }
+      r.crowd = params.crowd;
+      const std::string group = s.scenario + "/" + s.aggregator + "/" +
+                                (r.point ? std::to_string(*r.point) : std::string());
+      r.repeat = seen[group]++;
       r.metrics = sim::compute_metrics(sc, spec_of(s).arena.hold_s, s.duration_s, s.log);
       if (r.repeat == 0) r.log = std::move(s.log);
       runs.push_back(std::move(r));

@@ -36,33 +36,59 @@ struct Job {
   std::string scenario, aggregator, crowd;
   int repeat;
   std::uint64_t seed;
-  double malicious;
+  std::optional<double> point;
 };
+
+constexpr std::string_view human_prefix = "human.";
 
 }  // namespace
 
-std::vector<double> parse_sweep(const std::string& text) {
-  const std::string prefix = "malicious=";
-  if (text.rfind(prefix, 0) != 0)
-    throw std::invalid_argument("--sweep: expected malicious=F,F,... (fractions 0..1), got '" +
-                                text + "'");
-  std::vector<double> out;
-  std::stringstream in(text.substr(prefix.size()));
+Sweep parse_sweep(const std::string& text) {
+  const std::size_t eq = text.find('=');
+  Sweep sweep{text.substr(0, std::min(eq, text.size())), {}};
+  const bool malicious = sweep.parameter == "malicious";
+  const sim::HumanParameter* human =
+      sweep.parameter.rfind(human_prefix, 0) == 0
+          ? sim::find_human_parameter(std::string_view(sweep.parameter).substr(human_prefix.size()))
+          : nullptr;
+  if (eq == std::string::npos || (!malicious && human == nullptr)) {
+    std::string valid;
+    for (const sim::HumanParameter& p : sim::human_parameters())
+      valid += ", human." + std::string(p.name);
+    throw std::invalid_argument(
+        "--sweep: expected malicious=F,F,... (fractions 0..1) or human.NAME=V,V,... (a human "
+        "model parameter: " +
+        valid.substr(2) + "), got '" + text + "'");
+  }
+  std::stringstream in(text.substr(eq + 1));
   std::string item;
   while (std::getline(in, item, ',')) {
     std::size_t used = 0;
-    double f = -1;
+    double v = -1;
     try {
-      f = std::stod(item, &used);
+      v = std::stod(item, &used);
     } catch (const std::exception&) {
       used = 0;
     }
-    if (used != item.size() || item.empty() || !(f >= 0 && f <= 1))
-      throw std::invalid_argument("--sweep: bad fraction '" + item + "' (expected 0..1)");
-    out.push_back(f);
+    const double lo = malicious ? 0 : human->lo, hi = malicious ? 1 : human->hi;
+    if (used != item.size() || item.empty() || !(v >= lo && v <= hi)) {
+      std::ostringstream why;
+      why << "--sweep: bad " << (malicious ? "fraction" : "value") << " '" << item << "' (expected "
+          << lo << ".." << hi << (malicious ? "" : " for " + sweep.parameter) << ")";
+      throw std::invalid_argument(why.str());
+    }
+    sweep.values.push_back(v);
   }
-  if (out.empty()) throw std::invalid_argument("--sweep: no fractions given");
-  return out;
+  if (sweep.values.empty()) throw std::invalid_argument("--sweep: no values given");
+  return sweep;
+}
+
+sim::HumanModel swept_model(const sim::HumanModel& base, const std::string& parameter,
+                            std::optional<double> value) {
+  sim::HumanModel m = base;
+  if (value && parameter.rfind(human_prefix, 0) == 0)
+    sim::set_human_parameter(m, std::string_view(parameter).substr(human_prefix.size()), *value);
+  return m;
 }
 
 std::string sweep_crowd(const std::string& crowd, double fraction, bool flooder) {
@@ -86,16 +112,19 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
   std::vector<sim::Scenario> scenarios;
   scenarios.reserve(names.size());
   for (const std::string& name : names) scenarios.push_back(sim::find_scenario(name, config_dir));
-  std::vector<double> points = spec.malicious;
-  if (points.empty()) points = {-1};
+  std::vector<std::optional<double>> points = {std::nullopt};
+  const std::string swept = spec.sweep ? spec.sweep->parameter : "";
+  if (spec.sweep) points.assign(spec.sweep->values.begin(), spec.sweep->values.end());
+  const sim::CrowdSpec crowd = sim::parse_crowd_spec(spec.crowd);  // the model file, read once
   std::vector<Job> jobs;
-  for (double f : points)
+  for (std::optional<double> f : points)
     for (const std::string& s : names)
       for (int r = 0; r < spec.repeats; ++r)
         for (const std::string& a : spec.aggregators)
-          jobs.push_back({s, a, f < 0 ? spec.crowd : sweep_crowd(spec.crowd, f, spec.flooder), r,
-                          spec.seed + static_cast<std::uint64_t>(r),
-                          f});  // paired: seed per repeat
+          jobs.push_back(
+              {s, a,
+               f && swept == "malicious" ? sweep_crowd(spec.crowd, *f, spec.flooder) : spec.crowd,
+               r, spec.seed + static_cast<std::uint64_t>(r), f});  // paired: seed per repeat
   const std::size_t total = jobs.size();
   std::vector<EvalRun> runs(total);
 
@@ -123,10 +152,16 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
           sim::SimulationSpec s = spec.base;
           s.aggregator = j.aggregator;
           s.crowd = sim::parse_crowd(j.crowd);
+          s.human = swept_model(crowd.human, swept, j.point);
           s.duration_s = spec.duration_s;
           s.arena.seed = j.seed;
-          const RunParams params{
-              s.params, s.arena, j.crowd, {{"repeat", j.repeat}, {"malicious", j.malicious}}};
+          RunParams params{s.params, s.arena, j.crowd, {{"repeat", j.repeat}}};
+          if (j.point) {
+            params.extra["sweep"] = {{"parameter", swept}, {"value", *j.point}};
+            if (swept == "malicious") params.extra["malicious"] = *j.point;
+          }
+          if (std::find(s.crowd.begin(), s.crowd.end(), sim::BotKind::human) != s.crowd.end())
+            params.extra["human"] = sim::values_json(s.human);
           const std::int64_t id = mine.begin_run({j.scenario, j.aggregator, encode(params),
                                                   static_cast<std::int64_t>(j.seed), "simulated"});
           for (std::size_t m = 0; m < s.crowd.size(); ++m)
@@ -168,8 +203,8 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
         continue;
       }
       const Job& j = jobs[i];
-      runs[i] = {j.scenario,  j.aggregator, j.crowd, j.repeat, j.seed,
-                 j.malicious, id,           wall,    {},       {}};
+      runs[i] = {j.scenario, j.aggregator, j.crowd, j.repeat, j.seed, swept,
+                 j.point,    id,           wall,    {},       {}};
       ++done;
       if (progress)
         progress(static_cast<int>(done), static_cast<int>(total),

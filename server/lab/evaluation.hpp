@@ -1,8 +1,9 @@
 // Batch evaluation: scenarios x aggregators x repeats of headless runs in
 // forked worker processes (ODE keeps global state, so threads would not be
 // deterministic), with the same seed per repeat across aggregators (a paired
-// design), optionally swept over the fraction of malicious members. The
-// report (report.hpp) turns the runs into tables, tests and charts.
+// design), optionally swept over one parameter: the fraction of malicious
+// members, or a parameter of the human crowd model. The report (report.hpp)
+// turns the runs into tables, tests and charts.
 #pragma once
 
 #include <cstdint>
@@ -16,6 +17,14 @@
 
 namespace crowddrone::server {
 
+/// A sweep: every run repeated at each value of one parameter, "malicious"
+/// (the fraction of the crowd made malicious, 0..1) or "human.NAME" (a
+/// parameter of the human crowd model, sim::human_parameters()).
+struct Sweep {
+  std::string parameter;
+  std::vector<double> values;
+};
+
 struct EvalSpec {
   std::vector<std::string> scenarios;  ///< names or files; empty: every config/scenarios/*.json
   std::vector<std::string> aggregators = {"mob",   "leader",         "majority",
@@ -24,10 +33,10 @@ struct EvalSpec {
   std::string crowd = "human:8";
   double duration_s = 300;
   std::uint64_t seed = 1;
-  std::vector<double> malicious;  ///< a sweep: fractions of the crowd made malicious (empty: none)
-  bool flooder = false;           ///< the sweep adds one member voting at the rate limit
-  int jobs = 2;                   ///< worker processes
-  sim::SimulationSpec base;       ///< params and arena settings shared by every run
+  std::optional<Sweep> sweep;
+  bool flooder = false;      ///< a malicious sweep adds one member voting at the rate limit
+  int jobs = 2;              ///< worker processes
+  sim::SimulationSpec base;  ///< params and arena settings shared by every run
 };
 
 /// One finished run.
@@ -35,7 +44,8 @@ struct EvalRun {
   std::string scenario, aggregator, crowd;
   int repeat = 0;
   std::uint64_t seed = 0;
-  double malicious = -1;  ///< the sweep's fraction, or -1
+  std::string swept;            ///< the sweep's parameter ("" without a sweep)
+  std::optional<double> point;  ///< the sweep's value for this run
   std::int64_t run_id = 0;
   double wall_s = 0;
   sim::Metrics metrics;
@@ -46,8 +56,14 @@ struct EvalRun {
 /// turned malicious (from the end), plus a flooder when asked.
 std::string sweep_crowd(const std::string& crowd, double fraction, bool flooder);
 
-/// Parses "malicious=0,0.1,0.5"; throws std::invalid_argument saying what is wrong.
-std::vector<double> parse_sweep(const std::string& text);
+/// Parses "malicious=0,0.1,0.5" or "human.turn_tolerance_rad=0.2,0.5,1";
+/// throws std::invalid_argument saying what is wrong and what is valid.
+Sweep parse_sweep(const std::string& text);
+
+/// A run's crowd model at a sweep point: `base` with the swept human
+/// parameter set (unchanged for a malicious sweep or none).
+sim::HumanModel swept_model(const sim::HumanModel& base, const std::string& parameter,
+                            std::optional<double> value);
 
 /// Runs everything, logging to the database `db` (created if need be);
 /// `progress(done, total, elapsed_s)` is called after each run. The runs go to

@@ -54,6 +54,70 @@ const std::vector<MetricInfo>& paper_metrics() {
   return m;
 }
 
+const std::vector<Finding>& paper_findings() {
+  static const std::vector<Finding> f = {
+      {"Borda fastest between rings",
+       "time_between_rings_s",
+       "borda",
+       true,
+       {"mob", "leader", "majority"}},
+      {"Borda least stationary",
+       "stationary_s_per_min",
+       "borda",
+       true,
+       {"mob", "leader", "majority"}},
+      {"Majority most precise (than Leader and Borda)",
+       "positional_error_m",
+       "majority",
+       true,
+       {"leader", "borda"}},
+      {"Leader most inactive", "inaction_s_per_min", "leader", false, {"mob", "majority", "borda"}},
+      {"Leader fewest inputs", "input_rate_per_min", "leader", true, {"mob", "majority", "borda"}},
+      {"Borda fastest reaction", "reaction_time_s", "borda", true, {"mob", "leader", "majority"}},
+      {"Mob next fastest reaction (than Majority and Leader)",
+       "reaction_time_s",
+       "mob",
+       true,
+       {"leader", "majority"}},
+  };
+  return f;
+}
+
+std::string_view to_string(Verdict v) {
+  switch (v) {
+    case Verdict::holds: return "holds";
+    case Verdict::reversed: return "reversed";
+    case Verdict::not_significant: return "not significant";
+    case Verdict::not_applicable: return "n/a";
+  }
+  return "?";
+}
+
+Verdict judge(const Finding& f, const std::map<std::string, std::vector<double>>& values,
+              double alpha) {
+  const auto subject = values.find(f.subject);
+  if (subject == values.end() || subject->second.size() < 2) return Verdict::not_applicable;
+  int rivals = 0, beaten = 0;
+  bool beaten_by_one = false;
+  for (const std::string& r : f.rivals) {
+    const auto rival = values.find(r);
+    if (rival == values.end()) continue;
+    if (rival->second.size() < 2) return Verdict::not_applicable;
+    ++rivals;
+    const stats::Welch w = stats::welch(subject->second, rival->second);
+    if (!(w.p < alpha)) continue;
+    const double ms = stats::summarize(subject->second).mean;
+    const double mr = stats::summarize(rival->second).mean;
+    if ((ms < mr) == f.lower_is_better)
+      ++beaten;
+    else
+      beaten_by_one = true;
+  }
+  if (rivals == 0) return Verdict::not_applicable;
+  if (beaten_by_one) return Verdict::reversed;
+  return beaten == rivals ? Verdict::holds : Verdict::not_significant;
+}
+
 const MetricInfo& paper_metric(std::string_view key) {
   for (const MetricInfo& m : paper_metrics())
     if (key == m.key) return m;
@@ -65,15 +129,23 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
   std::filesystem::create_directories(dir);
   const auto& metrics = paper_metrics();
   std::vector<std::string> scenarios, aggregators;
+  // The sweep's points (-1: no sweep; every swept value is >= 0), and what they are.
   std::vector<double> fractions;
+  std::string swept;
+  const auto point_of = [](const EvalRun& r) { return r.point.value_or(-1.0); };
   for (const EvalRun& r : runs) {
+    if (r.point && swept.empty()) swept = r.swept;
     if (std::find(scenarios.begin(), scenarios.end(), r.scenario) == scenarios.end())
       scenarios.push_back(r.scenario);
     if (std::find(aggregators.begin(), aggregators.end(), r.aggregator) == aggregators.end())
       aggregators.push_back(r.aggregator);
-    if (std::find(fractions.begin(), fractions.end(), r.malicious) == fractions.end())
-      fractions.push_back(r.malicious);
+    if (std::find(fractions.begin(), fractions.end(), point_of(r)) == fractions.end())
+      fractions.push_back(point_of(r));
   }
+  const bool by_malice = swept == "malicious";
+  const std::string sweep_label = by_malice ? "malicious fraction" : swept;
+  const std::string sweep_axis = by_malice ? "fraction of malicious members" : swept;
+  const std::string sweep_file = by_malice ? "mal" : swept.substr(swept.find('.') + 1) + "_";
   // Each scenario's rules, for what applies and what completion means.
   std::map<std::string, sim::Scenario> loaded;
   for (const std::string& s : scenarios) loaded.emplace(s, sim::find_scenario(s, config_dir));
@@ -83,13 +155,13 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
   auto group = [&](const std::string& s, const std::string& a, double f) {
     std::vector<sim::Metrics> out;
     for (const EvalRun& r : runs)
-      if (r.scenario == s && r.aggregator == a && r.malicious == f) out.push_back(r.metrics);
+      if (r.scenario == s && r.aggregator == a && point_of(r) == f) out.push_back(r.metrics);
     return out;
   };
   auto values = [&](const std::string& s, const std::string& a, double f, const MetricInfo& m) {
     std::vector<double> v;
     for (const EvalRun& r : runs)
-      if (r.scenario == s && r.aggregator == a && r.malicious == f)
+      if (r.scenario == s && r.aggregator == a && point_of(r) == f)
         if (auto x = m.get(r.metrics); x && std::isfinite(*x)) v.push_back(*x);
     return v;
   };
@@ -97,15 +169,18 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
   // runs.csv: one row per run.
   {
     std::ofstream csv(dir / "runs.csv");
-    csv << "run_id,scenario,aggregator,crowd,malicious,repeat,seed,wall_s,duration_s,rings_passed,"
+    csv << "run_id,scenario,aggregator,crowd,malicious,"
+        << (swept.empty() || swept == "malicious" ? "swept" : swept)
+        << ",repeat,seed,wall_s,duration_s,rings_passed,"
            "collisions,goal_reached,time_to_goal_s,votes,voters,input_rate_per_member_per_min,"
            "unique_voters_per_window";
     for (const MetricInfo& m : metrics) csv << "," << m.key;
     csv << "\n";
     for (const EvalRun& r : runs) {
       csv << r.run_id << "," << r.scenario << "," << r.aggregator << ",\"" << r.crowd << "\","
-          << (r.malicious < 0 ? "" : csv_number(r.malicious)) << "," << r.repeat << "," << r.seed
-          << "," << csv_number(r.wall_s) << "," << csv_number(r.metrics.duration_s) << ","
+          << (swept == "malicious" && r.point ? csv_number(r.point) : "") << ","
+          << (r.point && swept != "malicious" ? csv_number(r.point) : "") << "," << r.repeat << ","
+          << r.seed << "," << csv_number(r.wall_s) << "," << csv_number(r.metrics.duration_s) << ","
           << r.metrics.rings_passed << "," << r.metrics.collisions << ","
           << (r.metrics.goal_reached ? 1 : 0) << "," << csv_number(r.metrics.time_to_goal_s) << ","
           << r.metrics.votes << "," << r.metrics.voters << ","
@@ -128,7 +203,7 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
   for (double f : fractions) {
     for (const std::string& s : scenarios) {
       md << "## " << s;
-      if (f >= 0) md << ", malicious fraction " << f;
+      if (f >= 0) md << ", " << sweep_label << " " << f;
       md << "\n\n| aggregator |";
       for (const MetricInfo& m : metrics) md << " " << m.title << " (" << m.unit << ") |";
       md << " completed | collisions |\n|---|";
@@ -168,7 +243,37 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
     }
   }
 
-  // The sweep: each aggregator against the fraction of malicious members.
+  // The paper's findings, at each sweep point and in each scenario where the
+  // metric has values.
+  md << "## The paper's findings\n\nEach claim of the paper's section 5.3, judged by Welch "
+        "t-tests at the level above: *holds* when the subject is significantly better than every "
+        "rival among the paper's four aggregators, *reversed* when a rival is significantly "
+        "better than it, *not significant* otherwise.\n\n| claim | scenario |";
+  for (double f : fractions)
+    md << " " << (f >= 0 ? sweep_label + " " + csv_number(f) : "verdict") << " |";
+  md << "\n|---|---|";
+  for (std::size_t i = 0; i < fractions.size(); ++i) md << "---|";
+  md << "\n";
+  for (const Finding& finding : paper_findings()) {
+    const MetricInfo& m = paper_metric(finding.metric);
+    for (const std::string& s : scenarios) {
+      std::vector<Verdict> row;
+      bool any = false;
+      for (double f : fractions) {
+        std::map<std::string, std::vector<double>> by;
+        for (const std::string& a : aggregators) by[a] = values(s, a, f, m);
+        row.push_back(judge(finding, by, alpha));
+        any = any || row.back() != Verdict::not_applicable;
+      }
+      if (!any) continue;  // the metric does not apply to this scenario
+      md << "| " << finding.claim << " | " << s << " |";
+      for (Verdict v : row) md << " " << to_string(v) << " |";
+      md << "\n";
+    }
+  }
+  md << "\n";
+
+  // The sweep: each aggregator against the swept parameter.
   if (fractions.size() > 1) {
     // Rows the scenarios' rules ask for: their sweep metrics, then their completion share.
     struct Row {
@@ -192,7 +297,7 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
                         return rules(sc).completion_share(group(sc, a, f));
                       }});
     }
-    md << "## Sweep: malicious fraction\n\n";
+    md << "## Sweep: " << sweep_label << "\n\n";
     for (const Row& row : rows) {
       bool any = false;  // a row of n/a only (a kind no run can complete) is left out
       for (const std::string& a : aggregators)
@@ -215,8 +320,7 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
         md << "\n";
         lines.push_back(std::move(line));
       }
-      sim::write_image((dir / row.file).string(),
-                       line_chart(row.title, "fraction of malicious members", "", lines));
+      sim::write_image((dir / row.file).string(), line_chart(row.title, sweep_axis, "", lines));
       md << "\n![" << row.title << "](" << row.file << ")\n\n";
     }
   }
@@ -233,14 +337,14 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
           if (sum.n > 0) bars.push_back({s, a, sum.mean, sum.ci95_half});
         }
       if (bars.empty()) continue;
-      const std::string name = std::string(m.key) + (f >= 0 ? "_mal" + csv_number(f) : "") + ".png";
+      const std::string name =
+          std::string(m.key) + (f >= 0 ? "_" + sweep_file + csv_number(f) : "") + ".png";
       sim::write_image((dir / name).string(), bar_chart(m.title, m.unit, bars));
       md << "![" << m.title << "](" << name << ")\n";
     }
   }
   for (const EvalRun& r : runs) {
-    if (r.repeat != 0 || r.log.samples.empty() ||
-        (r.malicious >= 0 && r.malicious != fractions.front()))
+    if (r.repeat != 0 || r.log.samples.empty() || (r.point && point_of(r) != fractions.front()))
       continue;
     const sim::Scenario& sc = loaded.at(r.scenario);
     std::vector<sim::Vec2> trail;

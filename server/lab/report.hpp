@@ -1,10 +1,12 @@
 // The evaluation report: report.md with the paper's six metrics per
 // aggregator and scenario (means with 95% intervals, pairwise Welch t-tests at
-// a Bonferroni-corrected level), runs.csv with one row per run, and PNG
-// charts (Figure 3 bars, trajectories, the Figure 4 timeline, sweep lines).
+// a Bonferroni-corrected level), the paper's findings judged at every sweep
+// point, runs.csv with one row per run, and PNG charts (Figure 3 bars,
+// trajectories, the Figure 4 timeline, sweep lines).
 #pragma once
 
 #include <filesystem>
+#include <map>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -24,6 +26,33 @@ struct MetricInfo {
 const std::vector<MetricInfo>& paper_metrics();
 /// The paper metric with this key. Throws std::out_of_range for an unknown key.
 const MetricInfo& paper_metric(std::string_view key);
+
+/// One of the paper's findings (section 5.3) as a test on the runs: the
+/// subject does better than every rival on the metric.
+struct Finding {
+  const char* claim;
+  const char* metric;  ///< a paper_metrics() key
+  const char* subject;
+  bool lower_is_better;
+  std::vector<std::string> rivals;
+};
+/// Borda fastest between rings; Borda least stationary; Majority most
+/// precise (than Leader and Borda: the paper found Mob more precise still);
+/// Leader most inactive; Leader fewest inputs; Borda fastest to react; Mob
+/// next (faster than Majority and Leader). Rivals are the paper's four
+/// aggregators only.
+const std::vector<Finding>& paper_findings();
+
+enum class Verdict { holds, reversed, not_significant, not_applicable };
+std::string_view to_string(Verdict v);
+
+/// `f` judged on each aggregator's values of its metric: holds when the
+/// subject is significantly better than every rival (Welch, p < alpha),
+/// reversed when some rival is significantly better than the subject, not
+/// significant otherwise; not applicable without the subject, without a
+/// rival, or with fewer than two values on a side of any comparison.
+Verdict judge(const Finding& f, const std::map<std::string, std::vector<double>>& values,
+              double alpha);
 
 /// Writes report.md, runs.csv and the PNG charts into `dir` (created).
 /// `title` heads the report. Throws std::runtime_error when a file cannot be written.

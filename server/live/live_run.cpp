@@ -45,7 +45,11 @@ void LiveRun::Lease::release() {
 
 LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* store, bool start)
     : config_(config), store_(store) {
-  if (!config.run.bots.empty()) bot_kinds_ = sim::parse_crowd(config.run.bots);
+  if (!config.run.bots.empty()) {
+    sim::CrowdSpec bots = sim::parse_crowd_spec(config.run.bots);
+    bot_kinds_ = std::move(bots.kinds);
+    bot_model_ = bots.human;
+  }
   next_member_ = static_cast<agg::MemberId>(bot_kinds_.size());
   // The idle arena: what the camera shows before the first run. Made here,
   // on the caller's thread, so that a bad aggregator's error reaches it.
@@ -107,7 +111,7 @@ void LiveRun::start_flight(const Command& c) {
   const sim::ArenaConfig& a = config_.run.arena;
   f->arena = std::make_unique<sim::Arena>(
       *c.scenario, agg::make_aggregator(c.aggregator, config_.run.params), a, f->recorder.get());
-  f->crowd = std::make_unique<sim::Crowd>(bot_kinds_, a.seed + flights_++, 0);
+  f->crowd = std::make_unique<sim::Crowd>(bot_kinds_, a.seed + flights_++, 0, bot_model_);
   flight_ = std::move(f);
   last_votes_.clear();
   t_.store(0, std::memory_order_relaxed);

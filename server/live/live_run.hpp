@@ -237,6 +237,7 @@ class LiveRun {
   std::atomic<bool> finished_{false};
   std::atomic<bool> held_{false};
   std::vector<sim::BotKind> bot_kinds_;
+  sim::HumanModel bot_model_;  // what human bots follow
 
   mutable std::mutex inputs_mutex_;
   std::vector<Input> inputs_;

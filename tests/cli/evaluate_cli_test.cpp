@@ -86,4 +86,5 @@ TEST_CASE("evaluate writes its report, and report and replay read any log, a liv
   const auto lr =
       run_binary("replay --db " + (dir / "live.db").string() + " --run 1 --aggregator leader");
   CHECK(lr.status == 0);
+  fs::remove_all(dir);
 }

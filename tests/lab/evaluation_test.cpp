@@ -2,6 +2,8 @@
 #include <catch2/catch.hpp>
 #include <cstring>
 #include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "server/lab/replay.hpp"
@@ -24,14 +26,57 @@ fs::path fresh(const std::string& name) {
 }  // namespace
 
 TEST_CASE("sweep specs and sweep crowds", "[eval]") {
-  CHECK(parse_sweep("malicious=0,0.1,0.5") == std::vector<double>{0, 0.1, 0.5});
+  CHECK(parse_sweep("malicious=0,0.1,0.5").parameter == "malicious");
+  CHECK(parse_sweep("malicious=0,0.1,0.5").values == std::vector<double>{0, 0.1, 0.5});
   CHECK_THROWS_WITH(parse_sweep("evil=0.1"), Catch::Contains("expected malicious="));
+  CHECK_THROWS_WITH(parse_sweep("evil=0.1"), Catch::Contains("human.turn_tolerance_rad"));
+  const Sweep h = parse_sweep("human.turn_tolerance_rad=0.2,0.5,1");
+  CHECK(h.parameter == "human.turn_tolerance_rad");
+  CHECK(h.values == std::vector<double>{0.2, 0.5, 1});
+  CHECK_THROWS_WITH(
+      parse_sweep("human.turn_tolerance_rad=5"),
+      Catch::Contains("bad value '5' (expected 0.01..3.1 for human.turn_tolerance_rad)"));
+  CHECK_THROWS_WITH(parse_sweep("human.patience=1"), Catch::Contains("expected malicious="));
+  CHECK_THROWS_WITH(parse_sweep("human.turn_tolerance_rad"), Catch::Contains("got 'human."));
+  // The swept model: only that parameter changes.
+  const sim::HumanModel base;
+  sim::HumanModel want = base;
+  want.reaction_median_s = 1.5;
+  CHECK(swept_model(base, "human.reaction_median_s", 1.5) == want);
+  CHECK(swept_model(base, "malicious", 0.5) == base);
+  CHECK(swept_model(base, "human.reaction_median_s", std::nullopt) == base);
   CHECK_THROWS_WITH(parse_sweep("malicious=0.1,x"), Catch::Contains("bad fraction 'x'"));
   CHECK_THROWS_WITH(parse_sweep("malicious=1.5"), Catch::Contains("bad fraction '1.5'"));
   CHECK_THROWS(parse_sweep("malicious="));
   CHECK(sweep_crowd("human:10", 0.3, false) == "human:7,malicious:3");
   CHECK(sweep_crowd("human:10", 0.0, true) == "human:10,flooder:1");
   CHECK(sweep_crowd("optimal:2,random:2", 0.5, false) == "optimal:2,malicious:2");
+}
+
+TEST_CASE("the paper's findings: holds, reversed, not significant, n/a", "[eval]") {
+  const Finding& fastest = paper_findings()[0];  // Borda fastest between rings (lower is better)
+  REQUIRE(std::string(fastest.subject) == "borda");
+  const std::vector<double> quick = {5.0, 5.2, 4.9, 5.1, 5.0}, slow = {8.0, 8.3, 7.9, 8.1, 8.2},
+                            same = {5.1, 4.9, 5.0, 5.2, 5.0};
+  using Values = std::map<std::string, std::vector<double>>;
+  CHECK(judge(fastest, Values{{"borda", quick}, {"mob", slow}, {"leader", slow}}, 0.01) ==
+        Verdict::holds);
+  // One rival no different: not significant; one rival better: reversed.
+  CHECK(judge(fastest, Values{{"borda", quick}, {"mob", same}, {"leader", slow}}, 0.01) ==
+        Verdict::not_significant);
+  CHECK(judge(fastest, Values{{"borda", slow}, {"mob", quick}, {"leader", slow}}, 0.01) ==
+        Verdict::reversed);
+  // Other aggregators are not rivals; without a rival or with one value, n/a.
+  CHECK(judge(fastest, Values{{"borda", quick}, {"kemeny", slow}}, 0.01) ==
+        Verdict::not_applicable);
+  CHECK(judge(fastest, Values{{"borda", {5.0}}, {"mob", slow}}, 0.01) == Verdict::not_applicable);
+  CHECK(judge(fastest, Values{{"mob", slow}}, 0.01) == Verdict::not_applicable);
+  // "Most inactive" is higher-is-worse turned round: the subject must be higher.
+  const Finding& inactive = paper_findings()[3];
+  REQUIRE(std::string(inactive.subject) == "leader");
+  CHECK(judge(inactive, Values{{"leader", slow}, {"mob", quick}, {"borda", quick}}, 0.01) ==
+        Verdict::holds);
+  CHECK(to_string(Verdict::not_significant) == "not significant");
 }
 
 TEST_CASE("a tiny evaluation produces every file, paired seeds and a log that reports the same",
@@ -74,6 +119,56 @@ TEST_CASE("a tiny evaluation produces every file, paired seeds and a log that re
   const StoredRun s = load_run(dir / "eval.db", runs[0].run_id);
   CHECK(s.mode == "simulated");
   CHECK(s.log.votes.size() == static_cast<std::size_t>(runs[0].metrics.votes));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a sweep of a human model parameter runs, records and reports every point", "[eval]") {
+  const fs::path dir = fresh("sweep");
+  EvalSpec spec;
+  spec.scenarios = {"figure-of-eight"};
+  spec.aggregators = {"borda", "mob"};
+  spec.repeats = 2;
+  spec.crowd = "human:6";
+  spec.duration_s = 40;
+  spec.sweep = parse_sweep("human.turn_tolerance_rad=0.1,1.2");
+  const std::vector<EvalRun> runs = evaluate(spec, config, dir / "eval.db");
+  REQUIRE(runs.size() == 8);
+  std::map<double, double> votes_per_point, turns_per_point;
+  for (const EvalRun& r : runs) {
+    REQUIRE(r.point.has_value());
+    CHECK(r.swept == "human.turn_tolerance_rad");
+    // The run's own parameters record the sweep and the model it flew.
+    const StoredRun s = load_run(dir / "eval.db", r.run_id);
+    const auto p = nlohmann::json::parse(s.params_json);
+    CHECK(p["sweep"]["parameter"] == "human.turn_tolerance_rad");
+    CHECK(p["sweep"]["value"] == *r.point);
+    CHECK(p["human"]["turn_tolerance_rad"] == *r.point);
+    CHECK(p["human"]["interval_mean_s"] == sim::HumanModel{}.interval_mean_s);
+    for (const sim::VoteRecord& v : s.log.votes) {
+      votes_per_point[*r.point] += 1;
+      if (v.action == agg::Action::left || v.action == agg::Action::right)
+        turns_per_point[*r.point] += 1;
+    }
+  }
+  // The parameter does what it says: a member tolerating 0.1 rad turns far
+  // more often than one tolerating 1.2 rad.
+  REQUIRE(votes_per_point.size() == 2);
+  const double tight = turns_per_point[0.1] / votes_per_point[0.1];
+  const double loose = turns_per_point[1.2] / votes_per_point[1.2];
+  INFO("turn share at 0.1 rad " << tight << ", at 1.2 rad " << loose);
+  CHECK(tight > loose + 0.2);
+  write_report(runs, dir / "out", "sweep", config);
+  std::ifstream md(dir / "out" / "report.md");
+  std::stringstream text;
+  text << md.rdbuf();
+  CHECK_THAT(text.str(), Catch::Contains("## figure-of-eight, human.turn_tolerance_rad 0.1") &&
+                             Catch::Contains("## figure-of-eight, human.turn_tolerance_rad 1.2") &&
+                             Catch::Contains("## Sweep: human.turn_tolerance_rad") &&
+                             Catch::Contains("## The paper's findings") &&
+                             Catch::Contains("| Borda least stationary | figure-of-eight |"));
+  CHECK(fs::exists(dir / "out" / "positional_error_m_turn_tolerance_rad_0.1.png"));
+  CHECK(fs::exists(dir / "out" / "sweep_figure-of-eight_positional_error_m.png"));
+  fs::remove_all(dir);
 }
 
 TEST_CASE("replaying a simulated run with its own aggregator reproduces it bit for bit", "[eval]") {
@@ -104,4 +199,5 @@ TEST_CASE("replaying a simulated run with its own aggregator reproduces it bit f
   const sim::SimulationResult other = replay(original, sc, "mob");
   CHECK(other.log.decisions.size() == original.log.votes.size());  // Mob decides every vote
   CHECK(other.log.samples.back().position_m.x != original.log.samples.back().position_m.x);
+  fs::remove_all(dir);
 }
