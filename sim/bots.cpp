@@ -132,8 +132,10 @@ Bot::Bot(BotKind kind, std::uint64_t seed, const HumanModel& human)
 // The longest reaction: a member looks at most this long before pressing.
 constexpr double max_reaction_s = 5.0;
 
+// A gap between votes: the shift interval_min_s plus a draw of the law with
+// the rest of this member's mean.
 double Bot::gap() {
-  const double mean = human_.interval_mean_s * pace_;
+  const double mean = std::max(0.01, human_.interval_mean_s * pace_ - human_.interval_min_s);
   double g = 0;
   switch (human_.interval_law) {
     case IntervalLaw::exponential: g = exponential(mean); break;
@@ -148,7 +150,7 @@ double Bot::gap() {
       break;
     }
   }
-  return std::max(human_.interval_min_s, g);
+  return human_.interval_min_s + g;
 }
 
 // Extends the member's timeline (spells, pauses, planned votes) to `until_s`.

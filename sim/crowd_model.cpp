@@ -25,8 +25,7 @@ void set(HumanModel& m, double v) {
 
 constexpr std::string_view paper_rate =
     "paper, section 5: 'the mean crowd input rate is 40 votes per minute'; with spells of voting "
-    "58% of the time and no gap under 0.15 s, 0.58 x 60 / (0.15 + 0.86 e^(-0.15/0.86)) = "
-    "0.58 x 60 / 0.872 = 40";
+    "58% of the time, 0.58 x 60 / 0.87 = 40";
 constexpr std::string_view paper_spells =
     "paper, section 5.3: 'on average, 4.4 votes from unique crowd members were received every d "
     "seconds' with 4 to 13 members: a member votes in a 2 s window with probability 0.58 x "

@@ -5,8 +5,9 @@
 //
 // A member's timing is an alternating renewal process: spells of voting and
 // pauses, each exponential; within a spell its votes follow a renewal
-// process whose gaps are drawn from `interval_law` with mean
-// `interval_mean_s` (no gap shorter than `interval_min_s`). Each vote is
+// process whose gaps are `interval_min_s` plus a draw of `interval_law`,
+// `interval_mean_s` on average (a shifted law: the shift is the shortest gap
+// a log shows, and the rest is fitted as the law itself). Each vote is
 // decided on what the member saw `reaction` seconds before casting it
 // (lognormal), so the vote times are the renewal process itself and the
 // reaction shows as the lag to a wall's appearance. Its judgement: the
@@ -38,10 +39,9 @@ std::optional<IntervalLaw> parse_interval_law(std::string_view text);
 struct HumanModel {
   // Timing.
   IntervalLaw interval_law = IntervalLaw::exponential;
-  double interval_mean_s = 0.86;  ///< mean gap between votes within a spell (before interval_min_s)
-  double interval_shape =
-      1.0;  ///< gamma: shape k; lognormal: sigma of log(gap); exponential: unused
-  double interval_min_s = 0.15;  ///< no gap is shorter (a key press)
+  double interval_mean_s = 0.87;  ///< mean gap between votes within a spell
+  double interval_shape = 1.0;    ///< gamma: shape k; lognormal: log-sd; exponential: unused
+  double interval_min_s = 0.15;   ///< the shift: no gap is shorter (a key press)
   double reaction_median_s = 0.7;
   double reaction_sigma = 0.4;  ///< of log(reaction)
   double active_mean_s = 12.0;  ///< exponential spells of voting...

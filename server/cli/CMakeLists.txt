@@ -1,6 +1,7 @@
 # The command line: main and one file per subcommand.
 add_library(crowddrone_cli
   aggregate_command.cpp
+  calibrate_command.cpp
   cli.cpp cli.hpp
   evaluate_command.cpp
   hits_command.cpp

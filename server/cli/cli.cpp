@@ -127,6 +127,7 @@ constexpr Subcommand subcommands[] = {
     {"evaluate", "compare aggregators over scenarios and repeats, with a report", evaluate_command},
     {"report", "metrics, tables and charts from any log", report_command},
     {"replay", "fly a stored run's votes through another aggregator", replay_command},
+    {"calibrate", "fit the human crowd model to a log's members", calibrate_command},
     {"render", "draw the onboard camera or the top-down map to an image", render_command},
     {"hits", "post, list, expire, review and pay HITs on Mechanical Turk", hits_command},
 };

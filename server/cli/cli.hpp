@@ -58,6 +58,8 @@ int simulate_command(std::span<const std::string> args);
 int evaluate_command(std::span<const std::string> args);
 int report_command(std::span<const std::string> args);
 int replay_command(std::span<const std::string> args);
+/// `crowddrone calibrate`: the human crowd model fitted to a log.
+int calibrate_command(std::span<const std::string> args);
 
 /// `crowddrone serve`: the live server.
 int serve_command(std::span<const std::string> args);

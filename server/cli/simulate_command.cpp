@@ -19,7 +19,8 @@ namespace {
 constexpr OptionSpec simulate_options[] = {
     {"scenario", "S", "figure-of-eight, dynamic-blocked-path, or a scenario file (required)"},
     {"aggregator", "A", "mob, leader, majority, borda, weighted-borda or kemeny (default borda)"},
-    {"crowd", "SPEC", "simulated members, e.g. optimal:5,malicious:1 (default optimal:5)"},
+    {"crowd", "SPEC",
+     "simulated members, e.g. optimal:5,malicious:1 or human@model.json:8 (default optimal:5)"},
     {"duration", "T", "run time: 300, 300s, 5m or 1h (default 5m); the DBP goal ends a run early"},
     {"seed", "N", "random seed of the physics, the wall sections and the crowd (default 1)"},
     {"out", "FILE", "also write the metrics JSON to FILE"},
@@ -69,8 +70,12 @@ int simulate_command(std::span<const std::string> args) {
                  opts.number("alpha", spec.params.alpha), opts.number("w0", spec.params.w0)};
   const std::string crowd_spec = opts.get("crowd").value_or("optimal:5");
   try {
-    spec.crowd = sim::parse_crowd(crowd_spec);
+    sim::CrowdSpec crowd = sim::parse_crowd_spec(crowd_spec);
+    spec.crowd = std::move(crowd.kinds);
+    spec.human = crowd.human;
   } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--crowd: ") + e.what());
+  } catch (const std::runtime_error& e) {  // a model file that cannot be read
     throw UsageError(std::string("--crowd: ") + e.what());
   }
   spec.duration_s = parse_duration(opts.get("duration").value_or("5m"));

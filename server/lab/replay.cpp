@@ -18,7 +18,8 @@ sim::SimulationSpec spec_of(const StoredRun& run) {
 }
 
 sim::SimulationResult replay(const StoredRun& run, const sim::Scenario& scenario,
-                             const std::string& aggregator) {
+                             const std::string& aggregator,
+                             const std::function<void(const sim::Arena&)>& each_step) {
   sim::SimulationSpec spec = spec_of(run);
   spec.aggregator = aggregator;
   sim::SimulationResult result;
@@ -40,6 +41,7 @@ sim::SimulationResult replay(const StoredRun& run, const sim::Scenario& scenario
       arena.submit_vote(votes[v].member, votes[v].action);
       ++v;
     }
+    if (each_step) each_step(arena);
     arena.step();
   }
   result.simulated_s = arena.time_s();

@@ -4,6 +4,7 @@
 // for bit.
 #pragma once
 
+#include <functional>
 #include <string>
 
 #include "server/store/log_reader.hpp"
@@ -16,7 +17,10 @@ namespace crowddrone::server {
 sim::SimulationSpec spec_of(const StoredRun& run);
 
 /// Flies `run`'s recorded votes (and departures) through `aggregator`.
+/// `each_step`, if given, sees the arena before every step (calibrate reads
+/// what the crowd saw from it).
 sim::SimulationResult replay(const StoredRun& run, const sim::Scenario& scenario,
-                             const std::string& aggregator);
+                             const std::string& aggregator,
+                             const std::function<void(const sim::Arena&)>& each_step = {});
 
 }  // namespace crowddrone::server

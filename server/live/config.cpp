@@ -223,7 +223,11 @@ const std::vector<Key>& keys() {
       {"run.bots",
        [](Config& c, const json& v) {
          const std::string spec = as_string(v);
-         if (!spec.empty()) sim::parse_crowd(spec);  // throws with what is valid
+         try {
+           if (!spec.empty()) sim::parse_crowd(spec);  // throws with what is valid
+         } catch (const std::runtime_error& e) {  // a human@FILE model that cannot be read
+           throw std::invalid_argument(e.what());
+         }
          c.run.bots = spec;
        }},
       {"video.width",

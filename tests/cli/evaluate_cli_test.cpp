@@ -1,6 +1,7 @@
-// `crowddrone evaluate`, `report` and `replay` through the real binary.
+// `crowddrone evaluate`, `report`, `replay` and `calibrate` through the real binary.
 #include <catch2/catch.hpp>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "tests/support/run_binary.hpp"
@@ -86,5 +87,50 @@ TEST_CASE("evaluate writes its report, and report and replay read any log, a liv
   const auto lr =
       run_binary("replay --db " + (dir / "live.db").string() + " --run 1 --aggregator leader");
   CHECK(lr.status == 0);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("calibrate fits a log's members, writes a model file, and that model flies",
+          "[cli][calibrate]") {
+  const fs::path dir = fresh("calibrate");
+  REQUIRE(run_binary("evaluate --scenarios dynamic-blocked-path --aggregators borda --repeats 2 "
+                     "--crowd human:8 --duration 3m --out " +
+                     (dir / "out").string())
+              .status == 0);
+  const std::string db = (dir / "out" / "evaluation.db").string();
+  const auto c = run_binary("calibrate --db " + db + " --out " + (dir / "model.json").string());
+  INFO(c.out << c.err);
+  REQUIRE(c.status == 0);
+  CHECK_THAT(c.out, Catch::Contains("turn_tolerance_rad = ") &&
+                        Catch::Contains("gaps within spells, less the shift, by AIC") &&
+                        Catch::Contains("not fitted (defaults kept)"));
+  const auto model = nlohmann::json::parse(std::ifstream(dir / "model.json"));
+  CHECK_THAT(model["parameters"]["interval_mean_s"]["source"].get<std::string>(),
+             Catch::StartsWith("fitted: " + db + " runs 1,2: "));
+  CHECK(model["parameters"]["interval_mean_s"]["ci95"].size() == 2);
+  // The defaults' spells and pace come back near their values.
+  CHECK(model["parameters"]["interval_mean_s"]["value"].get<double>() == Approx(0.87).epsilon(0.1));
+  const auto one =
+      run_binary("calibrate --db " + db + " --run 2 --out " + (dir / "one.json").string());
+  CHECK(one.status == 0);
+  // The fitted model flies.
+  const auto fly = run_binary("simulate --scenario figure-of-eight --crowd human@" +
+                              (dir / "model.json").string() + ":4 --duration 20s");
+  INFO(fly.err);
+  CHECK(fly.status == 0);
+  // Bad input: clear errors.
+  CHECK(run_binary("calibrate --db " + db).status == 2);  // --out is required
+  CHECK_THAT(run_binary("calibrate --db " + db + " --run x --out /tmp/x.json").err,
+             Catch::Contains("option '--run' expects run ids"));
+  CHECK_THAT(run_binary("calibrate --db " + db + " --pause-threshold 0 --out /tmp/x.json").err,
+             Catch::Contains("--pause-threshold"));
+  const auto none = run_binary("calibrate --db " + (dir / "none.db").string() + " --out " +
+                               (dir / "x.json").string());
+  CHECK(none.status == 1);
+  CHECK(!fs::exists(dir / "x.json"));
+  const auto bad_model = run_binary("simulate --scenario figure-of-eight --crowd human@" +
+                                    (dir / "nothing.json").string() + ":4 --duration 5s");
+  CHECK(bad_model.status != 0);
+  CHECK_THAT(bad_model.err, Catch::Contains("cannot open the crowd model file"));
   fs::remove_all(dir);
 }

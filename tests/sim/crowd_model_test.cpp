@@ -20,8 +20,8 @@ namespace {
 const fs::path config = CROWDDRONE_CONFIG_DIR;
 
 fs::path write(const std::string& name, const std::string& text) {
-  const fs::path p = fs::temp_directory_path() /
-                     ("crowddrone-model-" + std::to_string(::getpid()) + "-" + name + ".json");
+  fs::path p = fs::temp_directory_path() /
+               ("crowddrone-model-" + std::to_string(::getpid()) + "-" + name + ".json");
   std::ofstream(p) << text;
   return p;
 }

@@ -1,0 +1,447 @@
+#include "server/lab/calibration.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <numeric>
+#include <sstream>
+#include <stdexcept>
+#include <tuple>
+
+#include "server/lab/replay.hpp"
+#include "sim/bots.hpp"
+#include "sim/geometry.hpp"
+
+namespace crowddrone::server {
+
+namespace {
+
+constexpr double z95 = 1.959964;
+constexpr double error_step_s = 0.01;  // what the crowd saw, sampled every 10 ms
+constexpr double max_latency_s = 5.0;  // a reaction to a wall later than this is not one
+
+struct Mean {
+  double mean = 0, sd = 0;
+  long n = 0;
+};
+Mean mean_of(const std::vector<double>& x) {
+  Mean m;
+  m.n = static_cast<long>(x.size());
+  if (x.empty()) return m;
+  m.mean = std::accumulate(x.begin(), x.end(), 0.0) / static_cast<double>(x.size());
+  double ss = 0;
+  for (double v : x) ss += (v - m.mean) * (v - m.mean);
+  m.sd = x.size() > 1 ? std::sqrt(ss / static_cast<double>(x.size() - 1)) : 0;
+  return m;
+}
+
+// A spread across members: sqrt(var(log v_i) - mean((se_i / v_i)^2)), 0 when
+// the members differ no more than their own sampling error says.
+std::optional<double> spread(const std::vector<std::pair<double, double>>& value_se) {
+  if (value_se.size() < 3) return std::nullopt;
+  std::vector<double> logs;
+  double noise = 0;
+  for (const auto& [v, se] : value_se) {
+    logs.push_back(std::log(v));
+    noise += (se / v) * (se / v) / static_cast<double>(value_se.size());
+  }
+  const Mean m = mean_of(logs);
+  return std::sqrt(std::max(0.0, m.sd * m.sd - noise));
+}
+
+struct Member {
+  std::size_t run;
+  agg::MemberId id;
+  std::vector<double> votes;  // times
+  std::vector<agg::Action> actions;
+  std::vector<double> departures;  // member_left times
+};
+
+bool is_turn(agg::Action a) { return a == agg::Action::left || a == agg::Action::right; }
+
+}  // namespace
+
+Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateOptions& options) {
+  // One order for the same runs however the file numbered them (an
+  // evaluation's workers number them as they finish).
+  std::vector<const CalibrationRun*> order;
+  order.reserve(given.size());
+  for (const CalibrationRun& r : given) order.push_back(&r);
+  std::stable_sort(order.begin(), order.end(),
+                   [](const CalibrationRun* a, const CalibrationRun* b) {
+                     return std::tie(a->run.scenario, a->run.aggregator, a->run.seed, a->run.id) <
+                            std::tie(b->run.scenario, b->run.aggregator, b->run.seed, b->run.id);
+                   });
+  std::vector<CalibrationRun> runs;
+  runs.reserve(order.size());
+  for (const CalibrationRun* r : order) runs.push_back(*r);
+  Calibration c;
+  sim::HumanModel& model = c.model;
+  const double tau = options.pause_threshold_s;
+  auto fitted = [&](const std::string& name, double v, double lo, double hi, long n,
+                    const std::string& method) {
+    const sim::HumanParameter* p = sim::find_human_parameter(name);
+    const double clamped = std::clamp(v, p->lo, p->hi);
+    p->set(model, clamped);
+    c.fitted.push_back({name, clamped, lo, hi, n, method});
+  };
+
+  // Every member's votes and departures.
+  std::vector<Member> members;
+  for (std::size_t r = 0; r < runs.size(); ++r) {
+    std::map<agg::MemberId, std::size_t> index;
+    for (const sim::VoteRecord& v : runs[r].run.log.votes) {
+      auto [it, added] = index.try_emplace(v.member, members.size());
+      if (added) members.push_back({r, v.member, {}, {}, {}});
+      members[it->second].votes.push_back(v.t_s);
+      members[it->second].actions.push_back(v.action);
+      ++c.votes;
+    }
+    for (const sim::Event& e : runs[r].run.log.events)
+      if (e.kind == sim::EventKind::member_left) {
+        const auto it = index.find(static_cast<agg::MemberId>(e.index));
+        if (it != index.end()) members[it->second].departures.push_back(e.t_s);
+      }
+  }
+  c.runs = static_cast<int>(runs.size());
+  c.members = static_cast<int>(members.size());
+
+  // Gaps within spells, and pauses.
+  std::vector<double> gaps, excess;
+  std::vector<double> owner_mean;  // by gap: its member's own mean gap (0: too few to tell)
+  std::vector<std::pair<double, double>> member_means;  // (mean gap, its standard error)
+  double span = 0;
+  long counted = 0;
+  for (const Member& m : members) {
+    std::vector<double> own;
+    for (std::size_t i = 1; i < m.votes.size(); ++i) {
+      const double g = m.votes[i] - m.votes[i - 1];
+      const bool departed = std::any_of(m.departures.begin(), m.departures.end(), [&](double d) {
+        return d > m.votes[i - 1] && d <= m.votes[i];
+      });
+      if (!departed && g <= tau)
+        own.push_back(g);
+      else if (g > tau)
+        excess.push_back(g - tau);
+    }
+    if (m.votes.size() >= 2) {
+      span += m.votes.back() - m.votes.front();
+      counted += static_cast<long>(m.votes.size()) - 1;
+    }
+    if (own.size() >= 10) {
+      const Mean mm = mean_of(own);
+      member_means.emplace_back(mm.mean, mm.sd / std::sqrt(static_cast<double>(mm.n)));
+      owner_mean.insert(owner_mean.end(), own.size(), mm.mean);
+    } else {
+      owner_mean.insert(owner_mean.end(), own.size(), 0.0);  // too few: not rescaled
+    }
+    gaps.insert(gaps.end(), own.begin(), own.end());
+  }
+  if (gaps.size() < 3)
+    throw std::invalid_argument("calibrate: too few votes: " + std::to_string(gaps.size()) +
+                                " gaps within spells of voting (at least 3 needed)");
+
+  // The shifted law of the gaps. Members differ in pace, so the typical
+  // member's mean is the geometric mean of members' own means (a pace factor
+  // has median 1), and each gap is rescaled to it before the law is fitted.
+  const double shift = *std::min_element(gaps.begin(), gaps.end());
+  const Mean gm = mean_of(gaps);
+  double typical = gm.mean, typical_lo = gm.mean - z95 * gm.sd / std::sqrt(double(gm.n)),
+         typical_hi = gm.mean + z95 * gm.sd / std::sqrt(double(gm.n));
+  std::string typical_method = "the mean gap within spells (gaps up to the pause threshold)";
+  if (member_means.size() >= 3) {
+    std::vector<double> logs;
+    logs.reserve(member_means.size());
+    for (const auto& mm : member_means) logs.push_back(std::log(mm.first));
+    const Mean lm = mean_of(logs);
+    const double half = z95 * lm.sd / std::sqrt(double(lm.n));
+    typical = std::exp(lm.mean);
+    typical_lo = std::exp(lm.mean - half);
+    typical_hi = std::exp(lm.mean + half);
+    typical_method = "the geometric mean of members' own mean gaps within spells";
+  }
+  std::vector<double> rest;
+  for (std::size_t i = 0; i < gaps.size(); ++i) {
+    const double scale = owner_mean[i] > shift ? (typical - shift) / (owner_mean[i] - shift) : 1.0;
+    if (gaps[i] - shift > 1e-6) rest.push_back((gaps[i] - shift) * scale);
+  }
+  fitted("interval_min_s", shift, shift - gm.mean / static_cast<double>(gm.n), shift,
+         static_cast<long>(gaps.size()), "the shortest gap within a spell");
+  fitted("interval_mean_s", typical, typical_lo, typical_hi, gm.n, typical_method);
+  c.interval_laws = fit::fit_all(rest);
+  const fit::DistributionFit& law = c.interval_laws.front();
+  model.interval_law = law.law == fit::Law::gamma       ? sim::IntervalLaw::gamma
+                       : law.law == fit::Law::lognormal ? sim::IntervalLaw::lognormal
+                                                        : sim::IntervalLaw::exponential;
+  if (law.law == fit::Law::gamma)
+    fitted("interval_shape", law.p1.value, law.p1.lo, law.p1.hi, law.n,
+           "the gamma law's shape k (gamma best by AIC)");
+  else if (law.law == fit::Law::lognormal)
+    fitted("interval_shape", law.p2.value, law.p2.lo, law.p2.hi, law.n,
+           "the lognormal law's sigma (lognormal best by AIC)");
+  else
+    c.not_fitted.push_back("interval_shape: the exponential (best by AIC) has no shape");
+  if (const auto s = spread(member_means))
+    fitted("pace_spread", *s, *s, *s, static_cast<long>(member_means.size()),
+           "the spread of members' mean gaps less their sampling error");
+  else
+    c.not_fitted.push_back("pace_spread: fewer than 3 members with 10 gaps");
+
+  // Pauses and spells.
+  if (excess.size() >= 3) {
+    const fit::DistributionFit p = fit::fit(fit::Law::exponential, excess);
+    fitted("pause_mean_s", p.p1.value, p.p1.lo, p.p1.hi, p.n,
+           "the pauses' excess over the threshold (an exponential has no memory)");
+    const double share = std::min(0.99, gm.mean * static_cast<double>(counted) / span);
+    const double ratio = share / (1 - share);
+    fitted("active_mean_s", p.p1.value * ratio, p.p1.lo * ratio, p.p1.hi * ratio, counted,
+           "the share of time voting (votes x mean gap / time from first to last vote)");
+  } else {
+    c.not_fitted.push_back("pause_mean_s, active_mean_s: fewer than 3 pauses");
+  }
+
+  // Departures: the absence after each, less one mean gap, is a pause longer than leave_after.
+  std::vector<double> absences;
+  for (const Member& m : members)
+    for (double d : m.departures) {
+      const auto next = std::upper_bound(m.votes.begin(), m.votes.end(), d);
+      if (next != m.votes.end()) absences.push_back(*next - d - gm.mean);
+    }
+  if (absences.size() >= 3) {
+    const Mean a = mean_of(absences);
+    const double half = z95 * a.sd / std::sqrt(double(a.n));
+    const double leave = a.mean - model.pause_mean_s;
+    fitted("leave_after_s", leave, leave - half, leave + half, a.n,
+           "the mean absence after a departure (less one gap) less the mean pause");
+  } else {
+    c.not_fitted.push_back("leave_after_s: fewer than 3 departures followed by a return");
+  }
+
+  // Late joiners: a first vote after the threshold.
+  {
+    long late = 0;
+    double latest = 0;
+    for (const Member& m : members)
+      if (m.votes.front() > tau) {
+        ++late;
+        latest = std::max(latest, m.votes.front() - gm.mean);
+      }
+    const fit::Estimate share = fit::proportion(late, std::max<long>(1, c.members));
+    fitted("late_join_fraction", share.value, share.lo, share.hi, c.members,
+           "members whose first vote came after the pause threshold");
+    if (late >= 2) {
+      const double n = static_cast<double>(late);
+      fitted("late_join_max_s", latest * (n + 1) / n, latest, latest * (n + 1) / n, late,
+             "the latest join (first vote less one gap), uniform's unbiased maximum");
+    } else {
+      c.not_fitted.push_back("late_join_max_s: fewer than 2 late joiners");
+    }
+  }
+
+  // What the crowd saw: replay each run, the heading error to the pursuit
+  // target every 10 ms.
+  std::vector<std::vector<double>> error(runs.size());
+  for (std::size_t r = 0; r < runs.size(); ++r) {
+    long step = 0;
+    replay(runs[r].run, *runs[r].scenario, runs[r].run.aggregator, [&](const sim::Arena& a) {
+      if (step++ % std::max<long>(1, std::lround(error_step_s / a.config().dt_s)) != 0) return;
+      const sim::Observation o{a.scenario(), a.progress(), a.drone()};
+      const sim::Vec2 p = a.drone().position_m.xy(), target = sim::pursuit_target(o);
+      error[r].push_back(
+          sim::wrap_angle(std::atan2(target.y - p.y, target.x - p.x) - a.drone().yaw_rad()));
+    });
+  }
+  // Each vote against what its member saw `lag` seconds before it.
+  std::vector<std::uint8_t> y;
+  std::vector<std::size_t> owner;  // member index, by vote
+  for (std::size_t mi = 0; mi < members.size(); ++mi)
+    if (!error[members[mi].run].empty())
+      for (agg::Action a : members[mi].actions) {
+        y.push_back(is_turn(a) ? 1 : 0);
+        owner.push_back(mi);
+      }
+  // The size of the heading error each vote saw; with `every` > 1, of every
+  // `every`-th vote only (and y to match, in `ys`).
+  auto seen = [&](double lag, std::size_t every, std::vector<double>& x,
+                  std::vector<std::uint8_t>& ys) {
+    x.clear();
+    ys.clear();
+    std::size_t v = 0;
+    for (const Member& m : members) {
+      const std::vector<double>& e = error[m.run];
+      if (e.empty()) continue;
+      for (double t : m.votes) {
+        if (v % every == 0) {
+          const auto k = static_cast<std::size_t>(
+              std::clamp(std::floor((t - lag) / error_step_s), 0.0, double(e.size() - 1)));
+          x.push_back(std::abs(e[k]));
+          ys.push_back(y[v]);
+        }
+        ++v;
+      }
+    }
+  };
+  std::vector<double> x;
+  std::vector<std::uint8_t> ys;
+  try {
+    // The reaction: the lag at which the votes are best explained by what was
+    // seen: the profile likelihood of the logistic fit over lags, every 0.25 s
+    // from 0 to 3 s then every 0.05 s around the best (on at most 4,000 votes);
+    // its interval, the lags within 1.92 of the best log-likelihood.
+    const std::size_t every = std::max<std::size_t>(1, y.size() / 4000);
+    std::map<double, double> profile;  // lag -> log-likelihood
+    auto at = [&](double lag) {
+      lag = std::round(lag * 100) / 100;
+      if (lag < 0 || lag > 3 || profile.count(lag)) return;
+      seen(lag, every, x, ys);
+      profile[lag] = fit::logistic(x, ys).log_likelihood;
+    };
+    auto best_lag = [&] {
+      return std::max_element(profile.begin(), profile.end(),
+                              [](const auto& a, const auto& b) { return a.second < b.second; })
+          ->first;
+    };
+    for (double lag = 0; lag <= 3.0 + 1e-9; lag += 0.25) at(lag);
+    const double coarse = best_lag();
+    for (double lag = coarse - 0.25; lag <= coarse + 0.25 + 1e-9; lag += 0.05) at(lag);
+    const auto best = profile.find(best_lag());
+    double lo = best->first, hi = best->first;
+    for (const auto& [lag, ll] : profile)
+      if (ll >= best->second - 1.92 * (every > 1 ? 1.0 / static_cast<double>(every) : 1.0)) {
+        lo = std::min(lo, lag);
+        hi = std::max(hi, lag);
+      }
+    fitted("reaction_median_s", best->first, lo, hi, static_cast<long>(y.size()),
+           "the lag (0..3 s, to 0.05 s) at which the heading error best explains the turn "
+           "votes (profile likelihood)");
+    seen(best->first, 1, x, ys);
+    c.tolerance = fit::logistic(x, y);
+    const fit::Estimate& t = c.tolerance->threshold;
+    fitted("turn_tolerance_rad", t.value, t.lo, t.hi, c.tolerance->n,
+           "logistic regression of turn votes on the heading error one reaction before the vote "
+           "(P(turn) = 1/2)");
+    // Mistakes: well within the tolerance (under a quarter of it, where a
+    // member who sees a little late still sees no need) a member votes forward, so a turn
+    // there is a random action (which is a turn half the time).
+    long inside = 0, turns = 0;
+    for (std::size_t i = 0; i < x.size(); ++i)
+      if (x[i] < model.turn_tolerance_rad / 4) {
+        ++inside;
+        turns += y[i];
+      }
+    if (inside >= 10) {
+      const fit::Estimate share = fit::proportion(turns, inside);
+      fitted("mistake_rate", std::min(1.0, 2 * share.value), 2 * share.lo,
+             std::min(1.0, 2 * share.hi), inside,
+             "twice the share of turn votes at a heading error under a quarter of the tolerance (a "
+             "random action is a turn half the time)");
+    } else {
+      c.not_fitted.push_back("mistake_rate: fewer than 10 votes well within the tolerance");
+    }
+    // Members' own thresholds.
+    std::vector<std::pair<double, double>> own;
+    for (std::size_t mi = 0; mi < members.size(); ++mi) {
+      std::vector<double> mx;
+      std::vector<std::uint8_t> my;
+      for (std::size_t i = 0; i < x.size(); ++i)
+        if (owner[i] == mi) {
+          mx.push_back(x[i]);
+          my.push_back(y[i]);
+        }
+      if (mx.size() < 40) continue;
+      try {
+        const fit::Logistic l = fit::logistic(mx, my);
+        if (l.converged && l.threshold.value > 0 && std::isfinite(l.threshold.hi))
+          own.emplace_back(l.threshold.value, (l.threshold.hi - l.threshold.lo) / (2 * z95));
+      } catch (const std::invalid_argument&) {
+      }
+    }
+    if (const auto s = spread(own))
+      fitted("tolerance_spread", *s, *s, *s, static_cast<long>(own.size()),
+             "the spread of members' own thresholds less their sampling error");
+    else
+      c.not_fitted.push_back("tolerance_spread: fewer than 3 members with 40 votes to fit");
+  } catch (const std::invalid_argument& e) {
+    c.not_fitted.push_back(std::string("reaction_median_s, turn_tolerance_rad, mistake_rate: ") +
+                           e.what());
+  }
+
+  // For the record, in runs with walls: the first turn vote after a wall
+  // appears (a reaction plus the wait for the member's next vote).
+  for (const Member& m : members)
+    for (const sim::Event& e : runs[m.run].run.log.events) {
+      if (e.kind != sim::EventKind::wall_spawned) continue;
+      const auto after = std::upper_bound(m.votes.begin(), m.votes.end(), e.t_s);
+      if (after == m.votes.begin() || *(after - 1) < e.t_s - tau) continue;  // not voting then
+      for (auto it = after; it != m.votes.end() && *it - e.t_s <= max_latency_s; ++it)
+        if (is_turn(m.actions[static_cast<std::size_t>(it - m.votes.begin())])) {
+          c.wall_latency_s.push_back(*it - e.t_s);
+          break;
+        }
+    }
+
+  for (const char* name : {"reaction_sigma", "reaction_spread", "sees_drone", "content_skip",
+                           "discontent_repeat", "repeat_after_s"})
+    c.not_fitted.push_back(std::string(name) + ": not identified by these logs (the default)");
+  return c;
+}
+
+nlohmann::json to_json(const Calibration& c, const std::string& what) {
+  nlohmann::json j = sim::to_json(c.model);
+  for (const FittedParameter& f : c.fitted) {
+    auto& p = j["parameters"][f.name];
+    p["source"] = "fitted: " + what + ": " + f.method + " (n = " + std::to_string(f.n) + ")";
+    p["ci95"] = {f.lo, f.hi};
+  }
+  j["parameters"]["interval_law"]["source"] =
+      "fitted: " + what + ": the best of exponential, gamma and lognormal by AIC";
+  nlohmann::json laws = nlohmann::json::array();
+  for (const fit::DistributionFit& l : c.interval_laws)
+    laws.push_back({{"law", fit::to_string(l.law)},
+                    {"aic", l.aic},
+                    {"log_likelihood", l.log_likelihood},
+                    {"ks_p", l.ks_p},
+                    {"mean", l.mean},
+                    {"n", l.n}});
+  j["calibration"] = {
+      {"runs", c.runs},        {"members", c.members},       {"votes", c.votes},
+      {"interval_laws", laws}, {"not_fitted", c.not_fitted}, {"wall_latency_s", c.wall_latency_s}};
+  if (c.tolerance)
+    j["calibration"]["tolerance"] = {{"threshold", c.tolerance->threshold.value},
+                                     {"slope", c.tolerance->slope.value},
+                                     {"mcfadden_r2", c.tolerance->mcfadden_r2},
+                                     {"n", c.tolerance->n},
+                                     {"converged", c.tolerance->converged}};
+  return j;
+}
+
+std::string describe(const Calibration& c) {
+  std::ostringstream out;
+  out.precision(4);
+  out << "calibrate: " << c.runs << " runs, " << c.members << " members, " << c.votes
+      << " votes\n\n";
+  for (const FittedParameter& f : c.fitted)
+    out << "  " << f.name << " = " << f.value << "  [" << f.lo << ", " << f.hi << "]  n = " << f.n
+        << "  (" << f.method << ")\n";
+  out << "  interval_law = " << sim::to_string(c.model.interval_law) << "\n\n";
+  out << "gaps within spells, less the shift, by AIC (best first):\n";
+  for (const fit::DistributionFit& l : c.interval_laws)
+    out << "  " << fit::to_string(l.law) << "  AIC " << l.aic << "  (delta "
+        << l.aic - c.interval_laws.front().aic << ")  mean " << l.mean << "  KS p " << l.ks_p
+        << "\n";
+  if (c.tolerance)
+    out << "\nturn votes on the heading error: threshold " << c.tolerance->threshold.value
+        << " rad, slope " << c.tolerance->slope.value << ", McFadden R2 "
+        << c.tolerance->mcfadden_r2 << ", n = " << c.tolerance->n << "\n";
+  if (!c.wall_latency_s.empty()) {
+    double sum = 0;
+    for (double l : c.wall_latency_s) sum += l;
+    out << "first turn vote after a wall: mean " << sum / double(c.wall_latency_s.size())
+        << " s over " << c.wall_latency_s.size() << " members' reactions\n";
+  }
+  out << "\nnot fitted (defaults kept):\n";
+  for (const std::string& s : c.not_fitted) out << "  " << s << "\n";
+  return out.str();
+}
+
+}  // namespace crowddrone::server

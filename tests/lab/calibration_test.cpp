@@ -1,0 +1,119 @@
+// calibrate recovers a crowd model it did not see: crowds simulated with
+// known parameters are logged, calibrated from the log, and every fitted
+// parameter must come back within a stated tolerance (the test fails when a
+// fit is biased beyond it).
+#include <unistd.h>
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <fstream>
+
+#include "server/lab/calibration.hpp"
+#include "server/lab/evaluation.hpp"
+#include "server/store/log_reader.hpp"
+
+using namespace crowddrone;
+using namespace crowddrone::server;
+namespace fs = std::filesystem;
+
+namespace {
+
+const fs::path config = CROWDDRONE_CONFIG_DIR;
+
+// Logs `repeats` runs of eight members of `truth` in both scenarios and
+// calibrates from the file.
+Calibration recover(const sim::HumanModel& truth, const std::string& name, int repeats) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("crowddrone-calib-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  { std::ofstream(dir / "truth.json") << sim::to_json(truth).dump(2); }
+  EvalSpec spec;
+  spec.aggregators = {"borda"};
+  spec.repeats = repeats;
+  spec.crowd = "human@" + (dir / "truth.json").string() + ":8";
+  spec.duration_s = 300;
+  spec.seed = 11;
+  evaluate(spec, config, dir / "log.db");
+  std::vector<sim::Scenario> scenarios;
+  std::vector<CalibrationRun> runs;
+  const std::vector<std::int64_t> ids = list_runs(dir / "log.db");
+  scenarios.reserve(ids.size());
+  for (std::int64_t id : ids) {
+    StoredRun r = load_run(dir / "log.db", id);
+    scenarios.push_back(sim::find_scenario(r.scenario, config));
+    runs.push_back({std::move(r), nullptr});
+  }
+  for (std::size_t i = 0; i < runs.size(); ++i) runs[i].scenario = &scenarios[i];
+  Calibration c = calibrate(runs);
+  fs::remove_all(dir);
+  return c;
+}
+
+const FittedParameter& fitted(const Calibration& c, const std::string& name) {
+  for (const FittedParameter& f : c.fitted)
+    if (f.name == name) return f;
+  FAIL("not fitted: " << name);
+  return c.fitted.front();
+}
+
+}  // namespace
+
+TEST_CASE("calibrate recovers the parameters of a simulated crowd", "[calibrate]") {
+  sim::HumanModel truth;
+  truth.interval_law = sim::IntervalLaw::gamma;
+  truth.interval_shape = 2.0;
+  truth.interval_mean_s = 1.1;
+  truth.interval_min_s = 0.2;
+  truth.active_mean_s = 15;
+  truth.pause_mean_s = 7;
+  truth.leave_after_s = 12;
+  truth.reaction_median_s = 1.0;
+  truth.reaction_sigma = 0.2;
+  truth.turn_tolerance_rad = 0.6;
+  truth.tolerance_spread = 0;
+  truth.mistake_rate = 0.1;
+  const Calibration c = recover(truth, "gamma", 6);
+  INFO(describe(c));
+  CHECK(c.model.interval_law == sim::IntervalLaw::gamma);
+  // Each parameter within its tolerance of the truth (relative unless stated).
+  const struct {
+    const char* name;
+    double truth, tolerance;
+    bool relative;
+  } expect[] = {
+      {"interval_min_s", 0.2, 0.02, false},      {"interval_mean_s", 1.1, 0.05, true},
+      {"interval_shape", 2.0, 0.15, true},       {"pause_mean_s", 7, 0.15, true},
+      {"active_mean_s", 15, 0.20, true},         {"leave_after_s", 12, 2.0, false},
+      {"late_join_fraction", 0.25, 0.15, false}, {"turn_tolerance_rad", 0.6, 0.15, true},
+      {"mistake_rate", 0.1, 0.04, false},        {"reaction_median_s", 1.0, 0.15, true},
+  };
+  for (const auto& e : expect) {
+    const FittedParameter& f = fitted(c, e.name);
+    INFO(e.name << ": fitted " << f.value << " [" << f.lo << ", " << f.hi << "], truth "
+                << e.truth);
+    CHECK(std::abs(f.value - e.truth) <= (e.relative ? e.tolerance * e.truth : e.tolerance));
+  }
+  // The model file it writes flies: it reads back as the fitted model.
+  const nlohmann::json j = to_json(c, "test");
+  CHECK(sim::human_model_from_json(j, "test") == c.model);
+  CHECK_THAT(j["parameters"]["turn_tolerance_rad"]["source"].get<std::string>(),
+             Catch::StartsWith("fitted: test: logistic regression"));
+  CHECK(j["calibration"]["interval_laws"][0]["law"] == "gamma");
+}
+
+TEST_CASE("calibrate finds lognormal gaps and members who differ in pace", "[calibrate]") {
+  sim::HumanModel truth;
+  truth.interval_law = sim::IntervalLaw::lognormal;
+  truth.interval_shape = 0.6;
+  truth.pace_spread = 0.4;
+  // 64 members (the scenarios share each repeat's crowd): the geometric mean
+  // of their paces has a standard error of 0.4 / sqrt(64) = 5%.
+  const Calibration c = recover(truth, "spread", 8);
+  INFO(describe(c));
+  CHECK(c.model.interval_law == sim::IntervalLaw::lognormal);
+  CHECK(fitted(c, "interval_shape").value == Approx(0.6).epsilon(0.15));
+  CHECK(fitted(c, "pace_spread").value == Approx(0.4).epsilon(0.35));
+  CHECK(fitted(c, "interval_mean_s").value == Approx(truth.interval_mean_s).epsilon(0.12));
+  // Too little to fit: a clear error.
+  CHECK_THROWS_WITH(calibrate({}), Catch::Contains("too few votes"));
+}
