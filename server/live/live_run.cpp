@@ -442,12 +442,14 @@ void LiveRun::loop() {
     if (k % watch_every == 0) watch_store();
     // Busy more than half of a second (steps that keep up, but only just)
     // is too much for a real-time thread: the rest of its core would starve.
+    // (Not at the first step: its window is that step alone, busy throughout.)
     busy += Clock::now() - work_start;
     if (k % watch_every == 0) {
       const double share =
           std::chrono::duration<double>(busy).count() /
           std::max(1e-9, std::chrono::duration<double>(Clock::now() - window).count());
-      if (realtime && share > 0.5) realtime = normal_priority(100 * share, "% of the time busy");
+      if (realtime && k > 0 && share > 0.5)
+        realtime = normal_priority(100 * share, "% of the time busy");
       busy = {};
       window = Clock::now();
     }

@@ -4,8 +4,10 @@
 // and SIGTERM keep the log intact.
 #include <sqlite3.h>
 
+#include <fstream>
 #include <regex>
 #include <sstream>
+#include <thread>
 
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
@@ -185,6 +187,42 @@ TEST_CASE("bad WebSocket input: errors for bad messages, 1009 for big frames, fl
   const double accepted = db.scalar("SELECT COUNT(*) FROM votes WHERE accepted = 1");
   CHECK(rejected >= 40);
   CHECK(rejected + accepted == 60);  // every vote of the flood is logged
+}
+
+TEST_CASE("a quiet server's control loop keeps its real-time priority where permitted", "[live]") {
+  const fs::path dir =
+      fs::temp_directory_path() / ("crowddrone-realtime-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  {
+    ServerProcess server(dir / "rt.db", {"--bots", "optimal:3"});
+    std::this_thread::sleep_for(std::chrono::seconds(3));
+    const std::string log = server.stderr_text();
+    INFO(log);
+    // The loop thread's scheduling policy (field 41 of its stat; 1 = SCHED_FIFO).
+    int policy = -1;
+    for (const auto& task :
+         fs::directory_iterator("/proc/" + std::to_string(server.pid()) + "/task")) {
+      std::ifstream comm(task.path() / "comm");
+      std::string name;
+      std::getline(comm, name);
+      if (name != "crowddrone-loop") continue;
+      std::ifstream stat(task.path() / "stat");
+      std::string text((std::istreambuf_iterator<char>(stat)), {});
+      std::istringstream fields(text.substr(text.rfind(')') + 2));  // after "pid (comm) "
+      std::string field;
+      for (int i = 3; i <= 41 && fields >> field; ++i)
+        if (i == 41) policy = std::stoi(field);
+    }
+    if (log.find("SCHED_FIFO is not permitted") != std::string::npos) {
+      CHECK(policy == 0);  // said so, and runs at normal priority
+    } else {
+      CHECK_THAT(log, Catch::Contains("control loop: real-time priority (SCHED_FIFO 1)"));
+      CHECK_THAT(log, !Catch::Contains("back to normal priority"));
+      CHECK(policy == 1);
+    }
+  }
+  fs::remove_all(dir);
 }
 
 TEST_CASE("HTTP: static files with their types, no way out of static/, 404 and 405", "[http]") {
