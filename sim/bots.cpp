@@ -166,7 +166,7 @@ void Bot::plan_human(double until_s) {
       if (planned_next_vote_s_ > until_s) return;
       const double reaction = std::min(max_reaction_s, human_.reaction_median_s * reaction_scale_ *
                                                            lognormal_factor(human_.reaction_sigma));
-      plan_.push_back({planned_next_vote_s_ - reaction, planned_next_vote_s_, std::nullopt});
+      plan_vote({planned_next_vote_s_ - reaction, planned_next_vote_s_, std::nullopt});
       planned_next_vote_s_ += gap();
     } else {
       const double len = exponential(human_.pause_mean_s);  // the spell ends: a pause
@@ -202,11 +202,18 @@ void Bot::decide_human(double t_s, const Observation& o) {
         repeats.push_back({p.vote_s, p.vote_s + human_.repeat_after_s, p.action});
     }
   }
-  for (const Planned& r : repeats) {
-    auto at = std::find_if(plan_.begin(), plan_.end(),
-                           [&](const Planned& p) { return p.vote_s > r.vote_s; });
-    plan_.insert(at, r);
+  for (const Planned& r : repeats) plan_vote(r);
+}
+
+// Keeps the plan in vote-time order (a repeat may come after votes planned later).
+void Bot::plan_vote(const Planned& p) {
+  if (plan_.empty() || plan_.back().vote_s <= p.vote_s) {
+    plan_.push_back(p);
+    return;
   }
+  plan_.insert(std::upper_bound(plan_.begin(), plan_.end(), p.vote_s,
+                                [](double t, const Planned& q) { return t < q.vote_s; }),
+               p);
 }
 
 std::optional<agg::Action> Bot::poll(double t_s, const Observation& o) {
@@ -232,7 +239,7 @@ std::optional<agg::Action> Bot::poll_human(double t_s, const Observation& o) {
   while (!plan_.empty() && plan_.front().vote_s <= t_s) {
     const Planned p = plan_.front();
     plan_.pop_front();
-    if (!p.skip) return p.action;
+    if (!p.skip && present_) return p.action;  // (a repeat may fall where the member has gone)
   }
   return std::nullopt;
 }

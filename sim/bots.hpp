@@ -85,6 +85,8 @@ class Bot {
   std::optional<agg::Action> poll_human(double t_s, const Observation& o);
   void plan_human(double until_s);
   void decide_human(double t_s, const Observation& o);
+  struct Planned;
+  void plan_vote(const Planned& p);
   double gap();
   double exponential(double mean) { return std::exponential_distribution<>(1.0 / mean)(rng_); }
   double uniform() { return std::uniform_real_distribution<>(0, 1)(rng_); }

@@ -40,7 +40,7 @@ const std::array<HumanParameter, 19> parameters = {{
      get<&HumanModel::interval_shape>, set<&HumanModel::interval_shape>},
     {"interval_min_s", "s", 0, 5, "an assumption: the shortest time between two key presses",
      get<&HumanModel::interval_min_s>, set<&HumanModel::interval_min_s>},
-    {"reaction_median_s", "s", 0.01, 10,
+    {"reaction_median_s", "s", 0.01, 3,
      "an assumption: the paper reports no individual reaction times (its 1.2-1.6 s are the "
      "drone's, after aggregation); 0.7 s is a visual choice reaction plus a key press plus video "
      "latency",
@@ -78,7 +78,7 @@ const std::array<HumanParameter, 19> parameters = {{
      set<&HumanModel::content_skip>},
     {"discontent_repeat", "", 0, 1, "an assumption (sees_drone only)",
      get<&HumanModel::discontent_repeat>, set<&HumanModel::discontent_repeat>},
-    {"repeat_after_s", "s", 0.05, 10, "an assumption (sees_drone only)",
+    {"repeat_after_s", "s", 0.05, 3, "an assumption (sees_drone only)",
      get<&HumanModel::repeat_after_s>, set<&HumanModel::repeat_after_s>},
 }};
 

@@ -76,8 +76,11 @@ int evaluate_command(std::span<const std::string> args) {
   spec.repeats = static_cast<int>(repeats);
   spec.crowd = opts.get("crowd").value_or("human:8");
   try {
-    sim::parse_crowd(spec.crowd);
+    const sim::CrowdSpec crowd = sim::parse_crowd_spec(spec.crowd);
     if (auto s = opts.get("sweep")) spec.sweep = parse_sweep(*s);
+    if (spec.sweep)
+      if (std::string why = check_sweep(*spec.sweep, crowd.human); !why.empty())
+        throw UsageError(why);
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
   } catch (const std::runtime_error& e) {  // a crowd model file that cannot be read

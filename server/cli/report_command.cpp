@@ -67,7 +67,7 @@ int report_command(std::span<const std::string> args) {
         r.point = params.extra["malicious"].get<double>();
       }
       r.crowd = params.crowd;
-      const std::string group = s.scenario + "/" + s.aggregator + "/" +
+      const std::string group = s.scenario + "/" + s.aggregator + "/" + r.swept + "/" +
                                 (r.point ? std::to_string(*r.point) : std::string());
       r.repeat = seen[group]++;
       r.metrics = sim::compute_metrics(sc, spec_of(s).arena.hold_s, s.duration_s, s.log);

@@ -19,6 +19,7 @@ namespace {
 constexpr double z95 = 1.959964;
 constexpr double error_step_s = 0.01;  // what the crowd saw, sampled every 10 ms
 constexpr double max_latency_s = 5.0;  // a reaction to a wall later than this is not one
+constexpr double max_lag_s = 3.0;      // reactions searched for: reaction_median_s's range
 
 struct Mean {
   double mean = 0, sd = 0;
@@ -165,8 +166,15 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
     const double scale = owner_mean[i] > shift ? (typical - shift) / (owner_mean[i] - shift) : 1.0;
     if (gaps[i] - shift > 1e-6) rest.push_back((gaps[i] - shift) * scale);
   }
-  fitted("interval_min_s", shift, shift - gm.mean / static_cast<double>(gm.n), shift,
-         static_cast<long>(gaps.size()), "the shortest gap within a spell");
+  if (rest.size() < 3)
+    throw std::invalid_argument("calibrate: too few votes: " + std::to_string(rest.size()) +
+                                " gaps longer than the shortest (at least 3 needed)");
+  // The shift's interval: the minimum of n draws above it, exponential in the
+  // rest's mean / n (a bound, for the exponential; other laws start slower).
+  const double rest_mean = mean_of(rest).mean, n_gaps = static_cast<double>(gaps.size());
+  fitted("interval_min_s", shift, std::max(0.0, shift - std::log(20.0) * rest_mean / n_gaps), shift,
+         static_cast<long>(gaps.size()),
+         "the shortest gap within a spell (the interval as for an exponential rest)");
   fitted("interval_mean_s", typical, typical_lo, typical_hi, gm.n, typical_method);
   c.interval_laws = fit::fit_all(rest);
   const fit::DistributionFit& law = c.interval_laws.front();
@@ -229,10 +237,13 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
     const fit::Estimate share = fit::proportion(late, std::max<long>(1, c.members));
     fitted("late_join_fraction", share.value, share.lo, share.hi, c.members,
            "members whose first vote came after the pause threshold");
-    if (late >= 2) {
-      const double n = static_cast<double>(late);
-      fitted("late_join_max_s", latest * (n + 1) / n, latest, latest * (n + 1) / n, late,
-             "the latest join (first vote less one gap), uniform's unbiased maximum");
+    if (late >= 2 && latest > tau) {
+      // Joins seen as late are U(tau, max): the unbiased maximum, and its
+      // interval [latest, tau + (latest - tau) 0.05^(-1/n)].
+      const double n = static_cast<double>(late), seen = latest - tau;
+      fitted("late_join_max_s", tau + seen * (n + 1) / n, latest,
+             tau + seen * std::pow(0.05, -1.0 / n), late,
+             "the latest join (first vote less one gap) as the maximum of U(threshold, max)");
     } else {
       c.not_fitted.push_back("late_join_max_s: fewer than 2 late joiners");
     }
@@ -241,10 +252,13 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
   // What the crowd saw: replay each run, the heading error to the pursuit
   // target every 10 ms.
   std::vector<std::vector<double>> error(runs.size());
+  std::vector<double> error_dt(runs.size(), error_step_s);  // each run's sample spacing
   for (std::size_t r = 0; r < runs.size(); ++r) {
     long step = 0;
     replay(runs[r].run, *runs[r].scenario, runs[r].run.aggregator, [&](const sim::Arena& a) {
-      if (step++ % std::max<long>(1, std::lround(error_step_s / a.config().dt_s)) != 0) return;
+      const long stride = std::max<long>(1, std::lround(error_step_s / a.config().dt_s));
+      error_dt[r] = static_cast<double>(stride) * a.config().dt_s;
+      if (step++ % stride != 0) return;
       const sim::Observation o{a.scenario(), a.progress(), a.drone()};
       const sim::Vec2 p = a.drone().position_m.xy(), target = sim::pursuit_target(o);
       error[r].push_back(
@@ -273,7 +287,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       for (double t : m.votes) {
         if (v % every == 0) {
           const auto k = static_cast<std::size_t>(
-              std::clamp(std::floor((t - lag) / error_step_s), 0.0, double(e.size() - 1)));
+              std::clamp(std::floor((t - lag) / error_dt[m.run]), 0.0, double(e.size() - 1)));
           x.push_back(std::abs(e[k]));
           ys.push_back(y[v]);
         }
@@ -292,7 +306,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
     std::map<double, double> profile;  // lag -> log-likelihood
     auto at = [&](double lag) {
       lag = std::round(lag * 100) / 100;
-      if (lag < 0 || lag > 3 || profile.count(lag)) return;
+      if (lag < 0 || lag > max_lag_s || profile.count(lag)) return;
       seen(lag, every, x, ys);
       profile[lag] = fit::logistic(x, ys).log_likelihood;
     };
@@ -301,7 +315,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
                               [](const auto& a, const auto& b) { return a.second < b.second; })
           ->first;
     };
-    for (double lag = 0; lag <= 3.0 + 1e-9; lag += 0.25) at(lag);
+    for (double lag = 0; lag <= max_lag_s + 1e-9; lag += 0.25) at(lag);
     const double coarse = best_lag();
     for (double lag = coarse - 0.25; lag <= coarse + 0.25 + 1e-9; lag += 0.05) at(lag);
     const auto best = profile.find(best_lag());

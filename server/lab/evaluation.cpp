@@ -77,10 +77,25 @@ Sweep parse_sweep(const std::string& text) {
           << lo << ".." << hi << (malicious ? "" : " for " + sweep.parameter) << ")";
       throw std::invalid_argument(why.str());
     }
+    if (sweep.parameter == "human.sees_drone" && v != 0 && v != 1)
+      throw std::invalid_argument("--sweep: bad value '" + item +
+                                  "' (expected 0 or 1 for human.sees_drone)");
+    if (std::find(sweep.values.begin(), sweep.values.end(), v) != sweep.values.end())
+      throw std::invalid_argument("--sweep: value '" + item + "' given twice");
     sweep.values.push_back(v);
   }
   if (sweep.values.empty()) throw std::invalid_argument("--sweep: no values given");
   return sweep;
+}
+
+std::string check_sweep(const Sweep& sweep, const sim::HumanModel& base) {
+  for (double v : sweep.values)
+    if (std::string why = sim::validate(swept_model(base, sweep.parameter, v)); !why.empty()) {
+      std::ostringstream out;
+      out << "--sweep " << sweep.parameter << "=" << v << ": " << why;
+      return out.str();
+    }
+  return {};
 }
 
 sim::HumanModel swept_model(const sim::HumanModel& base, const std::string& parameter,
@@ -116,6 +131,9 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
   const std::string swept = spec.sweep ? spec.sweep->parameter : "";
   if (spec.sweep) points.assign(spec.sweep->values.begin(), spec.sweep->values.end());
   const sim::CrowdSpec crowd = sim::parse_crowd_spec(spec.crowd);  // the model file, read once
+  if (spec.sweep)  // every point a valid model, before any run starts
+    if (std::string why = check_sweep(*spec.sweep, crowd.human); !why.empty())
+      throw std::invalid_argument(why);
   std::vector<Job> jobs;
   for (std::optional<double> f : points)
     for (const std::string& s : names)

@@ -60,6 +60,10 @@ std::string sweep_crowd(const std::string& crowd, double fraction, bool flooder)
 /// throws std::invalid_argument saying what is wrong and what is valid.
 Sweep parse_sweep(const std::string& text);
 
+/// Empty when every point of `sweep` gives a valid model from `base` (the
+/// model's cross-parameter rules too), else what is wrong with the first that does not.
+std::string check_sweep(const Sweep& sweep, const sim::HumanModel& base);
+
 /// A run's crowd model at a sweep point: `base` with the swept human
 /// parameter set (unchanged for a malicious sweep or none).
 sim::HumanModel swept_model(const sim::HumanModel& base, const std::string& parameter,

@@ -217,8 +217,17 @@ DistributionFit fit(Law law, std::span<const double> x) {
 }
 
 std::vector<DistributionFit> fit_all(std::span<const double> x) {
+  check_sample(x);  // bad input throws as it does for every law
   std::vector<DistributionFit> fits;
-  for (Law law : {Law::exponential, Law::gamma, Law::lognormal}) fits.push_back(fit(law, x));
+  std::string why;
+  for (Law law : {Law::exponential, Law::gamma, Law::lognormal}) {
+    try {
+      fits.push_back(fit(law, x));
+    } catch (const std::invalid_argument& e) {  // this law cannot be fitted: the others can
+      why = e.what();
+    }
+  }
+  if (fits.empty()) throw std::invalid_argument(why);
   std::stable_sort(
       fits.begin(), fits.end(),
       [](const DistributionFit& l, const DistributionFit& r) { return l.aic < r.aic; });

@@ -57,7 +57,9 @@ struct DistributionFit {
 /// 1e-4 relative).
 DistributionFit fit(Law law, std::span<const double> x);
 
-/// The three laws fitted to `x`, sorted by AIC, best first. Throws as fit() does.
+/// The three laws fitted to `x`, sorted by AIC, best first; a law that cannot be fitted
+/// (gamma and lognormal on values all equal, say) is left out. Throws for bad input as
+/// fit() does, and when no law can be fitted.
 std::vector<DistributionFit> fit_all(std::span<const double> x);
 
 /// A logistic regression P(y = 1 | x) = 1 / (1 + exp(-(intercept + slope x))), by maximum

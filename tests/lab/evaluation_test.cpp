@@ -38,6 +38,15 @@ TEST_CASE("sweep specs and sweep crowds", "[eval]") {
       Catch::Contains("bad value '5' (expected 0.01..3.1 for human.turn_tolerance_rad)"));
   CHECK_THROWS_WITH(parse_sweep("human.patience=1"), Catch::Contains("expected malicious="));
   CHECK_THROWS_WITH(parse_sweep("human.turn_tolerance_rad"), Catch::Contains("got 'human."));
+  CHECK_THROWS_WITH(parse_sweep("human.sees_drone=0,0.3"),
+                    Catch::Contains("expected 0 or 1 for human.sees_drone"));
+  CHECK_THROWS_WITH(parse_sweep("human.reaction_median_s=0.5,0.5"),
+                    Catch::Contains("value '0.5' given twice"));
+  // Every point must be a valid model, the rules between parameters too.
+  CHECK_THAT(check_sweep(parse_sweep("human.interval_mean_s=0.5,0.1"), sim::HumanModel{}),
+             Catch::Contains("--sweep human.interval_mean_s=0.1: interval_min_s: expected less "
+                             "than interval_mean_s"));
+  CHECK(check_sweep(parse_sweep("human.interval_mean_s=0.5,2"), sim::HumanModel{}).empty());
   // The swept model: only that parameter changes.
   const sim::HumanModel base;
   sim::HumanModel want = base;

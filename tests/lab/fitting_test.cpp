@@ -431,7 +431,10 @@ TEST_CASE("the fits refuse bad samples", "[fitting]") {
   CHECK_THROWS_WITH(fit(Law::gamma, same),
                     Catch::Contains("gamma needs values that are not all (nearly) equal"));
   CHECK_THROWS_WITH(fit(Law::lognormal, same), Catch::Contains("lognormal needs values"));
-  CHECK_THROWS_AS(fit_all(same), std::invalid_argument);
+  // fit_all keeps the law that can be fitted.
+  const auto only = fit_all(same);
+  REQUIRE(only.size() == 1);
+  CHECK(only.front().law == Law::exponential);
   // Nearly no spread (1e-7 relative): a gamma shape near 1e14 would be numerical noise.
   const std::vector<double> close = {1, 1 + 1e-7, 1 + 2e-7};
   CHECK(fit(Law::lognormal, close).p2.value > 0);

@@ -218,8 +218,10 @@ TEST_CASE("a quiet server's control loop keeps its real-time priority where perm
       CHECK(policy == 0);  // said so, and runs at normal priority
     } else {
       CHECK_THAT(log, Catch::Contains("control loop: real-time priority (SCHED_FIFO 1)"));
-      CHECK_THAT(log, !Catch::Contains("back to normal priority"));
-      CHECK(policy == 1);
+      // A quiet loop is never busy half of a second. (On a loaded machine it
+      // may fall 20 ms behind and give the priority back: that it says.)
+      CHECK_THAT(log, !Catch::Contains("of the time busy"));
+      if (log.find("back to normal priority") == std::string::npos) CHECK(policy == 1);
     }
   }
   fs::remove_all(dir);

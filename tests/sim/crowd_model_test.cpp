@@ -88,7 +88,7 @@ TEST_CASE("a model file: partial, ranges checked, unknown parameters refused", "
   set_human_parameter(s, "reaction_median_s", 1.2);
   CHECK(s.reaction_median_s == 1.2);
   CHECK_THROWS_WITH(set_human_parameter(s, "reaction_median_s", -1),
-                    Catch::Contains("reaction_median_s: expected a number in [0.01, 10]"));
+                    Catch::Contains("reaction_median_s: expected a number in [0.01, 3]"));
   CHECK_THROWS_WITH(set_human_parameter(s, "nope", 1), Catch::Contains("valid: interval_law"));
 }
 
@@ -163,10 +163,25 @@ TEST_CASE(
   const auto blind = run(alike).metrics.votes, seeing = run(sees).metrics.votes;
   INFO("votes blind " << blind << ", seeing " << seeing);
   CHECK(seeing < 0.9 * blind);
-  // And pressing again when it does something else: more votes.
+  // And pressing again when it does something else: more votes, in time
+  // order, and none while the member is gone.
   HumanModel insists;
   insists.sees_drone = true;
   insists.content_skip = 0;
   insists.discontent_repeat = 1;
-  CHECK(run(insists).metrics.votes > 1.1 * blind);
+  insists.repeat_after_s = 2.5;
+  const SimulationResult again = run(insists);
+  CHECK(again.metrics.votes > 1.1 * blind);
+  int departures = 0;
+  for (const Event& e : again.log.events) {
+    if (e.kind != EventKind::member_left) continue;
+    ++departures;
+    for (const VoteRecord& v : again.log.votes)
+      if (v.member == static_cast<agg::MemberId>(e.index) && v.t_s > e.t_s) {
+        INFO("member " << e.index << " left at " << e.t_s << ", voted at " << v.t_s);
+        CHECK(v.t_s - e.t_s > insists.leave_after_s - 1.0);  // back after a long pause
+        break;
+      }
+  }
+  CHECK(departures > 0);
 }
