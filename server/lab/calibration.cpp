@@ -3,12 +3,12 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
-#include <numeric>
 #include <sstream>
 #include <stdexcept>
 #include <tuple>
 
 #include "server/lab/replay.hpp"
+#include "server/lab/statistics.hpp"
 #include "sim/bots.hpp"
 #include "sim/geometry.hpp"
 
@@ -21,21 +21,6 @@ constexpr double error_step_s = 0.01;  // what the crowd saw, sampled every 10 m
 constexpr double max_latency_s = 5.0;  // a reaction to a wall later than this is not one
 constexpr double max_lag_s = 3.0;      // reactions searched for: reaction_median_s's range
 
-struct Mean {
-  double mean = 0, sd = 0;
-  long n = 0;
-};
-Mean mean_of(const std::vector<double>& x) {
-  Mean m;
-  m.n = static_cast<long>(x.size());
-  if (x.empty()) return m;
-  m.mean = std::accumulate(x.begin(), x.end(), 0.0) / static_cast<double>(x.size());
-  double ss = 0;
-  for (double v : x) ss += (v - m.mean) * (v - m.mean);
-  m.sd = x.size() > 1 ? std::sqrt(ss / static_cast<double>(x.size() - 1)) : 0;
-  return m;
-}
-
 // A spread across members: sqrt(var(log v_i) - mean((se_i / v_i)^2)), 0 when
 // the members differ no more than their own sampling error says.
 std::optional<double> spread(const std::vector<std::pair<double, double>>& value_se) {
@@ -46,7 +31,7 @@ std::optional<double> spread(const std::vector<std::pair<double, double>>& value
     logs.push_back(std::log(v));
     noise += (se / v) * (se / v) / static_cast<double>(value_se.size());
   }
-  const Mean m = mean_of(logs);
+  const stats::Summary m = stats::summarize(logs);
   return std::sqrt(std::max(0.0, m.sd * m.sd - noise));
 }
 
@@ -130,7 +115,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       counted += static_cast<long>(m.votes.size()) - 1;
     }
     if (own.size() >= 10) {
-      const Mean mm = mean_of(own);
+      const stats::Summary mm = stats::summarize(own);
       member_means.emplace_back(mm.mean, mm.sd / std::sqrt(static_cast<double>(mm.n)));
       owner_mean.insert(owner_mean.end(), own.size(), mm.mean);
     } else {
@@ -146,7 +131,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
   // member's mean is the geometric mean of members' own means (a pace factor
   // has median 1), and each gap is rescaled to it before the law is fitted.
   const double shift = *std::min_element(gaps.begin(), gaps.end());
-  const Mean gm = mean_of(gaps);
+  const stats::Summary gm = stats::summarize(gaps);
   double typical = gm.mean, typical_lo = gm.mean - z95 * gm.sd / std::sqrt(double(gm.n)),
          typical_hi = gm.mean + z95 * gm.sd / std::sqrt(double(gm.n));
   std::string typical_method = "the mean gap within spells (gaps up to the pause threshold)";
@@ -154,7 +139,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
     std::vector<double> logs;
     logs.reserve(member_means.size());
     for (const auto& mm : member_means) logs.push_back(std::log(mm.first));
-    const Mean lm = mean_of(logs);
+    const stats::Summary lm = stats::summarize(logs);
     const double half = z95 * lm.sd / std::sqrt(double(lm.n));
     typical = std::exp(lm.mean);
     typical_lo = std::exp(lm.mean - half);
@@ -171,7 +156,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
                                 " gaps longer than the shortest (at least 3 needed)");
   // The shift's interval: the minimum of n draws above it, exponential in the
   // rest's mean / n (a bound, for the exponential; other laws start slower).
-  const double rest_mean = mean_of(rest).mean, n_gaps = static_cast<double>(gaps.size());
+  const double rest_mean = stats::summarize(rest).mean, n_gaps = static_cast<double>(gaps.size());
   fitted("interval_min_s", shift, std::max(0.0, shift - std::log(20.0) * rest_mean / n_gaps), shift,
          static_cast<long>(gaps.size()),
          "the shortest gap within a spell (the interval as for an exponential rest)");
@@ -216,7 +201,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       if (next != m.votes.end()) absences.push_back(*next - d - gm.mean);
     }
   if (absences.size() >= 3) {
-    const Mean a = mean_of(absences);
+    const stats::Summary a = stats::summarize(absences);
     const double half = z95 * a.sd / std::sqrt(double(a.n));
     const double leave = a.mean - model.pause_mean_s;
     fitted("leave_after_s", leave, leave - half, leave + half, a.n,
