@@ -120,6 +120,10 @@ Bot::Bot(BotKind kind, std::uint64_t seed, const HumanModel& human)
     pace_ = lognormal_factor(human_.pace_spread);
     reaction_scale_ = lognormal_factor(human_.reaction_spread);
     tolerance_rad_ = human_.turn_tolerance_rad * lognormal_factor(human_.tolerance_spread);
+    // (Habits draw only when they are on: a model without them flies as before.)
+    release_ratio_ =
+        std::clamp(human_.turn_release_ratio * lognormal_factor(human_.release_spread), 0.0, 2.0);
+    if (human_.wall_side_habit > 0) left_ = uniform() < human_.left_share;
     const bool late = uniform() < human_.late_join_fraction;
     const double join =
         late ? std::uniform_real_distribution<>(0, human_.late_join_max_s)(rng_) : 0;
@@ -178,8 +182,25 @@ void Bot::plan_human(double until_s) {
   }
 }
 
+// A turn when the heading error is over the member's tolerance, or, while
+// it holds a turn to that side, over its release ratio times the tolerance.
+agg::Action Bot::turn_or_forward(double error_rad) const {
+  const bool holding = (last_decided_ == agg::Action::left && error_rad > 0) ||
+                       (last_decided_ == agg::Action::right && error_rad < 0);
+  const double threshold = holding ? release_ratio_ * tolerance_rad_ : tolerance_rad_;
+  if (std::abs(error_rad) <= threshold) return agg::Action::forward;
+  return error_rad > 0 ? agg::Action::left : agg::Action::right;
+}
+
 // Decides every planned vote whose moment to look has come, on what is seen now.
 void Bot::decide_human(double t_s, const Observation& o) {
+  // A wall has appeared: this member may keep to its side of it for a while.
+  if (o.progress.walls.size() > walls_seen_) {
+    walls_seen_ = o.progress.walls.size();
+    side_until_s_ = -1;
+    if (human_.wall_side_habit > 0 && uniform() < human_.wall_side_habit)
+      side_until_s_ = t_s + exponential(human_.wall_search_mean_s);
+  }
   std::vector<Planned> repeats;
   for (Planned& p : plan_) {
     if (p.action || p.decide_s > t_s) continue;
@@ -188,13 +209,14 @@ void Bot::decide_human(double t_s, const Observation& o) {
       p.action = static_cast<agg::Action>(rng_() % 4);
     } else {
       const Vec2 at = o.drone.position_m.xy();
-      const Vec2 target = pursuit_target(o);
-      const double error =
-          wrap_angle(std::atan2(target.y - at.y, target.x - at.x) - o.drone.yaw_rad());
-      p.action = std::abs(error) > tolerance_rad_
-                     ? (error > 0 ? agg::Action::left : agg::Action::right)
-                     : agg::Action::forward;
+      std::optional<Vec2> side;
+      if (t_s < side_until_s_)
+        side = o.scenario.rules().side_target(o.scenario, o.progress, at, left_, 1.5);
+      const Vec2 target = side ? *side : pursuit_target(o);
+      p.action = turn_or_forward(
+          wrap_angle(std::atan2(target.y - at.y, target.x - at.x) - o.drone.yaw_rad()));
     }
+    last_decided_ = p.action;
     if (human_.sees_drone) {
       const bool content = o.executing && *o.executing == agg::decision_of(*p.action);
       if (content && uniform() < human_.content_skip) p.skip = true;

@@ -12,9 +12,9 @@
 //    steers away from the path.
 //  - random: one of the four actions, uniformly.
 //  - idle: never votes.
-//  - human: the pursuit with a person's timing, tolerance and errors, by a
-//    HumanModel (crowd_model.hpp; its table says where each number comes
-//    from): a pause longer than leave_after_s is a departure, which
+//  - human: the pursuit with a person's timing, tolerance, habits and
+//    errors, by a HumanModel (crowd_model.hpp; its table says where each
+//    number comes from): a pause longer than leave_after_s is a departure, which
 //    Crowd::poll reports to the arena, and the next vote is the return.
 //  - flooder: a malicious member voting at the rate limit (10 votes/s),
 //    the single fast voter the paper says Mob falls to.
@@ -87,6 +87,7 @@ class Bot {
   void decide_human(double t_s, const Observation& o);
   struct Planned;
   void plan_vote(const Planned& p);
+  agg::Action turn_or_forward(double error_rad) const;
   double gap();
   double exponential(double mean) { return std::exponential_distribution<>(1.0 / mean)(rng_); }
   double uniform() { return std::uniform_real_distribution<>(0, 1)(rng_); }
@@ -102,6 +103,13 @@ class Bot {
   // A human member: its model, its own draws, and its plan of votes.
   HumanModel human_;
   double pace_ = 1, reaction_scale_ = 1, tolerance_rad_ = 0.4;
+  // Its habits: the ratio at which it lets go of a turn, the last action it
+  // decided, its side and, while it keeps to that side of a new wall, until when.
+  double release_ratio_ = 1;
+  std::optional<agg::Action> last_decided_;
+  bool left_ = true;
+  std::size_t walls_seen_ = 0;
+  double side_until_s_ = -1;
   struct Planned {
     double decide_s;  // when the member looks (vote_s minus the reaction)
     double vote_s;    // when the key is pressed

@@ -31,7 +31,7 @@ constexpr std::string_view paper_spells =
     "seconds' with 4 to 13 members: a member votes in a 2 s window with probability 0.58 x "
     "(1 - e^(-2/0.87)) = 0.52, so 8.5 members (the middle of 4..13) give 4.4";
 
-const std::array<HumanParameter, 19> parameters = {{
+const std::array<HumanParameter, 24> parameters = {{
     {"interval_mean_s", "s", 0.05, 60, paper_rate, get<&HumanModel::interval_mean_s>,
      set<&HumanModel::interval_mean_s>},
     {"interval_shape", "", 0.05, 20,
@@ -71,6 +71,19 @@ const std::array<HumanParameter, 19> parameters = {{
     {"tolerance_spread", "", 0, 3,
      "an assumption: 0.3 spans about the original's 0.27..0.8 rad (0.8 / U(1, 3))",
      get<&HumanModel::tolerance_spread>, set<&HumanModel::tolerance_spread>},
+    {"turn_release_ratio", "", 0, 2,
+     "an assumption, off: a member lets go of a turn where it would have taken it (1)",
+     get<&HumanModel::turn_release_ratio>, set<&HumanModel::turn_release_ratio>},
+    {"release_spread", "", 0, 3, "an assumption: members alike in holding turns",
+     get<&HumanModel::release_spread>, set<&HumanModel::release_spread>},
+    {"wall_side_habit", "", 0, 1,
+     "an assumption, off: a member heads for the opening as soon as it sees a wall",
+     get<&HumanModel::wall_side_habit>, set<&HumanModel::wall_side_habit>},
+    {"left_share", "", 0, 1, "an assumption: as many members keep left as right",
+     get<&HumanModel::left_share>, set<&HumanModel::left_share>},
+    {"wall_search_mean_s", "s", 0.05, 60,
+     "an assumption (wall_side_habit only): a few seconds to look along the wall",
+     get<&HumanModel::wall_search_mean_s>, set<&HumanModel::wall_search_mean_s>},
     {"sees_drone", "0/1", 0, 1, "an assumption, off: the member does not react to the drone",
      [](const HumanModel& m) { return m.sees_drone ? 1.0 : 0.0; },
      [](HumanModel& m, double v) { m.sees_drone = v >= 0.5; }},

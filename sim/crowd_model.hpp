@@ -15,7 +15,8 @@
 // member's turn tolerance, otherwise forward; `mistake_rate` of votes are a
 // random action instead. Members differ: each draws its own pace, reaction
 // and tolerance as the model's value times a lognormal factor of median 1
-// and log-sd `*_spread`.
+// and log-sd `*_spread`; and its habits: how long it holds a turn, and which
+// way it first goes around a wall that appears.
 //
 // A model file (config/crowd/default.json; `crowddrone calibrate` writes
 // one) is {"model": "human", "parameters": {NAME: {"value": V, "source": S}
@@ -56,6 +57,24 @@ struct HumanModel {
   double pace_spread = 0.0;
   double reaction_spread = 0.0;
   double tolerance_spread = 0.3;
+  // Habits, each member its own (off by default: no log of people to fit
+  // them to yet; calibrate fits them from one).
+  // Holding a turn: having voted a turn, the member goes on voting it while
+  // the heading error is still on that side and over `turn_release_ratio`
+  // times its tolerance (1: no hold; 0.5: it lets go at half the error that
+  // made it turn), the member's ratio a lognormal factor (`release_spread`)
+  // times this.
+  double turn_release_ratio = 1.0;
+  double release_spread = 0.0;
+  // Going around a wall: each member has a side, the left with probability
+  // `left_share`. When a wall appears (kinds with obstacles that appear:
+  // ScenarioRules::side_target), with probability `wall_side_habit` the
+  // member first heads for its side of the wall instead of the opening, for
+  // an exponential time of mean `wall_search_mean_s` from the wall's
+  // appearance, and then for the opening.
+  double wall_side_habit = 0.0;
+  double left_share = 0.5;
+  double wall_search_mean_s = 3.0;
   // A member who sees the drone (an assumption, off by default): when the
   // drone already executes what the member wants, the vote is skipped with
   // probability `content_skip`; when it executes something else, the member

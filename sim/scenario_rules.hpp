@@ -100,6 +100,15 @@ class ScenarioRules {
   /// The optimal member's pure-pursuit target for a drone at `drone`.
   virtual Vec2 pursuit_target(const Scenario& s, const Progress& p, Vec2 drone,
                               double lookahead_m) const = 0;
+  /// Where a member who keeps to one side of an obstacle that has appeared
+  /// heads instead of the way through (`left`: the left of the course's
+  /// direction), while there is one ahead; nothing for kinds without such
+  /// obstacles (the crowd model's wall_side_habit, crowd_model.hpp).
+  virtual std::optional<Vec2> side_target(const Scenario& /*s*/, const Progress& /*p*/,
+                                          Vec2 /*drone*/, bool /*left*/,
+                                          double /*lookahead_m*/) const {
+    return std::nullopt;
+  }
   /// Distance from the drone to what it should reach next (ring, goal).
   virtual double distance_to_target_m(const Scenario& s, const Progress& p, Vec2 drone) const = 0;
   /// The id of the ring to fly through next, for kinds that have one.

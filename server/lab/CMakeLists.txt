@@ -5,6 +5,7 @@ add_library(crowddrone_lab
   charts.cpp charts.hpp
   evaluation.cpp evaluation.hpp
   fitting.cpp fitting.hpp
+  habits.cpp habits.hpp
   replay.cpp replay.hpp
   report.cpp report.hpp
   statistics.cpp statistics.hpp)

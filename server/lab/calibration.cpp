@@ -379,6 +379,13 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
         }
     }
 
+  c.not_fitted.push_back(
+      "turn_release_ratio, release_spread: not identified by a regression on the error at one "
+      "lag (a member's last turn vote says the error it saw was larger than the one read at the "
+      "typical reaction, hold or not; a likelihood over the reaction's spread would tell)");
+  c.not_fitted.push_back(
+      "wall_side_habit, left_share, wall_search_mean_s: not fitted yet (the likelihood is "
+      "server/lab/habits.hpp; reading members' decisions after walls from a log is not done)");
   for (const char* name : {"reaction_sigma", "reaction_spread", "sees_drone", "content_skip",
                            "discontent_repeat", "repeat_after_s"})
     c.not_fitted.push_back(std::string(name) + ": not identified by these logs (the default)");

@@ -171,6 +171,22 @@ class DynamicBlockedPath final : public ScenarioRules {
     return walk(pts, lookahead_m);
   }
 
+  // Along the nearest wall not yet passed, to its end on that side (the
+  // course runs along +x: the left is +y): a point a metre short of the
+  // wall's face, or level with the drone once it is closer.
+  std::optional<Vec2> side_target(const Scenario& s, const Progress& p, Vec2 drone, bool left,
+                                  double lookahead_m) const override {
+    std::optional<double> face;
+    for (const Box& b : p.walls) {
+      const double x = b.centre.x - b.size.x / 2;
+      if (drone.x < b.centre.x + b.size.x / 2 && (!face || x < *face)) face = x;
+    }
+    if (!face) return std::nullopt;
+    const Vec2 end{std::min(drone.x, *face - 1.0),
+                   left ? s.interior.y1 - 1.0 : s.interior.y0 + 1.0};
+    return walk({drone, end}, lookahead_m);
+  }
+
   double distance_to_target_m(const Scenario& s, const Progress& /*p*/, Vec2 drone) const override {
     return norm(s.goal - drone);
   }

@@ -274,6 +274,7 @@ TEST_CASE("10,000 pings in a burst: dropped past the limit, the run and others u
   Client flood(server.port(), "/ws?workerId=FLOOD");
   REQUIRE(flood.until("welcome").is_object());
   const auto before = health(server.port());
+  const auto t0 = std::chrono::steady_clock::now();
   for (int i = 0; i < 10000; ++i) flood.send(R"({"type":"ping"})");
   other.vote("forward");
   CHECK(other.until("vote_ack").is_object());
@@ -284,6 +285,16 @@ TEST_CASE("10,000 pings in a burst: dropped past the limit, the run and others u
         return h["messages_dropped"].get<double>() >= 9000;
       },
       10s));
+  // The server has read the whole burst once its drop count stands still;
+  // the bucket refilled for as long as that took (a slow machine, or
+  // AddressSanitizer, reads the burst over more than the bucket's 2 s).
+  for (double last = -1; h["messages_dropped"].get<double>() != last;) {
+    last = h["messages_dropped"].get<double>();
+    std::this_thread::sleep_for(500ms);
+    h = health(server.port());
+  }
+  const double read_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::this_thread::sleep_for(2s);  // a window of 2,000 steps or more around the burst
   h = health(server.port());
   INFO(h.dump());
@@ -302,8 +313,11 @@ TEST_CASE("10,000 pings in a burst: dropped past the limit, the run and others u
     if (m.find("\"pong\"") != std::string::npos) ++pongs;
     if (m.find("too_many_messages") != std::string::npos) ++told;
   }
+  // At most the burst of 40 and 20 a second for as long as the server read
+  // (the default limits; one more for rounding): far from 10,000.
+  INFO("the server read the burst within " << read_s << " s");
   CHECK(pongs > 0);
-  CHECK(pongs <= 41);
+  CHECK(pongs <= 40 + 20 * read_s + 1);
   CHECK(told <= 1);
   std::this_thread::sleep_for(1s);  // the bucket refills
   flood.send(R"({"type":"ping"})");

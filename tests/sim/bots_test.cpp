@@ -197,3 +197,99 @@ TEST_CASE("a sybil votes backward at 9 votes/s, whatever it sees", "[sim]") {
   CHECK(backward == votes);
   CHECK(to_string(BotKind::sybil) == "sybil");
 }
+
+namespace {
+
+// A human member who votes often, at once, without mistakes, and never pauses.
+HumanModel steady_member() {
+  HumanModel m;
+  m.interval_mean_s = 0.3;
+  m.interval_min_s = 0.1;
+  m.reaction_median_s = 0.01;
+  m.reaction_sigma = 0;
+  m.active_mean_s = 3600;
+  m.late_join_fraction = 0;
+  m.mistake_rate = 0;
+  m.tolerance_spread = 0;
+  m.turn_tolerance_rad = 0.4;
+  return m;
+}
+
+// The votes `bot` casts from `from` to `to` seeing `o`.
+std::vector<agg::Action> votes(Bot& bot, const Observation& o, double from, double to) {
+  std::vector<agg::Action> out;
+  for (double t = from; t < to; t += 0.001)
+    if (auto a = bot.poll(t, o)) out.push_back(*a);
+  return out;
+}
+
+Scenario corridor() {
+  Scenario s;
+  s.kind = "dynamic-blocked-path";
+  s.interior = {-2, 42, -11, 11};
+  s.goal = {40, 0};
+  return s;
+}
+
+}  // namespace
+
+TEST_CASE("a human member holds a turn until the error falls under its release ratio", "[sim]") {
+  const Scenario s = corridor();
+  const Progress progress;
+  // The goal at bearing 0: a drone at yaw -e sees a heading error of e to the left.
+  const Observation far{s, progress, facing({0, 0}, -1.0)};
+  const Observation between{s, progress, facing({0, 0}, -0.3)};  // 0.3: under 0.4, over 0.5 x 0.4
+  const Observation near{s, progress, facing({0, 0}, -0.1)};
+  for (const double ratio : {1.0, 0.5}) {
+    HumanModel m = steady_member();
+    m.turn_release_ratio = ratio;
+    Bot bot(BotKind::human, 3, m);
+    const auto turning = votes(bot, far, 0, 3);
+    REQUIRE(turning.size() >= 5);
+    CHECK(std::all_of(turning.begin(), turning.end(),
+                      [](agg::Action a) { return a == agg::Action::left; }));
+    // Just after, at 0.3 rad: the member who holds turns goes on turning.
+    const auto then = votes(bot, between, 3, 3.5);
+    REQUIRE(!then.empty());
+    INFO("release ratio " << ratio);
+    CHECK(then.front() == (ratio < 1 ? agg::Action::left : agg::Action::forward));
+    // Under both thresholds: forward, and from then on at 0.3 rad too (it holds nothing).
+    const auto straight = votes(bot, near, 3.5, 5);
+    REQUIRE(!straight.empty());
+    CHECK(straight.back() == agg::Action::forward);
+    const auto after = votes(bot, between, 5, 7);
+    REQUIRE(!after.empty());
+    CHECK(std::all_of(after.begin(), after.end(),
+                      [](agg::Action a) { return a == agg::Action::forward; }));
+  }
+}
+
+TEST_CASE("a human member with a side habit first heads for its side of a new wall", "[sim]") {
+  const Scenario s = corridor();
+  const Progress open;
+  Progress walled;  // sections at y = -3, 3 and 9: the opening is to the right (y = -8.9)
+  for (double y : {-3.0, 3.0, 9.0}) walled.walls.push_back({{9.0, y, 1.5}, {1.6, 7.6, 3.0}});
+  const DroneState d = facing({6.5, 0}, 0.0);
+  // The side each member keeps to, for a long search: its side, then the opening.
+  for (const double left_share : {1.0, 0.0}) {
+    HumanModel m = steady_member();
+    m.wall_side_habit = 1;
+    m.left_share = left_share;
+    m.wall_search_mean_s = 4.0;
+    Bot bot(BotKind::human, 5, m);
+    const auto before = votes(bot, {s, open, d}, 0, 2);
+    REQUIRE(!before.empty());
+    CHECK(before.back() == agg::Action::forward);
+    std::vector<agg::Action> after = votes(bot, {s, walled, d}, 2, 30);
+    REQUIRE(after.size() >= 10);
+    INFO("left share " << left_share);
+    CHECK(after.front() == (left_share > 0 ? agg::Action::left : agg::Action::right));
+    CHECK(after.back() == agg::Action::right);  // the search is over: the opening
+  }
+  // Without the habit, the opening at once; no side target where no wall is ahead.
+  Bot plain(BotKind::human, 5, steady_member());
+  (void)votes(plain, {s, open, d}, 0, 2);
+  CHECK(votes(plain, {s, walled, d}, 2, 3).front() == agg::Action::right);
+  CHECK_FALSE(s.rules().side_target(s, walled, {12.0, -8.9}, true, 1.5).has_value());
+  CHECK(s.rules().side_target(s, walled, d.position_m.xy(), true, 1.5)->y > 0);
+}
