@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <numbers>
 #include <sstream>
 #include <stdexcept>
 #include <tuple>
 
+#include "server/lab/habits.hpp"
 #include "server/lab/replay.hpp"
 #include "server/lab/statistics.hpp"
 #include "sim/bots.hpp"
@@ -17,9 +19,10 @@ namespace crowddrone::server {
 namespace {
 
 constexpr double z95 = 1.959964;
-constexpr double error_step_s = 0.01;  // what the crowd saw, sampled every 10 ms
-constexpr double max_latency_s = 5.0;  // a reaction to a wall later than this is not one
-constexpr double max_lag_s = 3.0;      // reactions searched for: reaction_median_s's range
+constexpr double error_step_s = 0.01;   // what the crowd saw, sampled every 10 ms
+constexpr double max_latency_s = 5.0;   // a reaction to a wall later than this is not one
+constexpr double max_lag_s = 3.0;       // reactions searched for: reaction_median_s's range
+constexpr double wall_window_s = 20.0;  // decisions after a wall that may be a side habit's
 
 // A spread across members: sqrt(var(log v_i) - mean((se_i / v_i)^2)), 0 when
 // the members differ no more than their own sampling error says.
@@ -44,6 +47,80 @@ struct Member {
 };
 
 bool is_turn(agg::Action a) { return a == agg::Action::left || a == agg::Action::right; }
+
+std::optional<agg::Action> last_vote(const Member& m, std::size_t i) {
+  if (i == 0) return std::nullopt;
+  return m.actions[i - 1];
+}
+
+// What the crowd saw at one moment: the signed heading error to the pursuit
+// target, and to each side's target of a wall ahead (NaN: no wall ahead).
+struct Seen {
+  double opening, left, right;
+};
+
+// What was seen at time t, of samples `dt` apart.
+const Seen& seen_when(const std::vector<Seen>& e, double dt, double t) {
+  const auto k =
+      static_cast<std::size_t>(std::clamp(std::floor(t / dt), 0.0, double(e.size() - 1)));
+  return e[k];
+}
+
+// The model's judgement (bots.cpp, Bot::turn_or_forward) with pooled values.
+agg::Action judged(double e, std::optional<agg::Action> last, double tolerance, double release) {
+  const bool holding =
+      (last == agg::Action::left && e > 0) || (last == agg::Action::right && e < 0);
+  if (std::abs(e) <= (holding ? release * tolerance : tolerance)) return agg::Action::forward;
+  return e > 0 ? agg::Action::left : agg::Action::right;
+}
+
+// Each member's informative decisions after each wall of its run appeared
+// (habits.hpp): a vote decided `lag` before it was cast, within
+// wall_window_s of the wall and before the next, while a wall is ahead,
+// where a side more than a right angle off the opening's way calls for
+// another vote than the opening, and the member cast one of the three.
+std::vector<std::vector<fit::WallDecisions>> wall_decisions(
+    const std::vector<Member>& members, const std::vector<CalibrationRun>& runs,
+    const std::vector<std::vector<Seen>>& seen, const std::vector<double>& dt, double lag,
+    double tolerance, double release) {
+  std::vector<std::vector<fit::WallDecisions>> out;
+  for (const Member& m : members) {
+    if (seen[m.run].empty()) continue;
+    std::vector<double> walls;
+    for (const sim::Event& e : runs[m.run].run.log.events)
+      if (e.kind == sim::EventKind::wall_spawned) walls.push_back(e.t_s);
+    std::vector<fit::WallDecisions>& own = out.emplace_back();
+    for (std::size_t w = 0; w < walls.size(); ++w) {
+      const double end = w + 1 < walls.size() ? std::min(walls[w + 1], walls[w] + wall_window_s)
+                                              : walls[w] + wall_window_s;
+      fit::WallDecisions d;
+      for (std::size_t i = 0; i < m.votes.size(); ++i) {
+        const double t = m.votes[i] - lag;
+        if (t < walls[w] || t >= end) continue;
+        const Seen& s = seen_when(seen[m.run], dt[m.run], t);
+        if (std::isnan(s.left)) continue;  // no wall ahead
+        const auto last = last_vote(m, i);
+        const agg::Action vote = m.actions[i],
+                          opening = judged(s.opening, last, tolerance, release);
+        // A side within a right angle of the opening's way is on the way:
+        // whether the member heads for it or not does not show.
+        auto side_vote = [&](double e) {
+          return std::abs(sim::wrap_angle(e - s.opening)) < std::numbers::pi / 2
+                     ? opening
+                     : judged(e, last, tolerance, release);
+        };
+        const agg::Action left = side_vote(s.left), right = side_vote(s.right);
+        if ((left == opening && right == opening) ||
+            (vote != opening && vote != left && vote != right))
+          continue;
+        d.as_left.push_back({t - walls[w], vote == left, vote == opening});
+        d.as_right.push_back({t - walls[w], vote == right, vote == opening});
+      }
+      if (!d.as_left.empty()) own.push_back(std::move(d));
+    }
+  }
+  return out;
+}
 
 }  // namespace
 
@@ -236,7 +313,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
 
   // What the crowd saw: replay each run, the heading error to the pursuit
   // target every 10 ms.
-  std::vector<std::vector<double>> error(runs.size());
+  std::vector<std::vector<Seen>> error(runs.size());
   std::vector<double> error_dt(runs.size(), error_step_s);  // each run's sample spacing
   for (std::size_t r = 0; r < runs.size(); ++r) {
     long step = 0;
@@ -245,9 +322,17 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       error_dt[r] = static_cast<double>(stride) * a.config().dt_s;
       if (step++ % stride != 0) return;
       const sim::Observation o{a.scenario(), a.progress(), a.drone()};
-      const sim::Vec2 p = a.drone().position_m.xy(), target = sim::pursuit_target(o);
+      const sim::Vec2 p = a.drone().position_m.xy();
+      auto heading_error = [&](std::optional<sim::Vec2> target) {
+        return target ? sim::wrap_angle(std::atan2(target->y - p.y, target->x - p.x) -
+                                        a.drone().yaw_rad())
+                      : std::nan("");
+      };
+      const sim::ScenarioRules& rules = a.scenario().rules();
       error[r].push_back(
-          sim::wrap_angle(std::atan2(target.y - p.y, target.x - p.x) - a.drone().yaw_rad()));
+          {heading_error(sim::pursuit_target(o)),
+           heading_error(rules.side_target(a.scenario(), a.progress(), p, true, 1.5)),
+           heading_error(rules.side_target(a.scenario(), a.progress(), p, false, 1.5))});
     });
   }
   // Each vote against what its member saw `lag` seconds before it.
@@ -261,20 +346,22 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       }
   // The size of the heading error each vote saw; with `every` > 1, of every
   // `every`-th vote only (and y to match, in `ys`).
+  // (`walled`, if given: whether a wall was ahead, where a member may keep to its side.)
   auto seen = [&](double lag, std::size_t every, std::vector<double>& x,
-                  std::vector<std::uint8_t>& ys) {
+                  std::vector<std::uint8_t>& ys, std::vector<std::uint8_t>* walled = nullptr) {
     x.clear();
     ys.clear();
+    if (walled) walled->clear();
     std::size_t v = 0;
     for (const Member& m : members) {
-      const std::vector<double>& e = error[m.run];
+      const std::vector<Seen>& e = error[m.run];
       if (e.empty()) continue;
       for (double t : m.votes) {
         if (v % every == 0) {
-          const auto k = static_cast<std::size_t>(
-              std::clamp(std::floor((t - lag) / error_dt[m.run]), 0.0, double(e.size() - 1)));
-          x.push_back(std::abs(e[k]));
+          const Seen& s = seen_when(e, error_dt[m.run], t - lag);
+          x.push_back(std::abs(s.opening));
           ys.push_back(y[v]);
+          if (walled) walled->push_back(std::isnan(s.left) ? 0 : 1);
         }
         ++v;
       }
@@ -321,10 +408,13 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
            "(P(turn) = 1/2)");
     // Mistakes: well within the tolerance (under a quarter of it, where a
     // member who sees a little late still sees no need) a member votes forward, so a turn
-    // there is a random action (which is a turn half the time).
+    // there is a random action (which is a turn half the time); but not
+    // with a wall ahead, where it may be keeping to its side.
+    std::vector<std::uint8_t> walled;
+    seen(best->first, 1, x, ys, &walled);
     long inside = 0, turns = 0;
     for (std::size_t i = 0; i < x.size(); ++i)
-      if (x[i] < model.turn_tolerance_rad / 4) {
+      if (x[i] < model.turn_tolerance_rad / 4 && walled[i] == 0) {
         ++inside;
         turns += y[i];
       }
@@ -360,6 +450,27 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
              "the spread of members' own thresholds less their sampling error");
     else
       c.not_fitted.push_back("tolerance_spread: fewer than 3 members with 40 votes to fit");
+
+    // Going around walls (habits.hpp), judged with the pooled tolerance.
+    try {
+      const fit::SideHabit side =
+          fit::fit_side_habit(wall_decisions(members, runs, error, error_dt, best->first,
+                                             model.turn_tolerance_rad, model.turn_release_ratio));
+      const std::string how =
+          "maximum likelihood over members' decisions after walls appeared where a side off the "
+          "opening's way calls for another vote (" +
+          std::to_string(side.walls) + " walls of " + std::to_string(side.members) + " members)";
+      fitted("wall_side_habit", side.habit.value, side.habit.lo, side.habit.hi, side.decisions,
+             how);
+      fitted("left_share", side.left_share.value, side.left_share.lo, side.left_share.hi,
+             side.members, how);
+      fitted("wall_search_mean_s", side.search_mean_s.value, side.search_mean_s.lo,
+             side.search_mean_s.hi, side.decisions, how);
+      c.side_habit = side;
+    } catch (const std::invalid_argument& e) {
+      c.not_fitted.push_back(std::string("wall_side_habit, left_share, wall_search_mean_s: ") +
+                             e.what());
+    }
   } catch (const std::invalid_argument& e) {
     c.not_fitted.push_back(std::string("reaction_median_s, turn_tolerance_rad, mistake_rate: ") +
                            e.what());
@@ -383,9 +494,6 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       "turn_release_ratio, release_spread: not identified by a regression on the error at one "
       "lag (a member's last turn vote says the error it saw was larger than the one read at the "
       "typical reaction, hold or not; a likelihood over the reaction's spread would tell)");
-  c.not_fitted.push_back(
-      "wall_side_habit, left_share, wall_search_mean_s: not fitted yet (the likelihood is "
-      "server/lab/habits.hpp; reading members' decisions after walls from a log is not done)");
   for (const char* name : {"reaction_sigma", "reaction_spread", "sees_drone", "content_skip",
                            "discontent_repeat", "repeat_after_s"})
     c.not_fitted.push_back(std::string(name) + ": not identified by these logs (the default)");
@@ -418,6 +526,11 @@ nlohmann::json to_json(const Calibration& c, const std::string& what) {
                                      {"mcfadden_r2", c.tolerance->mcfadden_r2},
                                      {"n", c.tolerance->n},
                                      {"converged", c.tolerance->converged}};
+  if (c.side_habit)
+    j["calibration"]["wall_side"] = {{"log_likelihood", c.side_habit->log_likelihood},
+                                     {"members", c.side_habit->members},
+                                     {"walls", c.side_habit->walls},
+                                     {"decisions", c.side_habit->decisions}};
   return j;
 }
 
@@ -439,6 +552,10 @@ std::string describe(const Calibration& c) {
     out << "\nturn votes on the heading error: threshold " << c.tolerance->threshold.value
         << " rad, slope " << c.tolerance->slope.value << ", McFadden R2 "
         << c.tolerance->mcfadden_r2 << ", n = " << c.tolerance->n << "\n";
+  if (c.side_habit)
+    out << "after walls: " << c.side_habit->decisions << " informative decisions at "
+        << c.side_habit->walls << " walls of " << c.side_habit->members << " members, ln L "
+        << c.side_habit->log_likelihood << "\n";
   if (!c.wall_latency_s.empty()) {
     double sum = 0;
     for (double l : c.wall_latency_s) sum += l;

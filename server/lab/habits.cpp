@@ -37,9 +37,7 @@ double wall_probability(const std::vector<SideDecision>& d, double h, double mu,
 
 }  // namespace
 
-SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members, double flip) {
-  if (!(flip >= 0 && flip < 0.5))
-    throw std::invalid_argument("fit_side_habit: the flip probability must be in [0, 0.5)");
+SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members) {
   SideHabit out;
   for (const auto& m : members) {
     bool any = false;
@@ -55,9 +53,12 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members,
     throw std::invalid_argument("fit_side_habit: " + std::to_string(out.decisions) +
                                 " informative decisions after walls (at least 10 needed)");
 
-  // The log-likelihood at (logit h, logit l, log mu).
-  auto log_likelihood = [&](const std::array<double, 3>& v) {
-    const double h = sigmoid(v[0]), l = sigmoid(v[1]), mu = std::exp(v[2]);
+  // The log-likelihood at (logit h, logit l, log mu, logit 2 flip).
+  constexpr std::size_t dims = 4;
+  using Point = std::array<double, dims>;
+  auto log_likelihood = [&](const Point& v) {
+    const double h = sigmoid(v[0]), l = sigmoid(v[1]), mu = std::exp(v[2]),
+                 flip = sigmoid(v[3]) / 2;
     double sum = 0;
     for (const auto& m : members) {
       double left = 1, right = 1;
@@ -69,17 +70,17 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members,
     }
     return sum;
   };
-  const std::array<double, 3> lo{-logit_bound, -logit_bound, log_mu_lo},
-      hi{logit_bound, logit_bound, log_mu_hi};
+  const Point lo{-logit_bound, -logit_bound, log_mu_lo, -logit_bound},
+      hi{logit_bound, logit_bound, log_mu_hi, logit_bound};
   // Coordinate ascent, each coordinate by Brent's method (Boost.Math), from
-  // h = 1/2, l = 1/2, mu = 3 s, until a round gains less than 1e-9.
-  std::array<double, 3> v{0, 0, std::log(3.0)};
+  // h = 1/2, l = 1/2, mu = 3 s, flip = 0.05, until a round gains less than 1e-9.
+  Point v{0, 0, std::log(3.0), std::log(0.1 / 0.9)};
   double best = log_likelihood(v);
   for (int round = 0; round < 200; ++round) {
     const double before = best;
-    for (std::size_t k = 0; k < 3; ++k) {
+    for (std::size_t k = 0; k < dims; ++k) {
       auto along = [&](double x) {
-        std::array<double, 3> w = v;
+        Point w = v;
         w[k] = x;
         return -log_likelihood(w);
       };
@@ -93,40 +94,50 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members,
   }
   out.log_likelihood = best;
 
-  // The observed information by central differences, and its inverse.
+  // The observed information by central differences, and its inverse by
+  // Gauss-Jordan elimination (it is symmetric positive definite at a
+  // maximum inside the bounds; a pivot that is not positive says the
+  // information is missing).
   constexpr double step = 1e-3;
-  std::array<std::array<double, 3>, 3> info{};
-  for (std::size_t a = 0; a < 3; ++a)
-    for (std::size_t b = a; b < 3; ++b) {
+  std::array<std::array<double, 2 * dims>, dims> g{};
+  for (std::size_t a = 0; a < dims; ++a) {
+    for (std::size_t b = a; b < dims; ++b) {
       auto at = [&](double da, double db) {
-        std::array<double, 3> w = v;
+        Point w = v;
         w[a] += da;
         w[b] += db;
         return log_likelihood(w);
       };
-      info[a][b] = info[b][a] =
-          -(at(step, step) - at(step, -step) - at(-step, step) + at(-step, -step)) /
-          (4 * step * step);
+      g[a][b] = g[b][a] = -(at(step, step) - at(step, -step) - at(-step, step) + at(-step, -step)) /
+                          (4 * step * step);
     }
-  const auto& m = info;
-  const double det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) -
-                     m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
-                     m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
-  std::array<double, 3> variance{};
-  variance[0] = (m[1][1] * m[2][2] - m[1][2] * m[2][1]) / det;
-  variance[1] = (m[0][0] * m[2][2] - m[0][2] * m[2][0]) / det;
-  variance[2] = (m[0][0] * m[1][1] - m[0][1] * m[1][0]) / det;
+    g[a][dims + a] = 1;
+  }
+  bool definite = true;
+  for (std::size_t k = 0; k < dims && definite; ++k) {
+    const double pivot = g[k][k];
+    definite = pivot > 0 && std::isfinite(pivot);
+    if (!definite) break;
+    for (double& x : g[k]) x /= pivot;
+    for (std::size_t r = 0; r < dims; ++r)
+      if (r != k) {
+        const double f = g[r][k];
+        for (std::size_t c = 0; c < 2 * dims; ++c) g[r][c] -= f * g[k][c];
+      }
+  }
   // An interval on the open scale, mapped back; the whole range where the
   // information says nothing (a flat or curved-up likelihood).
   auto estimate = [&](std::size_t k, auto back) {
-    const bool known = det > 0 && variance[k] > 0 && std::isfinite(variance[k]);
-    const double half = known ? z95 * std::sqrt(variance[k]) : std::numeric_limits<double>::max();
+    const double variance = definite ? g[k][dims + k] : 0;
+    const bool known = variance > 0 && std::isfinite(variance);
+    const double half = known ? z95 * std::sqrt(variance) : std::numeric_limits<double>::max();
     return Estimate{back(v[k]), back(std::max(lo[k], v[k] - half)),
                     back(std::min(hi[k], v[k] + half))};
   };
   out.habit = estimate(0, sigmoid);
   out.left_share = estimate(1, sigmoid);
   out.search_mean_s = estimate(2, [](double x) { return std::exp(x); });
+  out.flip = estimate(3, [](double x) { return sigmoid(x) / 2; });
   return out;
 }
 

@@ -12,7 +12,8 @@
 // `left_share`), with whether the vote is that side's and the opening's. A
 // decision of the side regime casts the side's vote, one of the opening's
 // regime the opening's, except for random actions: each decision is not its
-// regime's with probability `flip`.
+// regime's with probability `flip`, fitted too (a random action that is
+// neither vote is not kept, so this is not the model's mistake rate).
 //
 // For a member of side s, a wall's decisions at times a_1 < ... < a_n after
 // its appearance have the probability
@@ -21,9 +22,9 @@
 // regime, S in the side's): the search ended between the j-th and the
 // (j+1)-th decision. A member's walls are independent given its side:
 //   L_member = l prod_w P_w(left) + (1 - l) prod_w P_w(right).
-// The three parameters maximise the sum of log L_member; their intervals are
-// Wald intervals on the logit (h, l) and log (mu) scales from the observed
-// information.
+// The four parameters maximise the sum of log L_member; their intervals are
+// Wald intervals on the logit (h, l, 2 flip) and log (mu) scales from the
+// observed information.
 #pragma once
 
 #include <vector>
@@ -49,13 +50,13 @@ struct SideHabit {
   Estimate habit;          ///< wall_side_habit
   Estimate left_share;     ///< left_share
   Estimate search_mean_s;  ///< wall_search_mean_s
+  Estimate flip;           ///< a decision not its regime's (under 0.5)
   double log_likelihood = 0;
   long members = 0, walls = 0, decisions = 0;  ///< (decisions: as the left, as the right)
 };
 
 /// Fits the habit to `members` (each member's walls). Throws
-/// std::invalid_argument for a flip outside [0, 0.5) or fewer than 10
-/// informative decisions.
-SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members, double flip);
+/// std::invalid_argument for fewer than 10 informative decisions.
+SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members);
 
 }  // namespace crowddrone::server::fit

@@ -117,3 +117,36 @@ TEST_CASE("calibrate finds lognormal gaps and members who differ in pace", "[cal
   // Too little to fit: a clear error.
   CHECK_THROWS_WITH(calibrate({}), Catch::Contains("too few votes"));
 }
+
+TEST_CASE("calibrate recovers the side members keep to at walls", "[calibrate]") {
+  sim::HumanModel truth;
+  truth.wall_side_habit = 0.7;
+  truth.left_share = 0.7;
+  truth.wall_search_mean_s = 2.5;
+  const Calibration c = recover(truth, "habits", 8);
+  INFO(describe(c));
+  const struct {
+    const char* name;
+    double truth, tolerance;
+  } expect[] = {
+      // A member's decision is read at the typical reaction, a moment off
+      // its own: some of its votes for the opening read as votes for its side
+      // and the other way round, which the fit takes for a longer search by
+      // fewer members (0.53 and 3.8 s here).
+      {"wall_side_habit", 0.7, 0.2},
+      {"left_share", 0.7, 0.2},
+      {"wall_search_mean_s", 2.5, 1.5},
+  };
+  for (const auto& e : expect) {
+    const FittedParameter& f = fitted(c, e.name);
+    INFO(e.name << ": fitted " << f.value << " [" << f.lo << ", " << f.hi << "], truth "
+                << e.truth);
+    CHECK(std::abs(f.value - e.truth) <= e.tolerance);
+  }
+}
+
+TEST_CASE("calibrate finds no side habit where members have none", "[calibrate]") {
+  const Calibration c = recover(sim::HumanModel{}, "nohabit", 6);
+  INFO(describe(c));
+  CHECK(fitted(c, "wall_side_habit").value <= 0.15);
+}

@@ -54,7 +54,7 @@ TEST_CASE("the wall-side likelihood recovers its parameters", "[calibrate]") {
   double habit = 0, left = 0, search = 0;
   int held = 0;
   for (std::uint64_t seed = 1; seed <= 6; ++seed) {
-    const SideHabit fit = fit_side_habit(draw(truth, 400, seed), truth.flip);
+    const SideHabit fit = fit_side_habit(draw(truth, 400, seed));
     INFO("seed " << seed << ": habit " << fit.habit.value << " [" << fit.habit.lo << ", "
                  << fit.habit.hi << "], left " << fit.left_share.value << " [" << fit.left_share.lo
                  << ", " << fit.left_share.hi << "], search " << fit.search_mean_s.value << " ["
@@ -62,6 +62,7 @@ TEST_CASE("the wall-side likelihood recovers its parameters", "[calibrate]") {
     CHECK(fit.members == 400);
     CHECK(fit.walls == 2000);
     CHECK(fit.habit.hi - fit.habit.lo < 0.2);
+    CHECK(fit.flip.value == Approx(truth.flip).margin(0.01));
     habit += fit.habit.value / 6;
     left += fit.left_share.value / 6;
     search += fit.search_mean_s.value / 6;
@@ -78,13 +79,11 @@ TEST_CASE("the wall-side likelihood recovers its parameters", "[calibrate]") {
 
 TEST_CASE("the wall-side likelihood finds no habit where there is none", "[calibrate]") {
   for (std::uint64_t seed = 1; seed <= 6; ++seed) {
-    const SideHabit fit = fit_side_habit(draw({0, 0.5, 2.5, 0.04}, 400, seed), 0.04);
+    const SideHabit fit = fit_side_habit(draw({0, 0.5, 2.5, 0.04}, 400, seed));
     INFO("seed " << seed << ": habit " << fit.habit.value << " [" << fit.habit.lo << ", "
                  << fit.habit.hi << "]");
     CHECK(fit.habit.value < 0.08);
     CHECK(fit.habit.lo < 0.01);
   }
-  CHECK_THROWS_WITH(fit_side_habit(draw({0, 0.5, 2.5, 0.04}, 200, 8), 0.5),
-                    Catch::Contains("[0, 0.5)"));
-  CHECK_THROWS_WITH(fit_side_habit({}, 0.04), Catch::Contains("at least 10"));
+  CHECK_THROWS_WITH(fit_side_habit({}), Catch::Contains("at least 10"));
 }
