@@ -122,7 +122,7 @@ Bot::Bot(BotKind kind, std::uint64_t seed, const HumanModel& human)
     tolerance_rad_ = human_.turn_tolerance_rad * lognormal_factor(human_.tolerance_spread);
     // (Habits draw only when they are on: a model without them flies as before.)
     release_ratio_ =
-        std::clamp(human_.turn_release_ratio * lognormal_factor(human_.release_spread), 0.0, 2.0);
+        std::min(1.0, human_.turn_release_ratio * lognormal_factor(human_.release_spread));
     if (human_.wall_side_habit > 0) left_ = uniform() < human_.left_share;
     const bool late = uniform() < human_.late_join_fraction;
     const double join =
@@ -209,12 +209,17 @@ void Bot::decide_human(double t_s, const Observation& o) {
       p.action = static_cast<agg::Action>(rng_() % 4);
     } else {
       const Vec2 at = o.drone.position_m.xy();
-      std::optional<Vec2> side;
+      auto bearing = [&](Vec2 to) { return std::atan2(to.y - at.y, to.x - at.x); };
+      const Vec2 opening = pursuit_target(o);
+      double heading = bearing(opening);
+      // Keeping to its side, unless that side is the opening's way (within
+      // a right angle of it): then the member is heading for the opening.
       if (t_s < side_until_s_)
-        side = o.scenario.rules().side_target(o.scenario, o.progress, at, left_, 1.5);
-      const Vec2 target = side ? *side : pursuit_target(o);
-      p.action = turn_or_forward(
-          wrap_angle(std::atan2(target.y - at.y, target.x - at.x) - o.drone.yaw_rad()));
+        if (const auto side =
+                o.scenario.rules().side_target(o.scenario, o.progress, at, left_, 1.5);
+            side && std::abs(wrap_angle(bearing(*side) - heading)) >= std::numbers::pi / 2)
+          heading = bearing(*side);
+      p.action = turn_or_forward(wrap_angle(heading - o.drone.yaw_rad()));
     }
     last_decided_ = p.action;
     if (human_.sees_drone) {

@@ -71,7 +71,7 @@ const std::array<HumanParameter, 24> parameters = {{
     {"tolerance_spread", "", 0, 3,
      "an assumption: 0.3 spans about the original's 0.27..0.8 rad (0.8 / U(1, 3))",
      get<&HumanModel::tolerance_spread>, set<&HumanModel::tolerance_spread>},
-    {"turn_release_ratio", "", 0, 2,
+    {"turn_release_ratio", "", 0, 1,
      "an assumption, off: a member lets go of a turn where it would have taken it (1)",
      get<&HumanModel::turn_release_ratio>, set<&HumanModel::turn_release_ratio>},
     {"release_spread", "", 0, 3, "an assumption: members alike in holding turns",

@@ -58,12 +58,12 @@ struct HumanModel {
   double reaction_spread = 0.0;
   double tolerance_spread = 0.3;
   // Habits, each member its own (off by default: no log of people to fit
-  // them to yet; calibrate fits them from one).
+  // them to yet; calibrate fits the side kept at walls, not the hold).
   // Holding a turn: having voted a turn, the member goes on voting it while
   // the heading error is still on that side and over `turn_release_ratio`
   // times its tolerance (1: no hold; 0.5: it lets go at half the error that
   // made it turn), the member's ratio a lognormal factor (`release_spread`)
-  // times this.
+  // times this, at most 1.
   double turn_release_ratio = 1.0;
   double release_spread = 0.0;
   // Going around a wall: each member has a side, the left with probability
@@ -71,7 +71,8 @@ struct HumanModel {
   // ScenarioRules::side_target), with probability `wall_side_habit` the
   // member first heads for its side of the wall instead of the opening, for
   // an exponential time of mean `wall_search_mean_s` from the wall's
-  // appearance, and then for the opening.
+  // appearance, and then for the opening (a side within a right angle of the
+  // opening's way is the opening's: the member heads for the opening).
   double wall_side_habit = 0.0;
   double left_share = 0.5;
   double wall_search_mean_s = 3.0;

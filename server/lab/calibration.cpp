@@ -102,8 +102,8 @@ std::vector<std::vector<fit::WallDecisions>> wall_decisions(
         const auto last = last_vote(m, i);
         const agg::Action vote = m.actions[i],
                           opening = judged(s.opening, last, tolerance, release);
-        // A side within a right angle of the opening's way is on the way:
-        // whether the member heads for it or not does not show.
+        // A side within a right angle of the opening's way is the opening's:
+        // a member keeping to it heads for the opening (bots.cpp).
         auto side_vote = [&](double e) {
           return std::abs(sim::wrap_angle(e - s.opening)) < std::numbers::pi / 2
                      ? opening
@@ -459,13 +459,19 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       const std::string how =
           "maximum likelihood over members' decisions after walls appeared where a side off the "
           "opening's way calls for another vote (" +
-          std::to_string(side.walls) + " walls of " + std::to_string(side.members) + " members)";
+          std::to_string(side.walls) + " member-walls of " + std::to_string(side.members) +
+          " members)";
       fitted("wall_side_habit", side.habit.value, side.habit.lo, side.habit.hi, side.decisions,
              how);
-      fitted("left_share", side.left_share.value, side.left_share.lo, side.left_share.hi,
-             side.members, how);
-      fitted("wall_search_mean_s", side.search_mean_s.value, side.search_mean_s.lo,
-             side.search_mean_s.hi, side.decisions, how);
+      if (side.habit.value > 0) {
+        fitted("left_share", side.left_share.value, side.left_share.lo, side.left_share.hi,
+               side.members, how);
+        fitted("wall_search_mean_s", side.search_mean_s.value, side.search_mean_s.lo,
+               side.search_mean_s.hi, side.decisions, how);
+      } else {
+        c.not_fitted.push_back(
+            "left_share, wall_search_mean_s: no side habit found to tell them by");
+      }
       c.side_habit = side;
     } catch (const std::invalid_argument& e) {
       c.not_fitted.push_back(std::string("wall_side_habit, left_share, wall_search_mean_s: ") +
@@ -529,7 +535,7 @@ nlohmann::json to_json(const Calibration& c, const std::string& what) {
   if (c.side_habit)
     j["calibration"]["wall_side"] = {{"log_likelihood", c.side_habit->log_likelihood},
                                      {"members", c.side_habit->members},
-                                     {"walls", c.side_habit->walls},
+                                     {"member_walls", c.side_habit->walls},
                                      {"decisions", c.side_habit->decisions}};
   return j;
 }
@@ -554,7 +560,7 @@ std::string describe(const Calibration& c) {
         << c.tolerance->mcfadden_r2 << ", n = " << c.tolerance->n << "\n";
   if (c.side_habit)
     out << "after walls: " << c.side_habit->decisions << " informative decisions at "
-        << c.side_habit->walls << " walls of " << c.side_habit->members << " members, ln L "
+        << c.side_habit->walls << " member-walls of " << c.side_habit->members << " members, ln L "
         << c.side_habit->log_likelihood << "\n";
   if (!c.wall_latency_s.empty()) {
     double sum = 0;

@@ -15,6 +15,8 @@ constexpr double z95 = 1.959964;
 // +-12, log mu within the model's range of wall_search_mean_s.
 constexpr double logit_bound = 12;
 const double log_mu_lo = std::log(0.05), log_mu_hi = std::log(60.0);
+// Below this logit (h under 0.005) the fit finds no habit.
+constexpr double no_habit_logit = -5.3;
 
 double sigmoid(double v) { return 1 / (1 + std::exp(-v)); }
 
@@ -42,7 +44,8 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
   for (const auto& m : members) {
     bool any = false;
     for (const WallDecisions& w : m) {
-      const long n = static_cast<long>(w.as_left.size() + w.as_right.size());
+      // (the same decisions, supposing either side)
+      const long n = static_cast<long>(std::max(w.as_left.size(), w.as_right.size()));
       out.decisions += n;
       out.walls += n > 0 ? 1 : 0;
       any = any || n > 0;
@@ -72,26 +75,32 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
   };
   const Point lo{-logit_bound, -logit_bound, log_mu_lo, -logit_bound},
       hi{logit_bound, logit_bound, log_mu_hi, logit_bound};
-  // Coordinate ascent, each coordinate by Brent's method (Boost.Math), from
-  // h = 1/2, l = 1/2, mu = 3 s, flip = 0.05, until a round gains less than 1e-9.
-  Point v{0, 0, std::log(3.0), std::log(0.1 / 0.9)};
-  double best = log_likelihood(v);
-  for (int round = 0; round < 200; ++round) {
-    const double before = best;
-    for (std::size_t k = 0; k < dims; ++k) {
-      auto along = [&](double x) {
-        Point w = v;
-        w[k] = x;
-        return -log_likelihood(w);
-      };
-      const auto [x, f] = boost::math::tools::brent_find_minima(along, lo[k], hi[k], 40);
-      if (-f > best) {
-        v[k] = x;
-        best = -f;
+  // Coordinate ascent from `v`, each coordinate but `fixed` by Brent's
+  // method (Boost.Math), until a round gains less than 1e-9; ln L at the end.
+  auto maximise = [&](Point& v, std::size_t fixed) {
+    double best = log_likelihood(v);
+    for (int round = 0; round < 200; ++round) {
+      const double before = best;
+      for (std::size_t k = 0; k < dims; ++k) {
+        if (k == fixed) continue;
+        auto along = [&](double x) {
+          Point w = v;
+          w[k] = x;
+          return -log_likelihood(w);
+        };
+        const auto [x, f] = boost::math::tools::brent_find_minima(along, lo[k], hi[k], 40);
+        if (-f > best) {
+          v[k] = x;
+          best = -f;
+        }
       }
+      if (best - before < 1e-9) break;
     }
-    if (best - before < 1e-9) break;
-  }
+    return best;
+  };
+  // From h = 1/2, l = 1/2, mu = 3 s, flip = 0.05.
+  Point v{0, 0, std::log(3.0), std::log(0.1 / 0.9)};
+  const double best = maximise(v, dims);
   out.log_likelihood = best;
 
   // The observed information by central differences, and its inverse by
@@ -113,6 +122,7 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
     }
     g[a][dims + a] = 1;
   }
+  const double flip_information = g[3][3];
   bool definite = true;
   for (std::size_t k = 0; k < dims && definite; ++k) {
     const double pivot = g[k][k];
@@ -138,6 +148,36 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
   out.left_share = estimate(1, sigmoid);
   out.search_mean_s = estimate(2, [](double x) { return std::exp(x); });
   out.flip = estimate(3, [](double x) { return sigmoid(x) / 2; });
+  if (v[0] < no_habit_logit) {
+    // No habit to speak of: the side and the search do not change ln L, so
+    // they are not known; flip's interval from its own curvature; and h's
+    // upper bound where its profile likelihood (the others maximised) falls
+    // 1.92 below the best, found by bisection on the logit scale.
+    out.habit.value = 0;
+    out.habit.lo = 0;
+    out.left_share = {v[1], 0, 1};
+    out.search_mean_s = {std::exp(v[2]), std::exp(lo[2]), std::exp(hi[2])};
+    if (flip_information > 0) {
+      const double half = z95 / std::sqrt(flip_information);
+      out.flip = {sigmoid(v[3]) / 2, sigmoid(std::max(lo[3], v[3] - half)) / 2,
+                  sigmoid(std::min(hi[3], v[3] + half)) / 2};
+    }
+    auto profile = [&](double logit_h) {
+      Point w = v;
+      w[0] = logit_h;
+      return maximise(w, 0);
+    };
+    double below = v[0], above = hi[0];
+    if (profile(above) >= best - 1.92) {
+      out.habit.hi = 1;
+    } else {
+      for (int i = 0; i < 30; ++i) {
+        const double mid = (below + above) / 2;
+        (profile(mid) >= best - 1.92 ? below : above) = mid;
+      }
+      out.habit.hi = sigmoid(above);
+    }
+  }
   return out;
 }
 

@@ -52,7 +52,7 @@ struct SideHabit {
   Estimate search_mean_s;  ///< wall_search_mean_s
   Estimate flip;           ///< a decision not its regime's (under 0.5)
   double log_likelihood = 0;
-  long members = 0, walls = 0, decisions = 0;  ///< (decisions: as the left, as the right)
+  long members = 0, walls = 0, decisions = 0;  ///< (walls: member-walls with decisions)
 };
 
 /// Fits the habit to `members` (each member's walls). Throws

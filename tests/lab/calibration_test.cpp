@@ -132,8 +132,8 @@ TEST_CASE("calibrate recovers the side members keep to at walls", "[calibrate]")
       // A member's decision is read at the typical reaction, a moment off
       // its own: some of its votes for the opening read as votes for its side
       // and the other way round, which the fit takes for a longer search by
-      // fewer members (0.53 and 3.8 s here).
-      {"wall_side_habit", 0.7, 0.2},
+      // fewer members (0.61 and 3.5 s here).
+      {"wall_side_habit", 0.7, 0.15},
       {"left_share", 0.7, 0.2},
       {"wall_search_mean_s", 2.5, 1.5},
   };
@@ -142,6 +142,8 @@ TEST_CASE("calibrate recovers the side members keep to at walls", "[calibrate]")
     INFO(e.name << ": fitted " << f.value << " [" << f.lo << ", " << f.hi << "], truth "
                 << e.truth);
     CHECK(std::abs(f.value - e.truth) <= e.tolerance);
+    CHECK(f.lo <= e.truth);  // and its interval holds the truth
+    CHECK(f.hi >= e.truth);
   }
 }
 

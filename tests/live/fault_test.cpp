@@ -288,10 +288,12 @@ TEST_CASE("10,000 pings in a burst: dropped past the limit, the run and others u
   // The server has read the whole burst once its drop count stands still;
   // the bucket refilled for as long as that took (a slow machine, or
   // AddressSanitizer, reads the burst over more than the bucket's 2 s).
-  for (double last = -1; h["messages_dropped"].get<double>() != last;) {
-    last = h["messages_dropped"].get<double>();
+  // (Two readings in a row, 0.5 s apart, unchanged.)
+  for (int still = 0; still < 2;) {
+    const double last = h["messages_dropped"].get<double>();
     std::this_thread::sleep_for(500ms);
     h = health(server.port());
+    still = h["messages_dropped"].get<double>() == last ? still + 1 : 0;
   }
   const double read_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

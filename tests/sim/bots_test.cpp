@@ -240,56 +240,65 @@ TEST_CASE("a human member holds a turn until the error falls under its release r
   const Observation far{s, progress, facing({0, 0}, -1.0)};
   const Observation between{s, progress, facing({0, 0}, -0.3)};  // 0.3: under 0.4, over 0.5 x 0.4
   const Observation near{s, progress, facing({0, 0}, -0.1)};
+  auto all = [](const std::vector<agg::Action>& v, agg::Action a) {
+    return !v.empty() && std::all_of(v.begin(), v.end(), [a](agg::Action b) { return a == b; });
+  };
   for (const double ratio : {1.0, 0.5}) {
+    INFO("release ratio " << ratio);
     HumanModel m = steady_member();
     m.turn_release_ratio = ratio;
     Bot bot(BotKind::human, 3, m);
-    const auto turning = votes(bot, far, 0, 3);
-    REQUIRE(turning.size() >= 5);
-    CHECK(std::all_of(turning.begin(), turning.end(),
-                      [](agg::Action a) { return a == agg::Action::left; }));
-    // Just after, at 0.3 rad: the member who holds turns goes on turning.
-    const auto then = votes(bot, between, 3, 3.5);
-    REQUIRE(!then.empty());
-    INFO("release ratio " << ratio);
-    CHECK(then.front() == (ratio < 1 ? agg::Action::left : agg::Action::forward));
-    // Under both thresholds: forward, and from then on at 0.3 rad too (it holds nothing).
-    const auto straight = votes(bot, near, 3.5, 5);
-    REQUIRE(!straight.empty());
-    CHECK(straight.back() == agg::Action::forward);
-    const auto after = votes(bot, between, 5, 7);
-    REQUIRE(!after.empty());
-    CHECK(std::all_of(after.begin(), after.end(),
-                      [](agg::Action a) { return a == agg::Action::forward; }));
+    CHECK(all(votes(bot, far, 0, 3), agg::Action::left));
+    // (Each view's first 50 ms are skipped: a vote cast then was decided on
+    // the view before, 10 ms earlier.)
+    // At 0.3 rad: the member who holds turns goes on turning, the other goes forward.
+    (void)votes(bot, between, 3, 3.05);
+    CHECK(all(votes(bot, between, 3.05, 4), ratio < 1 ? agg::Action::left : agg::Action::forward));
+    // Under both thresholds: forward; and then at 0.3 rad forward too (it holds nothing).
+    (void)votes(bot, near, 4, 4.05);
+    CHECK(all(votes(bot, near, 4.05, 5), agg::Action::forward));
+    (void)votes(bot, between, 5, 5.05);
+    CHECK(all(votes(bot, between, 5.05, 7), agg::Action::forward));
   }
 }
 
 TEST_CASE("a human member with a side habit first heads for its side of a new wall", "[sim]") {
   const Scenario s = corridor();
   const Progress open;
-  Progress walled;  // sections at y = -3, 3 and 9: the opening is to the right (y = -8.9)
-  for (double y : {-3.0, 3.0, 9.0}) walled.walls.push_back({{9.0, y, 1.5}, {1.6, 7.6, 3.0}});
   const DroneState d = facing({6.5, 0}, 0.0);
-  // The side each member keeps to, for a long search: its side, then the opening.
-  for (const double left_share : {1.0, 0.0}) {
-    HumanModel m = steady_member();
-    m.wall_side_habit = 1;
-    m.left_share = left_share;
-    m.wall_search_mean_s = 4.0;
-    Bot bot(BotKind::human, 5, m);
-    const auto before = votes(bot, {s, open, d}, 0, 2);
-    REQUIRE(!before.empty());
-    CHECK(before.back() == agg::Action::forward);
-    std::vector<agg::Action> after = votes(bot, {s, walled, d}, 2, 30);
-    REQUIRE(after.size() >= 10);
-    INFO("left share " << left_share);
-    CHECK(after.front() == (left_share > 0 ? agg::Action::left : agg::Action::right));
-    CHECK(after.back() == agg::Action::right);  // the search is over: the opening
+  // Two walls: sections at y = -3, 3, 9 (the opening to the right, y = -8.9)
+  // and at -9, -3, 3 (to the left, y = 8.9).
+  for (const bool opening_left : {false, true}) {
+    Progress walled;
+    for (double y : opening_left ? std::vector<double>{-9, -3, 3} : std::vector<double>{-3, 3, 9})
+      walled.walls.push_back({{9.0, y, 1.5}, {1.6, 7.6, 3.0}});
+    const agg::Action to_opening = opening_left ? agg::Action::left : agg::Action::right;
+    // Without the habit: the opening at once.
+    Bot plain(BotKind::human, 5, steady_member());
+    (void)votes(plain, {s, open, d}, 0, 2.05);
+    CHECK(votes(plain, {s, walled, d}, 2.05, 3).front() == to_opening);
+    for (const bool left : {false, true}) {
+      INFO("opening " << (opening_left ? "left" : "right") << ", member's side "
+                      << (left ? "left" : "right"));
+      HumanModel m = steady_member();
+      m.wall_side_habit = 1;
+      m.left_share = left ? 1 : 0;
+      m.wall_search_mean_s = 4.0;
+      Bot bot(BotKind::human, 5, m);
+      const auto before = votes(bot, {s, open, d}, 0, 2);
+      REQUIRE(!before.empty());
+      CHECK(before.back() == agg::Action::forward);
+      (void)votes(bot, {s, walled, d}, 2, 2.05);
+      const std::vector<agg::Action> after = votes(bot, {s, walled, d}, 2.05, 30);
+      REQUIRE(after.size() >= 10);
+      // Its side first (the opening's way, when that is its side), the opening in the end.
+      CHECK(after.front() == (left ? agg::Action::left : agg::Action::right));
+      CHECK(after.back() == to_opening);
+    }
   }
-  // Without the habit, the opening at once; no side target where no wall is ahead.
-  Bot plain(BotKind::human, 5, steady_member());
-  (void)votes(plain, {s, open, d}, 0, 2);
-  CHECK(votes(plain, {s, walled, d}, 2, 3).front() == agg::Action::right);
+  // No side target where no wall is ahead.
+  Progress walled;
+  for (double y : {-3.0, 3.0, 9.0}) walled.walls.push_back({{9.0, y, 1.5}, {1.6, 7.6, 3.0}});
   CHECK_FALSE(s.rules().side_target(s, walled, {12.0, -8.9}, true, 1.5).has_value());
   CHECK(s.rules().side_target(s, walled, d.position_m.xy(), true, 1.5)->y > 0);
 }
