@@ -15,8 +15,10 @@ constexpr double z95 = 1.959964;
 // +-12, log mu within the model's range of wall_search_mean_s.
 constexpr double logit_bound = 12;
 const double log_mu_lo = std::log(0.05), log_mu_hi = std::log(60.0);
-// Below this logit (h under 0.005) the fit finds no habit.
+// Below this logit (h under 0.005) the fit finds no habit; below the
+// second (h under 0.1), h's interval is its profile likelihood's.
 constexpr double no_habit_logit = -5.3;
+constexpr double small_habit_logit = -2.2;
 
 double sigmoid(double v) { return 1 / (1 + std::exp(-v)); }
 
@@ -148,11 +150,30 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
   out.left_share = estimate(1, sigmoid);
   out.search_mean_s = estimate(2, [](double x) { return std::exp(x); });
   out.flip = estimate(3, [](double x) { return sigmoid(x) / 2; });
+  if (v[0] < small_habit_logit) {
+    // A small habit: near h = 0 the side and the search hardly change ln L,
+    // so h's Wald interval is not to be trusted; its bounds are where its
+    // profile likelihood (the others maximised) falls 1.92 below the best,
+    // found by bisection on the logit scale.
+    auto profile = [&](double logit_h) {
+      Point w = v;
+      w[0] = logit_h;
+      return maximise(w, 0);
+    };
+    auto crossing = [&](double inside, double outside) {
+      if (profile(outside) >= best - 1.92) return outside;
+      for (int i = 0; i < 14; ++i) {  // to 0.0015 on the logit scale
+        const double mid = (inside + outside) / 2;
+        (profile(mid) >= best - 1.92 ? inside : outside) = mid;
+      }
+      return outside;
+    };
+    out.habit.hi = sigmoid(crossing(v[0], hi[0]));
+    out.habit.lo = sigmoid(crossing(v[0], lo[0]));
+  }
   if (v[0] < no_habit_logit) {
-    // No habit to speak of: the side and the search do not change ln L, so
-    // they are not known; flip's interval from its own curvature; and h's
-    // upper bound where its profile likelihood (the others maximised) falls
-    // 1.92 below the best, found by bisection on the logit scale.
+    // No habit: the side and the search are not known; flip's interval from
+    // its own curvature.
     out.habit.value = 0;
     out.habit.lo = 0;
     out.left_share = {v[1], 0, 1};
@@ -161,21 +182,6 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
       const double half = z95 / std::sqrt(flip_information);
       out.flip = {sigmoid(v[3]) / 2, sigmoid(std::max(lo[3], v[3] - half)) / 2,
                   sigmoid(std::min(hi[3], v[3] + half)) / 2};
-    }
-    auto profile = [&](double logit_h) {
-      Point w = v;
-      w[0] = logit_h;
-      return maximise(w, 0);
-    };
-    double below = v[0], above = hi[0];
-    if (profile(above) >= best - 1.92) {
-      out.habit.hi = 1;
-    } else {
-      for (int i = 0; i < 30; ++i) {
-        const double mid = (below + above) / 2;
-        (profile(mid) >= best - 1.92 ? below : above) = mid;
-      }
-      out.habit.hi = sigmoid(above);
     }
   }
   return out;

@@ -24,7 +24,9 @@
 //   L_member = l prod_w P_w(left) + (1 - l) prod_w P_w(right).
 // The four parameters maximise the sum of log L_member; their intervals are
 // Wald intervals on the logit (h, l, 2 flip) and log (mu) scales from the
-// observed information.
+// observed information, but h's, when h is under 0.1, is the profile
+// likelihood's; under 0.005 the fit finds no habit (h = 0, and l and mu not
+// known).
 #pragma once
 
 #include <vector>

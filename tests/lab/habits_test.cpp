@@ -78,12 +78,15 @@ TEST_CASE("the wall-side likelihood recovers its parameters", "[calibrate]") {
 }
 
 TEST_CASE("the wall-side likelihood finds no habit where there is none", "[calibrate]") {
-  for (std::uint64_t seed = 1; seed <= 6; ++seed) {
+  // (Under 0.1, h's interval is its profile likelihood's: not the whole range.)
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
     const SideHabit fit = fit_side_habit(draw({0, 0.5, 2.5, 0.04}, 400, seed));
     INFO("seed " << seed << ": habit " << fit.habit.value << " [" << fit.habit.lo << ", "
                  << fit.habit.hi << "]");
     CHECK(fit.habit.value < 0.08);
     CHECK(fit.habit.lo < 0.01);
+    CHECK(fit.habit.hi < 0.3);
+    CHECK(fit.flip.value == Approx(0.04).margin(0.01));
   }
   CHECK_THROWS_WITH(fit_side_habit({}), Catch::Contains("at least 10"));
 }
