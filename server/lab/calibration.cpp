@@ -110,6 +110,10 @@ std::vector<std::vector<fit::WallDecisions>> wall_decisions(
                      : judged(e, last, tolerance, release);
         };
         const agg::Action left = side_vote(s.left), right = side_vote(s.right);
+        // (A vote that none of the three calls for is a random action under
+        // every side and regime alike, so leaving it out biases only the
+        // fitted flip. One the other side calls for counts as a flip under
+        // this side's both regimes, which biases the flip alone too.)
         if ((left == opening && right == opening) ||
             (vote != opening && vote != left && vote != right))
           continue;
