@@ -182,14 +182,17 @@ void Bot::plan_human(double until_s) {
   }
 }
 
-// A turn when the heading error is over the member's tolerance, or, while
-// it holds a turn to that side, over its release ratio times the tolerance.
-agg::Action Bot::turn_or_forward(double error_rad) const {
-  const bool holding = (last_decided_ == agg::Action::left && error_rad > 0) ||
-                       (last_decided_ == agg::Action::right && error_rad < 0);
-  const double threshold = holding ? release_ratio_ * tolerance_rad_ : tolerance_rad_;
-  if (std::abs(error_rad) <= threshold) return agg::Action::forward;
-  return error_rad > 0 ? agg::Action::left : agg::Action::right;
+agg::Action human_judgement(double opening_error_rad, std::optional<double> side_error_rad,
+                            std::optional<agg::Action> last, double tolerance_rad,
+                            double release_ratio) {
+  double e = opening_error_rad;
+  if (side_error_rad && std::abs(wrap_angle(*side_error_rad - e)) >= std::numbers::pi / 2)
+    e = *side_error_rad;
+  const bool holding =
+      (last == agg::Action::left && e > 0) || (last == agg::Action::right && e < 0);
+  if (std::abs(e) <= (holding ? release_ratio * tolerance_rad : tolerance_rad))
+    return agg::Action::forward;
+  return e > 0 ? agg::Action::left : agg::Action::right;
 }
 
 // Decides every planned vote whose moment to look has come, on what is seen now.
@@ -209,17 +212,16 @@ void Bot::decide_human(double t_s, const Observation& o) {
       p.action = static_cast<agg::Action>(rng_() % 4);
     } else {
       const Vec2 at = o.drone.position_m.xy();
-      auto bearing = [&](Vec2 to) { return std::atan2(to.y - at.y, to.x - at.x); };
-      const Vec2 opening = pursuit_target(o);
-      double heading = bearing(opening);
-      // Keeping to its side, unless that side is the opening's way (within
-      // a right angle of it): then the member is heading for the opening.
+      auto error = [&](Vec2 to) {
+        return wrap_angle(std::atan2(to.y - at.y, to.x - at.x) - o.drone.yaw_rad());
+      };
+      std::optional<double> side_error;
       if (t_s < side_until_s_)
         if (const auto side =
-                o.scenario.rules().side_target(o.scenario, o.progress, at, left_, 1.5);
-            side && std::abs(wrap_angle(bearing(*side) - heading)) >= std::numbers::pi / 2)
-          heading = bearing(*side);
-      p.action = turn_or_forward(wrap_angle(heading - o.drone.yaw_rad()));
+                o.scenario.rules().side_target(o.scenario, o.progress, at, left_, 1.5))
+          side_error = error(*side);
+      p.action = human_judgement(error(pursuit_target(o)), side_error, last_decided_,
+                                 tolerance_rad_, release_ratio_);
     }
     last_decided_ = p.action;
     if (human_.sees_drone) {

@@ -69,6 +69,17 @@ struct Observation {
 /// the scenario's rules.
 Vec2 pursuit_target(const Observation& o, double lookahead_m = 1.5);
 
+/// A human member's judgement (a vote that is not a random action), from its
+/// heading errors (rad, positive to the left): to the pursuit target, and,
+/// while it keeps to its side of a wall, to that side's target. The side is
+/// followed unless it is within a right angle of the opening's way; a turn
+/// when the error is over the tolerance, or, while the member holds a turn to
+/// that side (its `last` vote), over `release_ratio` times the tolerance.
+/// `crowddrone calibrate` reads the log with it too.
+agg::Action human_judgement(double opening_error_rad, std::optional<double> side_error_rad,
+                            std::optional<agg::Action> last, double tolerance_rad,
+                            double release_ratio);
+
 class Bot {
  public:
   /// `human` is used by a human member only.
@@ -87,7 +98,6 @@ class Bot {
   void decide_human(double t_s, const Observation& o);
   struct Planned;
   void plan_vote(const Planned& p);
-  agg::Action turn_or_forward(double error_rad) const;
   double gap();
   double exponential(double mean) { return std::exponential_distribution<>(1.0 / mean)(rng_); }
   double uniform() { return std::uniform_real_distribution<>(0, 1)(rng_); }

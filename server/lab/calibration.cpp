@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
-#include <numbers>
 #include <sstream>
 #include <stdexcept>
 #include <tuple>
@@ -66,14 +65,6 @@ const Seen& seen_when(const std::vector<Seen>& e, double dt, double t) {
   return e[k];
 }
 
-// The model's judgement (bots.cpp, Bot::turn_or_forward) with pooled values.
-agg::Action judged(double e, std::optional<agg::Action> last, double tolerance, double release) {
-  const bool holding =
-      (last == agg::Action::left && e > 0) || (last == agg::Action::right && e < 0);
-  if (std::abs(e) <= (holding ? release * tolerance : tolerance)) return agg::Action::forward;
-  return e > 0 ? agg::Action::left : agg::Action::right;
-}
-
 // Each member's informative decisions after each wall of its run appeared
 // (habits.hpp): a vote decided `lag` before it was cast, within
 // wall_window_s of the wall and before the next, while a wall is ahead,
@@ -100,16 +91,13 @@ std::vector<std::vector<fit::WallDecisions>> wall_decisions(
         const Seen& s = seen_when(seen[m.run], dt[m.run], t);
         if (std::isnan(s.left)) continue;  // no wall ahead
         const auto last = last_vote(m, i);
-        const agg::Action vote = m.actions[i],
-                          opening = judged(s.opening, last, tolerance, release);
-        // A side within a right angle of the opening's way is the opening's:
-        // a member keeping to it heads for the opening (bots.cpp).
-        auto side_vote = [&](double e) {
-          return std::abs(sim::wrap_angle(e - s.opening)) < std::numbers::pi / 2
-                     ? opening
-                     : judged(e, last, tolerance, release);
+        // The model's judgement (bots.hpp) with the pooled values, heading
+        // for the opening, or keeping to either side.
+        auto judged = [&](std::optional<double> side) {
+          return sim::human_judgement(s.opening, side, last, tolerance, release);
         };
-        const agg::Action left = side_vote(s.left), right = side_vote(s.right);
+        const agg::Action vote = m.actions[i], opening = judged(std::nullopt),
+                          left = judged(s.left), right = judged(s.right);
         // (A vote that none of the three calls for is a random action under
         // every side and regime alike, so leaving it out biases only the
         // fitted flip. One the other side calls for counts as a flip under
@@ -404,7 +392,8 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
     fitted("reaction_median_s", best->first, lo, hi, static_cast<long>(y.size()),
            "the lag (0..3 s, to 0.05 s) at which the heading error best explains the turn "
            "votes (profile likelihood)");
-    seen(best->first, 1, x, ys);
+    std::vector<std::uint8_t> walled;
+    seen(best->first, 1, x, ys, &walled);
     c.tolerance = fit::logistic(x, y);
     const fit::Estimate& t = c.tolerance->threshold;
     fitted("turn_tolerance_rad", t.value, t.lo, t.hi, c.tolerance->n,
@@ -414,8 +403,6 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
     // member who sees a little late still sees no need) a member votes forward, so a turn
     // there is a random action (which is a turn half the time); but not
     // with a wall ahead, where it may be keeping to its side.
-    std::vector<std::uint8_t> walled;
-    seen(best->first, 1, x, ys, &walled);
     long inside = 0, turns = 0;
     for (std::size_t i = 0; i < x.size(); ++i)
       if (x[i] < model.turn_tolerance_rad / 4 && walled[i] == 0) {
