@@ -220,10 +220,9 @@ void Bot::decide_human(double t_s, const Observation& o) {
         if (const auto side =
                 o.scenario.rules().side_target(o.scenario, o.progress, at, left_, 1.5))
           side_error = error(*side);
-      p.action = human_judgement(error(pursuit_target(o)), side_error, last_decided_,
-                                 tolerance_rad_, release_ratio_);
+      p.action = human_judgement(error(pursuit_target(o)), side_error, last_cast_, tolerance_rad_,
+                                 release_ratio_);
     }
-    last_decided_ = p.action;
     if (human_.sees_drone) {
       const bool content = o.executing && *o.executing == agg::decision_of(*p.action);
       if (content && uniform() < human_.content_skip) p.skip = true;
@@ -268,7 +267,10 @@ std::optional<agg::Action> Bot::poll_human(double t_s, const Observation& o) {
   while (!plan_.empty() && plan_.front().vote_s <= t_s) {
     const Planned p = plan_.front();
     plan_.pop_front();
-    if (!p.skip && present_) return p.action;  // (a repeat may fall where the member has gone)
+    if (!p.skip && present_) {  // (a repeat may fall where the member has gone)
+      last_cast_ = p.action;
+      return p.action;
+    }
   }
   return std::nullopt;
 }

@@ -74,7 +74,8 @@ Vec2 pursuit_target(const Observation& o, double lookahead_m = 1.5);
 /// while it keeps to its side of a wall, to that side's target. The side is
 /// followed unless it is within a right angle of the opening's way; a turn
 /// when the error is over the tolerance, or, while the member holds a turn to
-/// that side (its `last` vote), over `release_ratio` times the tolerance.
+/// that side (`last`: the last vote it pressed before it looked), over
+/// `release_ratio` times the tolerance.
 /// `crowddrone calibrate` reads the log with it too.
 agg::Action human_judgement(double opening_error_rad, std::optional<double> side_error_rad,
                             std::optional<agg::Action> last, double tolerance_rad,
@@ -113,10 +114,11 @@ class Bot {
   // A human member: its model, its own draws, and its plan of votes.
   HumanModel human_;
   double pace_ = 1, reaction_scale_ = 1, tolerance_rad_ = 0.4;
-  // Its habits: the ratio at which it lets go of a turn, the last action it
-  // decided, its side and, while it keeps to that side of a new wall, until when.
+  // Its habits: the ratio at which it lets go of a turn, the last vote it
+  // pressed (what it holds when it looks), its side and, while it keeps to
+  // that side of a new wall, until when.
   double release_ratio_ = 1;
-  std::optional<agg::Action> last_decided_;
+  std::optional<agg::Action> last_cast_;
   bool left_ = true;
   std::size_t walls_seen_ = 0;
   double side_until_s_ = -1;

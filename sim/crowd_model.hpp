@@ -58,12 +58,12 @@ struct HumanModel {
   double reaction_spread = 0.0;
   double tolerance_spread = 0.3;
   // Habits, each member its own (off by default: no log of people to fit
-  // them to yet; calibrate fits the side kept at walls, not the hold).
-  // Holding a turn: having voted a turn, the member goes on voting it while
-  // the heading error is still on that side and over `turn_release_ratio`
-  // times its tolerance (1: no hold; 0.5: it lets go at half the error that
-  // made it turn), the member's ratio a lognormal factor (`release_spread`)
-  // times this, at most 1.
+  // them to yet; calibrate fits both).
+  // Holding a turn: when the last vote it pressed before it looks was a
+  // turn, the member votes that turn again while the heading error is still
+  // on that side and over `turn_release_ratio` times its tolerance (1: no
+  // hold; 0.5: it lets go at half the error that made it turn), the
+  // member's ratio a lognormal factor (`release_spread`) times this, at most 1.
   double turn_release_ratio = 1.0;
   double release_spread = 0.0;
   // Going around a wall: each member has a side, the left with probability

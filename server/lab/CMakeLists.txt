@@ -6,6 +6,8 @@ add_library(crowddrone_lab
   evaluation.cpp evaluation.hpp
   fitting.cpp fitting.hpp
   habits.cpp habits.hpp
+  judgement.cpp judgement.hpp
+  likelihood.cpp likelihood.hpp
   replay.cpp replay.hpp
   report.cpp report.hpp
   statistics.cpp statistics.hpp)

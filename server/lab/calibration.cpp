@@ -47,7 +47,10 @@ struct Member {
 
 bool is_turn(agg::Action a) { return a == agg::Action::left || a == agg::Action::right; }
 
-std::optional<agg::Action> last_vote(const Member& m, std::size_t i) {
+// The last vote member m pressed before it looked, at `look_s`, for its i-th
+// vote (what a hold holds: bots.hpp).
+std::optional<agg::Action> last_before(const Member& m, std::size_t i, double look_s) {
+  while (i > 0 && m.votes[i - 1] >= look_s) --i;
   if (i == 0) return std::nullopt;
   return m.actions[i - 1];
 }
@@ -90,7 +93,7 @@ std::vector<std::vector<fit::WallDecisions>> wall_decisions(
         if (t < walls[w] || t >= end) continue;
         const Seen& s = seen_when(seen[m.run], dt[m.run], t);
         if (std::isnan(s.left)) continue;  // no wall ahead
-        const auto last = last_vote(m, i);
+        const auto last = last_before(m, i, t);
         // The model's judgement (bots.hpp) with the pooled values, heading
         // for the opening, or keeping to either side.
         auto judged = [&](std::optional<double> side) {
@@ -389,64 +392,115 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
         lo = std::min(lo, lag);
         hi = std::max(hi, lag);
       }
-    fitted("reaction_median_s", best->first, lo, hi, static_cast<long>(y.size()),
-           "the lag (0..3 s, to 0.05 s) at which the heading error best explains the turn "
-           "votes (profile likelihood)");
     std::vector<std::uint8_t> walled;
     seen(best->first, 1, x, ys, &walled);
     c.tolerance = fit::logistic(x, y);
-    const fit::Estimate& t = c.tolerance->threshold;
-    fitted("turn_tolerance_rad", t.value, t.lo, t.hi, c.tolerance->n,
-           "logistic regression of turn votes on the heading error one reaction before the vote "
-           "(P(turn) = 1/2)");
-    // Mistakes: well within the tolerance (under a quarter of it, where a
-    // member who sees a little late still sees no need) a member votes forward, so a turn
-    // there is a random action (which is a turn half the time); but not
-    // with a wall ahead, where it may be keeping to its side.
-    long inside = 0, turns = 0;
-    for (std::size_t i = 0; i < x.size(); ++i)
-      if (x[i] < model.turn_tolerance_rad / 4 && walled[i] == 0) {
-        ++inside;
-        turns += y[i];
-      }
-    if (inside >= 10) {
-      const fit::Estimate share = fit::proportion(turns, inside);
-      fitted("mistake_rate", std::min(1.0, 2 * share.value), 2 * share.lo,
-             std::min(1.0, 2 * share.hi), inside,
-             "twice the share of turn votes at a heading error under a quarter of the tolerance (a "
-             "random action is a turn half the time)");
-    } else {
-      c.not_fitted.push_back("mistake_rate: fewer than 10 votes well within the tolerance");
-    }
-    // Members' own thresholds.
-    std::vector<std::pair<double, double>> own;
-    for (std::size_t mi = 0; mi < members.size(); ++mi) {
-      std::vector<double> mx;
-      std::vector<std::uint8_t> my;
-      for (std::size_t i = 0; i < x.size(); ++i)
-        if (owner[i] == mi) {
-          mx.push_back(x[i]);
-          my.push_back(y[i]);
-        }
-      if (mx.size() < 40) continue;
-      try {
-        const fit::Logistic l = fit::logistic(mx, my);
-        if (l.converged && l.threshold.value > 0 && std::isfinite(l.threshold.hi))
-          own.emplace_back(l.threshold.value, (l.threshold.hi - l.threshold.lo) / (2 * z95));
-      } catch (const std::invalid_argument&) {
-      }
-    }
-    if (const auto s = spread(own))
-      fitted("tolerance_spread", *s, *s, *s, static_cast<long>(own.size()),
-             "the spread of members' own thresholds less their sampling error");
-    else
-      c.not_fitted.push_back("tolerance_spread: fewer than 3 members with 40 votes to fit");
 
-    // Going around walls (habits.hpp), judged with the pooled tolerance.
+    // The judgement's likelihood (judgement.hpp), from the lag and the
+    // regression's threshold: votes with no wall ahead in the three seconds
+    // before them (where a member may keep to its side instead).
+    std::vector<std::vector<double>> opening(runs.size());
+    for (std::size_t r = 0; r < runs.size(); ++r)
+      for (const Seen& s : error[r]) opening[r].push_back(s.opening);
+    std::vector<fit::JudgedVote> judged;
+    for (std::size_t mi = 0; mi < members.size(); ++mi) {
+      const Member& m = members[mi];
+      if (error[m.run].empty()) continue;
+      for (std::size_t i = 0; i < m.votes.size(); ++i) {
+        bool walled_then = false;
+        for (double back = 0; back <= max_lag_s && !walled_then; back += 0.5)
+          walled_then =
+              !std::isnan(seen_when(error[m.run], error_dt[m.run], m.votes[i] - back).left);
+        if (!walled_then)
+          judged.push_back({opening[m.run], error_dt[m.run], m.votes, m.actions, i, mi});
+      }
+    }
     try {
-      const fit::SideHabit side =
-          fit::fit_side_habit(wall_decisions(members, runs, error, error_dt, best->first,
-                                             model.turn_tolerance_rad, model.turn_release_ratio));
+      c.judgement =
+          fit::fit_judgement(judged, members.size(), best->first, c.tolerance->threshold.value);
+    } catch (const std::invalid_argument& e) {
+      c.not_fitted.push_back(std::string("turn_release_ratio, release_spread, reaction_sigma: ") +
+                             e.what());
+    }
+    if (c.judgement) {
+      const fit::Judgement& j = *c.judgement;
+      const std::string how =
+          "maximum likelihood of the votes with no wall ahead over the reaction's and the "
+          "tolerance's spread, with random votes and a turn held to a ratio of the tolerance "
+          "(sandwich intervals, members as clusters; " +
+          std::to_string(j.votes) + " votes, " + std::to_string(j.held) + " after a turn vote)";
+      auto from = [&](const char* name, const fit::Estimate& e) {
+        fitted(name, e.value, e.lo, e.hi, j.votes, how);
+      };
+      from("reaction_median_s", j.reaction_median_s);
+      fitted("reaction_sigma", j.reaction_sigma.value, j.reaction_sigma.lo, j.reaction_sigma.hi,
+             j.votes, how + "; members' spread and each vote's together: reaction_spread kept");
+      from("turn_tolerance_rad", j.tolerance_rad);
+      fitted("tolerance_spread", j.tolerance_spread.value, j.tolerance_spread.lo,
+             j.tolerance_spread.hi, j.votes, how + "; members' spread and each vote's together");
+      fitted("turn_release_ratio", std::min(1.0, j.release_ratio.value),
+             std::min(1.0, j.release_ratio.lo), std::min(1.0, j.release_ratio.hi), j.votes, how);
+      from("release_spread", j.release_spread);
+      from("mistake_rate", j.mistake_rate);
+    } else {
+      fitted("reaction_median_s", best->first, lo, hi, static_cast<long>(y.size()),
+             "the lag (0..3 s, to 0.05 s) at which the heading error best explains the turn "
+             "votes (profile likelihood)");
+      const fit::Estimate& t = c.tolerance->threshold;
+      fitted("turn_tolerance_rad", t.value, t.lo, t.hi, c.tolerance->n,
+             "logistic regression of turn votes on the heading error one reaction before the vote "
+             "(P(turn) = 1/2)");
+      // Mistakes: well within the tolerance (under a quarter of it, where a
+      // member who sees a little late still sees no need) a member votes forward, so a turn
+      // there is a random action (which is a turn half the time); but not
+      // with a wall ahead, where it may be keeping to its side.
+      long inside = 0, turns = 0;
+      for (std::size_t i = 0; i < x.size(); ++i)
+        if (x[i] < model.turn_tolerance_rad / 4 && walled[i] == 0) {
+          ++inside;
+          turns += y[i];
+        }
+      if (inside >= 10) {
+        const fit::Estimate share = fit::proportion(turns, inside);
+        fitted(
+            "mistake_rate", std::min(1.0, 2 * share.value), 2 * share.lo,
+            std::min(1.0, 2 * share.hi), inside,
+            "twice the share of turn votes at a heading error under a quarter of the tolerance (a "
+            "random action is a turn half the time)");
+      } else {
+        c.not_fitted.push_back("mistake_rate: fewer than 10 votes well within the tolerance");
+      }
+      // Members' own thresholds.
+      std::vector<std::pair<double, double>> own;
+      for (std::size_t mi = 0; mi < members.size(); ++mi) {
+        std::vector<double> mx;
+        std::vector<std::uint8_t> my;
+        for (std::size_t i = 0; i < x.size(); ++i)
+          if (owner[i] == mi) {
+            mx.push_back(x[i]);
+            my.push_back(y[i]);
+          }
+        if (mx.size() < 40) continue;
+        try {
+          const fit::Logistic l = fit::logistic(mx, my);
+          if (l.converged && l.threshold.value > 0 && std::isfinite(l.threshold.hi))
+            own.emplace_back(l.threshold.value, (l.threshold.hi - l.threshold.lo) / (2 * z95));
+        } catch (const std::invalid_argument&) {
+        }
+      }
+      if (const auto s = spread(own))
+        fitted("tolerance_spread", *s, *s, *s, static_cast<long>(own.size()),
+               "the spread of members' own thresholds less their sampling error");
+      else
+        c.not_fitted.push_back("tolerance_spread: fewer than 3 members with 40 votes to fit");
+    }
+
+    // Going around walls (habits.hpp), judged with the fitted reaction,
+    // tolerance and hold.
+    try {
+      const fit::SideHabit side = fit::fit_side_habit(
+          wall_decisions(members, runs, error, error_dt, model.reaction_median_s,
+                         model.turn_tolerance_rad, model.turn_release_ratio));
       const std::string how =
           "maximum likelihood over members' decisions after walls appeared where a side off the "
           "opening's way calls for another vote (" +
@@ -468,8 +522,11 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       c.not_fitted.push_back(std::string("wall_side_habit, left_share, wall_search_mean_s: ") +
                              e.what());
     }
+
   } catch (const std::invalid_argument& e) {
-    c.not_fitted.push_back(std::string("reaction_median_s, turn_tolerance_rad, mistake_rate: ") +
+    c.not_fitted.push_back(std::string("reaction_median_s, reaction_sigma, turn_tolerance_rad, "
+                                       "tolerance_spread, mistake_rate, turn_release_ratio, "
+                                       "release_spread: ") +
                            e.what());
   }
 
@@ -487,12 +544,8 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
         }
     }
 
-  c.not_fitted.push_back(
-      "turn_release_ratio, release_spread: not identified by a regression on the error at one "
-      "lag (a member's last turn vote says the error it saw was larger than the one read at the "
-      "typical reaction, hold or not; a likelihood over the reaction's spread would tell)");
-  for (const char* name : {"reaction_sigma", "reaction_spread", "sees_drone", "content_skip",
-                           "discontent_repeat", "repeat_after_s"})
+  for (const char* name :
+       {"reaction_spread", "sees_drone", "content_skip", "discontent_repeat", "repeat_after_s"})
     c.not_fitted.push_back(std::string(name) + ": not identified by these logs (the default)");
   return c;
 }
@@ -523,6 +576,18 @@ nlohmann::json to_json(const Calibration& c, const std::string& what) {
                                      {"mcfadden_r2", c.tolerance->mcfadden_r2},
                                      {"n", c.tolerance->n},
                                      {"converged", c.tolerance->converged}};
+  if (c.judgement) {
+    auto estimate = [](const fit::Estimate& e) {
+      return nlohmann::json{{"value", e.value}, {"ci95", {e.lo, e.hi}}};
+    };
+    const fit::Judgement& f = *c.judgement;
+    j["calibration"]["judgement"] = {{"log_likelihood", f.log_likelihood},
+                                     {"votes", f.votes},
+                                     {"members", f.members},
+                                     {"after_a_turn", f.held},
+                                     {"release_ratio", estimate(f.release_ratio)},
+                                     {"mistake_rate", estimate(f.mistake_rate)}};
+  }
   if (c.side_habit)
     j["calibration"]["wall_side"] = {{"log_likelihood", c.side_habit->log_likelihood},
                                      {"members", c.side_habit->members},
@@ -549,6 +614,21 @@ std::string describe(const Calibration& c) {
     out << "\nturn votes on the heading error: threshold " << c.tolerance->threshold.value
         << " rad, slope " << c.tolerance->slope.value << ", McFadden R2 "
         << c.tolerance->mcfadden_r2 << ", n = " << c.tolerance->n << "\n";
+  if (c.judgement) {
+    const fit::Judgement& j = *c.judgement;
+    auto line = [&](const char* name, const fit::Estimate& e) {
+      out << "  " << name << " " << e.value << " [" << e.lo << ", " << e.hi << "]\n";
+    };
+    out << "the judgement's likelihood (" << j.votes << " votes, " << j.held
+        << " after a turn vote, ln L " << j.log_likelihood << "):\n";
+    line("reaction median (s)", j.reaction_median_s);
+    line("reaction log-sd, members' and votes'", j.reaction_sigma);
+    line("tolerance (rad)", j.tolerance_rad);
+    line("tolerance log-sd, members' and votes'", j.tolerance_spread);
+    line("release ratio", j.release_ratio);
+    line("release log-sd", j.release_spread);
+    line("mistake rate", j.mistake_rate);
+  }
   if (c.side_habit)
     out << "after walls: " << c.side_habit->decisions << " informative decisions at "
         << c.side_habit->walls << " member-walls of " << c.side_habit->members << " members, ln L "

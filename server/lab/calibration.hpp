@@ -31,6 +31,7 @@
 
 #include "server/lab/fitting.hpp"
 #include "server/lab/habits.hpp"
+#include "server/lab/judgement.hpp"
 #include "server/store/log_reader.hpp"
 #include "sim/crowd_model.hpp"
 #include "sim/scenario.hpp"
@@ -61,6 +62,7 @@ struct Calibration {
   std::vector<fit::DistributionFit> interval_laws;  ///< best first (AIC)
   std::optional<fit::Logistic> tolerance;
   std::optional<fit::SideHabit> side_habit;
+  std::optional<fit::Judgement> judgement;
   std::vector<double> wall_latency_s;  ///< first turn vote after each wall, per member voting then
   int runs = 0, members = 0;
   long votes = 0;

@@ -1,16 +1,17 @@
 #include "server/lab/habits.hpp"
 
-#include <array>
-#include <boost/math/tools/minima.hpp>
 #include <cmath>
+#include <functional>
 #include <limits>
+#include <span>
 #include <stdexcept>
+
+#include "server/lab/likelihood.hpp"
 
 namespace crowddrone::server::fit {
 
 namespace {
 
-constexpr double z95 = 1.959964;
 // The parameters are searched on open scales: logit h and logit l within
 // +-12, log mu within the model's range of wall_search_mean_s.
 constexpr double logit_bound = 12;
@@ -58,93 +59,33 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
     throw std::invalid_argument("fit_side_habit: " + std::to_string(out.decisions) +
                                 " informative decisions after walls (at least 10 needed)");
 
-  // The log-likelihood at (logit h, logit l, log mu, logit 2 flip).
-  constexpr std::size_t dims = 4;
-  using Point = std::array<double, dims>;
-  auto log_likelihood = [&](const Point& v) {
+  // The log-likelihood at (logit h, logit l, log mu, logit 2 flip), each
+  // member's in its place.
+  Search search;
+  search.clusters = members.size();
+  search.log_likelihood = [&](std::span<const double> v, std::span<double> per_member) {
     const double h = sigmoid(v[0]), l = sigmoid(v[1]), mu = std::exp(v[2]),
                  flip = sigmoid(v[3]) / 2;
-    double sum = 0;
-    for (const auto& m : members) {
+    for (std::size_t i = 0; i < members.size(); ++i) {
       double left = 1, right = 1;
-      for (const WallDecisions& w : m) {
+      for (const WallDecisions& w : members[i]) {
         left *= wall_probability(w.as_left, h, mu, flip);
         right *= wall_probability(w.as_right, h, mu, flip);
       }
-      sum += std::log(std::max(l * left + (1 - l) * right, std::numeric_limits<double>::min()));
+      per_member[i] =
+          std::log(std::max(l * left + (1 - l) * right, std::numeric_limits<double>::min()));
     }
-    return sum;
   };
-  const Point lo{-logit_bound, -logit_bound, log_mu_lo, -logit_bound},
-      hi{logit_bound, logit_bound, log_mu_hi, logit_bound};
-  // Coordinate ascent from `v`, each coordinate but `fixed` by Brent's
-  // method (Boost.Math), until a round gains less than 1e-9; ln L at the end.
-  auto maximise = [&](Point& v, std::size_t fixed) {
-    double best = log_likelihood(v);
-    for (int round = 0; round < 200; ++round) {
-      const double before = best;
-      for (std::size_t k = 0; k < dims; ++k) {
-        if (k == fixed) continue;
-        auto along = [&](double x) {
-          Point w = v;
-          w[k] = x;
-          return -log_likelihood(w);
-        };
-        const auto [x, f] = boost::math::tools::brent_find_minima(along, lo[k], hi[k], 40);
-        if (-f > best) {
-          v[k] = x;
-          best = -f;
-        }
-      }
-      if (best - before < 1e-9) break;
-    }
-    return best;
-  };
+  search.lo = {-logit_bound, -logit_bound, log_mu_lo, -logit_bound};
+  search.hi = {logit_bound, logit_bound, log_mu_hi, logit_bound};
   // From h = 1/2, l = 1/2, mu = 3 s, flip = 0.05.
-  Point v{0, 0, std::log(3.0), std::log(0.1 / 0.9)};
-  const double best = maximise(v, dims);
+  std::vector<double> v{0, 0, std::log(3.0), std::log(0.1 / 0.9)};
+  const double best = ascend(search, v);
   out.log_likelihood = best;
 
-  // The observed information by central differences, and its inverse by
-  // Gauss-Jordan elimination (it is symmetric positive definite at a
-  // maximum inside the bounds; a pivot that is not positive says the
-  // information is missing).
-  constexpr double step = 1e-3;
-  std::array<std::array<double, 2 * dims>, dims> g{};
-  for (std::size_t a = 0; a < dims; ++a) {
-    for (std::size_t b = a; b < dims; ++b) {
-      auto at = [&](double da, double db) {
-        Point w = v;
-        w[a] += da;
-        w[b] += db;
-        return log_likelihood(w);
-      };
-      g[a][b] = g[b][a] = -(at(step, step) - at(step, -step) - at(-step, step) + at(-step, -step)) /
-                          (4 * step * step);
-    }
-    g[a][dims + a] = 1;
-  }
-  const double flip_information = g[3][3];
-  bool definite = true;
-  for (std::size_t k = 0; k < dims && definite; ++k) {
-    const double pivot = g[k][k];
-    definite = pivot > 0 && std::isfinite(pivot);
-    if (!definite) break;
-    for (double& x : g[k]) x /= pivot;
-    for (std::size_t r = 0; r < dims; ++r)
-      if (r != k) {
-        const double f = g[r][k];
-        for (std::size_t c = 0; c < 2 * dims; ++c) g[r][c] -= f * g[k][c];
-      }
-  }
-  // An interval on the open scale, mapped back; the whole range where the
-  // information says nothing (a flat or curved-up likelihood).
-  auto estimate = [&](std::size_t k, auto back) {
-    const double variance = definite ? g[k][dims + k] : 0;
-    const bool known = variance > 0 && std::isfinite(variance);
-    const double half = known ? z95 * std::sqrt(variance) : std::numeric_limits<double>::max();
-    return Estimate{back(v[k]), back(std::max(lo[k], v[k] - half)),
-                    back(std::min(hi[k], v[k] + half))};
+  const std::vector<double> var = variances(search, v);
+  auto estimate = [&](std::size_t k, const std::function<double(double)>& back) {
+    return wald(search, v, k, var.empty() ? 0.0 : var[k], back);
   };
   out.habit = estimate(0, sigmoid);
   out.left_share = estimate(1, sigmoid);
@@ -156,9 +97,9 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
     // profile likelihood (the others maximised) falls 1.92 below the best,
     // found by bisection on the logit scale.
     auto profile = [&](double logit_h) {
-      Point w = v;
+      std::vector<double> w = v;
       w[0] = logit_h;
-      return maximise(w, 0);
+      return ascend(search, w, 0);
     };
     auto crossing = [&](double inside, double outside) {
       if (profile(outside) >= best - 1.92) return outside;
@@ -168,21 +109,19 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
       }
       return outside;
     };
-    out.habit.hi = sigmoid(crossing(v[0], hi[0]));
-    out.habit.lo = sigmoid(crossing(v[0], lo[0]));
+    out.habit.hi = sigmoid(crossing(v[0], search.hi[0]));
+    out.habit.lo = sigmoid(crossing(v[0], search.lo[0]));
   }
   if (v[0] < no_habit_logit) {
     // No habit: the side and the search are not known; flip's interval from
     // its own curvature.
     out.habit.value = 0;
     out.habit.lo = 0;
-    out.left_share = {v[1], 0, 1};
-    out.search_mean_s = {std::exp(v[2]), std::exp(lo[2]), std::exp(hi[2])};
-    if (flip_information > 0) {
-      const double half = z95 / std::sqrt(flip_information);
-      out.flip = {sigmoid(v[3]) / 2, sigmoid(std::max(lo[3], v[3] - half)) / 2,
-                  sigmoid(std::min(hi[3], v[3] + half)) / 2};
-    }
+    out.left_share = {sigmoid(v[1]), 0, 1};
+    out.search_mean_s = {std::exp(v[2]), std::exp(search.lo[2]), std::exp(search.hi[2])};
+    const double flip_information = information_diagonal(search, v)[3];
+    if (flip_information > 0)
+      out.flip = wald(search, v, 3, 1 / flip_information, [](double x) { return sigmoid(x) / 2; });
   }
   return out;
 }

@@ -56,6 +56,27 @@ const FittedParameter& fitted(const Calibration& c, const std::string& name) {
   return c.fitted.front();
 }
 
+// A fitted parameter expected within `tolerance` of the truth (relative to
+// it, or absolute), and, with `interval`, its interval holding the truth.
+struct Expected {
+  const char* name;
+  double truth, tolerance;
+  bool relative = false, interval = false;
+};
+
+void check_recovered(const Calibration& c, std::initializer_list<Expected> expect) {
+  for (const Expected& e : expect) {
+    const FittedParameter& f = fitted(c, e.name);
+    INFO(e.name << ": fitted " << f.value << " [" << f.lo << ", " << f.hi << "], truth "
+                << e.truth);
+    CHECK(std::abs(f.value - e.truth) <= (e.relative ? e.tolerance * e.truth : e.tolerance));
+    if (e.interval) {
+      CHECK(f.lo <= e.truth);
+      CHECK(f.hi >= e.truth);
+    }
+  }
+}
+
 }  // namespace
 
 TEST_CASE("calibrate recovers the parameters of a simulated crowd", "[calibrate]") {
@@ -75,30 +96,31 @@ TEST_CASE("calibrate recovers the parameters of a simulated crowd", "[calibrate]
   const Calibration c = recover(truth, "gamma", 6);
   INFO(describe(c));
   CHECK(c.model.interval_law == sim::IntervalLaw::gamma);
-  // Each parameter within its tolerance of the truth (relative unless stated).
-  const struct {
-    const char* name;
-    double truth, tolerance;
-    bool relative;
-  } expect[] = {
-      {"interval_min_s", 0.2, 0.02, false},      {"interval_mean_s", 1.1, 0.05, true},
-      {"interval_shape", 2.0, 0.15, true},       {"pause_mean_s", 7, 0.15, true},
-      {"active_mean_s", 15, 0.20, true},         {"leave_after_s", 12, 2.0, false},
-      {"late_join_fraction", 0.25, 0.15, false}, {"turn_tolerance_rad", 0.6, 0.15, true},
-      {"mistake_rate", 0.1, 0.04, false},        {"reaction_median_s", 1.0, 0.15, true},
-  };
-  for (const auto& e : expect) {
-    const FittedParameter& f = fitted(c, e.name);
-    INFO(e.name << ": fitted " << f.value << " [" << f.lo << ", " << f.hi << "], truth "
-                << e.truth);
-    CHECK(std::abs(f.value - e.truth) <= (e.relative ? e.tolerance * e.truth : e.tolerance));
-  }
+  // Each parameter within its tolerance of the truth.
+  check_recovered(c, {
+                         {"interval_min_s", 0.2, 0.02},
+                         {"interval_mean_s", 1.1, 0.05, true},
+                         {"interval_shape", 2.0, 0.15, true},
+                         {"pause_mean_s", 7, 0.15, true},
+                         {"active_mean_s", 15, 0.20, true},
+                         {"leave_after_s", 12, 2.0},
+                         {"late_join_fraction", 0.25, 0.15},
+                         {"turn_tolerance_rad", 0.6, 0.15, true},
+                         {"mistake_rate", 0.1, 0.04},
+                         {"reaction_median_s", 1.0, 0.15, true},
+                         {"turn_release_ratio", 1.0, 0.1},
+                         {"reaction_sigma", 0.2, 0.1},
+                         {"tolerance_spread", 0.0, 0.15},
+                     });
   // The model file it writes flies: it reads back as the fitted model.
   const nlohmann::json j = to_json(c, "test");
   CHECK(sim::human_model_from_json(j, "test") == c.model);
   CHECK_THAT(j["parameters"]["turn_tolerance_rad"]["source"].get<std::string>(),
-             Catch::StartsWith("fitted: test: logistic regression"));
+             Catch::StartsWith("fitted: test: maximum likelihood of the votes"));
   CHECK(j["calibration"]["interval_laws"][0]["law"] == "gamma");
+  // The hold's ratio as fitted, before the model's cap at 1.
+  CHECK(j["calibration"]["judgement"]["release_ratio"]["value"].get<double>() ==
+        Approx(c.judgement->release_ratio.value));
 }
 
 TEST_CASE("calibrate finds lognormal gaps and members who differ in pace", "[calibrate]") {
@@ -125,30 +147,41 @@ TEST_CASE("calibrate recovers the side members keep to at walls", "[calibrate]")
   truth.wall_search_mean_s = 2.5;
   const Calibration c = recover(truth, "habits", 8);
   INFO(describe(c));
-  const struct {
-    const char* name;
-    double truth, tolerance;
-  } expect[] = {
-      // A member's decision is read at the typical reaction, a moment off
-      // its own: some of its votes for the opening read as votes for its side
-      // and the other way round, which the fit takes for a longer search by
-      // fewer members (0.61 and 3.5 s here).
-      {"wall_side_habit", 0.7, 0.15},
-      {"left_share", 0.7, 0.2},
-      {"wall_search_mean_s", 2.5, 1.5},
-  };
-  for (const auto& e : expect) {
-    const FittedParameter& f = fitted(c, e.name);
-    INFO(e.name << ": fitted " << f.value << " [" << f.lo << ", " << f.hi << "], truth "
-                << e.truth);
-    CHECK(std::abs(f.value - e.truth) <= e.tolerance);
-    CHECK(f.lo <= e.truth);  // and its interval holds the truth
-    CHECK(f.hi >= e.truth);
-  }
+  // A member's decision is read at the typical reaction, a moment off its
+  // own: some of its votes for the opening read as votes for its side and
+  // the other way round, which the fit takes for a longer search by fewer
+  // members (0.61 and 3.5 s here).
+  check_recovered(c, {
+                         {"wall_side_habit", 0.7, 0.15, false, true},
+                         {"left_share", 0.7, 0.2, false, true},
+                         {"wall_search_mean_s", 2.5, 1.5, false, true},
+                     });
 }
 
 TEST_CASE("calibrate finds no side habit where members have none", "[calibrate]") {
   const Calibration c = recover(sim::HumanModel{}, "nohabit", 6);
   INFO(describe(c));
   CHECK(fitted(c, "wall_side_habit").value <= 0.15);
+}
+
+TEST_CASE("calibrate recovers how long members hold a turn", "[calibrate]") {
+  sim::HumanModel truth;
+  truth.turn_release_ratio = 0.5;
+  truth.release_spread = 0.2;
+  const Calibration c = recover(truth, "hold", 6);
+  INFO(describe(c));
+  // The hold, and what a regression on the error at one lag misreads it as
+  // (a lower tolerance, more random votes, members all alike), each within
+  // its tolerance of the truth.
+  check_recovered(c, {
+                         {"turn_release_ratio", 0.5, 0.12, false, true},
+                         {"release_spread", 0.2, 0.25, false, true},
+                         {"turn_tolerance_rad", 0.4, 0.06, false, true},
+                         {"tolerance_spread", 0.3, 0.15},
+                         {"mistake_rate", 0.08, 0.03},
+                         {"reaction_median_s", 0.7, 0.1},
+                     });
+  // The regression alone reads the hold as a tolerance far lower.
+  REQUIRE(c.tolerance);
+  CHECK(c.tolerance->threshold.value < 0.8 * truth.turn_tolerance_rad);
 }
