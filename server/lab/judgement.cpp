@@ -94,11 +94,18 @@ Judgement fit_judgement(std::span<const JudgedVote> votes, std::size_t members,
   const std::array<double, nodes> z = reaction_quantiles();
   const NormalCdf cdf;
 
-  // What each vote saw at each quantile of the reaction (signed, and the
-  // log of its size), kept while the reaction's law is unchanged: most of
-  // the search moves the other parameters.
-  std::vector<double> error(votes.size() * nodes), log_size(votes.size() * nodes);
-  std::vector<std::optional<agg::Action>> last(votes.size() * nodes);
+  // What each vote saw at each quantile of the reaction, kept while the
+  // reaction's law is unchanged (most of the search moves the other
+  // parameters): the log of the error's size, whether the member held a turn
+  // to its side, and which way the vote went against it: +1 forward (its
+  // probability the threshold's CDF above the error), -1 a turn toward the
+  // error (the rest), 0 neither (a random action only).
+  struct Look {
+    double log_size;
+    bool held;
+    signed char sign;
+  };
+  std::vector<Look> seen(votes.size() * nodes);
   double cached_median = -1, cached_sigma = -1;
   auto look = [&](double median, double sigma) {
     if (median == cached_median && sigma == cached_sigma) return;
@@ -116,13 +123,16 @@ Judgement fit_judgement(std::span<const JudgedVote> votes, std::size_t members,
         const double a = v.seen[j], b = v.seen[std::min(j + 1, v.seen.size() - 1)],
                      f = at - static_cast<double>(j);
         const double e = std::abs(a - b) < std::numbers::pi ? a + f * (b - a) : (f < 0.5 ? a : b);
-        error[i * nodes + k] = e;
-        log_size[i * nodes + k] = std::log(std::abs(e));
         // The last vote pressed before the look.
         std::size_t before = v.index;
         while (before > 0 && v.times[before - 1] >= v.t_s() - r) --before;
-        last[i * nodes + k] =
+        const std::optional<agg::Action> last =
             before > 0 ? std::optional<agg::Action>(v.actions[before - 1]) : std::nullopt;
+        const agg::Action toward = e > 0 ? agg::Action::left : agg::Action::right;
+        seen[i * nodes + k] = {std::log(std::abs(e)), holds(last, e),
+                               static_cast<signed char>(v.vote() == agg::Action::forward ? 1
+                                                        : v.vote() == toward             ? -1
+                                                                                         : 0)};
       }
     }
   };
@@ -131,20 +141,16 @@ Judgement fit_judgement(std::span<const JudgedVote> votes, std::size_t members,
     const double log_free = p[log_tolerance], free_sd = std::exp(p[log_tolerance_sd]),
                  log_held = log_free + p[log_ratio],
                  held_sd = std::hypot(free_sd, std::exp(p[log_ratio_sd])), m = sigmoid(p[logit_m]);
+    const double free_scale = 1 / free_sd, held_scale = 1 / held_sd;
     double sum = 0;
     for (std::size_t i : by_member[member]) {
-      const JudgedVote& v = votes[i];
       double p_judged = 0;
       for (std::size_t k = 0; k < nodes; ++k) {
-        const double e = error[i * nodes + k];
-        const bool held = holds(last[i * nodes + k], e);
-        // P(forward): the threshold is above |e|.
-        const double forward = cdf(((held ? log_held : log_free) - log_size[i * nodes + k]) /
-                                   (held ? held_sd : free_sd));
-        if (v.vote() == agg::Action::forward)
-          p_judged += forward;
-        else if (v.vote() == (e > 0 ? agg::Action::left : agg::Action::right))
-          p_judged += 1 - forward;
+        const Look& l = seen[i * nodes + k];
+        // P(forward): the threshold is above |e|; P(turn) = 1 - P(forward).
+        if (l.sign != 0)
+          p_judged += cdf(l.sign * ((l.held ? log_held : log_free) - l.log_size) *
+                          (l.held ? held_scale : free_scale));
       }
       sum += std::log(m / 4 + (1 - m) * p_judged / nodes);
     }
@@ -154,6 +160,7 @@ Judgement fit_judgement(std::span<const JudgedVote> votes, std::size_t members,
   Search search;
   search.clusters = members;
   search.bits = 20;
+  search.gain = 1e-3;  // (of a log-likelihood in the thousands)
   search.step = 0.02;  // (what was seen is sampled every 10 ms: 2% of a reaction or more)
   search.log_likelihood = [&](std::span<const double> p, std::span<double> per_member) {
     look(std::exp(p[log_median]), std::exp(p[log_sigma]));

@@ -81,7 +81,7 @@ double ascend(const Search& s, std::vector<double>& v, std::size_t fixed, int ro
         best = -f;
       }
     }
-    if (best - before < 1e-9) break;
+    if (best - before < s.gain) break;
   }
   return best;
 }

@@ -1,8 +1,8 @@
 // Maximum likelihood over a few parameters, for the fits whose likelihood
 // has no closed-form maximum (habits.hpp, judgement.hpp). The parameters
 // are searched on open scales (logit, log) within bounds: coordinate ascent,
-// each coordinate by Brent's method (Boost.Math), until a round gains less
-// than 1e-9; intervals are Wald intervals on those scales, from the observed
+// each coordinate by Brent's method (Boost.Math), until a round gains
+// little; intervals are Wald intervals on those scales, from the observed
 // information (central differences, inverted by Gauss-Jordan elimination)
 // or, for a likelihood that treats related observations as independent (a
 // composite likelihood), from the sandwich H^-1 (sum_c g_c g_c^T) H^-1 over
@@ -28,6 +28,7 @@ struct Search {
   std::size_t clusters = 1;
   std::vector<double> lo, hi;  ///< bounds on each parameter's open scale
   int bits = 40;               ///< Brent's precision on each coordinate
+  double gain = 1e-9;          ///< the ascent stops when a round gains less
   /// The central differences' step: larger for a likelihood that is smooth
   /// only at a coarser scale than its terms (one sampled in time, say).
   double step = 1e-3;

@@ -155,6 +155,8 @@ TEST_CASE("calibrate recovers the side members keep to at walls", "[calibrate]")
                          {"wall_side_habit", 0.7, 0.15, false, true},
                          {"left_share", 0.7, 0.2, false, true},
                          {"wall_search_mean_s", 2.5, 1.5, false, true},
+                         // (the votes that saw a wall ahead are not the judgement's)
+                         {"mistake_rate", 0.08, 0.04},
                      });
 }
 
