@@ -392,13 +392,15 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
         lo = std::min(lo, lag);
         hi = std::max(hi, lag);
       }
+    c.lag_s = fit::Estimate{best->first, lo, hi};
     std::vector<std::uint8_t> walled;
     seen(best->first, 1, x, ys, &walled);
     c.tolerance = fit::logistic(x, y);
 
     // The judgement's likelihood (judgement.hpp), from the lag and the
-    // regression's threshold: votes with no wall ahead in the three seconds
-    // before them (where a member may keep to its side instead).
+    // regression's threshold: votes with no wall ahead in the five seconds
+    // before them (the longest reaction; with a wall ahead a member may keep
+    // to its side instead).
     std::vector<std::vector<double>> opening(runs.size());
     for (std::size_t r = 0; r < runs.size(); ++r)
       for (const Seen& s : error[r]) opening[r].push_back(s.opening);
@@ -408,7 +410,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       if (error[m.run].empty()) continue;
       for (std::size_t i = 0; i < m.votes.size(); ++i) {
         bool walled_then = false;
-        for (double back = 0; back <= max_lag_s && !walled_then; back += 0.5)
+        for (double back = 0; back <= max_latency_s && !walled_then; back += 0.25)
           walled_then =
               !std::isnan(seen_when(error[m.run], error_dt[m.run], m.votes[i] - back).left);
         if (!walled_then)
@@ -570,6 +572,7 @@ nlohmann::json to_json(const Calibration& c, const std::string& what) {
   j["calibration"] = {
       {"runs", c.runs},        {"members", c.members},       {"votes", c.votes},
       {"interval_laws", laws}, {"not_fitted", c.not_fitted}, {"wall_latency_s", c.wall_latency_s}};
+  if (c.lag_s) j["calibration"]["lag_s"] = {c.lag_s->value, c.lag_s->lo, c.lag_s->hi};
   if (c.tolerance)
     j["calibration"]["tolerance"] = {{"threshold", c.tolerance->threshold.value},
                                      {"slope", c.tolerance->slope.value},
@@ -610,6 +613,9 @@ std::string describe(const Calibration& c) {
     out << "  " << fit::to_string(l.law) << "  AIC " << l.aic << "  (delta "
         << l.aic - c.interval_laws.front().aic << ")  mean " << l.mean << "  KS p " << l.ks_p
         << "\n";
+  if (c.lag_s)
+    out << "\nfirst reading: the turn votes best explained by the error seen " << c.lag_s->value
+        << " s [" << c.lag_s->lo << ", " << c.lag_s->hi << "] before them";
   if (c.tolerance)
     out << "\nturn votes on the heading error: threshold " << c.tolerance->threshold.value
         << " rad, slope " << c.tolerance->slope.value << ", McFadden R2 "

@@ -12,15 +12,21 @@
 //    gap, bounds leave_after_s; late joiners: members whose first vote comes
 //    after the threshold, joined at U(0, max).
 //  - what the members saw: each run replayed through its own aggregator,
-//    the heading error to the pursuit target one reaction before each vote;
-//    a logistic regression of "turn vote" on its size gives the turn
-//    tolerance (where P(turn) = 1/2); turns well within the tolerance are
-//    random actions, half of which are turns: the mistake rate.
-//  - the reaction: the lag at which what was seen best explains the turn
-//    votes (the logistic fit's profile likelihood over lags); the latency of
-//    the first turn vote after a wall appears is recorded beside it.
-//  - spreads across members: the variance of members' own log means (gaps)
-//    and thresholds (tolerance) less their sampling variance.
+//    the heading error to the pursuit target every 10 ms. A first reading:
+//    the lag at which that error best explains the turn votes (the profile
+//    likelihood of a logistic regression over lags) and the regression's
+//    threshold (P(turn) = 1/2). From there the judgement's likelihood
+//    (judgement.hpp) of the votes with no wall ahead gives the reaction
+//    (median and log-sd), the tolerance and its spread, the mistake rate
+//    and the hold of a turn (ratio and spread). With too few votes for it,
+//    the first reading stands: the lag, the threshold, the mistake rate
+//    from turns well within the tolerance (random actions, half of them
+//    turns) and the spread of members' own thresholds.
+//  - going around walls: the wall-side habit's likelihood (habits.hpp) of
+//    the decisions after walls appeared, judged with the fitted values.
+//  - the first turn vote after a wall appears is recorded beside them.
+//  - spreads across members of the gaps: the variance of members' own log
+//    means less their sampling variance.
 // Parameters a log cannot tell keep the defaults and are listed as such.
 #pragma once
 
@@ -60,7 +66,8 @@ struct Calibration {
   std::vector<FittedParameter> fitted;
   std::vector<std::string> not_fitted;              ///< "NAME: why"
   std::vector<fit::DistributionFit> interval_laws;  ///< best first (AIC)
-  std::optional<fit::Logistic> tolerance;
+  std::optional<fit::Estimate> lag_s;      ///< the first reading's reaction (profile likelihood)
+  std::optional<fit::Logistic> tolerance;  ///< the first reading's regression
   std::optional<fit::SideHabit> side_habit;
   std::optional<fit::Judgement> judgement;
   std::vector<double> wall_latency_s;  ///< first turn vote after each wall, per member voting then

@@ -21,12 +21,17 @@ constexpr double max_reaction_s = 5.0;  // as the model's (sim/bots.cpp)
 
 double sigmoid(double v) { return 1 / (1 + std::exp(-v)); }
 
-// The standard normal's quantiles at (k + 1/2) / nodes.
+// The standard normal's quantiles at (k + 1/2) / nodes, scaled to a variance
+// of 1 (the midpoints alone have 0.92: the fitted sigma would lean high).
 std::array<double, nodes> reaction_quantiles() {
   std::array<double, nodes> z{};
   const boost::math::normal normal;
-  for (std::size_t k = 0; k < nodes; ++k)
+  double variance = 0;
+  for (std::size_t k = 0; k < nodes; ++k) {
     z[k] = boost::math::quantile(normal, (static_cast<double>(k) + 0.5) / nodes);
+    variance += z[k] * z[k] / nodes;
+  }
+  for (double& x : z) x /= std::sqrt(variance);
   return z;
 }
 
@@ -76,6 +81,8 @@ Judgement fit_judgement(std::span<const JudgedVote> votes, std::size_t members,
   for (const JudgedVote& v : votes) {
     if (v.index >= v.times.size() || v.times.size() != v.actions.size() || v.seen.empty())
       throw std::invalid_argument("fit_judgement: a vote's index is out of its member's votes");
+    if (!(v.dt_s > 0) || !std::isfinite(v.dt_s) || !std::isfinite(v.t_s()))
+      throw std::invalid_argument("fit_judgement: a vote's time or sample spacing is not finite");
     if (v.index > 0 && (v.actions[v.index - 1] == agg::Action::left ||
                         v.actions[v.index - 1] == agg::Action::right))
       ++out.held;
@@ -91,6 +98,9 @@ Judgement fit_judgement(std::span<const JudgedVote> votes, std::size_t members,
     by_member[votes[i].member].push_back(i);
   }
   for (const auto& own : by_member) out.members += own.empty() ? 0 : 1;
+  if (!(start_reaction_s > 0) || !std::isfinite(start_reaction_s) || !(start_tolerance_rad > 0) ||
+      !std::isfinite(start_tolerance_rad))
+    throw std::invalid_argument("fit_judgement: the start is not a positive number");
   const std::array<double, nodes> z = reaction_quantiles();
   const NormalCdf cdf;
 

@@ -23,8 +23,8 @@
 // clusters (likelihood.hpp). A member with a low tolerance turns more often,
 // so its last vote being a turn says its tolerance is low, which the
 // composite likelihood, drawing the tolerance afresh, reads as a hold: with
-// members' tolerances spread by a log-sd of 0.3 the fitted ratio is low by
-// about 0.1 (tests/lab/calibration_test.cpp).
+// members' tolerances spread by a log-sd of 0.3 and no hold the fitted
+// ratio is 0.85 to 0.91 (tests/lab/calibration_test.cpp, "no side habit").
 #pragma once
 
 #include <cstddef>

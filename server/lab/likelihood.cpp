@@ -1,5 +1,6 @@
 #include "server/lab/likelihood.hpp"
 
+#include <algorithm>
 #include <boost/math/tools/minima.hpp>
 #include <cmath>
 #include <numeric>

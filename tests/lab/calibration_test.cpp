@@ -119,6 +119,7 @@ TEST_CASE("calibrate recovers the parameters of a simulated crowd", "[calibrate]
              Catch::StartsWith("fitted: test: maximum likelihood of the votes"));
   CHECK(j["calibration"]["interval_laws"][0]["law"] == "gamma");
   // The hold's ratio as fitted, before the model's cap at 1.
+  REQUIRE(c.judgement);
   CHECK(j["calibration"]["judgement"]["release_ratio"]["value"].get<double>() ==
         Approx(c.judgement->release_ratio.value));
 }
@@ -164,6 +165,13 @@ TEST_CASE("calibrate finds no side habit where members have none", "[calibrate]"
   const Calibration c = recover(sim::HumanModel{}, "nohabit", 6);
   INFO(describe(c));
   CHECK(fitted(c, "wall_side_habit").value <= 0.15);
+  // No hold either, but members whose tolerances differ (the default's
+  // spread of 0.3): a member's last turn says its tolerance is low, which
+  // the likelihood, drawing each vote's tolerance afresh, reads as a little
+  // hold (judgement.hpp).
+  const FittedParameter& ratio = fitted(c, "turn_release_ratio");
+  INFO("turn_release_ratio: fitted " << ratio.value << " [" << ratio.lo << ", " << ratio.hi << "]");
+  CHECK(ratio.value >= 0.8);
 }
 
 TEST_CASE("calibrate recovers how long members hold a turn", "[calibrate]") {

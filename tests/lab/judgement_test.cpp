@@ -8,6 +8,7 @@
 #include <cmath>
 #include <numbers>
 #include <random>
+#include <string>
 
 #include "server/lab/judgement.hpp"
 #include "sim/bots.hpp"
@@ -78,20 +79,27 @@ TEST_CASE("the judgement's likelihood recovers a hold, the reaction and the mist
     const struct {
       const char* name;
       Estimate fitted;
-      double truth, tolerance;
+      double truth, tolerance, width;  // the widest interval expected
     } expect[] = {
-        {"reaction_median_s", j.reaction_median_s, 0.8, 0.08},
-        {"reaction_sigma", j.reaction_sigma, 0.3, 0.08},
-        {"tolerance_rad", j.tolerance_rad, 0.45, 0.05},
-        {"release_ratio", j.release_ratio, ratio, 0.08},
-        {"mistake_rate", j.mistake_rate, 0.08, 0.03},
+        {"reaction_median_s", j.reaction_median_s, 0.8, 0.08, 0.1},
+        {"reaction_sigma", j.reaction_sigma, 0.3, 0.08, 0.1},
+        {"tolerance_rad", j.tolerance_rad, 0.45, 0.05, 0.15},
+        {"tolerance_spread", j.tolerance_spread, 0.15, 0.08, 0.3},
+        {"release_ratio", j.release_ratio, ratio, 0.08, 0.15},
+        {"mistake_rate", j.mistake_rate, 0.08, 0.03, 0.05},
     };
     for (const auto& e : expect) {
       INFO("truth ratio " << ratio << ": " << e.name << " fitted " << e.fitted.value << " ["
                           << e.fitted.lo << ", " << e.fitted.hi << "], truth " << e.truth);
       CHECK(std::abs(e.fitted.value - e.truth) <= e.tolerance);
-      CHECK(e.fitted.lo <= e.fitted.value);
-      CHECK(e.fitted.hi >= e.fitted.value);
+      // An interval from the information (not the whole range), holding the
+      // truth; but a ratio of 1 comes back a little under it (members'
+      // tolerances differ: judgement.hpp).
+      CHECK(e.fitted.hi - e.fitted.lo < e.width);
+      if (std::string(e.name) != "release_ratio" || ratio < 1) {
+        CHECK(e.fitted.lo <= e.truth);
+        CHECK(e.fitted.hi >= e.truth);
+      }
     }
     CHECK(j.members == 16);
     CHECK(j.votes == static_cast<long>(d.votes.size()));
