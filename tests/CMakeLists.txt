@@ -57,7 +57,7 @@ target_link_libraries(store_test PRIVATE crowddrone::store SQLite::SQLite3 catch
 catch_discover_tests(store_test TEST_PREFIX "store/")
 
 add_executable(lab_test lab/calibration_test.cpp lab/evaluation_test.cpp lab/fitting_test.cpp
-  lab/habits_test.cpp lab/judgement_test.cpp
+  lab/habits_test.cpp lab/judgement_test.cpp lab/likelihood_test.cpp
   lab/statistics_test.cpp)
 target_link_libraries(lab_test PRIVATE crowddrone::lab SQLite::SQLite3 Boost::headers catch_main
   crowddrone_warnings)

@@ -85,7 +85,7 @@ SideHabit fit_side_habit(const std::vector<std::vector<WallDecisions>>& members)
 
   const std::vector<double> var = variances(search, v);
   auto estimate = [&](std::size_t k, const std::function<double(double)>& back) {
-    return wald(search, v, k, var.empty() ? 0.0 : var[k], back);
+    return wald(search, v, k, var[k], back);
   };
   out.habit = estimate(0, sigmoid);
   out.left_share = estimate(1, sigmoid);

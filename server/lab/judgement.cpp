@@ -201,7 +201,7 @@ Judgement fit_judgement(std::span<const JudgedVote> votes, std::size_t members,
 
   const std::vector<double> var = variances(search, v, true);
   auto estimate = [&](std::size_t k, const std::function<double(double)>& back) {
-    return wald(search, v, k, var.empty() ? 0.0 : var[k], back);
+    return wald(search, v, k, var[k], back);
   };
   auto exp = [](double x) { return std::exp(x); };
   out.reaction_median_s = estimate(log_median, exp);

@@ -97,34 +97,52 @@ std::vector<double> information_diagonal(const Search& s, std::span<const double
 
 std::vector<double> variances(const Search& s, std::span<const double> v, bool sandwich) {
   const std::size_t n = v.size();
-  const std::vector<double> h = inverse(information(s, v), n);
-  if (h.empty()) return {};
-  std::vector<double> var(n);
+  const std::vector<double> g = information(s, v);
+  // The parameters kept: all, less those the likelihood says nothing of,
+  // the least informed left out first, until the rest's information is
+  // positive definite.
+  std::vector<std::size_t> kept(n);
+  std::iota(kept.begin(), kept.end(), std::size_t{0});
+  std::vector<double> h;
+  while (!kept.empty()) {
+    const std::size_t m = kept.size();
+    std::vector<double> block(m * m);
+    for (std::size_t a = 0; a < m; ++a)
+      for (std::size_t b = 0; b < m; ++b) block[a * m + b] = g[kept[a] * n + kept[b]];
+    h = inverse(std::move(block), m);
+    if (!h.empty()) break;
+    kept.erase(std::min_element(kept.begin(), kept.end(), [&](std::size_t a, std::size_t b) {
+      return !(g[a * n + a] >= g[b * n + b]);  // (a NaN first)
+    }));
+  }
+  std::vector<double> var(n, 0.0);
+  const std::size_t m = kept.size();
   if (!sandwich) {
-    for (std::size_t k = 0; k < n; ++k) var[k] = h[k * n + k];
+    for (std::size_t a = 0; a < m; ++a) var[kept[a]] = h[a * m + a];
     return var;
   }
   // Each cluster's score by central differences.
   const double step = s.step;
-  std::vector<double> score(s.clusters * n), up(s.clusters), down(s.clusters);
+  std::vector<double> score(s.clusters * m), up(s.clusters), down(s.clusters);
   std::vector<double> w(v.begin(), v.end());
-  for (std::size_t k = 0; k < n; ++k) {
+  for (std::size_t a = 0; a < m; ++a) {
+    const std::size_t k = kept[a];
     w[k] = v[k] + step;
     s.log_likelihood(w, up);
     w[k] = v[k] - step;
     s.log_likelihood(w, down);
     w[k] = v[k];
-    for (std::size_t c = 0; c < s.clusters; ++c) score[c * n + k] = (up[c] - down[c]) / (2 * step);
+    for (std::size_t c = 0; c < s.clusters; ++c) score[c * m + a] = (up[c] - down[c]) / (2 * step);
   }
-  std::vector<double> meat(n * n, 0.0);
+  std::vector<double> meat(m * m, 0.0);
   for (std::size_t c = 0; c < s.clusters; ++c)
-    for (std::size_t a = 0; a < n; ++a)
-      for (std::size_t b = 0; b < n; ++b) meat[a * n + b] += score[c * n + a] * score[c * n + b];
-  for (std::size_t k = 0; k < n; ++k) {  // (H^-1 M H^-1)_kk
+    for (std::size_t a = 0; a < m; ++a)
+      for (std::size_t b = 0; b < m; ++b) meat[a * m + b] += score[c * m + a] * score[c * m + b];
+  for (std::size_t k = 0; k < m; ++k) {  // (H^-1 M H^-1)_kk
     double sum = 0;
-    for (std::size_t a = 0; a < n; ++a)
-      for (std::size_t b = 0; b < n; ++b) sum += h[k * n + a] * meat[a * n + b] * h[b * n + k];
-    var[k] = sum;
+    for (std::size_t a = 0; a < m; ++a)
+      for (std::size_t b = 0; b < m; ++b) sum += h[k * m + a] * meat[a * m + b] * h[b * m + k];
+    var[kept[k]] = sum;
   }
   return var;
 }

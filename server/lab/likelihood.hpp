@@ -46,8 +46,9 @@ double ascend(const Search& s, std::vector<double>& v, std::size_t fixed = no_co
 
 /// The variance of each parameter's estimate at the maximum `v`, on its open
 /// scale: the inverse observed information's diagonal, or with `sandwich`
-/// the sandwich's. Empty when the information is not positive definite (the
-/// likelihood is flat or curves up along some direction).
+/// the sandwich's. A parameter the likelihood says nothing of (the
+/// information not positive definite with it: flat, or curving up) has 0,
+/// and is left out of the others' (the least informed first).
 std::vector<double> variances(const Search& s, std::span<const double> v, bool sandwich = false);
 
 /// The observed information's diagonal at `v` (-d2 ln L / dv_k^2).
