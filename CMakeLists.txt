@@ -21,6 +21,20 @@ target_compile_options(crowddrone_warnings INTERFACE
   # for a mismatched pair, GCC bug 109224.)
   $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>)
 
+# Extra compile options for the few translation units that instantiate most of
+# Beast, Asio and Catch (each names its own with crowddrone_heavy_sources).
+# The asan preset builds them at -O0: they are over two thirds of its compile
+# time at -O2 (worker_session.cpp alone 310 s, 124 s at -O0), while what the
+# tests spend their time running (the simulation, the aggregators, the fits)
+# stays at -O2. The sanitizers check -O0 code at least as closely.
+set(CROWDDRONE_HEAVY_TU_OPTIONS "" CACHE STRING
+    "Compile options added to the Beast, Asio and Catch translation units")
+function(crowddrone_heavy_sources)
+  if(CROWDDRONE_HEAVY_TU_OPTIONS)
+    set_property(SOURCE ${ARGN} APPEND PROPERTY COMPILE_OPTIONS ${CROWDDRONE_HEAVY_TU_OPTIONS})
+  endif()
+endfunction()
+
 add_subdirectory(aggregators)
 add_subdirectory(sim)
 # The fuzz preset builds the harnesses and the few sources they call: no server, tests or benchmarks.

@@ -7,6 +7,13 @@ include(Catch)
 add_library(catch_main STATIC main.cpp)
 target_link_libraries(catch_main PUBLIC Catch2::Catch2)
 
+# The test programs that instantiate Beast (and Catch's main), at -O0 under the
+# asan preset (CROWDDRONE_HEAVY_TU_OPTIONS, the top-level CMakeLists.txt).
+crowddrone_heavy_sources(main.cpp admin/admin_socket_test.cpp admin/api_test.cpp
+  live/fault_test.cpp live/live_test.cpp live/security_test.cpp mturk/client_test.cpp
+  mturk/fake_mturk.cpp mturk/fake_mturk_test.cpp mturk/hits_cli_test.cpp
+  study/study_socket_test.cpp)
+
 # The naive reference aggregators, shared by the tests and the benchmark.
 add_library(crowddrone_reference STATIC aggregators/reference.cpp aggregators/streams.cpp)
 target_link_libraries(crowddrone_reference PUBLIC crowddrone::aggregators PRIVATE crowddrone_warnings)

@@ -8,6 +8,7 @@ add_library(crowddrone_admin
   gate.cpp gate.hpp
   runs.cpp runs.hpp)
 add_library(crowddrone::admin ALIAS crowddrone_admin)
+crowddrone_heavy_sources(dashboard.cpp)
 target_include_directories(crowddrone_admin PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_admin
   PUBLIC crowddrone::live crowddrone::lab crowddrone::study crowddrone::mturk nlohmann_json::nlohmann_json

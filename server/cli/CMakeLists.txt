@@ -12,6 +12,7 @@ add_library(crowddrone_cli
   simulate_command.cpp
   vote_lines.cpp vote_lines.hpp)
 add_library(crowddrone::cli ALIAS crowddrone_cli)
+crowddrone_heavy_sources(hits_command.cpp serve_command.cpp)
 target_include_directories(crowddrone_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_cli
   PUBLIC crowddrone::live crowddrone::admin crowddrone::lab crowddrone::mturk crowddrone::store crowddrone::sim

@@ -20,6 +20,8 @@ add_library(crowddrone_live
   viewer.cpp
   worker_session.cpp)
 add_library(crowddrone::live ALIAS crowddrone_live)
+crowddrone_heavy_sources(admin_session.cpp http_session.cpp listener.cpp viewer.cpp
+  worker_session.cpp)
 target_include_directories(crowddrone_live PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_live
   PUBLIC crowddrone::store crowddrone::study crowddrone::sim nlohmann_json::nlohmann_json spdlog::spdlog

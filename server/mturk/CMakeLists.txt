@@ -11,6 +11,7 @@ add_library(crowddrone_mturk
   settings.hpp
   sigv4.cpp sigv4.hpp)
 add_library(crowddrone::mturk ALIAS crowddrone_mturk)
+crowddrone_heavy_sources(client.cpp)
 target_include_directories(crowddrone_mturk PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_mturk
   PUBLIC crowddrone::store Boost::system nlohmann_json::nlohmann_json
