@@ -21,10 +21,11 @@ target_compile_options(crowddrone_warnings INTERFACE
   # for a mismatched pair, GCC bug 109224.)
   $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>)
 
-# Extra compile options for the few translation units that instantiate most of
-# Beast, Asio and Catch (each names its own with crowddrone_heavy_sources).
-# The asan preset builds them at -O0: they are over two thirds of its compile
-# time at -O2 (worker_session.cpp alone 310 s, 124 s at -O0), while what the
+# Extra compile options for the translation units whose build time counts for
+# more than their speed: the few that instantiate most of Beast and Asio (each
+# room names its own with crowddrone_heavy_sources) and the tests' own code.
+# The asan preset builds them at -O0: at -O2 they were over four fifths of its
+# compile time (worker_session.cpp alone 310 s, 124 s at -O0), while what the
 # tests spend their time running (the simulation, the aggregators, the fits)
 # stays at -O2. The sanitizers check -O0 code at least as closely.
 set(CROWDDRONE_HEAVY_TU_OPTIONS "" CACHE STRING

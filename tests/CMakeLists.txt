@@ -7,13 +7,6 @@ include(Catch)
 add_library(catch_main STATIC main.cpp)
 target_link_libraries(catch_main PUBLIC Catch2::Catch2)
 
-# The test programs that instantiate Beast (and Catch's main), at -O0 under the
-# asan preset (CROWDDRONE_HEAVY_TU_OPTIONS, the top-level CMakeLists.txt).
-crowddrone_heavy_sources(main.cpp admin/admin_socket_test.cpp admin/api_test.cpp
-  live/fault_test.cpp live/live_test.cpp live/security_test.cpp mturk/client_test.cpp
-  mturk/fake_mturk.cpp mturk/fake_mturk_test.cpp mturk/hits_cli_test.cpp
-  study/study_socket_test.cpp)
-
 # The naive reference aggregators, shared by the tests and the benchmark.
 add_library(crowddrone_reference STATIC aggregators/reference.cpp aggregators/streams.cpp)
 target_link_libraries(crowddrone_reference PUBLIC crowddrone::aggregators PRIVATE crowddrone_warnings)
@@ -167,7 +160,11 @@ target_link_libraries(fault_test PRIVATE SQLite::SQLite3 Boost::system
   nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
 target_compile_definitions(fault_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(fault_test crowddrone)
-catch_discover_tests(fault_test TEST_PREFIX "live/fault/" PROPERTIES RUN_SERIAL TRUE)
+catch_discover_tests(fault_test TEST_PREFIX "live/fault/" TEST_SPEC "~[idle]"
+  PROPERTIES RUN_SERIAL TRUE)
+# A minute of waiting with the CPU idle, its check of memory not of time:
+# it may run beside the other tests.
+catch_discover_tests(fault_test TEST_PREFIX "live/fault/" TEST_SPEC "[idle]")
 
 # The worker page, the study's page and the dashboard in a real browser (Debian's
 # chromium, driven by playwright-core).
@@ -233,3 +230,16 @@ add_test(NAME deploy/nginx-proxy
 set_tests_properties(deploy/nginx-proxy PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;NGINX_BIN=${NGINX};CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
   TIMEOUT 120 RUN_SERIAL TRUE)
+
+# The tests' own code, with Catch and the Beast clients and servers in it, at
+# the asan preset's -O0 (CROWDDRONE_HEAVY_TU_OPTIONS, the top-level
+# CMakeLists.txt); not the naive reference aggregators, whose 10,000 random
+# streams are what the differential test spends its time on.
+get_property(test_targets DIRECTORY PROPERTY BUILDSYSTEM_TARGETS)
+list(REMOVE_ITEM test_targets crowddrone_reference)
+foreach(target IN LISTS test_targets)
+  get_target_property(sources ${target} SOURCES)
+  if(sources)
+    crowddrone_heavy_sources(${sources})
+  endif()
+endforeach()

@@ -327,7 +327,7 @@ TEST_CASE("10,000 pings in a burst: dropped past the limit, the run and others u
   CHECK(server.stop(SIGTERM) == 0);
 }
 
-TEST_CASE("a worker that never reads for a minute: memory stays bounded", "[fault]") {
+TEST_CASE("a worker that never reads for a minute: memory stays bounded", "[fault][idle]") {
   const fs::path dir = fresh_dir("noread");
   // Under AddressSanitizer freed memory is held back (a quarantine of 256 MiB)
   // and RSS grows with every allocation, bounded queue or not: the server of
