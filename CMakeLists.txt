@@ -29,7 +29,7 @@ target_compile_options(crowddrone_warnings INTERFACE
 # tests spend their time running (the simulation, the aggregators, the fits)
 # stays at -O2. The sanitizers check -O0 code at least as closely.
 set(CROWDDRONE_HEAVY_TU_OPTIONS "" CACHE STRING
-    "Compile options added to the Beast, Asio and Catch translation units")
+    "Compile options added to the Beast and Asio translation units and the tests' code")
 function(crowddrone_heavy_sources)
   if(CROWDDRONE_HEAVY_TU_OPTIONS)
     set_property(SOURCE ${ARGN} APPEND PROPERTY COMPILE_OPTIONS ${CROWDDRONE_HEAVY_TU_OPTIONS})
