@@ -2,7 +2,8 @@
 // In study mode (welcome.mode == "study", or any phase message) the server's phase messages
 // choose the panel (study.js), a call sounds the alert (alert.js), the page keeps the session
 // token the server gave its assignment and sends a heartbeat every 2 s (heartbeat.js).
-// Without either (demo mode) it behaves as it always did: everyone flies at once.
+// Without either (demo mode) everyone flies at once; a page opened with a workerId keeps the
+// token the server gave that name, for this tab only, and presents it when it reconnects.
 import { setPhase, showPhase, TERMINAL } from './study.js';
 import { askNotifications, notificationState, startAlert, stopAlert, testSound, unlockAudio }
   from './alert.js';
@@ -15,13 +16,17 @@ const FINAL_ERRORS = {
   bad_token: 'This page could not prove it is your HIT. Open the HIT from MTurk again.',
   taken_over: 'This HIT is open in another tab or window; continue there.',
   anonymous_refused: 'This page needs to be opened from an MTurk HIT.',
+  unknown_hit: "This page must be opened from one of this study's HITs on MTurk.",
+  not_accepted: 'MTurk does not show this assignment as accepted: accept the HIT on MTurk first.',
 };
 const HEARTBEAT_MS = 2000;
 
 const params = new URLSearchParams(location.search);
 const assignment = params.get('assignmentId');
+const workerId = params.get('workerId');
 const tokenKey = assignment && assignment !== 'ASSIGNMENT_ID_NOT_AVAILABLE'
-  ? 'crowddrone.token.' + assignment : null;
+  ? 'crowddrone.token.' + assignment
+  : !assignment && workerId ? 'crowddrone.demo-token.' + workerId : null;
 let mode = assignment ? 'pending' : 'demo';  // 'pending' until the server says demo or study
 let phase = null;       // the study phase, from the last phase message
 let token = loadToken();
@@ -29,13 +34,17 @@ let ws = null;
 let retry = 500;
 let final = null;       // why this page stopped reconnecting, or null
 
+// A study's token is its HIT's in every tab (localStorage); the demo's is this tab's only
+// (sessionStorage), so that another tab with the same workerId is refused while this one has it.
+function tokenStorage() { return assignment ? localStorage : sessionStorage; }
+
 function loadToken() {
-  try { return tokenKey ? localStorage.getItem(tokenKey) : null; } catch (e) { return null; }
+  try { return tokenKey ? tokenStorage().getItem(tokenKey) : null; } catch (e) { return null; }
 }
 
 function saveToken(value) {
   token = value;  // kept in memory too: storage may be blocked inside MTurk's iframe
-  try { if (tokenKey) localStorage.setItem(tokenKey, value); } catch (e) { /* memory only */ }
+  try { if (tokenKey) tokenStorage().setItem(tokenKey, value); } catch (e) { /* memory only */ }
 }
 
 function status(kind, text) {
@@ -166,6 +175,7 @@ function connect() {
         heartbeat.start();
       } else if (msg.mode === 'demo' || mode === 'pending') {
         mode = 'demo';
+        if (msg.token) saveToken(msg.token);  // the workerId's: a reconnect takes it back
         camera(true);
         setPhase('demo');
       }

@@ -9,7 +9,7 @@ const $ = (id) => document.getElementById(id);
 export const TERMINAL = new Set(['done', 'dropped', 'blocked']);
 
 const LABELS = {
-  connecting: 'Connecting', preview: 'Preview', lobby: 'Waiting room', called: 'Flight ready!',
+  connecting: 'Connecting', preview: 'Preview', checking: 'Checking', lobby: 'Waiting room', called: 'Flight ready!',
   flying: 'Flying', done: 'Done', dropped: 'Dropped', away: 'Away?', blocked: 'Not available',
   closed: 'Disconnected',
 };
@@ -103,6 +103,7 @@ const fill = {
     $('submit-button').disabled = !action || !m.code;
     $('submit-missing').hidden = !!action;
   },
+  checking(m) { $('checking-message').textContent = m.message || ''; },
   away(m) { $('away-message').textContent = m.message || ''; },
   blocked(m) {
     $('blocked-message').textContent = m.message || 'You cannot take part in this study.';

@@ -163,7 +163,12 @@ void Dashboard::stop() {
 
 AdminAuth Dashboard::authorize(std::string_view token, const std::string& address) {
   const AdminAuth a = gate_.check(token, address, steady_s());
-  if (a != AdminAuth::ok) log().warn("admin: a wrong token from {} (WebSocket)", address);
+  if (a != AdminAuth::ok)
+    log().warn("admin: {} from {} (WebSocket)",
+               token.empty()             ? "no token"
+               : a == AdminAuth::limited ? "a token refused unread (too many wrong ones)"
+                                         : "a wrong token",
+               address);
   return a;
 }
 
@@ -505,9 +510,11 @@ std::shared_ptr<const std::string> Dashboard::hello() {
 HttpResponse Dashboard::handle(const HttpRequest& req) {
   const std::string_view route = std::string_view(req.target).substr(0, req.target.find('?'));
   if (!route.starts_with(api_prefix)) return page(req);
-  const std::optional<std::string_view> token = Gate::bearer(req.authorization);
+  // No bearer token (no header, another scheme, an empty one) is a 401 the
+  // gate does not count (gate.hpp).
+  const std::string_view token = Gate::bearer(req.authorization).value_or(std::string_view{});
   const double now = steady_s();
-  const AdminAuth auth = gate_.check(token.value_or(std::string_view{}), req.remote, now);
+  const AdminAuth auth = gate_.check(token, req.remote, now);
   if (auth == AdminAuth::limited) {
     HttpResponse r = failure(429, "too many wrong tokens from this address: try again later");
     r.headers.emplace_back(
@@ -517,7 +524,7 @@ HttpResponse Dashboard::handle(const HttpRequest& req) {
   }
   if (auth == AdminAuth::wrong) {
     log().warn("admin: {} {} from {}: {} token", req.method, route, req.remote,
-               token ? "a wrong" : "no");
+               token.empty() ? "no" : "a wrong");
     HttpResponse r = failure(401, "the admin token is missing or wrong");
     r.headers.emplace_back("WWW-Authenticate", "Bearer");
     return r;

@@ -30,15 +30,11 @@ constexpr std::array<Table, 5> tables{{
 }};
 
 void append_value(std::string& out, const sqlite::Statement& s, int column) {
+  // Typed by what SQLite holds: a number the store wrote as one stays a number.
   switch (sqlite3_column_type(s.get(), column)) {
     case SQLITE_NULL: return;
-    case SQLITE_INTEGER: out += std::to_string(s.int64(column)); return;
-    case SQLITE_FLOAT: {
-      char buf[32];
-      const auto r = std::to_chars(buf, buf + sizeof buf, s.real(column));  // shortest round trip
-      out.append(buf, r.ptr);
-      return;
-    }
+    case SQLITE_INTEGER: append_csv_field(out, s.int64(column)); return;
+    case SQLITE_FLOAT: append_csv_field(out, s.real(column)); return;
     default: append_csv_field(out, s.text(column));
   }
 }
@@ -54,17 +50,32 @@ std::span<const std::string_view> export_tables() {
   return names;
 }
 
-void append_csv_field(std::string& out, std::string_view field) {
-  if (field.find_first_of(",\"\r\n") == std::string_view::npos) {
-    out += field;
+void append_csv_field(std::string& out, const CsvCell& cell) {
+  if (const auto* n = std::get_if<std::int64_t>(&cell)) {
+    out += std::to_string(*n);
     return;
   }
-  out += '"';
-  for (const char c : field) {
+  if (const auto* x = std::get_if<double>(&cell)) {
+    char buf[32];
+    const auto r = std::to_chars(buf, buf + sizeof buf, *x);  // shortest round trip
+    out.append(buf, r.ptr);
+    return;
+  }
+  const auto* text = std::get_if<std::string_view>(&cell);
+  if (text == nullptr) return;  // NULL
+  // What a spreadsheet takes for the start of a formula (tab and CR: it may
+  // skip them first); a ' before it makes the cell text (OWASP).
+  constexpr std::string_view formula_start = "=+-@\t\r";
+  const bool formula =
+      !text->empty() && formula_start.find(text->front()) != std::string_view::npos;
+  const bool quoted = text->find_first_of(",\"\r\n") != std::string_view::npos;
+  if (quoted) out += '"';
+  if (formula) out += '\'';
+  for (const char c : *text) {
     if (c == '"') out += '"';
     out += c;
   }
-  out += '"';
+  if (quoted) out += '"';
 }
 
 std::function<bool(std::string&)> csv_export(const std::filesystem::path& db, std::int64_t run,

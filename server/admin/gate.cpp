@@ -19,6 +19,8 @@ std::optional<std::string_view> Gate::bearer(std::string_view header) {
 }
 
 AdminAuth Gate::check(std::string_view presented, const std::string& client, double now) {
+  // No token is no guess (gate.hpp): refused, and neither counted nor limited.
+  if (presented.empty()) return AdminAuth::wrong;
   // Counted per client as the connection caps count (an IPv6 /64 is one).
   const std::string address = address_group(client);
   std::lock_guard lock(mutex_);

@@ -1,8 +1,13 @@
 // The admin's door: the bearer token, compared in constant time, and a count
-// of failures per client address. Past max_failures wrong or missing tokens
-// within window_s, every request from that address is refused (429) until
-// the window has passed, without looking at the token, so that guessing it
-// from one address costs the window per max_failures tries.
+// of failures per client address. A failure is a wrong token: past
+// max_failures of them within window_s, every request from that address is
+// refused (429) until the window has passed, without looking at the token,
+// so that guessing it from one address costs the window per max_failures
+// tries. A request without any token (no Authorization header, another
+// scheme, an empty one; a socket's auth message with an empty token) is
+// refused (401) but is no failure: it guesses nothing, and any page the
+// admin's browser visits can send such requests, which would otherwise lock
+// the admin's own address out.
 //
 // Workload: a few dashboards; a flood of wrong tokens from many addresses is
 // bounded by max_addresses (the oldest entries go first).
@@ -30,6 +35,7 @@ class Gate {
   Gate(std::string token, Limits limits);
 
   /// Checks `presented` (the token itself) from `address` at `now` (seconds).
+  /// An empty one is `wrong` whatever the address's count, and not counted.
   AdminAuth check(std::string_view presented, const std::string& address, double now);
   /// The token of an Authorization header ("Bearer T"), or nullopt.
   static std::optional<std::string_view> bearer(std::string_view header);

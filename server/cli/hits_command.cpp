@@ -315,22 +315,34 @@ int balance(Session& s) {
 struct Due {
   mt::Assignment a;
   std::optional<PayRow> owed;  // none: the log never saw this assignment
-  std::string verdict;         // approve, reject, review, approved, rejected
-  std::string phase;           // the log's phase now
-  double present_s = 0;        // first sighting to last heartbeat
+  std::string verdict;  // approve, reject, review, approved, rejected; or refused: worker_mismatch,
+                        // repeat, banned (listed, never approved nor bonused)
+  std::string phase;    // the log's phase now
+  double present_s = 0;  // first sighting to last heartbeat
   double waiting_usd = 0, bonus_usd = 0;
 };
 
-std::vector<Due> dues(Session& s, const std::string& not_participated, double bonus) {
+bool refused(const Due& d) {
+  return d.verdict == "worker_mismatch" || d.verdict == "repeat" || d.verdict == "banned";
+}
+
+// Every submitted assignment of the database's own HITs on this endpoint
+// (never a hitId a page's URL named), judged: the log's worker must be
+// MTurk's, MTurk's worker must not be banned, and with study.allow_repeat
+// off each MTurk worker is paid for one assignment only (the first accepted).
+// Refusals are written to pay_refusals when `log_refusals`.
+std::vector<Due> dues(Session& s, const std::string& not_participated, double bonus,
+                      bool log_refusals) {
   std::map<std::string, PayRow> owed;
   for (PayRow& p : load_pay(s.config.database)) owed.emplace(p.assignment, std::move(p));
   std::map<std::string, StoredAssignment> seen;
   for (StoredAssignment& a : load_assignments(s.config.database))
     seen.emplace(a.assignment, std::move(a));
+  std::set<std::string> banned;
+  for (const rows::Ban& b : load_bans(s.config.database)) banned.insert(b.worker);
   std::set<std::string> hit_ids;
   for (const StoredHit& h : load_hits(s.config.database))
     if (h.endpoint == s.client->endpoint().url) hit_ids.insert(h.hit);
-  for (const auto& [id, p] : owed) hit_ids.insert(p.hit);
   std::vector<Due> out;
   for (const std::string& hit : hit_ids) {
     std::vector<mt::Assignment> listed;
@@ -338,7 +350,7 @@ std::vector<Due> dues(Session& s, const std::string& not_participated, double bo
       listed = s.run(s.client->list_assignments(hit));
     } catch (const mt::ApiError& e) {
       if (e.type != "RequestError") throw;
-      continue;  // a HIT of another endpoint, or deleted: nothing of it to pay here
+      continue;  // deleted: nothing of it to pay here
     }
     for (mt::Assignment& a : listed) {
       Due d;
@@ -348,19 +360,44 @@ std::vector<Due> dues(Session& s, const std::string& not_participated, double bo
         d.phase = it->second.phase;
         d.present_s = std::max(0.0, it->second.last_seen_at - it->second.first_seen_at);
       }
-      const bool took_part = d.owed && d.owed->participated;
-      if (d.a.status == "Approved")
-        d.verdict = "approved";
-      else if (d.a.status == "Rejected")
-        d.verdict = "rejected";
-      else
-        d.verdict = took_part ? "approve" : not_participated;
-      // Waiting pay to everyone who waited, but not after a kick or a block.
-      if (d.owed && d.owed->exit_status != "kicked" && d.owed->exit_status != "blocked")
-        d.waiting_usd = d.owed->waiting_usd;
-      if (took_part) d.bonus_usd = bonus;
       out.push_back(std::move(d));
     }
+  }
+  // In the order MTurk's workers accepted: the first assignment of a worker is theirs.
+  std::stable_sort(out.begin(), out.end(),
+                   [](const Due& x, const Due& y) { return x.a.accepted_at < y.a.accepted_at; });
+  std::set<std::string> paid_workers;
+  for (Due& d : out) {
+    const bool took_part = d.owed && d.owed->participated;
+    if (d.owed && d.owed->worker != d.a.worker)
+      d.verdict = "worker_mismatch";
+    else if (banned.contains(d.a.worker))
+      d.verdict = "banned";
+    else if (!s.config.study.allow_repeat && d.owed && paid_workers.contains(d.a.worker))
+      d.verdict = "repeat";
+    if (refused(d)) {
+      if (log_refusals)
+        s.store->write_now(rows::PayRefusal{d.a.id, d.a.hit, d.owed ? d.owed->worker : "",
+                                            d.a.worker, d.verdict, study::unix_now()});
+      std::cerr << "crowddrone hits: not paying " << d.a.id << ": " << d.verdict << " (MTurk's "
+                << d.a.worker << ", the log's " << (d.owed ? d.owed->worker : "-") << ")\n";
+      continue;
+    }
+    if (d.owed) paid_workers.insert(d.a.worker);
+    const bool sent_away =
+        d.owed && (d.owed->exit_status == "released" || d.owed->exit_status == "lobby_timeout");
+    if (d.a.status == "Approved")
+      d.verdict = "approved";
+    else if (d.a.status == "Rejected")
+      d.verdict = "rejected";
+    else if (took_part)
+      d.verdict = "approve";
+    else  // never rejected for being sent away by the study: left for review
+      d.verdict = sent_away ? "review" : not_participated;
+    // Waiting pay to everyone who waited, but not after a kick or a block.
+    if (d.owed && d.owed->exit_status != "kicked" && d.owed->exit_status != "blocked")
+      d.waiting_usd = d.owed->waiting_usd;
+    if (took_part) d.bonus_usd = bonus;
   }
   return out;
 }
@@ -373,7 +410,7 @@ std::string not_participated_option(const Options& opts) {
 }
 
 int review(Session& s, const Options& opts) {
-  const std::vector<Due> all = dues(s, not_participated_option(opts), 0);
+  const std::vector<Due> all = dues(s, not_participated_option(opts), 0, true);
   std::cout << std::left << std::setw(16) << "worker" << std::setw(32) << "assignment"
             << std::setw(11) << "MTurk" << std::setw(15) << "log" << std::setw(7) << "votes"
             << std::setw(9) << "present" << std::setw(8) << "waited" << std::setw(9) << "owed"
@@ -425,7 +462,7 @@ int pay(Session& s, const Options& opts) {
   if (bonus < 0 || bonus > 100) throw UsageError("--bonus: expected 0 to 100 USD");
   const std::string reason = opts.get("reason").value_or(
       "You did not take part in the flight as the HIT asked (see the HIT's instructions).");
-  const std::vector<Due> all = dues(s, not_participated_option(opts), bonus);
+  const std::vector<Due> all = dues(s, not_participated_option(opts), bonus, !opts.has("dry-run"));
   std::map<std::string, StoredPayment> before;
   for (StoredPayment& p : load_payments(s.config.database)) before.emplace(p.token, std::move(p));
   const auto paid = [&](const std::string& token) {

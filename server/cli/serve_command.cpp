@@ -21,6 +21,7 @@
 #include "server/live/video.hpp"
 #include "server/mturk/client.hpp"
 #include "server/mturk/credentials.hpp"
+#include "server/mturk/hit_watch.hpp"
 #include "server/mturk/recruiter.hpp"
 #include "server/store/mturk_log.hpp"
 #include "server/store/store.hpp"
@@ -71,6 +72,25 @@ class ScenarioShelf {
   std::deque<sim::Scenario> loaded_;  // stable addresses
   std::map<std::string, const sim::Scenario*> by_name_;
 };
+
+// The lobby's view of the HITs the watch read: counted when MTurk's counts
+// came, or are read on `counted_on` (the client's endpoint; "" without one).
+std::vector<study::StudyHit> study_hits(const std::vector<mturk::WatchedHit>& hits,
+                                        const std::string& counted_on) {
+  std::vector<study::StudyHit> out;
+  out.reserve(hits.size());
+  for (const mturk::WatchedHit& h : hits) {
+    study::StudyHit s{h.hit, h.open_until,
+                      h.counts.has_value() || (!counted_on.empty() && h.endpoint == counted_on),
+                      std::nullopt, std::nullopt};
+    if (h.counts) {
+      s.pending = h.counts->pending;
+      s.completed = h.counts->completed;
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
 
 // The lobby flies the plan's runs on the live control loop.
 class LiveRunControl final : public study::RunControl {
@@ -237,6 +257,11 @@ int serve_command(std::span<const std::string> args) {
           std::make_unique<study::Lobby>(config.study, secret, store.get(), *control, bots, order);
       lobby->restore(load_assignments(config.database), load_bans(config.database),
                      study::unix_now());
+      // The database's HITs at once (without counts until the watch's first wake).
+      lobby->set_hits(study_hits(mturk::open_hits(load_hits(config.database),
+                                                  config.mturk.duration_s, study::unix_now()),
+                                 ""),
+                      0, study::unix_now());
     } catch (const std::exception& e) {
       std::cerr << "crowddrone serve: " << e.what() << "\n";
       return 1;
@@ -246,6 +271,7 @@ int serve_command(std::span<const std::string> args) {
   // io_context; reset before the listener is destroyed (below).
   std::unique_ptr<mturk::Client> mturk_client;
   std::unique_ptr<mturk::Recruiter> recruiter;
+  std::unique_ptr<mturk::HitWatch> hit_watch;
   std::unique_ptr<Listener> http;
   std::unique_ptr<admin::Dashboard> dashboard;  // goes before the listener
   Router router(
@@ -291,6 +317,10 @@ int serve_command(std::span<const std::string> args) {
               {"rows_written", ss.rows_written},
               {"rows_dropped", ss.rows_dropped},
               {"rows_lost", ss.rows_lost},
+              {"rows_refused", ss.rows_refused},
+              {"rows_over_limit", ss.rows_over_limit},
+              {"rows_given_up", ss.rows_given_up},
+              {"drop_reason", ss.drop_reason},
               {"files_recreated", ss.files_recreated},
               {"pending", ss.pending},
               {"failed_commits", ss.failed_commits},
@@ -351,25 +381,55 @@ int serve_command(std::span<const std::string> args) {
         throw ConfigError("--recruit needs mturk.url, the study page's public https:// URL");
       if (config.mturk.live && !opts.has("yes"))
         throw ConfigError("mturk.live posts real HITs with real money: add --yes to go ahead");
+    }
+    if (lobby) {
+      // MTurk's client: needed to recruit; otherwise, when credentials are
+      // there, only to read the HITs' counts the lobby checks arrivals against.
       std::string url = config.mturk.endpoint;
       if (url.empty()) url = config.mturk.live ? mturk::live_endpoint : mturk::sandbox_endpoint;
       std::optional<std::string> profile;
       if (!config.mturk.profile.empty()) profile = config.mturk.profile;
-      mturk::ClientConfig cc{
-          mturk::parse_endpoint(url), mturk::find_credentials(profile).credentials, {}, 30};
-      mturk_client = std::make_unique<mturk::Client>(http->executor(), std::move(cc), store.get());
+      std::optional<mturk::Credentials> credentials;
+      try {
+        credentials = mturk::find_credentials(profile).credentials;
+      } catch (const mturk::CredentialsError& e) {
+        if (opts.has("recruit")) throw;
+        log().info(
+            "study: no MTurk credentials ({}): visits are checked against the database's "
+            "HITs, not against MTurk's counts",
+            e.what());
+      }
+      if (credentials) {
+        mturk::ClientConfig cc{mturk::parse_endpoint(url), *credentials, {}, 30};
+        mturk_client =
+            std::make_unique<mturk::Client>(http->executor(), std::move(cc), store.get());
+        // Its HITs' arrivals wait for MTurk's counts from now on.
+        lobby->set_hits(study_hits(mturk::open_hits(load_hits(config.database),
+                                                    config.mturk.duration_s, study::unix_now()),
+                                   mturk_client->endpoint().url),
+                        0, study::unix_now());
+      }
+      hit_watch = std::make_unique<mturk::HitWatch>(
+          mturk_client.get(), config.database, config.mturk.duration_s, config.mturk.poll_s,
+          [&lobby](const std::vector<mturk::WatchedHit>& hits, double began) {
+            lobby->set_hits(study_hits(hits, ""), began, study::unix_now());
+          },
+          log());
+      hit_watch->start(http->executor());
+    }
+    if (opts.has("recruit")) {
       recruiter = std::make_unique<mturk::Recruiter>(
           *mturk_client, store.get(), config.mturk, config.study.lobby_target,
           config.study.base_reward_usd,
           [&lobby] {
             const study::Lobby::Stats ls = lobby->stats();
-            const auto count = [&](const char* phase) {
-              const auto it = ls.phases.find(phase);
-              return it == ls.phases.end() ? 0 : it->second;
-            };
-            return mturk::LobbyGauge{count("lobby") + count("called"), ls.flight != "idle"};
+            return mturk::LobbyGauge{lobby->confirmed_waiting(), ls.flight != "idle"};
           },
           log(), load_hits(config.database));
+      recruiter->on_posted([&lobby, duration = config.mturk.duration_s](const mturk::Hit& h) {
+        lobby->set_hits({{h.id, h.expires_at + duration, true, std::nullopt, std::nullopt}}, 0,
+                        study::unix_now());
+      });
       recruiter->start(http->executor());
       log().info("recruit: keeping {} workers waiting (+{}) with HITs on {}",
                  config.study.lobby_target, config.mturk.margin, mturk_client->endpoint().url);
@@ -446,6 +506,7 @@ int serve_command(std::span<const std::string> args) {
   // The loop's coroutine is suspended in the stopped io_context; the recruiter
   // goes while the io_context still exists (its destruction frees the coroutine).
   recruiter.reset();
+  hit_watch.reset();
   mturk_client.reset();
 
   if (ticker.joinable()) {
@@ -455,14 +516,15 @@ int serve_command(std::span<const std::string> args) {
   }
   video.stop();
   run.stop();
-  const bool flushed = store->flush();
-  const StoreStats ss = store->stats();
-  const bool clean = flushed && ss.rows_dropped == 0;
+  // close(), not flush(): the rows a full disk still holds back are given up
+  // and counted, so these counts are final (after a failed flush they were
+  // only pending, and this line said "0 dropped").
+  const StoreStats ss = store->close();
+  const bool clean = ss.rows_dropped == 0;
   (clean
        ? log().info("serve: stopped; {} rows logged, {} dropped", ss.rows_written, ss.rows_dropped)
-       : log().error("serve: stopped; {} rows logged, {} dropped{}", ss.rows_written,
-                     ss.rows_dropped,
-                     flushed ? "" : ", some rows could not be written: " + ss.last_error));
+       : log().error("serve: stopped; {} rows logged, {} dropped: {}", ss.rows_written,
+                     ss.rows_dropped, describe_drops(ss)));
   log().flush();
   return clean ? 0 : 1;
 }

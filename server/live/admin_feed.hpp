@@ -11,7 +11,7 @@ namespace crowddrone::server {
 
 enum class AdminAuth {
   ok,
-  wrong,    ///< missing or wrong: counted against the address
+  wrong,    ///< wrong (counted against the address) or missing (not counted)
   limited,  ///< too many wrong ones from this address lately: not even checked
 };
 

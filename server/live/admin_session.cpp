@@ -1,11 +1,17 @@
 // A dashboard's WebSocket (/ws/admin). A browser cannot put a bearer header
-// on a WebSocket, so the token is the first message, within 5 s; a wrong one
-// is answered with an error and closed (1008), and counted against the
-// address like the HTTP API's. Then the dashboard (AdminFeed) says hello and
-// Listener::publish_admin pushes its live messages, about 4 a second, through
-// a bounded queue: a dashboard that falls behind is sent a fresh hello
-// instead of the backlog. What the page sends after the token is ignored
-// (controls go through POST /api/admin/*, with the bearer header).
+// on a WebSocket, so the token is the first message, within 1 s of the
+// upgrade: a socket that sends nothing by then is told so (auth_timeout) and
+// closed (1008). A wrong token is answered with an error and closed (1008),
+// and counted against the address like the HTTP API's. Until its token is
+// right a socket holds its place in the HTTP budget only; then it takes one
+// in the dashboards' (AddressBook: 16 in all, 4 per address), or is told
+// too_many_dashboards and closed (1013), so that idle sockets that never
+// authenticate cannot keep the real dashboard out. Then the dashboard
+// (AdminFeed) says hello and Listener::publish_admin pushes its live
+// messages, about 4 a second, through a bounded queue: a dashboard that
+// falls behind is sent a fresh hello instead of the backlog. What the page
+// sends after the token is ignored (controls go through POST
+// /api/admin/*, with the bearer header).
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/use_awaitable.hpp>
@@ -27,7 +33,10 @@ class AdminSession final : public AdminHandle,
                            public std::enable_shared_from_this<AdminSession<Stream>> {
  public:
   static constexpr std::size_t max_queued = 64;
-  static constexpr auto auth_within = std::chrono::seconds(5);
+  static constexpr auto auth_within = std::chrono::seconds(1);
+  // A refusal's error and closing handshake, and a token's frame begun in
+  // time: this much longer at most, whatever the client does.
+  static constexpr auto close_within = std::chrono::seconds(2);
 
   AdminSession(SessionContext& ctx, Stream stream, AddressBook::Slot slot, std::string address)
       : ws_(std::move(stream)),
@@ -67,8 +76,15 @@ class AdminSession final : public AdminHandle,
       if (kind == websocket::frame_type::close && ws_.reason().code >= 5000)
         ws_.next_layer().answer_protocol_error();
     });
-    beast::get_lowest_layer(ws_).expires_after(auth_within);
+    const auto deadline = std::chrono::steady_clock::now() + auth_within;
+    beast::get_lowest_layer(ws_).expires_at(deadline + close_within);
     co_await ws_.async_accept(req, use_awaitable);
+    if (!co_await sent_by(deadline)) {
+      log().info("admin: {} sent no token within 1 s", address_);
+      protocol::Error late{"auth_timeout", "no token within 1 s: send it as the first message"};
+      co_await refuse(std::move(late), websocket::close_code::policy_error);
+      co_return;
+    }
     beast::flat_buffer buffer;
     boost::system::error_code ec;
     co_await ws_.async_read(buffer, net::redirect_error(use_awaitable, ec));
@@ -82,18 +98,26 @@ class AdminSession final : public AdminHandle,
     if (const auto* m = std::get_if<protocol::AdminAuthMessage>(&parsed))
       auth = ctx_.admin->authorize(m->token, address_);
     if (auth != AdminAuth::ok) {
-      const protocol::Error e =
+      protocol::Error refusal =
           auth == AdminAuth::limited
               ? protocol::Error{"too_many_attempts", "too many wrong tokens: try again later"}
               : protocol::Error{"unauthorized", "the admin token is missing or wrong"};
-      ws_.text(true);
-      co_await ws_.async_write(net::buffer(protocol::encode(e)),
-                               net::redirect_error(use_awaitable, ec));
-      if (!ec)
-        co_await ws_.async_close(websocket::close_reason(websocket::close_code::policy_error),
-                                 net::redirect_error(use_awaitable, ec));
+      co_await refuse(std::move(refusal), websocket::close_code::policy_error);
       co_return;
     }
+    // Only now a place among the dashboards; the HTTP budget's is given back.
+    AddressBook::Taken taken = ctx_.book.take(ConnectionKind::admin, address_);
+    if (!taken.slot) {
+      const bool address = taken.refusal == AddressBook::Refusal::address;
+      const int most = address ? ctx_.book.caps().admins_per_address : ctx_.book.caps().max_admins;
+      beast::get_lowest_layer(ws_).expires_after(close_within);
+      protocol::Error full{"too_many_dashboards", std::to_string(most) + " dashboards are open" +
+                                                      (address ? " from your address" : "") +
+                                                      ", the most: close one"};
+      co_await refuse(std::move(full), websocket::close_code::try_again_later);
+      co_return;
+    }
+    slot_ = std::move(taken.slot);
     beast::get_lowest_layer(ws_).expires_never();
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     log().info("admin: a dashboard connected from {}", address_);
@@ -120,6 +144,37 @@ class AdminSession final : public AdminHandle,
   }
 
  private:
+  // Whether the client has sent something (or closed) by `deadline`. Only
+  // the socket is waited on, no WebSocket operation, so that the timer at the
+  // deadline cancels nothing but that wait. (A page sends its token after
+  // the upgrade's answer, so none of it can wait in the TLS layer unseen.)
+  net::awaitable<bool> sent_by(std::chrono::steady_clock::time_point deadline) {
+    auto& socket = beast::get_lowest_layer(ws_).socket();
+    net::steady_timer timer(ws_.get_executor(), deadline);
+    waiting_ = true;
+    // Holds the session: the handler may run after this frame has ended.
+    timer.async_wait([self = this->shared_from_this()](const boost::system::error_code& e) {
+      boost::system::error_code ignored;
+      if (!e && self->waiting_) beast::get_lowest_layer(self->ws_).socket().cancel(ignored);
+    });
+    boost::system::error_code ec;
+    co_await socket.async_wait(net::socket_base::wait_read, net::redirect_error(use_awaitable, ec));
+    waiting_ = false;
+    co_return !ec;
+  }
+
+  // Tells the page why (`e`), then closes with `code` and e.code as the
+  // reason, within the stream's expiry. (`e` by value: a coroutine's copy.)
+  net::awaitable<void> refuse(protocol::Error e, websocket::close_code code) {
+    boost::system::error_code ec;
+    ws_.text(true);
+    co_await ws_.async_write(net::buffer(protocol::encode(e)),
+                             net::redirect_error(use_awaitable, ec));
+    if (!ec)
+      co_await ws_.async_close(websocket::close_reason(code, e.code),
+                               net::redirect_error(use_awaitable, ec));
+  }
+
   static net::awaitable<void> write_loop(std::shared_ptr<AdminSession> self) {
     boost::system::error_code ec;
     while (!self->closed_ && !ec) {
@@ -139,10 +194,11 @@ class AdminSession final : public AdminHandle,
   websocket::stream<CloseCodeGuard<Stream>> ws_;
   net::steady_timer signal_;  // never expires: the writer's condition variable
   SessionContext& ctx_;
-  AddressBook::Slot slot_;  // the session's place in the dashboards' budget
+  AddressBook::Slot slot_;  // the HTTP budget's place until the token, then the dashboards'
   std::string address_;
   std::deque<std::shared_ptr<const std::string>> queue_;  // strand
   bool closed_ = false;                                   // strand
+  bool waiting_ = false;  // strand: sent_by is waiting for the first bytes
 };
 
 void publish_to_admins(SessionContext& ctx, const std::shared_ptr<const std::string>& message) {

@@ -1,8 +1,9 @@
 // One HTTP connection: reads requests (with limits and timeouts), answers
 // them through the socket-free Router, and hands the stream to a worker,
 // dashboard or viewer session when the request asks for /ws, /ws/admin or
-// /stream.mjpg, once its page's origin and its address's caps allow. A
-// response with a stream (a CSV export) goes out chunked.
+// /stream.mjpg, once its page's origin and its address's caps allow (a
+// dashboard's caps once its token is right: admin_session.cpp). A response
+// with a stream (a CSV export) goes out chunked.
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/use_awaitable.hpp>
 #include <boost/asio/write.hpp>
@@ -166,9 +167,16 @@ net::awaitable<void> serve_http(SessionContext& ctx, Stream stream, AddressBook:
         co_await respond(http::status::forbidden, "this page's origin may not connect\n");
         break;
       }
-      const ConnectionKind kind = worker  ? ConnectionKind::worker
-                                  : admin ? ConnectionKind::admin
-                                          : ConnectionKind::viewer;
+      if (admin) {
+        // Counted among the dashboards only once its token is right, so that
+        // sockets that never send it cannot keep the dashboard out: until
+        // then (1 s to send it, 3 s in all at most) it keeps its place in the
+        // HTTP budget.
+        lowest.expires_never();  // the session's own timeouts take over
+        co_await serve_admin(ctx, std::move(stream), std::move(req), std::move(slot), client);
+        co_return;
+      }
+      const ConnectionKind kind = worker ? ConnectionKind::worker : ConnectionKind::viewer;
       AddressBook::Taken taken = ctx.book.take(kind, client);
       if (!taken.slot) {
         req.keep_alive(false);
@@ -182,8 +190,6 @@ net::awaitable<void> serve_http(SessionContext& ctx, Stream stream, AddressBook:
       lowest.expires_never();        // the session's own timeouts take over
       if (worker)
         co_await serve_worker(ctx, std::move(stream), std::move(req), std::move(slot), client);
-      else if (admin)
-        co_await serve_admin(ctx, std::move(stream), std::move(req), std::move(slot), client);
       else
         co_await serve_viewer(ctx, std::move(stream), std::move(slot));
       co_return;

@@ -43,8 +43,26 @@ void LiveRun::Lease::release() {
   if (run_ != nullptr) std::exchange(run_, nullptr)->leave(member_, generation_);
 }
 
+namespace {
+
+// The demo's token key is the study's. A process-wide random one is enough
+// when the store cannot keep it: the demo's members do not outlive the process.
+std::string token_secret_for(const Config& config, Store* store) {
+  if (!config.study.secret.empty()) return config.study.secret;
+  if (store != nullptr) {
+    try {
+      return store->secret("study_secret");
+    } catch (const StoreError& e) {
+      log().warn("{}: session tokens are signed with a key of this process only", e.what());
+    }
+  }
+  return random_hex(32);
+}
+
+}  // namespace
+
 LiveRun::LiveRun(const Config& config, const sim::Scenario& scenario, Store* store, bool start)
-    : config_(config), store_(store) {
+    : config_(config), store_(store), token_secret_(token_secret_for(config, store)) {
   if (!config.run.bots.empty()) {
     sim::CrowdSpec bots = sim::parse_crowd_spec(config.run.bots);
     bot_kinds_ = std::move(bots.kinds);

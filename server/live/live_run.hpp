@@ -137,6 +137,10 @@ class LiveRun {
   agg::MemberId member_of(const std::string& name);
   /// Whether `name` has a member already (it joined, or member_of named it).
   bool knows(const std::string& name) const;
+  /// The key the demo signs a named member's session token with (study::make_token):
+  /// study.secret, else the study's key kept in the store ("study_secret"), else (no
+  /// store, or one that cannot keep it) a random key for this process. Set at construction.
+  const std::string& token_secret() const { return token_secret_; }
   /// The admin holds the drone (votes still counted and logged, no decision
   /// executed) or releases it; it stays held across runs until released.
   void hold(bool on) { held_.store(on); }
@@ -232,6 +236,7 @@ class LiveRun {
 
   Config config_;
   Store* store_;
+  std::string token_secret_;
   std::atomic<std::int64_t> run_id_{0};
   std::atomic<std::int64_t> loop_run_{0};  // the run the loop flies (or last flew)
   std::atomic<bool> finished_{false};

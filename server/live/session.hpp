@@ -16,8 +16,10 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/ssl/ssl_stream.hpp>
+#include <cstdint>
 #include <exception>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -78,11 +80,22 @@ class AdminHandle {
   virtual void push(std::shared_ptr<const std::string> message) = 0;
 };
 
-/// Every open worker session, for the state broadcast; and the demo's bans.
+/// The demo's hold on a workerId, made by its first visit, which was given a
+/// session token: while the holder is connected, or until the token's expiry,
+/// the name is taken back only with that token.
+struct NameClaim {
+  std::weak_ptr<WorkerHandle> holder;  ///< the session flying under the name (expired: none)
+  std::int64_t expires_unix_s = 0;     ///< the token's expiry (Unix seconds)
+};
+
+/// Every open worker session, for the state broadcast; and the demo's bans and names.
 struct WorkerRegistry {
   std::mutex mutex;
   std::vector<std::weak_ptr<WorkerHandle>> sessions;
   std::set<std::string> banned;  ///< workerIds refused (demo; a study bans in its lobby)
+  /// Demo: the named workers' claims (a study's tokens are its lobby's); a claim
+  /// with neither a holder nor life left is dropped at the next new claim.
+  std::map<std::string, NameClaim> claims;
 };
 
 /// Every authorized dashboard, for Listener::publish_admin.

@@ -30,6 +30,7 @@
 #include "server/live/protocol.hpp"
 #include "server/live/router.hpp"
 #include "server/live/session.hpp"
+#include "server/study/token.hpp"
 
 namespace crowddrone::server {
 
@@ -179,6 +180,18 @@ class WorkerSession final : public WorkerHandle,
         co_await drain();
         co_return;
       }
+      // A named worker's first visit is given a token; while the name is in
+      // use, only that token takes it back (see claim_name).
+      std::optional<Claim> claim;
+      if (!name.empty()) {
+        claim = claim_name(name, req.target());
+        if (!claim) {
+          log().info("join: refused {} from {}: in use, and no token of its came", name, client_);
+          on_close("bad_token", name_in_use);
+          co_await drain();
+          co_return;
+        }
+      }
       {
         std::lock_guard lock(info_mutex_);
         info_.name = name;
@@ -188,9 +201,15 @@ class WorkerSession final : public WorkerHandle,
       wants_state_ = true;
       log().info("join: member {} ({}), {} workers", lease_.member(),
                  name.empty() ? "anonymous" : name, workers_now());
+      // Closed once this session holds the member: the member never leaves in between.
+      if (claim && claim->taken_from) {
+        log().info("join: {} taken back with its token; its other connection is closed", name);
+        claim->taken_from->close_from_outside("taken_over", name_taken_over);
+      }
       protocol::Welcome w;
       w.id = lease_.member();
       w.scenario = ctx_.run.scenario().name;
+      if (claim) w.token = claim->token;
       reply(protocol::encode(w));
     } else {
       admit(req.target(), name);
@@ -251,6 +270,11 @@ class WorkerSession final : public WorkerHandle,
   static constexpr std::string_view ping_payload = "crowddrone";
   static constexpr const char* too_many_members =
       "Too many new members from your address: try again in a minute.";
+  static constexpr const char* name_in_use =
+      "This workerId is in use by another page: only that page can take it back. Go back to "
+      "it, or open the demo with another workerId.";
+  static constexpr const char* name_taken_over =
+      "This workerId was opened in another tab or window; this one is closed.";
 
   // Reads until the close the writer sends is answered (a refused session).
   net::awaitable<void> drain() {
@@ -259,6 +283,41 @@ class WorkerSession final : public WorkerHandle,
     while (!ec) co_await ws_.async_read(buffer, net::redirect_error(use_awaitable, ec));
     closed_ = true;
     signal_.cancel();
+  }
+
+  // Demo: what a named worker's visit made of its name.
+  struct Claim {
+    std::string token;                         // the name's, for the welcome
+    std::shared_ptr<WorkerHandle> taken_from;  // the session that had the name (null: none)
+  };
+
+  // Demo: a name in use (its holder connected, or its token not yet expired)
+  // is taken back only with the token its claim was given (made for the
+  // claim's expiry, so an older claim's token is no use), and this session
+  // becomes its holder. Any other name is claimed anew, with a new token that
+  // lives study.token_ttl_s. Null: refused, the claim untouched.
+  std::optional<Claim> claim_name(const std::string& name, std::string_view target) {
+    const std::string presented = query_param(target, "token", 128);
+    const auto now = static_cast<std::int64_t>(study::unix_now());
+    const std::string& secret = ctx_.run.token_secret();
+    const std::weak_ptr<WorkerHandle> self(this->shared_from_this());
+    const auto lapsed = [now](const NameClaim& c) {
+      return c.holder.expired() && now >= c.expires_unix_s;
+    };
+    std::lock_guard lock(ctx_.workers.mutex);
+    auto& claims = ctx_.workers.claims;
+    if (auto it = claims.find(name); it != claims.end() && !lapsed(it->second)) {
+      NameClaim& held = it->second;
+      const std::string expected = study::make_token(secret, name, "", held.expires_unix_s);
+      if (!study::constant_time_equal(presented, expected)) return std::nullopt;
+      Claim taken{presented, held.holder.lock()};
+      held.holder = self;
+      return taken;
+    }
+    std::erase_if(claims, [&lapsed](const auto& entry) { return lapsed(entry.second); });
+    const auto expires = now + static_cast<std::int64_t>(ctx_.config.study.token_ttl_s);
+    claims[name] = NameClaim{self, expires};
+    return Claim{study::make_token(secret, name, "", expires), nullptr};
   }
 
   // Study: the page's MTurk parameters and token go to the lobby.

@@ -7,6 +7,7 @@ add_library(crowddrone_mturk
   answer.cpp answer.hpp
   client.cpp client.hpp
   credentials.cpp credentials.hpp
+  hit_watch.cpp hit_watch.hpp
   recruiter.cpp recruiter.hpp
   settings.hpp
   sigv4.cpp sigv4.hpp)

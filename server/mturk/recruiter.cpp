@@ -51,10 +51,21 @@ net::awaitable<QualificationRequirement> keep_out(Client& client, const std::fil
   if (exclusion.type.empty())
     exclusion.type =
         co_await client.qualification_type(participant_qualification, participant_description);
-  for (const StoredAssignment& a : load_assignments(db))
-    if (!exclusion.workers.contains(a.worker)) {
-      co_await client.associate_qualification(exclusion.type, a.worker, 1);
-      exclusion.workers.insert(a.worker);
+  std::set<std::string> workers;
+  for (const StoredHit& h : load_hits(db))
+    if (h.endpoint == client.endpoint().url) {
+      std::vector<Assignment> listed;
+      try {
+        listed = co_await client.list_assignments(h.hit);
+      } catch (const ApiError& e) {
+        if (e.type != "RequestError") throw;  // a HIT deleted since: nobody of it to keep out
+      }
+      for (const Assignment& a : listed) workers.insert(a.worker);
+    }
+  for (const std::string& worker : workers)
+    if (!exclusion.workers.contains(worker)) {
+      co_await client.associate_qualification(exclusion.type, worker, 1);
+      exclusion.workers.insert(worker);
     }
   co_return QualificationRequirement{
       exclusion.type, "DoesNotExist", {}, {}, "DiscoverPreviewAndAccept"};
@@ -103,6 +114,7 @@ struct Recruiter::State {
   int lobby_target;
   double reward_usd;
   std::function<LobbyGauge()> gauge;
+  std::function<void(const Hit&)> posted;
   spdlog::logger& log;
   struct Open {
     std::string id;
@@ -182,6 +194,7 @@ struct Recruiter::State {
       }
       const Hit h = co_await client.create_hit(spec);
       open.push_back({h.id, h.available > 0 ? h.available : d.post});
+      if (posted) posted(h);
       if (store)
         store->append(rows::HitPosted{h.id, h.type_id, client.endpoint().url, settings.url,
                                       spec.title, reward_usd, d.post, h.created_at, h.expires_at,
@@ -230,6 +243,10 @@ Recruiter::Recruiter(Client& client, Store* store, Settings settings, int lobby_
 }
 
 Recruiter::~Recruiter() { stop(); }
+
+void Recruiter::on_posted(std::function<void(const Hit&)> posted) {
+  state_->posted = std::move(posted);
+}
 
 void Recruiter::start(const net::any_io_executor& executor) {
   state_->timer = std::make_shared<net::steady_timer>(executor);

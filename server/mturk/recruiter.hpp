@@ -50,15 +50,17 @@ struct Exclusion {
   std::string type;  ///< "" until found or created
   std::set<std::string> workers;
 };
-/// Gives every worker of `db`'s assignments not yet in `exclusion` the
-/// participants' qualification (finding or creating the type once) and
-/// returns the requirement that keeps them out: DoesNotExist.
+/// Gives every worker MTurk lists as having taken an assignment of `db`'s
+/// own HITs on the client's endpoint (MTurk's WorkerId, never the workerId
+/// a page's URL gave) and not yet in `exclusion` the participants'
+/// qualification (finding or creating the type once), and returns the
+/// requirement that keeps them out: DoesNotExist.
 net::awaitable<QualificationRequirement> keep_out(Client& client, const std::filesystem::path& db,
                                                   Exclusion& exclusion);
 
 /// What the loop needs to know of the lobby.
 struct LobbyGauge {
-  int waiting = 0;         ///< assignments in lobby or called
+  int waiting = 0;         ///< assignments in lobby or called that MTurk counts as accepted
   bool flight_on = false;  ///< a flight is calling or flying
 };
 
@@ -91,6 +93,10 @@ class Recruiter {
             std::function<LobbyGauge()> gauge, spdlog::logger& log,
             const std::vector<StoredHit>& previous);
   ~Recruiter();
+  /// Called with each HIT the loop posts, as soon as MTurk has created it (on
+  /// the executor's thread), so that the lobby takes its visits at once.
+  /// Set before start().
+  void on_posted(std::function<void(const Hit&)> posted);
   /// Starts the loop on `executor`; it runs until stop() or the executor's end.
   void start(const net::any_io_executor& executor);
   /// Ends the loop at its next wake. The executor's io_context must still

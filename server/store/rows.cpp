@@ -106,6 +106,7 @@ void AssignmentSeen::bind(sqlite::Statement& s) const {
   s.bind(9, base_usd);
   s.bind(10, waiting_usd_per_min);
   s.bind(11, min_votes_per_min);
+  s.bind(12, min_active_share);
 }
 
 void PhaseChange::bind(sqlite::Statement& s) const {
@@ -131,6 +132,15 @@ void Ban::bind(sqlite::Statement& s) const {
   s.bind(1, worker);
   s.bind(2, at);
   s.bind(3, reason);
+}
+
+void PayRefusal::bind(sqlite::Statement& s) const {
+  s.bind(1, assignment);
+  s.bind(2, hit);
+  s.bind(3, worker);
+  s.bind(4, mturk_worker);
+  s.bind(5, reason);
+  s.bind(6, at);
 }
 
 void AdminAction::bind(sqlite::Statement& s) const {

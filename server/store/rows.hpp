@@ -154,11 +154,12 @@ struct AssignmentSeen {
   double base_usd = 0;
   double waiting_usd_per_min = 0;
   double min_votes_per_min = 0;  ///< accepted votes a minute of flying to earn base_usd
+  double min_active_share = 0;   ///< of the flight's 10-s windows with a vote, to earn base_usd
 
   static constexpr std::string_view sql =
       "INSERT OR IGNORE INTO assignments (assignment, worker, hit, submit_to, first_seen_at, "
-      "last_seen_at, phase, code, base_usd, waiting_usd_per_min, min_votes_per_min) "
-      "VALUES (?,?,?,?,?,?,?,?,?,?,?)";
+      "last_seen_at, phase, code, base_usd, waiting_usd_per_min, min_votes_per_min, "
+      "min_active_share) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)";
   void bind(sqlite::Statement& s) const;
 };
 
@@ -332,8 +333,25 @@ struct AdminAction {
 /// Every kind the store queues (or writes at once with Store::write_now). The
 /// writer prepares one statement per alternative, in this order, and binds a
 /// row with std::visit.
-using Row = std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event,
-                         RunEnd, AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban, HitPosted,
-                         HitExpired, MturkCall, PaymentRequested, PaymentSettled, AdminAction>;
+/// An assignment `hits pay` (or `review`) will not pay, and why (schema
+/// version 5): MTurk's WorkerId is not the log's worker (worker_mismatch),
+/// the worker was paid for another assignment (repeat), or is banned.
+struct PayRefusal {
+  std::string assignment, hit;
+  std::string worker;        ///< the log's workerId (the page's URL); "" when not in the log
+  std::string mturk_worker;  ///< MTurk's WorkerId of the assignment
+  std::string reason;
+  double at = 0;  ///< unix seconds
+
+  static constexpr std::string_view sql =
+      "INSERT OR REPLACE INTO pay_refusals (assignment, hit, worker, mturk_worker, reason, at) "
+      "VALUES (?,?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+using Row =
+    std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event, RunEnd,
+                 AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban, HitPosted, HitExpired,
+                 MturkCall, PaymentRequested, PaymentSettled, AdminAction, PayRefusal>;
 
 }  // namespace crowddrone::server::rows

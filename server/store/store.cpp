@@ -16,6 +16,7 @@
 #include <iterator>
 #include <optional>
 #include <string_view>
+#include <system_error>
 #include <type_traits>
 #include <utility>
 #include <variant>
@@ -233,6 +234,83 @@ CREATE TABLE admin_actions (
 );
 CREATE INDEX admin_actions_at ON admin_actions (at);
 )sql",
+    // 4 -> 5: trust nothing the URL says (issue 25): taking part is judged by
+    // attention (votes spread over the flight's 10-s windows), and what `hits
+    // pay` refused to pay, and why, is kept.
+    R"sql(
+ALTER TABLE assignments ADD COLUMN min_active_share REAL NOT NULL DEFAULT 0.6;
+CREATE TABLE pay_refusals (
+  assignment    TEXT PRIMARY KEY,     -- MTurk's AssignmentId
+  hit           TEXT NOT NULL,
+  worker        TEXT NOT NULL,        -- the log's workerId (the page's URL); '' when not in the log
+  mturk_worker  TEXT NOT NULL,        -- MTurk's WorkerId of the assignment
+  reason        TEXT NOT NULL,        -- worker_mismatch, repeat, banned
+  at            REAL NOT NULL         -- when hits pay (or review) found it
+);
+DROP VIEW pay;
+-- What each assignment is owed, from the log alone. A phases row's span runs
+-- to the assignment's next phases row (ORDER BY at, id), the last one's to
+-- its last heartbeat; never negative. Waiting is time in lobby or called.
+-- A flight's windows are 10 s of run time; an assignment's are its flying
+-- time over 10 s, rounded up; it was active in those with an accepted vote.
+CREATE VIEW pay AS
+WITH spans AS (
+  SELECT p.assignment, p.phase,
+         MAX(0.0, COALESCE(LEAD(p.at) OVER (PARTITION BY p.assignment ORDER BY p.at, p.id),
+                           a.last_seen_at) - p.at) AS span_s
+  FROM phases AS p JOIN assignments AS a ON a.assignment = p.assignment
+),
+times AS (
+  SELECT assignment,
+         TOTAL(CASE WHEN phase IN ('lobby', 'called') THEN span_s END) AS waiting_s,
+         TOTAL(CASE WHEN phase = 'flying' THEN span_s END) AS flying_s
+  FROM spans GROUP BY assignment
+),
+voted AS (
+  SELECT ar.assignment, COUNT(*) AS votes,
+         COUNT(DISTINCT ar.run * 1000000 + CAST(v.t / 10.0 AS INTEGER)) AS active_windows
+  FROM assignment_runs AS ar
+  JOIN votes AS v ON v.run = ar.run AND v.worker = ar.member AND v.accepted = 1
+  GROUP BY ar.assignment
+),
+rated AS (
+  SELECT a.assignment, a.worker, a.hit, a.phase, a.exit_status, a.code,
+         a.base_usd AS base_rule_usd, a.waiting_usd_per_min, a.min_votes_per_min,
+         a.min_active_share,
+         IFNULL(t.waiting_s, 0.0) AS waiting_s, IFNULL(t.flying_s, 0.0) AS flying_s,
+         IFNULL(v.votes, 0) AS votes, IFNULL(v.active_windows, 0) AS active_windows,
+         CASE WHEN IFNULL(t.flying_s, 0.0) > 0 THEN IFNULL(v.votes, 0) * 60.0 / t.flying_s
+              ELSE 0.0 END AS votes_per_min
+  FROM assignments AS a
+  LEFT JOIN times AS t ON t.assignment = a.assignment
+  LEFT JOIN voted AS v ON v.assignment = a.assignment
+),
+windowed AS (
+  SELECT *,
+         CAST(flying_s / 10.0 AS INTEGER) +
+           (flying_s / 10.0 > CAST(flying_s / 10.0 AS INTEGER)) AS windows
+  FROM rated
+),
+judged AS (
+  SELECT *,
+         CASE WHEN windows > 0 THEN MIN(1.0, active_windows * 1.0 / windows) ELSE 0.0 END
+           AS active_share
+  FROM windowed
+),
+paid AS (
+  SELECT *,
+         CASE WHEN exit_status = 'completed' AND votes_per_min >= min_votes_per_min
+                   AND active_share >= min_active_share - 1e-9 THEN 1 ELSE 0 END
+           AS participated,
+         ROUND(waiting_s / 60.0 * waiting_usd_per_min, 2) AS waiting_usd
+  FROM judged
+)
+SELECT assignment, worker, hit, phase, exit_status, code, waiting_s, flying_s, votes,
+       votes_per_min, windows, active_windows, active_share, participated,
+       CASE WHEN participated = 1 THEN base_rule_usd ELSE 0.0 END AS base_usd, waiting_usd,
+       CASE WHEN participated = 1 THEN base_rule_usd ELSE 0.0 END + waiting_usd AS total_usd
+FROM paid;
+)sql",
 };
 
 // One migration per version step, no more, no fewer.
@@ -300,6 +378,18 @@ std::string table_of(const rows::Row& row) {
   return "the log";
 }
 
+/// Why a write failed: `e`'s message, with the system's reason when SQLite
+/// reports an I/O error ("disk I/O error (File too large)" past RLIMIT_FSIZE,
+/// where SQLite's own words do not say the disk is full). Only for
+/// SQLITE_IOERR: SQLite keeps the system's errno for no other code.
+std::string failure_text(const StoreError& e, const sqlite::Connection& c) {
+  std::string text = e.what();
+  if ((e.code & 0xff) == SQLITE_IOERR)
+    if (const int err = sqlite3_system_errno(c.get()); err != 0)
+      text += " (" + std::generic_category().message(err) + ")";
+  return text;
+}
+
 template <std::size_t... I>
 std::array<sqlite::Statement, sizeof...(I)> prepare_inserts(sqlite::Connection& c,
                                                             std::index_sequence<I...> /*kinds*/) {
@@ -307,6 +397,8 @@ std::array<sqlite::Statement, sizeof...(I)> prepare_inserts(sqlite::Connection& 
 }
 
 }  // namespace
+
+std::span<const char* const> schema_migrations() { return migrations; }
 
 /// The open file: its connection, one prepared insert per row kind (indexed
 /// like rows::Row), and which files the database, its -wal and -shm were
@@ -472,7 +564,18 @@ void Store::append(rows::Row row) {
     std::lock_guard lock(mutex_);
     ++stats_.rows_queued;
     if (stopping_ || queue_.size() + in_flight_ >= max_pending_) {
-      ++stats_.rows_dropped;  // over the limit (or closed): counted, never blocking the caller
+      // Over the limit (or closed): counted, never blocking the caller. The
+      // reason is written once per run of such drops, not for every row.
+      ++stats_.rows_dropped;
+      ++stats_.rows_over_limit;
+      if (const Drop cause = stopping_ ? Drop::closed : Drop::over_limit; last_drop_ != cause) {
+        std::string reason = "queued after the store was closed";
+        if (cause == Drop::over_limit) {
+          reason = "more than " + std::to_string(max_pending_) + " rows pending";
+          if (!stats_.error_now.empty()) reason += ": " + stats_.error_now;
+        }
+        note_drop(cause, std::move(reason));
+      }
       return;
     }
     queue_.push_back(std::move(row));
@@ -534,7 +637,28 @@ bool Store::counts_hold() const {
   return stats_.rows_queued == stats_.rows_written + stats_.rows_dropped + pending &&  // 1
          stats_.rows_lost <= stats_.rows_dropped &&                                    // 2
          stats_.degraded == !stats_.error_now.empty() &&                               // 3
+         stats_.rows_dropped == stats_.rows_refused + stats_.rows_over_limit +         // 4
+                                    stats_.rows_given_up + stats_.rows_lost &&
          queued_seq_ - settled_seq_ == pending;
+}
+
+// The caller holds mutex_ and has counted the rows.
+void Store::note_drop(Drop cause, std::string reason) {
+  last_drop_ = cause;
+  stats_.drop_reason = std::move(reason);
+}
+
+std::string describe_drops(const StoreStats& stats) {
+  std::string text;
+  const std::pair<std::uint64_t, const char*> causes[] = {
+      {stats.rows_given_up, "given up at close"},
+      {stats.rows_over_limit, "over the pending limit or after close"},
+      {stats.rows_refused, "refused by the schema"},
+      {stats.rows_lost, "lost with the file"}};
+  for (const auto& [n, cause] : causes)
+    if (n > 0) text += (text.empty() ? "" : ", ") + std::to_string(n) + " " + cause;
+  if (!text.empty() && !stats.drop_reason.empty()) text += "; last reason: " + stats.drop_reason;
+  return text;
 }
 
 void Store::set_max_page_count(std::int64_t pages) {
@@ -624,8 +748,9 @@ void Store::give_up_file() {
     stats_.rows_written = 0;
     stats_.rows_dropped += lost;
     stats_.rows_lost += lost;
+    orphan_note_ += " (" + std::to_string(lost) + " rows of this store went with it)";
+    if (lost > 0) note_drop(Drop::lost, path_.string() + ": " + orphan_note_);
   }
-  orphan_note_ += " (" + std::to_string(lost) + " rows of this store went with it)";
   close_orphan();
 }
 
@@ -653,7 +778,7 @@ Store::Chunk Store::commit(const rows::Row* first, std::size_t count) {
   try {
     c.exec("BEGIN IMMEDIATE");
   } catch (const StoreError& e) {
-    out.error = e.what();
+    out.error = failure_text(e, c);
     return out;
   }
   for (std::size_t i = 0; i < count; ++i) {
@@ -670,18 +795,18 @@ Store::Chunk Store::commit(const rows::Row* first, std::size_t count) {
         out.error = std::string("a row was refused: ") + e.what();
         continue;
       }
+      out.error = failure_text(e, c);  // before the ROLLBACK: SQLite's errno is this failure's
       c.exec_noexcept("ROLLBACK");
       out.refused = 0;
-      out.error = e.what();
       return out;
     }
   }
   try {
     c.exec("COMMIT");
   } catch (const StoreError& e) {
+    out.error = failure_text(e, c);
     c.exec_noexcept("ROLLBACK");
     out.refused = 0;
-    out.error = e.what();
     return out;
   }
   out.ok = true;
@@ -730,7 +855,11 @@ void Store::writer_loop() {
         std::lock_guard count(mutex_);
         stats_.rows_written += n - chunk.refused;
         stats_.rows_dropped += chunk.refused;
-        if (chunk.refused > 0) stats_.last_error = std::move(chunk.error);
+        stats_.rows_refused += chunk.refused;
+        if (chunk.refused > 0) {
+          note_drop(Drop::refused, chunk.error);
+          stats_.last_error = std::move(chunk.error);
+        }
         ++stats_.commits;
         settled_seq_ += n;
         in_flight_ = batch.size() - done;
@@ -754,9 +883,15 @@ void Store::writer_loop() {
     assert(counts_hold());
     const bool idle = batch.empty() && queue_.empty();
     if (stopping_ && (idle || (!ok && ++failures_while_stopping >= 3))) {
-      // Shutting down: what is still pending now cannot be written. Counted.
+      // Shutting down: what is still pending now cannot be written. Counted,
+      // with the failure that kept it out (only a failed round leaves rows).
       const std::size_t left = (batch.size() - done) + queue_.size();
       stats_.rows_dropped += left;
+      stats_.rows_given_up += left;
+      if (left > 0) {
+        note_drop(Drop::given_up,
+                  std::to_string(left) + " rows not written at close: " + stats_.error_now);
+      }
       settled_seq_ += left;
       batch.clear();
       queue_.clear();

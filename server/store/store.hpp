@@ -9,8 +9,9 @@
 // (WAL, synchronous=NORMAL, prepared statements), at least every 100 ms. A
 // failed commit (disk full, I/O error) keeps its rows and retries them, oldest
 // first, never redoing a chunk that was committed; only past
-// `max_pending_rows` are rows dropped, and every dropped row is counted. So a
-// database problem never blocks or stops the drone.
+// `max_pending_rows`, or when close() gives up on them, are rows dropped, and
+// every dropped row is counted. So a database problem never blocks or stops
+// the drone.
 //
 // The writer also checks, before every round, that the file at the path is
 // still the one it opened (st_dev, st_ino). When it was deleted or replaced,
@@ -25,10 +26,18 @@
 // and the payments (mturk_log.hpp reads them back). Payments are not queued:
 // write_now() commits each one before it returns, a few a second at most.
 //
+// A row is dropped for one of four causes, each counted (rows_refused,
+// rows_over_limit, rows_given_up, rows_lost), and drop_reason keeps why the
+// last ones were. On a disk that stays full, the rows pending at close() are
+// given up: only close()'s counts are final. After a failed flush() they are
+// still pending, not yet dropped (a report of the counts then said "0
+// dropped" for rows that were never written).
+//
 // Invariants, checked by counts_hold() under the queue's lock:
 //   1. rows_queued == rows_written + rows_dropped + pending
 //   2. rows_lost <= rows_dropped
 //   3. degraded == !error_now.empty()
+//   4. rows_dropped == rows_refused + rows_over_limit + rows_given_up + rows_lost
 #pragma once
 
 #include <condition_variable>
@@ -37,6 +46,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <string>
 #include <thread>
 #include <vector>
@@ -49,7 +59,10 @@
 namespace crowddrone::server {
 
 /// The schema version this program writes (PRAGMA user_version).
-inline constexpr int schema_version = 4;
+inline constexpr int schema_version = 5;
+/// The SQL of each migration (i takes version i to i + 1), so that a test can
+/// build a file of an older version as that version's program wrote it.
+std::span<const char* const> schema_migrations();
 
 struct RunInfo {
   std::string scenario;
@@ -67,6 +80,11 @@ struct StoreStats {
   /// by the schema, given up on at close(), or lost with the file (rows_lost).
   std::uint64_t rows_dropped = 0;
   std::uint64_t rows_lost = 0;  ///< of rows_dropped: committed to a file later deleted or replaced
+  std::uint64_t rows_refused = 0;     ///< of rows_dropped: refused by the schema (a constraint)
+  std::uint64_t rows_over_limit = 0;  ///< of rows_dropped: past max_pending_rows, or after close()
+  /// Of rows_dropped: still pending when close() gave up on them, the commits
+  /// failing (a full disk, an I/O error, the file replaced).
+  std::uint64_t rows_given_up = 0;
   std::uint64_t failed_commits = 0;   ///< rounds that failed (one per retry, 100 ms apart)
   std::uint64_t commits = 0;          ///< transactions committed
   std::uint64_t files_recreated = 0;  ///< times the file was recreated after it was deleted
@@ -75,7 +93,16 @@ struct StoreStats {
                            ///< successful commit to the file at path()
   std::string error_now;   ///< why the store is degraded; empty when healthy
   std::string last_error;  ///< the last failure, kept after recovery (also refused rows)
+  /// Why rows were last dropped (the full disk that kept them out, the
+  /// refusal, ...); empty while none was.
+  std::string drop_reason;
 };
+
+/// What rows_dropped is made of, for a log line: the causes that dropped
+/// rows, then drop_reason ("1500 given up at close; last reason: 1500 rows
+/// not written at close: log.db: step: database or disk is full"). Empty
+/// when none was dropped.
+std::string describe_drops(const StoreStats& stats);
 
 class Store {
  public:
@@ -140,11 +167,13 @@ class Store {
 
   /// Blocks until every row queued before the call is committed, or until
   /// five rounds in a row have failed. Returns true only when every row
-  /// queued so far is in the file (none pending, dropped or lost).
+  /// queued so far is in the file (none pending, dropped or lost). A failed
+  /// flush drops nothing: the rows it could not write are still pending.
   bool flush();
   /// Flushes, stops the writer (after three more failed rounds, the rows
-  /// still pending are dropped, counted) and closes the file. Returns the
-  /// final counts; later appends are dropped, counted. Idempotent.
+  /// still pending are dropped, counted in rows_given_up) and closes the
+  /// file. Returns the final counts (pending is 0: every row queued is
+  /// written or dropped); later appends are dropped, counted. Idempotent.
   StoreStats close();
   StoreStats stats() const;
   /// Changes the file's size limit in pages (<= 0: no limit). For tests: a
@@ -164,6 +193,9 @@ class Store {
   void give_up_file();
   void close_orphan();
   bool counts_hold() const;
+  // What drop_reason is about (over_limit and closed both count in rows_over_limit).
+  enum class Drop { none, refused, over_limit, closed, given_up, lost };
+  void note_drop(Drop cause, std::string reason);
 
   const std::filesystem::path path_;
   const std::size_t max_pending_;
@@ -186,6 +218,7 @@ class Store {
   bool stopping_ = false;
   bool writer_exited_ = false;
   StoreStats stats_;
+  Drop last_drop_ = Drop::none;  // drop_reason's cause
   std::thread writer_;
 };
 

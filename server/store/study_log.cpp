@@ -62,10 +62,17 @@ std::vector<rows::Ban> load_bans(const std::filesystem::path& db) {
 
 std::vector<PayRow> load_pay(const std::filesystem::path& db) {
   std::vector<PayRow> out;
+  // Before version 5 the view judged no attention: its windows read as 0.
+  const bool windowed = log_rows::open_at(db, 5).has_value();
   each(db,
-       "SELECT assignment, worker, hit, IFNULL(exit_status, ''), code, waiting_s, flying_s, "
-       "votes, votes_per_min, participated, base_usd, waiting_usd, total_usd "
-       "FROM pay ORDER BY worker, assignment",
+       windowed ? "SELECT assignment, worker, hit, IFNULL(exit_status, ''), code, waiting_s, "
+                  "flying_s, votes, votes_per_min, windows, active_windows, active_share, "
+                  "participated, base_usd, waiting_usd, total_usd "
+                  "FROM pay ORDER BY worker, assignment"
+                : "SELECT assignment, worker, hit, IFNULL(exit_status, ''), code, waiting_s, "
+                  "flying_s, votes, votes_per_min, 0, 0, 0.0, participated, base_usd, "
+                  "waiting_usd, total_usd "
+                  "FROM pay ORDER BY worker, assignment",
        [&](const sqlite::Statement& s) {
          PayRow p;
          p.assignment = s.text(0);
@@ -77,10 +84,13 @@ std::vector<PayRow> load_pay(const std::filesystem::path& db) {
          p.flying_s = s.real(6);
          p.votes = s.int64(7);
          p.votes_per_min = s.real(8);
-         p.participated = s.integer(9) != 0;
-         p.base_usd = s.real(10);
-         p.waiting_usd = s.real(11);
-         p.total_usd = s.real(12);
+         p.windows = s.int64(9);
+         p.active_windows = s.int64(10);
+         p.active_share = s.real(11);
+         p.participated = s.integer(12) != 0;
+         p.base_usd = s.real(13);
+         p.waiting_usd = s.real(14);
+         p.total_usd = s.real(15);
          out.push_back(std::move(p));
        });
   return out;

@@ -45,14 +45,17 @@ struct PayRow {
   std::string assignment, worker, hit;
   std::string exit_status;  ///< "" while it has not ended
   std::string code;
-  double waiting_s = 0;       ///< seconds in lobby or called
-  double flying_s = 0;        ///< seconds in flying
-  std::int64_t votes = 0;     ///< accepted votes cast in its runs
-  double votes_per_min = 0;   ///< votes per minute of flying; 0 when it never flew
-  bool participated = false;  ///< earns the base reward
-  double base_usd = 0;        ///< the base reward, or 0 when it did not participate
-  double waiting_usd = 0;     ///< the waiting pay, rounded to cents
-  double total_usd = 0;       ///< base_usd + waiting_usd
+  double waiting_s = 0;             ///< seconds in lobby or called
+  double flying_s = 0;              ///< seconds in flying
+  std::int64_t votes = 0;           ///< accepted votes cast in its runs
+  double votes_per_min = 0;         ///< votes per minute of flying; 0 when it never flew
+  std::int64_t windows = 0;         ///< 10-s windows of its flying time (rounded up)
+  std::int64_t active_windows = 0;  ///< of its runs' 10-s windows, those with an accepted vote
+  double active_share = 0;          ///< active_windows / windows, at most 1
+  bool participated = false;        ///< earns the base reward: flew to the end with attention
+  double base_usd = 0;              ///< the base reward, or 0 when it did not participate
+  double waiting_usd = 0;           ///< the waiting pay, rounded to cents
+  double total_usd = 0;             ///< base_usd + waiting_usd
 };
 
 /// The pay view, in order of worker, then assignment.

@@ -35,6 +35,9 @@ double cents(double usd) { return std::floor(usd * 100 + 0.5 + 1e-9) / 100; }
 std::string message_for(Phase p, const std::optional<ExitStatus>& exit, const std::string& reason) {
   switch (p) {
     case Phase::preview: return "Accept the HIT to join the crowd.";
+    case Phase::checking:
+      return "Checking your assignment with Mechanical Turk: this takes a few seconds. Keep this "
+             "tab open.";
     case Phase::lobby:
       if (reason == "missed_call")
         return "You missed the call to fly. Keep this tab open and confirm the next call in "
@@ -185,6 +188,16 @@ Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& conne
     notify(e, now);
     return a;
   }
+  if (hits_checked()) {
+    const auto h = hits_.find(visit.hit);
+    if (h == hits_.end() || now >= h->second.open_until) {
+      a.error_code = "unknown_hit";
+      a.message =
+          "This page must be opened from one of this study's HITs on Mechanical Turk: the "
+          "link's hitId is not one of them (or the HIT has ended).";
+      return a;
+    }
+  }
   Entry e;
   e.assignment = visit.assignment;
   e.worker = visit.worker;
@@ -194,12 +207,7 @@ Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& conne
   e.first_seen = e.last_beat = e.last_seen_logged = e.since = now;
   e.expires = static_cast<std::int64_t>(now + settings_.token_ttl_s);
   e.connection = connection;
-  const bool repeat =
-      banned_.contains(e.worker) || (!settings_.allow_repeat && by_worker_.contains(e.worker));
-  if (store_ != nullptr)
-    store_->append(rows::AssignmentSeen{
-        e.assignment, e.worker, e.hit, e.submit_to, now, "preview", e.code,
-        settings_.base_reward_usd, settings_.waiting_pay_usd_per_min, settings_.min_votes_per_min});
+  e.logged = false;
   by_worker_[e.worker].push_back(e.assignment);
   ++counts_[static_cast<std::size_t>(Phase::preview)];
   Entry& placed = entries_[e.assignment] = std::move(e);
@@ -207,9 +215,97 @@ Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& conne
   a.token = make_token(secret_, placed.worker, placed.assignment, placed.expires);
   a.assignment = placed.assignment;
   a.worker = placed.worker;
-  move(placed, repeat ? Trigger::repeat : Trigger::accept, now);
-  if (!repeat && flight_ == Flight::flying) call_entry(placed, now);
+  if (const auto h = hits_.find(placed.hit);
+      h != hits_.end() && h->second.counted && !has_room(placed.hit))
+    move(placed, Trigger::check, now);  // until MTurk's counts have room (set_hits)
+  else
+    take_in(placed, now);
   return a;
+}
+
+void Lobby::take_in(Entry& e, double now) {
+  e.logged = true;
+  e.first_seen = e.last_beat = e.last_seen_logged = now;
+  const bool repeat =
+      banned_.contains(e.worker) || (!settings_.allow_repeat && by_worker_.at(e.worker).size() > 1);
+  if (store_ != nullptr)
+    store_->append(rows::AssignmentSeen{e.assignment, e.worker, e.hit, e.submit_to, now, "preview",
+                                        e.code, settings_.base_reward_usd,
+                                        settings_.waiting_pay_usd_per_min,
+                                        settings_.min_votes_per_min, settings_.min_active_share});
+  move(e, repeat ? Trigger::repeat : Trigger::accept, now);
+  if (!repeat && flight_ == Flight::flying) call_entry(e, now);
+}
+
+void Lobby::forget(const std::string& assignment) {
+  const auto it = entries_.find(assignment);
+  if (it == entries_.end()) return;
+  --counts_[static_cast<std::size_t>(it->second.phase)];
+  if (auto w = by_worker_.find(it->second.worker); w != by_worker_.end()) {
+    std::erase(w->second, assignment);
+    if (w->second.empty()) by_worker_.erase(w);
+  }
+  entries_.erase(it);
+}
+
+bool Lobby::hits_checked() const { return settings_.require_hit || !hits_.empty(); }
+
+int Lobby::live_on(const std::string& hit) const {
+  int n = 0;
+  for (const auto& [key, e] : entries_)
+    if (e.hit == hit && e.logged && !is_terminal(e.phase)) ++n;
+  return n;
+}
+
+bool Lobby::has_room(const std::string& hit) const {
+  const auto h = hits_.find(hit);
+  if (h == hits_.end() || !h->second.pending) return false;
+  return live_on(hit) < *h->second.pending + h->second.completed.value_or(0);
+}
+
+void Lobby::set_hits(const std::vector<StudyHit>& hits, double polled_at, double now) {
+  std::lock_guard lock(mutex_);
+  for (const StudyHit& h : hits) {
+    StudyHit& known = hits_[h.hit];
+    const StudyHit before = known;
+    known = h;
+    known.counted = h.counted || before.counted;  // once counted, its arrivals wait for counts
+    if (!h.pending) {                             // a HIT without counts keeps the last ones read
+      known.pending = before.pending;
+      known.completed = before.completed;
+    }
+  }
+  std::vector<Entry*> checking;
+  for (auto& [key, e] : entries_)
+    if (e.phase == Phase::checking) checking.push_back(&e);
+  std::sort(checking.begin(), checking.end(),
+            [](const Entry* a, const Entry* b) { return a->first_seen < b->first_seen; });
+  std::vector<std::string> refused;
+  for (Entry* e : checking) {
+    if (has_room(e->hit)) {
+      take_in(*e, now);
+    } else if (e->first_seen < polled_at) {
+      if (e->connection)
+        e->connection->close("not_accepted",
+                             "Mechanical Turk does not count this assignment as accepted. Accept "
+                             "the HIT on Mechanical Turk, then open it from there.");
+      refused.push_back(e->assignment);
+    }
+  }
+  for (const std::string& key : refused) forget(key);
+}
+
+int Lobby::confirmed_waiting() const {
+  std::lock_guard lock(mutex_);
+  std::unordered_map<std::string, int> on_hit;
+  for (const auto& [key, e] : entries_)
+    if (e.phase == Phase::lobby || e.phase == Phase::called) ++on_hit[e.hit];
+  int n = 0;
+  for (const auto& [hit, waiting] : on_hit) {
+    const auto h = hits_.find(hit);
+    n += h != hits_.end() && h->second.pending ? std::min(waiting, *h->second.pending) : waiting;
+  }
+  return n;
 }
 
 void Lobby::detach(const std::string& assignment, const Connection* connection) {
@@ -226,7 +322,7 @@ void Lobby::heartbeat(const std::string& assignment, double now) {
   Entry& e = it->second;
   if (is_terminal(e.phase)) return;
   e.last_beat = now;
-  if (store_ != nullptr && now - e.last_seen_logged >= 5) {
+  if (store_ != nullptr && e.logged && now - e.last_seen_logged >= 5) {
     store_->append(rows::Seen{e.assignment, now});
     e.last_seen_logged = now;
   }
@@ -266,7 +362,12 @@ bool Lobby::ready(const std::string& assignment, double now) {
 
 void Lobby::voted(const std::string& assignment) {
   std::lock_guard lock(mutex_);
-  if (auto it = entries_.find(assignment); it != entries_.end()) ++it->second.votes;
+  auto it = entries_.find(assignment);
+  if (it == entries_.end()) return;
+  ++it->second.votes;
+  if (run_ != 0)  // the pay view's window: 10 s of the run's time
+    it->second.windows.insert(run_ * 1000000 +
+                              static_cast<std::int64_t>(std::floor(runs_.elapsed_s() / 10.0)));
 }
 
 int Lobby::call(double now) {
@@ -393,8 +494,12 @@ void Lobby::ban(const std::string& worker, const std::string& reason, double now
 
 void Lobby::tick(double now) {
   std::lock_guard lock(mutex_);
+  std::vector<std::string> gone;  // checking, and no longer here: forgotten
   for (auto& [key, e] : entries_) {
     switch (e.phase) {
+      case Phase::checking:
+        if (now - e.last_beat > settings_.heartbeat_timeout_s) gone.push_back(key);
+        break;
       case Phase::lobby:
         if (now - e.last_beat > settings_.heartbeat_timeout_s)
           move(e, Trigger::heartbeat_lost, now);
@@ -424,6 +529,7 @@ void Lobby::tick(double now) {
       default: break;
     }
   }
+  for (const std::string& key : gone) forget(key);
   if (flight_ == Flight::calling && now >= call_deadline_) start_flight(now);
   if (flight_ == Flight::flying) {
     const PlanRun& r = flight_plan_[run_index_];
@@ -443,7 +549,7 @@ void Lobby::checkpoint(double now) {
   std::lock_guard lock(mutex_);
   if (store_ == nullptr) return;
   for (auto& [key, e] : entries_)
-    if (!is_terminal(e.phase) && e.phase != Phase::away) {
+    if (!is_terminal(e.phase) && e.phase != Phase::away && e.logged) {
       store_->append(rows::Seen{e.assignment, now});
       e.last_seen_logged = now;
     }
@@ -534,7 +640,7 @@ bool Lobby::move(Entry& e, Trigger t, double now, std::string reason) {
   if (tr->to == Phase::away) e.away_since = now;
   if (tr->exit) e.exit = tr->exit;
   if (tr->to != Phase::called) e.ready = false;
-  if (store_ != nullptr)
+  if (store_ != nullptr && e.logged)
     store_->append(rows::PhaseChange{e.assignment, now, std::string(to_string(e.phase)), e.reason,
                                      tr->exit ? std::string(to_string(*tr->exit)) : ""});
   notify(e, now);
@@ -557,8 +663,12 @@ double Lobby::earned(const Entry& e, double now) const {
   const double waiting = cents(waited(e, now) / 60.0 * settings_.waiting_pay_usd_per_min);
   const double minutes = flown(e, now) / 60.0;
   const double rate = minutes > 0 ? static_cast<double>(e.votes) / minutes : 0.0;
-  const bool took_part = (e.exit == ExitStatus::completed && rate >= settings_.min_votes_per_min) ||
-                         e.exit == ExitStatus::lobby_timeout || e.exit == ExitStatus::released;
+  // As the pay view judges it: to the end, with votes in enough of its 10-s windows.
+  const double windows = std::ceil(flown(e, now) / 10.0 - 1e-9);
+  const double share =
+      windows > 0 ? std::min(1.0, static_cast<double>(e.windows.size()) / windows) : 0.0;
+  const bool took_part = e.exit == ExitStatus::completed && rate >= settings_.min_votes_per_min &&
+                         share >= settings_.min_active_share - 1e-9;
   return waiting + (took_part ? settings_.base_reward_usd : 0.0);
 }
 

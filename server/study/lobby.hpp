@@ -39,6 +39,19 @@ double unix_now();
 /// MTurk's assignmentId while a worker previews the HIT.
 inline constexpr std::string_view preview_assignment = "ASSIGNMENT_ID_NOT_AVAILABLE";
 
+/// One of the study's own HITs (the database's `hits`), as the lobby checks
+/// visits against it. When MTurk's counts are read for it (`counted`), a new
+/// assignment waits in checking unless the HIT has room: fewer live
+/// assignments than `pending` plus `completed`, MTurk's
+/// NumberOfAssignmentsPending and NumberOfAssignmentsCompleted at the last
+/// poll (none until one).
+struct StudyHit {
+  std::string hit;
+  double open_until = 0;  ///< unix s: its expiry plus the time an assignment may take
+  bool counted = false;
+  std::optional<int> pending, completed;
+};
+
 /// What a page brings: MTurk's URL parameters and the token it was given.
 struct Visit {
   std::string worker, assignment, hit, submit_to, token;
@@ -93,7 +106,7 @@ struct Admission {
   std::string token;       ///< for the page to present on reconnects
   std::string assignment;  ///< the lobby's key for this session ("" for a preview)
   std::string worker;
-  std::string error_code, message;  ///< when refused: bad_token, anonymous_refused
+  std::string error_code, message;  ///< when refused: bad_token, anonymous_refused, unknown_hit
 };
 
 class Lobby {
@@ -115,6 +128,17 @@ class Lobby {
   /// preview, not one the lobby holds, not an anonymous visit it refuses):
   /// what the caps per client address count as a new member.
   bool would_admit_new(const Visit& visit) const;
+  /// The study's own HITs, merged into those the lobby knows (none is
+  /// forgotten: one past its open_until refuses new visits anyway), and the
+  /// time the poll that read MTurk's counts began. Then each assignment in
+  /// checking is taken in (arrival order) while its HIT has room, or refused
+  /// when it arrived before that poll began and still finds no room.
+  void set_hits(const std::vector<StudyHit>& hits, double polled_at, double now);
+  /// Workers waiting (lobby or called) that MTurk counts as accepted: per
+  /// HIT with counts, at most its pending assignments (what the recruiter
+  /// weighs against the lobby's target).
+  int confirmed_waiting() const;
+
   /// The session ends (only the assignment's current connection counts).
   void detach(const std::string& assignment, const Connection* connection);
 
@@ -198,6 +222,7 @@ class Lobby {
     double away_since = 0;             // for away_drop_s (restart: when the server came back)
     double waited_s = 0, flown_s = 0;  // closed spans
     std::int64_t votes = 0;
+    std::set<std::int64_t> windows;  // run * 1e6 + its 10-s window, for each with a vote
     int missed = 0;
     bool ready = false;
     double call_deadline = 0;   // to confirm the last call
@@ -206,6 +231,7 @@ class Lobby {
     mutable std::optional<agg::MemberId> member;  // runs_.member_of(worker), asked once
     std::optional<ExitStatus> exit;
     std::int64_t expires = 0;  // the token's
+    bool logged = true;        // false while checking: nothing of it is in the store yet
     std::shared_ptr<Connection> connection;
   };
   enum class Flight { idle, calling, flying };
@@ -225,6 +251,11 @@ class Lobby {
   double flown(const Entry& e, double now) const;
   double earned(const Entry& e, double now) const;
   int count(Phase p) const;
+  bool hits_checked() const;                  // visits must name one of the study's HITs
+  int live_on(const std::string& hit) const;  // logged, not ended
+  bool has_room(const std::string& hit) const;
+  void take_in(Entry& e, double now);  // logs a new assignment and lets it in (or blocks it)
+  void forget(const std::string& assignment);
 
   const Settings settings_;
   const std::string secret_;
@@ -238,7 +269,8 @@ class Lobby {
   std::unordered_map<std::string, Entry> entries_;  // by assignment
   std::unordered_map<std::string, std::vector<std::string>> by_worker_;
   std::set<std::string> banned_;
-  std::array<int, 8> counts_{};  // assignments by phase
+  std::array<int, phase_count> counts_{};  // assignments by phase
+  std::unordered_map<std::string, StudyHit> hits_;
   Flight flight_ = Flight::idle;
   double call_deadline_ = 0;
   std::size_t run_index_ = 0;

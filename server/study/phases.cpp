@@ -17,6 +17,10 @@ using E = ExitStatus;
 constexpr Transition table[] = {
     {P::preview, T::accept, P::lobby, {}},
     {P::preview, T::repeat, P::blocked, E::blocked},
+    {P::preview, T::check, P::checking, {}},
+
+    {P::checking, T::accept, P::lobby, {}},
+    {P::checking, T::repeat, P::blocked, E::blocked},
 
     {P::lobby, T::call, P::called, {}},
     {P::lobby, T::heartbeat_lost, P::away, {}},
@@ -58,29 +62,19 @@ bool is_terminal(Phase p) { return p == P::done || p == P::dropped || p == P::bl
 bool is_paid_waiting(Phase p) { return p == P::lobby || p == P::called; }
 
 std::string_view to_string(Phase p) {
-  constexpr std::array<std::string_view, 8> names = {"preview", "lobby", "called",  "flying",
-                                                     "done",    "away",  "dropped", "blocked"};
+  constexpr std::array<std::string_view, phase_count> names = {
+      "preview", "lobby", "called", "flying", "done", "away", "dropped", "blocked", "checking"};
   return names.at(static_cast<std::size_t>(p));
 }
 
 std::string_view to_string(Trigger t) {
-  constexpr std::array<std::string_view, 17> names = {"accept",
-                                                      "repeat",
-                                                      "call",
-                                                      "start_ready",
-                                                      "join_mid_run",
-                                                      "start_not_ready",
-                                                      "too_many_missed",
-                                                      "flight_full",
-                                                      "flight_ended",
-                                                      "plan_done",
-                                                      "heartbeat_lost",
-                                                      "back",
-                                                      "back_flying",
-                                                      "away_too_long",
-                                                      "lobby_timeout",
-                                                      "released",
-                                                      "kick"};
+  constexpr std::array<std::string_view, 18> names = {
+      "accept",          "repeat",         "call",
+      "start_ready",     "join_mid_run",   "start_not_ready",
+      "too_many_missed", "flight_full",    "flight_ended",
+      "plan_done",       "heartbeat_lost", "back",
+      "back_flying",     "away_too_long",  "lobby_timeout",
+      "released",        "kick",           "check"};
   return names.at(static_cast<std::size_t>(t));
 }
 
@@ -91,7 +85,7 @@ std::string_view to_string(ExitStatus e) {
 }
 
 std::optional<Phase> parse_phase(std::string_view s) {
-  for (int i = 0; i < 8; ++i)
+  for (std::size_t i = 0; i < phase_count; ++i)
     if (to_string(static_cast<Phase>(i)) == s) return static_cast<Phase>(i);
   return std::nullopt;
 }

@@ -4,20 +4,25 @@
 //   preview --accept--> lobby --call--> called --start(ready)--> flying --plan_done--> done
 //
 // plus away (no heartbeat), dropped (away too long, too many missed calls,
-// kicked) and blocked (a repeat or banned worker). A move that is not in the
+// kicked) and blocked (a repeat or banned worker). An arrival that MTurk has
+// not yet counted as accepted waits in checking, which is never logged: the
+// next poll of MTurk's counts takes it to lobby (or blocked) or refuses it
+// (it leaves the lobby, as an unknown assignment does). A move that is not in the
 // table is refused (next() returns nothing), so the lobby cannot invent one.
 //
 // Terminal phases are done, dropped and blocked; entering one sets the
 // assignment's exit status, which says how it ended.
 #pragma once
 
+#include <cstddef>
 #include <optional>
 #include <span>
 #include <string_view>
 
 namespace crowddrone::server::study {
 
-enum class Phase { preview, lobby, called, flying, done, away, dropped, blocked };
+enum class Phase { preview, lobby, called, flying, done, away, dropped, blocked, checking };
+inline constexpr std::size_t phase_count = 9;
 
 /// What happened to an assignment.
 enum class Trigger {
@@ -38,6 +43,7 @@ enum class Trigger {
   lobby_timeout,    ///< waited study.lobby_max_wait_s without flying
   released,         ///< the study no longer needs this worker (overbooked lobby)
   kick,             ///< the admin removed this worker
+  check,            ///< MTurk's counts do not yet show this assignment as accepted
 };
 
 /// How an assignment ended (assignments.exit_status).

@@ -31,7 +31,11 @@ struct Settings {
   double lobby_max_wait_s = 1200;   ///< waited this long without flying: released, paid
   double waiting_pay_usd_per_min = 0.10;
   double base_reward_usd = 0.50;  ///< the HIT's reward, paid when the worker took part
+                                  ///< (flew to the end, voting in enough of its windows)
   double min_votes_per_min = 10;  ///< while flying, to count as taking part
+  double min_active_share = 0.6;  ///< of the flight's 10-s windows with a vote, to take part
+  bool require_hit = false;       ///< refuse visits whose hitId is not one of the database's
+                                  ///< HITs even while it has none (with HITs: always)
   bool allow_repeat = false;      ///< workers with an earlier assignment may take part again
   bool allow_anonymous = false;   ///< pages without an assignmentId get a lobby place too
   double token_ttl_s = 86400;     ///< a session token's life

@@ -13,6 +13,7 @@
 #include "server/admin/export.hpp"
 #include "server/admin/gate.hpp"
 #include "tests/store/helpers.hpp"
+#include "tests/support/csv.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server;
@@ -163,7 +164,9 @@ TEST_CASE("the gate: constant-time token, failures per address, a bounded table"
   CHECK(gate.check("s3cret-token", "a", 0) == AdminAuth::ok);
   CHECK(gate.check("s3cret-toke", "a", 1) == AdminAuth::wrong);  // a prefix
   CHECK(gate.check("s3cret-tokenX", "a", 2) == AdminAuth::wrong);
-  CHECK(gate.check("", "a", 3) == AdminAuth::wrong);
+  CHECK(gate.check("", "a", 3) == AdminAuth::wrong);  // no token: refused, not counted
+  CHECK(gate.check("s3cret-token", "a", 3) == AdminAuth::ok);
+  CHECK(gate.check("guess", "a", 3) == AdminAuth::wrong);
   // Three failures within the window: refused without looking, right token or not.
   CHECK(gate.check("s3cret-token", "a", 4) == AdminAuth::limited);
   CHECK(gate.retry_after_s("a", 4) == Approx(57));  // the window began at the first failure
@@ -223,7 +226,7 @@ TEST_CASE("every admin route needs the token, and wrong ones are limited per add
     CHECK(s.call(method, target, token + "x", body_of(target), address).status == 401);
     CHECK(s.call(method, target, token.substr(1), body_of(target), address).status == 401);
   }
-  CHECK(s.dash->auth_failures() == 3 * routes.size());
+  CHECK(s.dash->auth_failures() == 2 * routes.size());  // not those without a token
   // Nothing a refused request asked was done, nor logged.
   CHECK_FALSE(s.run->held());
   CHECK(s.run->run_id() == run);
@@ -256,6 +259,42 @@ TEST_CASE("every admin route needs the token, and wrong ones are limited per add
   CHECK(login.body.find("token") != std::string::npos);
   CHECK(s.call("GET", "/admin?token=nope", "").status == 401);
   CHECK(s.call("POST", "/admin?token=" + token, "").status == 405);
+}
+
+TEST_CASE("no token is a 401 but no failure: twenty do not lock the admin's address out",
+          "[admin]") {
+  Server s("no-token");
+  const std::string from = "10.7.7.7";
+  // What any page the admin's browser visits can send: no Authorization
+  // header, another scheme, an empty bearer token, /admin without one, and
+  // (a page of the same origin) the socket's auth message with an empty token.
+  for (int i = 0; i < 20; ++i) {
+    INFO("round " << i);
+    CHECK(s.call("GET", "/api/admin/runs", "", "", from).status == 401);
+    HttpRequest other;
+    other.method = "GET";
+    other.target = "/api/admin/runs";
+    other.authorization = i % 2 == 0 ? "Bearer " : "Basic YWRtaW46YWRtaW4=";
+    other.remote = from;
+    CHECK(s.dash->handle(other).status == 401);
+    CHECK(s.call("GET", "/admin", "", "", from).status == 401);
+    CHECK(s.dash->authorize("", from) == AdminAuth::wrong);
+  }
+  CHECK(s.dash->auth_failures() == 0);
+  CHECK(s.call("GET", "/api/admin/runs", token, "", from).status == 200);
+  CHECK(s.call("GET", "/admin?token=" + token, "", "", from).status == 200);
+  CHECK(s.dash->authorize(token, from) == AdminAuth::ok);
+  // Wrong tokens still lock it out: ten, then 429 with the right one too.
+  for (int i = 0; i < 10; ++i)
+    CHECK(s.call("GET", "/api/admin/runs", "guess-" + std::to_string(i), "", from).status == 401);
+  const HttpResponse limited = s.call("GET", "/api/admin/runs", token, "", from);
+  CHECK(limited.status == 429);
+  CHECK(std::stoi(header(limited, "Retry-After")) > 0);
+  CHECK(s.dash->authorize(token, from) == AdminAuth::limited);
+  CHECK(s.dash->auth_failures() == 10);
+  // Meanwhile, no token from there is still a 401, and still not counted.
+  CHECK(s.call("GET", "/api/admin/runs", "", "", from).status == 401);
+  CHECK(s.dash->auth_failures() == 10);
 }
 
 TEST_CASE("demo controls: hold, switch, end, start, kick, ban, each logged", "[admin]") {
@@ -547,6 +586,63 @@ TEST_CASE("CSV fields are quoted when they must be", "[admin]") {
   admin::append_csv_field(out, "two\nlines");
   CHECK(out == R"(plain,"{""a"":1,""b"":""x""}","two)"
                "\nlines\"");
+}
+
+TEST_CASE("CSV cells: text that a spreadsheet would run is neutralised, numbers stay numbers",
+          "[admin]") {
+  const auto field = [](const admin::CsvCell& cell) {
+    std::string out;
+    admin::append_csv_field(out, cell);
+    return out;
+  };
+  // Text beginning with = + - @, tab or CR gets a ' (inside the quotes when quoted).
+  CHECK(field("=1+1") == "'=1+1");
+  CHECK(field("+SUM(1,1)") == "\"'+SUM(1,1)\"");
+  CHECK(field("@cmd") == "'@cmd");
+  CHECK(field("-2") == "'-2");  // text, whatever it looks like: the cell's type decides
+  CHECK(field("\tx") == "'\tx");
+  CHECK(field("\r=1") == "\"'\r=1\"");
+  CHECK(field(R"(=HYPERLINK("http://x","y"))") == R"csv("'=HYPERLINK(""http://x"",""y"")")csv");
+  // Only the first character counts; quoting as before.
+  CHECK(field("a=b") == "a=b");
+  CHECK(field("x,-1") == "\"x,-1\"");
+  CHECK(field("") == "");
+  // Numbers as written, negative ones too; NULL is empty.
+  CHECK(field(std::int64_t{-3}) == "-3");
+  CHECK(field(-1.5) == "-1.5");
+  CHECK(field(-0.495) == "-0.495");
+  CHECK(field(2.0) == "2");
+  CHECK(field(std::monostate{}) == "");
+}
+
+TEST_CASE("the workers CSV of a run: names that are formulas come out as text", "[admin]") {
+  Server s("csv-formula");
+  REQUIRE(s.until([&] { return s.run->state()->active; }));
+  const std::int64_t run = s.run->run_id();
+  const std::string hyperlink = R"(=HYPERLINK("http://x","y"))";
+  s.store->worker(run, 90, hyperlink, "human", -1.5);  // a negative time: a number all the same
+  s.store->worker(run, 91, "-5", "+SUM(1,1)", 2);
+  s.store->worker(run, 92, "@cmd", "human", 0.25);
+  s.store->flush();
+  const HttpResponse r =
+      s.call("GET", "/api/admin/export?run=" + std::to_string(run) + "&table=workers");
+  REQUIRE(r.status == 200);
+  REQUIRE(r.stream);
+  const std::string body = drain(r);
+  INFO(body);
+  const std::vector<csv::Record> rows = csv::parse(body);
+  REQUIRE(rows.size() >= 4);
+  CHECK(rows[0] == csv::Record{"worker", "name", "kind", "joined_t", "left_t"});
+  std::map<std::string, csv::Record> by_worker;
+  for (std::size_t i = 1; i < rows.size(); ++i) {
+    REQUIRE(rows[i].size() == 5);
+    CHECK(csv::is_number(rows[i][0]));
+    CHECK(csv::is_number(rows[i][3]));
+    by_worker[rows[i][0]] = rows[i];
+  }
+  CHECK(by_worker["90"] == csv::Record{"90", "'" + hyperlink, "human", "-1.5", ""});
+  CHECK(by_worker["91"] == csv::Record{"91", "'-5", "'+SUM(1,1)", "2", ""});
+  CHECK(by_worker["92"] == csv::Record{"92", "'@cmd", "human", "0.25", ""});
 }
 
 TEST_CASE("study controls: call, switch during a flight, plan, next, end", "[admin][study]") {

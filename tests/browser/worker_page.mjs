@@ -1,7 +1,9 @@
 // End-to-end: the worker page in Debian's chromium against a real server.
 // Opens the page, waits for camera frames (the image's natural width is 640),
-// presses ArrowUp, sees the page's feedback, stops the server with SIGTERM
-// and finds the vote in the SQLite log. Keeps a screenshot as an artifact.
+// presses ArrowUp, sees the page's feedback, reloads it (the workerId's token
+// takes the name back) and opens it in a second tab (refused: the name is in
+// use), stops the server with SIGTERM and finds the vote in the SQLite log.
+// Keeps a screenshot as an artifact.
 import { execFileSync } from 'node:child_process';
 import { join } from 'node:path';
 
@@ -39,6 +41,27 @@ try {
   await page.waitForTimeout(600);
   await page.screenshot({ path: join(artifacts, 'worker-page.png') });
   check(/Rings passed|Distance to goal/.test(await page.textContent('#progress')), 'scenario progress is shown');
+  // The workerId's token: kept by this tab (sessionStorage), presented when the page comes back,
+  // and missing from another tab, which the server refuses while this one has the name.
+  const pilot = (await page.textContent('#you-detail')).match(/^pilot #(\d+)/)[1];
+  check(await page.evaluate(() => /^\d+\.[0-9a-f]{64}$/.test(
+    sessionStorage.getItem('crowddrone.demo-token.E2E_WORKER') || '')),
+        'the page keeps the token its workerId was given (sessionStorage)');
+  await page.reload();
+  await page.waitForFunction((id) => document.getElementById('you-detail').textContent
+    .startsWith(`pilot #${id} `), pilot, { timeout: 10000 });
+  check(await page.textContent('#status') === 'connected',
+        `reloaded, the page is pilot #${pilot} again (its token took the workerId back)`);
+  const other = await context.newPage();
+  await other.goto(url + '?workerId=E2E_WORKER');
+  await other.waitForFunction(() => document.body.dataset.phase === 'closed', null, { timeout: 10000 });
+  check(/in use/.test(await other.textContent('#closed-message')),
+        `another tab without the token is refused (${await other.textContent('#closed-message')})`);
+  await other.close();
+  await page.waitForTimeout(500);
+  check(await page.textContent('#status') === 'connected' &&
+        (await page.textContent('#you-detail')).startsWith(`pilot #${pilot} `),
+        'the tab that has the workerId keeps it');
 } catch (e) {
   check(false, 'the page works: ' + e.message);
 } finally {

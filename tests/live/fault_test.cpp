@@ -10,6 +10,7 @@
 #include <boost/asio/detached.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/use_awaitable.hpp>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <random>
@@ -40,10 +41,14 @@ void raise_descriptors() {
 }
 
 // N WebSocket workers on one io_context thread: each connects, reads all it
-// is sent, and (when voting) votes about every 1.5 s until stop().
+// is sent, and (when voting) votes about every 1.5 s until stop(). Worker i
+// is named Fi and presents tokens[i] when there is one, as the page presents
+// its name's token; tokens() are the ones the welcomes gave (read after stop()).
 class Crowd {
  public:
-  Crowd(unsigned short port, int n, bool voting) : port_(port), voting_(voting) {
+  Crowd(unsigned short port, int n, bool voting, std::vector<std::string> tokens = {})
+      : port_(port), voting_(voting), tokens_(std::move(tokens)) {
+    tokens_.resize(static_cast<std::size_t>(n));
     for (int i = 0; i < n; ++i) net::co_spawn(ioc_, worker(i), net::detached);
     thread_ = std::thread([this] { ioc_.run(); });
   }
@@ -55,6 +60,7 @@ class Crowd {
   }
   std::atomic<int> welcomed{0}, closed{0}, failed{0}, retries{0};
   std::atomic<long> acks{0}, states{0};
+  const std::vector<std::string>& tokens() const { return tokens_; }
 
  private:
   net::awaitable<void> worker(int i) {
@@ -71,8 +77,12 @@ class Crowd {
           beast::get_lowest_layer(*ws).expires_after(std::chrono::seconds(10));
           co_await beast::get_lowest_layer(*ws).async_connect(
               tcp::endpoint(net::ip::make_address("127.0.0.1"), port_), net::use_awaitable);
-          co_await ws->async_handshake("127.0.0.1", "/ws?workerId=F" + std::to_string(i),
-                                       net::use_awaitable);
+          // A named local, not a temporary in the co_await (GCC 12 frees a
+          // conditional's temporary there twice).
+          std::string target = "/ws?workerId=F" + std::to_string(i);
+          if (const std::string& token = tokens_[static_cast<std::size_t>(i)]; !token.empty())
+            target += "&token=" + token;
+          co_await ws->async_handshake("127.0.0.1", target, net::use_awaitable);
           beast::get_lowest_layer(*ws).expires_never();
         } catch (const boost::system::system_error&) {
           ok = false;
@@ -90,7 +100,12 @@ class Crowd {
         b.clear();
         co_await ws->async_read(b, net::use_awaitable);
         const std::string m = beast::buffers_to_string(b.data());
-        if (m.find("\"welcome\"") != std::string::npos) ++welcomed;
+        if (m.find("\"welcome\"") != std::string::npos) {
+          ++welcomed;
+          const auto welcome = nlohmann::json::parse(m, nullptr, false);
+          if (welcome.is_object() && welcome.contains("token"))
+            tokens_[static_cast<std::size_t>(i)] = welcome.value("token", "");
+        }
         if (m.find("\"vote_ack\"") != std::string::npos) ++acks;
         if (m.find("\"state\"") != std::string::npos) ++states;
       }
@@ -128,6 +143,7 @@ class Crowd {
   std::thread thread_;
   unsigned short port_;
   bool voting_;
+  std::vector<std::string> tokens_;  // this crowd's thread, until stop()
   std::atomic<bool> stopping_{false};
 };
 
@@ -188,8 +204,10 @@ TEST_CASE("SIGKILL under 500 voting workers: every row reported committed is in 
   CHECK(db.scalar("SELECT COUNT(DISTINCT worker) FROM votes") > 400);
 }
 
-TEST_CASE("a file system that fills up: the drone flies on and health reports the loss",
-          "[fault]") {
+TEST_CASE(
+    "a file system that fills up: the drone flies on, health reports the loss, the exit line "
+    "counts the rows never written",
+    "[fault]") {
   const fs::path dir = fresh_dir("full");
   // Writes past 300 kB fail (EFBIG), as on a full disk.
   ServerProcess server(dir / "run.db", {"--bots", "optimal:3"}, {"prlimit", "--fsize=300000"});
@@ -218,11 +236,37 @@ TEST_CASE("a file system that fills up: the drone flies on and health reports th
   const auto later = health(server.port());
   CHECK(later["t"].get<double>() > t0);
   CHECK(later["status"] == "degraded");  // for good: rows were lost
-  // What the file kept is a valid database.
-  server.stop(SIGTERM);
+  // The rows the disk refuses are counted: pending while they are retried.
+  const nlohmann::json st = later["store"];
+  CHECK(st["pending"].get<double>() > 0);
+  CHECK(st["rows_queued"].get<double>() == st["rows_written"].get<double>() +
+                                               st["rows_dropped"].get<double>() +
+                                               st["pending"].get<double>());
+  CHECK(st.value("rows_given_up", -1.0) == 0);  // only at exit
+  const int status = server.stop(SIGTERM);
+  CHECK(status == 1);  // not every row was written
+  // The exit line counts them as dropped, and says why (it said "0 dropped":
+  // it read the counts after a failed flush, with those rows still pending).
+  const std::string err = server.stderr_text();
+  const auto at = err.find("serve: stopped; ");
+  REQUIRE(at != std::string::npos);
+  const std::string line = err.substr(at, err.find('\n', at) - at);
+  INFO(line);
+  unsigned long logged = 0, dropped = 0;
+  REQUIRE(std::sscanf(line.c_str(), "serve: stopped; %lu rows logged, %lu dropped", &logged,
+                      &dropped) == 2);
+  CHECK(dropped > 0);
+  CHECK_THAT(line, Catch::Contains("given up at close"));
+  CHECK_THAT(line, Catch::Contains("disk I/O error") || Catch::Contains("full"));
+  // What the file kept is a valid database, with no more rows than the
+  // server said it logged (updates count as logged rows too).
   Db db(dir / "run.db");
   CHECK(db.text("PRAGMA integrity_check") == "ok");
   CHECK(db.scalar("SELECT COUNT(*) FROM trajectory") > 0);
+  double rows = 0;
+  for (const char* table : {"workers", "votes", "decisions", "weights", "trajectory", "events"})
+    rows += db.scalar(std::string("SELECT COUNT(*) FROM ") + table);
+  CHECK(rows <= static_cast<double>(logged));
 }
 
 TEST_CASE("SIGSTOP for 5 s then SIGCONT: workers recover without reconnecting", "[fault]") {
@@ -247,11 +291,15 @@ TEST_CASE("a reconnect storm of 2,000 workers: all are back, none lost", "[fault
   raise_descriptors();
   const fs::path dir = fresh_dir("storm");
   ServerProcess server(dir / "run.db", open_limits());
+  std::vector<std::string> tokens;  // each name's, kept as the page keeps it
   {
     Crowd first(server.port(), 2000, /*voting=*/false);
     REQUIRE(wait_for([&] { return first.welcomed.load() == 2000; }, 60s));
-  }                                                   // all 2,000 drop at once...
-  Crowd again(server.port(), 2000, /*voting=*/true);  // ...and come back at once
+    first.stop();
+    tokens = first.tokens();
+  }  // all 2,000 drop at once...
+  // ...and come back at once, each with its name's token
+  Crowd again(server.port(), 2000, /*voting=*/true, tokens);
   CHECK(wait_for([&] { return again.welcomed.load() == 2000; }, 120s));
   INFO(again.retries.load() << " connects were tried again");
   CHECK(again.failed.load() == 0);

@@ -482,10 +482,18 @@ TEST_CASE("closing one of a worker's two sockets leaves the other in the run", "
   const fs::path dir = fresh_dir("two-sockets");
   ServerProcess server(dir / "run.db", {});
   auto old_socket = std::make_unique<Client>(server.port(), "/ws?workerId=W2");
-  REQUIRE(old_socket->until("welcome") != nullptr);
-  Client fresh(server.port(), "/ws?workerId=W2");  // the page reconnected
+  const nlohmann::json welcome = old_socket->until("welcome");
+  REQUIRE(welcome.is_object());
+  const std::string token = welcome.value("token", "");
+  REQUIRE_FALSE(token.empty());
+  // The page reconnected, with the name's token: the old socket is told it was taken over.
+  Client fresh(server.port(), "/ws?workerId=W2&token=" + token);
   REQUIRE(fresh.until("welcome") != nullptr);
-  old_socket->ws.close(websocket::close_code::normal);
+  const nlohmann::json told = old_socket->until("error");
+  REQUIRE(told.is_object());
+  CHECK(told["code"] == "taken_over");
+  beast::error_code ec;
+  old_socket->ws.close(websocket::close_code::normal, ec);  // the server may have closed it first
   old_socket.reset();
   std::this_thread::sleep_for(300ms);
   fresh.vote("left");

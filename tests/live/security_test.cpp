@@ -11,6 +11,7 @@
 #include <atomic>
 #include <boost/asio/ssl.hpp>
 #include <boost/beast/ssl.hpp>
+#include <ctime>
 #include <deque>
 #include <fstream>
 #include <thread>
@@ -292,11 +293,15 @@ TEST_CASE("Sybil limits: worker sockets and new members per address, logged", "[
   const auto refused = member5.until("error");
   REQUIRE(refused.is_object());
   CHECK(refused["code"] == "too_many_members");
-  // A worker with a name it already flew under is no new member.
+  // A worker with a name it already flew under is no new member (it comes
+  // back with the name's token, as the page does).
   From named(server.port(), "/ws?workerId=RETURNING", "127.0.0.4");
-  REQUIRE(named.until("welcome").is_object());
+  const auto first = named.until("welcome");
+  REQUIRE(first.is_object());
+  const std::string token = first.value("token", "");
+  REQUIRE_FALSE(token.empty());
   for (int i = 0; i < 5; ++i) {
-    From again(server.port(), "/ws?workerId=RETURNING", "127.0.0.4");
+    From again(server.port(), "/ws?workerId=RETURNING&token=" + token, "127.0.0.4");
     CHECK(again.until("welcome").is_object());
   }
   const std::string health = get(server.port(), "/api/health");
@@ -474,11 +479,15 @@ TEST_CASE("worker ids: decoded once, invalid UTF-8 and anonymous-N refused", "[i
   ServerProcess server(dir / "run.db", {});
   const unsigned short port = server.port();
   From a(port, "/ws?workerId=%3Cb%3E");
-  From b(port, "/ws?workerId=<b>");
-  const auto wa = a.until("welcome"), wb = b.until("welcome");
+  const auto wa = a.until("welcome");
   REQUIRE(wa.is_object());
+  const std::string token = wa.value("token", "");
+  REQUIRE_FALSE(token.empty());
+  // One worker, however the URL spells it: the other spelling takes it back with its token.
+  From b(port, "/ws?workerId=<b>&token=" + token);
+  const auto wb = b.until("welcome");
   REQUIRE(wb.is_object());
-  CHECK(wa["id"] == wb["id"]);  // one worker, however the URL spells it
+  CHECK(wa["id"] == wb["id"]);
   From fake(port, "/ws?x=1&fooworkerId=EVIL&workerId=W1");
   REQUIRE(fake.until("welcome").is_object());
   for (const char* bad : {"/ws?workerId=%C3%28", "/ws?workerId=anonymous-1", "/ws?workerId=%0Aevil",
@@ -495,6 +504,151 @@ TEST_CASE("worker ids: decoded once, invalid UTF-8 and anonymous-N refused", "[i
   CHECK(db.scalar("SELECT COUNT(*) FROM workers WHERE name = '<b>'") == 1);
   CHECK(db.scalar("SELECT COUNT(*) FROM workers WHERE name = 'W1'") == 1);
   CHECK(db.scalar("SELECT COUNT(*) FROM workers WHERE name LIKE 'anonymous-%'") == 0);
+}
+
+namespace {
+
+// /api/health, parsed (null when it does not answer with JSON).
+nlohmann::json health_of(unsigned short port) {
+  return nlohmann::json::parse(body_of(get(port, "/api/health")), nullptr, false);
+}
+
+// The expiry a session token names ("<expiry>.<64 hex digits>"), or -1.
+long long token_expiry(const std::string& token) {
+  const auto dot = token.find('.');
+  if (dot == std::string::npos || dot == 0 || token.size() - dot - 1 != 64) return -1;
+  return std::stoll(token.substr(0, dot));
+}
+
+}  // namespace
+
+// The demo's names, as the study's assignments: anyone who knows a workerId
+// used to take over its member (and its weight).
+TEST_CASE("demo: a workerId's first visit is given a token, an anonymous visitor none",
+          "[ids][tokens]") {
+  const fs::path dir = fresh_dir("demo-token-first");
+  ServerProcess server(dir / "run.db", {"--set", "study.token_ttl_s=600"});
+  From named(server.port(), "/ws?workerId=NEWCOMER");
+  const auto welcome = named.until("welcome");
+  REQUIRE(welcome.is_object());
+  CHECK(welcome["mode"] == "demo");
+  const std::string token = welcome.value("token", "");
+  REQUIRE_FALSE(token.empty());
+  // It lives study.token_ttl_s from now.
+  const long long now = static_cast<long long>(std::time(nullptr));
+  const long long expires = token_expiry(token);
+  CHECK(expires >= now + 600 - 5);
+  CHECK(expires <= now + 600 + 5);
+  From anonymous(server.port(), "/ws");
+  const auto plain = anonymous.until("welcome");
+  REQUIRE(plain.is_object());
+  CHECK_FALSE(plain.contains("token"));
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("demo: a connected workerId without its token is refused, its member untouched",
+          "[ids][tokens]") {
+  const fs::path dir = fresh_dir("demo-token-refused");
+  ServerProcess server(dir / "run.db", {});
+  const unsigned short port = server.port();
+  From owner(port, "/ws?workerId=OWNER");
+  const auto welcome = owner.until("welcome");
+  REQUIRE(welcome.is_object());
+  const std::string token = welcome.value("token", "");
+  REQUIRE_FALSE(token.empty());
+  From other(port, "/ws?workerId=OTHER");
+  const auto other_welcome = other.until("welcome");
+  REQUIRE(other_welcome.is_object());
+  const std::string other_token = other_welcome.value("token", "");
+  REQUIRE_FALSE(other_token.empty());
+  std::string tampered = token;
+  tampered.back() = tampered.back() == '0' ? '1' : '0';
+  // No token, another name's token, a token with one digit changed.
+  for (const std::string& target :
+       {std::string("/ws?workerId=OWNER"), "/ws?workerId=OWNER&token=" + other_token,
+        "/ws?workerId=OWNER&token=" + tampered}) {
+    INFO(target);
+    From thief(port, target);
+    const auto refused = thief.until("error");
+    REQUIRE(refused.is_object());
+    CHECK(refused["code"] == "bad_token");
+    CHECK_THAT(refused["message"].get<std::string>(), Catch::Contains("in use"));
+  }
+  // The owner flies on, not told anything: its next message is its vote's ack.
+  std::this_thread::sleep_for(200ms);
+  owner.send(R"({"type":"vote","action":"left"})");
+  nlohmann::json reply;
+  do {
+    reply = nlohmann::json::parse(owner.read(), nullptr, false);
+  } while (reply.is_object() && (reply["type"] == "state" || reply["type"] == "you"));
+  REQUIRE(reply.is_object());
+  CHECK(reply["type"] == "vote_ack");
+  const auto h = health_of(port);
+  REQUIRE(h.is_object());
+  CHECK(h["members"]["connected"] == 2);  // the owner and OTHER: no thief joined
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("demo: a connected workerId's token takes it over, the old connection is closed",
+          "[ids][tokens]") {
+  const fs::path dir = fresh_dir("demo-token-takeover");
+  ServerProcess server(dir / "run.db", {});
+  const unsigned short port = server.port();
+  From first(port, "/ws?workerId=MOVER");
+  const auto welcome = first.until("welcome");
+  REQUIRE(welcome.is_object());
+  const std::string token = welcome.value("token", "");
+  REQUIRE_FALSE(token.empty());
+  From second(port, "/ws?workerId=MOVER&token=" + token);
+  const auto again = second.until("welcome");
+  REQUIRE(again.is_object());
+  CHECK(again["id"] == welcome["id"]);  // the same member
+  CHECK(again.value("token", "") == token);
+  const auto closed = first.until("error");
+  REQUIRE(closed.is_object());
+  CHECK(closed["code"] == "taken_over");
+  second.send(R"({"type":"vote","action":"forward"})");
+  CHECK(second.until("vote_ack").is_object());
+  const auto h = health_of(port);
+  REQUIRE(h.is_object());
+  CHECK(h["members"]["connected"] == 1);
+  CHECK(server.stop(SIGTERM) == 0);
+}
+
+TEST_CASE("demo: a workerId that left is taken back within its token's life only with it",
+          "[ids][tokens]") {
+  const fs::path dir = fresh_dir("demo-token-left");
+  ServerProcess server(dir / "run.db", {});
+  const unsigned short port = server.port();
+  nlohmann::json welcome;
+  std::string token;
+  {
+    From gone(port, "/ws?workerId=LEAVER");
+    welcome = gone.until("welcome");
+    REQUIRE(welcome.is_object());
+    token = welcome.value("token", "");
+    REQUIRE_FALSE(token.empty());
+    gone.ws.close(websocket::close_code::normal, gone.ec);
+  }
+  // The server has read the close: nobody is connected under the name.
+  bool left = false;
+  for (int i = 0; i < 50 && !left; ++i) {
+    const auto h = health_of(port);
+    left = h.is_object() && h["workers"] == 0;
+    if (!left) std::this_thread::sleep_for(100ms);
+  }
+  REQUIRE(left);
+  {
+    From stranger(port, "/ws?workerId=LEAVER");
+    const auto refused = stranger.until("error");
+    REQUIRE(refused.is_object());
+    CHECK(refused["code"] == "bad_token");
+  }
+  From back(port, "/ws?workerId=LEAVER&token=" + token);
+  const auto again = back.until("welcome");
+  REQUIRE(again.is_object());
+  CHECK(again["id"] == welcome["id"]);
+  CHECK(server.stop(SIGTERM) == 0);
 }
 
 TEST_CASE("a close code past 4999 is answered with 1002, a private one echoed", "[ws]") {

@@ -75,17 +75,29 @@ Ran hits(const fs::path& dir, const std::vector<std::string>& args) {
 
 // A study's log of two assignments, as the lobby writes it: A1 waited 120 s
 // and was released (lobby_timeout: took part), A2 waited 60 s and dropped.
+// A1 (W1) waited 120 s, then flew 120 s voting every 5 s: it took part. A2
+// (W2) waited 60 s and went away. VICTIM's assignment was only typed into a
+// page's URL: MTurk has no such assignment.
 void seed_log(const fs::path& db, const std::string& hit, const std::string& a1,
               const std::string& a2) {
   Store store(db);
   const double t0 = 1.7e9;
-  for (const auto& [a, w, end, exit] :
-       {std::tuple{a1, "W1", 120.0, "lobby_timeout"}, std::tuple{a2, "W2", 60.0, "dropped"}}) {
-    store.append(rows::AssignmentSeen{a, w, hit, "", t0, "lobby", "CODE-" + a, 0.5, 0.1, 0});
-    store.append(rows::PhaseChange{a, t0, "lobby", "accepted", ""});
-    store.append(rows::PhaseChange{a, t0 + end, "done", "timeout", exit});
-    store.append(rows::Seen{a, t0 + end});
-  }
+  const std::int64_t run = store.begin_run({"figure-of-eight", "borda", "{}", 1, "live"});
+  for (const auto& [a, w] :
+       {std::pair{a1, "W1"}, std::pair{a2, "W2"}, std::pair{std::string("AFAKE"), "VICTIM"}})
+    store.append(rows::AssignmentSeen{a, w, hit, "", t0, "lobby", "CODE-" + a, 0.5, 0.1, 0, 0.6});
+  store.append(rows::PhaseChange{a1, t0, "lobby", "accepted", ""});
+  store.append(rows::PhaseChange{a1, t0 + 120, "flying", "start_ready", ""});
+  store.append(rows::AssignmentRun{a1, run, 1});
+  for (int i = 0; i < 24; ++i)
+    store.vote(run, 1.0 + i * 5.0, 1, crowddrone::agg::Action::forward, true, "");
+  store.append(rows::PhaseChange{a1, t0 + 240, "done", "plan_done", "completed"});
+  store.append(rows::Seen{a1, t0 + 240});
+  store.append(rows::PhaseChange{a2, t0, "lobby", "accepted", ""});
+  store.append(rows::PhaseChange{a2, t0 + 60, "dropped", "away_too_long", "dropped"});
+  store.append(rows::Seen{a2, t0 + 60});
+  store.append(rows::PhaseChange{"AFAKE", t0, "lobby", "accepted", ""});
+  store.append(rows::Seen{"AFAKE", t0 + 30});
   REQUIRE(store.flush());
 }
 
@@ -145,7 +157,8 @@ TEST_CASE("hits create posts the study's page, and hits pay pays everyone once, 
   r = hits(dir, with({"review"}));
   REQUIRE(r.status == 0);
   CHECK(r.out.find(a1) != std::string::npos);
-  CHECK(r.out.find("lobby_timeout") != std::string::npos);
+  CHECK(r.out.find("completed") != std::string::npos);
+  CHECK(r.out.find("AFAKE") == std::string::npos);         // not MTurk's: never listed
   CHECK(r.out.find("(not in log)") != std::string::npos);  // A3 never opened the page
 
   r = hits(dir, with({"pay", "--dry-run"}));
@@ -228,16 +241,20 @@ TEST_CASE("hits create posts the study's page, and hits pay pays everyone once, 
   CHECK(r.status == 0);
   CHECK(r.out.find("available $") != std::string::npos);
 
-  // --exclude-previous: the log's workers get the participants' qualification, the new
-  // HIT requires that it does not exist, so they cannot take part twice.
+  // --exclude-previous: the workers MTurk lists on the database's HITs get the
+  // participants' qualification, the new HIT requires that it does not exist,
+  // so they cannot take part twice. A workerId only typed into a URL (VICTIM)
+  // is not theirs to keep out.
   r = hits(dir, with({"create", "--url", "https://study.example/", "--count", "2",
                       "--exclude-previous"}));
   REQUIRE(r.status == 0);
-  CHECK(r.out.find("Excluding 2 earlier participants") != std::string::npos);
+  CHECK(r.out.find("Excluding 3 earlier participants") != std::string::npos);
   const auto last = fake.hits().back();
   CHECK(last.qualification_requirements.dump().find("DoesNotExist") != std::string::npos);
   CHECK_THROWS(fake.accept(last.id, "W1"));
+  CHECK_THROWS(fake.accept(last.id, "W2"));
   CHECK_NOTHROW(fake.accept(last.id, "W7"));
+  CHECK_NOTHROW(fake.accept(last.id, "VICTIM"));
 }
 
 TEST_CASE("hits: credentials from a profile file, a wrong secret's clear error, usage errors",

@@ -91,11 +91,18 @@ void make_v2(const fs::path& file) {
     REQUIRE(store.flush());
   }
   const std::vector<std::string> now = objects(file);
+  // Version 5 undone: its table, its column, and version 2's pay view again.
+  const std::string v2 = schema_migrations()[1];
+  exec(file,
+       "DROP TABLE pay_refusals; DROP VIEW pay; ALTER TABLE assignments DROP COLUMN "
+       "min_active_share; " +
+           v2.substr(v2.find("CREATE VIEW pay AS")));
   exec(file,
        "DROP TABLE hits; DROP TABLE mturk_calls; DROP TABLE payments; DROP TABLE admin_actions; "
        "PRAGMA user_version = 2;");
-  // Version 3's 3 tables, 2 indexes, 2 primary-key indexes; version 4's table and index.
-  CHECK(now.size() - objects(file).size() == 9);
+  // Version 3's 3 tables, 2 indexes, 2 primary-key indexes; version 4's table
+  // and index; version 5's table and its primary-key index.
+  CHECK(now.size() - objects(file).size() == 11);
 }
 
 }  // namespace
@@ -116,7 +123,8 @@ TEST_CASE(
   CHECK(load_hits(file).empty());
   CHECK(load_payments(file).empty());
   CHECK(scalar(file, "PRAGMA user_version") == 2);
-  CHECK(load_pay(file).size() == 1);  // the study's reads still work on it
+  REQUIRE(load_pay(file).size() == 1);  // the study's reads still work on it, by its rule
+  CHECK(load_pay(file)[0].total_usd == Approx(0.60));
 
   {
     Store store(file);
@@ -139,7 +147,9 @@ TEST_CASE(
   const std::vector<PayRow> pay = load_pay(file);
   REQUIRE(pay.size() == 1);
   CHECK(pay[0].exit_status == "lobby_timeout");
-  CHECK(pay[0].total_usd == Approx(0.60));  // base 0.50 and a minute of waiting
+  // A minute of waiting; version 5's rule gives no base to who never flew
+  // (version 2's gave 0.50 to a lobby timeout).
+  CHECK(pay[0].total_usd == Approx(0.10));
   // And the MTurk log's tables, with their indexes, work in it.
   CHECK(load_hits(file).size() == 1);
   CHECK(load_payments(file).size() == 1);

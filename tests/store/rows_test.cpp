@@ -36,7 +36,7 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
     store.append(rows::Event{run, 5.0, "aggregator_switched", 3, "{\"to\":\"mob\"}"});
     store.append(rows::RunEnd{run, 9.5, "stopped", "2024-01-01T00:00:00Z"});
     store.append(rows::AssignmentSeen{"AS1", "W1", "H1", "https://x.test", 1.7e9 + 0.25, "lobby",
-                                      "C0DE", 0.5, 0.125, 10});
+                                      "C0DE", 0.5, 0.125, 10, 0.75});
     store.append(rows::PhaseChange{"AS1", 1.7e9 + 1.5, "done", "plan_done", "completed"});
     store.append(rows::Seen{"AS1", 1.7e9 + 2.75});
     store.append(rows::AssignmentRun{"AS1", run, 4});
@@ -51,6 +51,7 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
     store.append(rows::PaymentSettled{"T1", true, 1.7e9 + 8.5, "already paid, per MTurk"});
     store.append(rows::AdminAction{1.7e9 + 9, "kick", run, 4.5, R"({"reason":"x, y"})", "::1"});
     store.append(rows::AdminAction{1.7e9 + 10, "call", 0, 0, "{}", "127.0.0.1"});
+    store.append(rows::PayRefusal{"AS2", "H1", "W7", "A9REAL", "worker_mismatch", 1.7e9 + 11});
     REQUIRE(store.flush());
     CHECK(store.stats().rows_written == std::variant_size_v<rows::Row> + 1);
   }
@@ -124,6 +125,13 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
                    std::to_string(run) +
                    " AND run_t = 4.5 AND "
                    "data = '{\"reason\":\"x, y\"}' AND address = '::1'") == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM pay_refusals WHERE assignment = 'AS2' AND hit = 'H1' AND "
+               "worker = 'W7' AND mturk_worker = 'A9REAL' AND reason = 'worker_mismatch' AND "
+               "at = 1700000011") == 1);
+  CHECK(scalar(file,
+               "SELECT COUNT(*) FROM assignments WHERE assignment = 'AS1' AND "
+               "min_active_share = 0.75") == 1);
   // No run then: NULL, not 0.
   CHECK(scalar(file,
                "SELECT COUNT(*) FROM admin_actions WHERE action = 'call' AND run IS NULL "
@@ -155,7 +163,7 @@ TEST_CASE("each row kind's SQL prepares against the schema and binds", "[store][
   CHECK(check(rows::TrajectorySample{}) == 13);
   CHECK(check(rows::Event{}) == 5);
   CHECK(check(rows::RunEnd{}) == 4);
-  CHECK(check(rows::AssignmentSeen{}) == 11);
+  CHECK(check(rows::AssignmentSeen{}) == 12);
   CHECK(check(rows::PhaseChange{}) == 5);
   CHECK(check(rows::Seen{}) == 2);
   CHECK(check(rows::AssignmentRun{}) == 3);
@@ -166,4 +174,5 @@ TEST_CASE("each row kind's SQL prepares against the schema and binds", "[store][
   CHECK(check(rows::PaymentRequested{}) == 8);
   CHECK(check(rows::PaymentSettled{}) == 4);
   CHECK(check(rows::AdminAction{}) == 6);
+  CHECK(check(rows::PayRefusal{}) == 6);
 }

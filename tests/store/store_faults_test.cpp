@@ -1,7 +1,7 @@
 // The store under faults: a full disk, a database file deleted or replaced
 // under it, rows the schema refuses. What is checked is the accounting: every
-// row queued is either in the file at the path or counted as dropped, and the
-// stats say when the store is failing now.
+// row queued is either in the file at the path or counted as dropped (by its
+// cause, with the reason), and the stats say when the store is failing now.
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cmath>
@@ -39,6 +39,8 @@ bool eventually(F done) {
 void check_counts(const StoreStats& st) {
   CHECK(st.rows_written + st.rows_dropped + st.pending == st.rows_queued);
   CHECK(st.rows_lost <= st.rows_dropped);
+  CHECK(st.rows_dropped == st.rows_refused + st.rows_over_limit + st.rows_given_up + st.rows_lost);
+  CHECK(st.drop_reason.empty() == (st.rows_dropped == 0));
 }
 
 }  // namespace
@@ -63,6 +65,7 @@ TEST_CASE(
   CHECK(st.rows_written == 500);
   CHECK(st.files_recreated == 1);
   CHECK_THAT(st.last_error, Catch::Contains("deleted"));
+  CHECK_THAT(st.drop_reason, Catch::Contains("deleted"));
   CHECK(st.rows_queued == 1500);
   check_counts(st);
 
@@ -109,6 +112,9 @@ TEST_CASE("a database file replaced under the store is never written, and the st
   CHECK(st.pending == 0);
   CHECK(st.rows_written == 0);
   CHECK(st.rows_dropped == 200);
+  CHECK(st.rows_given_up == 100);
+  CHECK_THAT(st.drop_reason,
+             Catch::Contains("not written at close") && Catch::Contains("replaced"));
   check_counts(st);
 }
 
@@ -178,7 +184,9 @@ TEST_CASE("loss accounting: every queued row is in the file or counted dropped",
     CHECK(st.rows_queued == 12'000);
     CHECK(st.pending == 0);
     CHECK(st.rows_dropped > 0);
+    CHECK(st.rows_over_limit > 0);
     CHECK(st.rows_written + st.rows_dropped == st.rows_queued);
+    check_counts(st);
     CHECK(scalar(file, "SELECT COUNT(*) FROM votes") == static_cast<double>(st.rows_written));
   }
   SECTION("still full at shutdown") {
@@ -212,8 +220,73 @@ TEST_CASE("a row the schema refuses is dropped and counted, and holds back no ot
   const StoreStats st = store.stats();
   CHECK(st.rows_written == 100);
   CHECK(st.rows_dropped == 2);
+  CHECK(st.rows_refused == 2);
+  CHECK_THAT(st.drop_reason, Catch::Contains("refused"));
   CHECK_FALSE(st.degraded);  // a bad row is not a failing disk
   CHECK_THAT(st.last_error, Catch::Contains("constraint"));
   check_counts(st);
   CHECK(scalar(file, "SELECT COUNT(*) FROM votes") == 100);
+}
+
+TEST_CASE(
+    "a disk full to the end: close() counts every row it could not write as dropped, and the "
+    "file holds exactly the rows it says it wrote",
+    "[store][fault]") {
+  const fs::path file = fresh("full-to-the-end");
+  int queued = 0;
+  StoreStats st;
+  {
+    Store store(file);
+    const std::int64_t run = store.begin_run({"s", "a", "{}", 1, "live"});
+    // Room for a few hundred votes past the schema, whatever its size.
+    store.set_max_page_count(static_cast<std::int64_t>(scalar(file, "PRAGMA page_count")) + 10);
+    // Queue until the disk is full: 100 rows at a time, until a flush fails.
+    bool full = false;
+    while (!full && queued < 100'000) {
+      votes(store, run, queued, 100);
+      queued += 100;
+      full = !store.flush();
+    }
+    REQUIRE(full);
+    // A failed flush drops nothing: the rows the disk refused are pending,
+    // still retried. Counts read now say "0 dropped" (serve's exit line did).
+    const StoreStats now = store.stats();
+    CHECK(now.pending > 0);
+    CHECK(now.rows_dropped == 0);
+    CHECK_THAT(now.error_now, Catch::Contains("full"));
+    votes(store, run, queued, 500);  // more on top, never tried
+    queued += 500;
+    st = store.close();  // still full: the pending rows are given up
+  }
+  INFO(describe_drops(st));
+  CHECK(st.rows_queued == static_cast<std::uint64_t>(queued));
+  CHECK(st.pending == 0);
+  CHECK(st.rows_dropped > 0);
+  CHECK(st.rows_queued == st.rows_written + st.rows_dropped);
+  CHECK(st.rows_given_up == st.rows_dropped);  // none refused, over the limit or lost
+  CHECK_THAT(st.drop_reason, Catch::Contains("full"));
+  CHECK_THAT(describe_drops(st),
+             Catch::Contains(std::to_string(st.rows_dropped) + " given up at close") &&
+                 Catch::Contains("full"));
+  check_counts(st);
+  // The file, read by SQLite itself: exactly the rows written, the oldest ones.
+  const double in_file = scalar(file, "SELECT COUNT(*) FROM votes");
+  CHECK(in_file > 0);
+  CHECK(in_file == static_cast<double>(st.rows_written));
+  CHECK(scalar(file, "SELECT MAX(t) FROM votes") == Approx((in_file - 1) * 0.01));
+  CHECK(scalar(file, "PRAGMA integrity_check") == 0);  // "ok" reads as 0
+}
+
+TEST_CASE("describe_drops names each cause that dropped rows and the last reason",
+          "[store][fault]") {
+  StoreStats st;
+  CHECK(describe_drops(st).empty());
+  st.rows_dropped = 1503;
+  st.rows_given_up = 1500;
+  st.rows_refused = 2;
+  st.rows_lost = 1;
+  st.drop_reason = "1500 rows not written at close: log.db: database or disk is full";
+  CHECK(describe_drops(st) ==
+        "1500 given up at close, 2 refused by the schema, 1 lost with the file; last reason: "
+        "1500 rows not written at close: log.db: database or disk is full");
 }

@@ -14,6 +14,7 @@
 #include <map>
 #include <optional>
 #include <random>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -32,8 +33,9 @@ namespace fs = std::filesystem;
 namespace {
 
 // The pay rules of the hand-built logs: 0.50 base, 0.10 a minute of waiting,
-// base only for at least 10 accepted votes a minute of flying.
-constexpr double base = 0.50, waiting_rate = 0.10, min_rate = 10;
+// base only for at least 10 accepted votes a minute of flying, in at least
+// 60% of its 10-s windows.
+constexpr double base = 0.50, waiting_rate = 0.10, min_rate = 10, min_share = 0.6;
 
 rows::AssignmentSeen seen(const std::string& assignment, const std::string& worker, double at) {
   return {assignment,
@@ -45,7 +47,8 @@ rows::AssignmentSeen seen(const std::string& assignment, const std::string& work
           "CODE-" + assignment,
           base,
           waiting_rate,
-          min_rate};
+          min_rate,
+          min_share};
 }
 
 rows::PhaseChange phase(const std::string& assignment, double at, const std::string& name,
@@ -53,9 +56,10 @@ rows::PhaseChange phase(const std::string& assignment, double at, const std::str
   return {assignment, at, name, reason, exit};
 }
 
-void votes(Store& store, std::int64_t run, std::int64_t member, int count, bool accepted) {
+void votes(Store& store, std::int64_t run, std::int64_t member, int count, bool accepted,
+           double spacing_s = 0.5) {
   for (int i = 0; i < count; ++i)
-    store.vote(run, i * 0.5, member, agg::Action::forward, accepted,
+    store.vote(run, i * spacing_s, member, agg::Action::forward, accepted,
                accepted ? "" : "rate_limited");
 }
 
@@ -80,8 +84,8 @@ void completed_life(Store& store, const std::string& a, const std::string& worke
   store.append(phase(a, 70, "flying", "confirmed"));
   store.append(rows::AssignmentRun{a, run1, member});
   store.append(rows::AssignmentRun{a, run2, member});
-  votes(store, run1, member, 60, true);
-  votes(store, run2, member, 40, true);
+  votes(store, run1, member, 60, true, 1.0);  // a minute of each run: 6 windows each
+  votes(store, run2, member, 40, true, 1.5);
   votes(store, run1, member, 2, false);
   votes(store, run2, member, 3, false);
   store.append(phase(a, 190, "done", "plan_done", "completed"));
@@ -161,13 +165,16 @@ PRAGMA user_version = 1;
     store.append(rows::Seen{"A1", 1030});
     REQUIRE(store.flush());
   }
-  // Every step ran: the study's tables (2), the MTurk log's (3), the dashboard's (4).
-  CHECK(scalar(file, "PRAGMA user_version") == 4);
-  CHECK(schema_version == 4);
+  // Every step ran: the study's tables (2), the MTurk log's (3), the
+  // dashboard's (4), the pay refusals and the pay view by attention (5).
+  CHECK(scalar(file, "PRAGMA user_version") == 5);
+  CHECK(schema_version == 5);
   CHECK(scalar(file,
                "SELECT COUNT(*) FROM sqlite_master WHERE name IN ('assignments', 'phases', "
                "'assignment_runs', 'bans', 'pay', 'hits', 'mturk_calls', 'payments', "
-               "'admin_actions')") == 9);
+               "'admin_actions', 'pay_refusals')") == 10);
+  CHECK(scalar(file, "SELECT min_active_share FROM assignments WHERE assignment = 'A1'") ==
+        Approx(0.6));
   // Every old row is still there, unchanged.
   CHECK(scalar(file, "SELECT COUNT(*) FROM meta WHERE key = 'opened_at'") == 1);
   CHECK(scalar(file,
@@ -251,7 +258,10 @@ TEST_CASE("the pay view on a hand-built log: waiting, flying, votes and pay work
   CHECK(p.flying_s == Approx(120));      // 70..190
   CHECK(p.votes == 100);                 // accepted only, in its two runs, as member 3
   CHECK(p.votes_per_min == Approx(50));  // 100 / 2 min
-  CHECK(p.participated);                 // 50 >= 10 a minute, completed
+  CHECK(p.windows == 12);                // 120 s of flying
+  CHECK(p.active_windows == 12);         // 6 in each run
+  CHECK(p.active_share == Approx(1));
+  CHECK(p.participated);  // 50 >= 10 a minute, in every window, completed
   CHECK(p.base_usd == Approx(0.50));
   CHECK(p.waiting_usd == Approx(0.12));  // 70 / 60 * 0.10 = 0.1167, to the cent
   CHECK(p.total_usd == Approx(0.62));
@@ -269,6 +279,7 @@ TEST_CASE("the pay view agrees with a naive recount of random logs", "[store][st
     double last_seen = 0;
     std::string exit;
     std::int64_t votes = 0;
+    std::set<std::pair<std::int64_t, int>> windows;  // (run, 10-s window) with an accepted vote
   };
   const fs::path file = fresh("study-naive");
   std::mt19937 rng(20240510);
@@ -308,6 +319,8 @@ TEST_CASE("the pay view agrees with a naive recount of random logs", "[store][st
         votes(store, runs[r], member, accepted, true);
         votes(store, runs[r], member, uniform(0, 10), false);
         l.votes += accepted;
+        for (int v = 0; v < accepted; ++v)  // votes() casts them 0.5 s apart from 0
+          l.windows.insert({runs[r], static_cast<int>(std::floor(v * 0.5 / 10))});
       }
       votes(store, runs[0], 1000 + static_cast<std::int64_t>(i), 5, true);  // nobody's assignment
     }
@@ -327,8 +340,12 @@ TEST_CASE("the pay view agrees with a naive recount of random logs", "[store][st
       if (sorted[k].phase == "flying") flying += span;
     }
     const double rate = flying > 0 ? static_cast<double>(l.votes) / (flying / 60) : 0;
-    const bool participated = (l.exit == "completed" && rate >= min_rate) ||
-                              l.exit == "lobby_timeout" || l.exit == "released";
+    const double windows = std::ceil(flying / 10 - 1e-9);
+    const double share =
+        windows > 0 ? std::min(1.0, static_cast<double>(l.windows.size()) / windows) : 0;
+    // Taking part is flying to the end with attention: waiting alone never is.
+    const bool participated =
+        l.exit == "completed" && rate >= min_rate && share >= min_share - 1e-9;
     // SQLite's ROUND rounds the number as written in decimal: 87 s at 0.10 a minute is
     // 0.145 (0.14499... in binary) and pays 0.15, where std::round would give 0.14.
     const double waiting_usd = std::floor(waiting / 60 * waiting_rate * 100 + 0.5 + 1e-9) / 100;
@@ -339,6 +356,9 @@ TEST_CASE("the pay view agrees with a naive recount of random logs", "[store][st
     CHECK(p.flying_s == Approx(flying));
     CHECK(p.votes == l.votes);
     CHECK(p.votes_per_min == Approx(rate));
+    CHECK(p.windows == static_cast<std::int64_t>(windows));
+    CHECK(p.active_windows == static_cast<std::int64_t>(l.windows.size()));
+    CHECK(p.active_share == Approx(share));
     CHECK(p.participated == participated);
     CHECK(p.base_usd == Approx(participated ? base : 0.0));
     CHECK(p.waiting_usd == Approx(waiting_usd));
@@ -398,8 +418,10 @@ TEST_CASE("an open last span runs to the last heartbeat, and is never negative",
   CHECK(scalar(file, "SELECT MIN(flying_s) FROM pay") >= 0);
 }
 
-TEST_CASE("a worker who voted too little gets no base, a lobby timeout gets base and waiting pay",
-          "[store][study]") {
+TEST_CASE(
+    "base pay is for attention: too few votes, or all in a burst, earn none; waiting alone earns "
+    "waiting pay only",
+    "[store][study]") {
   const fs::path file = fresh("study-base");
   {
     Store store(file);
@@ -413,7 +435,21 @@ TEST_CASE("a worker who voted too little gets no base, a lobby timeout gets base
     votes(store, run, 1, 10, true);
     votes(store, run, 1, 50, false);  // rejected votes do not help
     store.append(phase("LAZY", 156, "done", "plan_done", "completed"));
-    // Waited 300 s and was released with pay: base and waiting, no flying.
+    // Flew 120 s with 40 votes (20 a minute) all in its first 20 s: 2 of 12 windows.
+    store.append(seen("BURST", "W5", 0));
+    store.append(phase("BURST", 0, "lobby", "accepted"));
+    store.append(phase("BURST", 36, "flying", "confirmed"));
+    store.append(rows::AssignmentRun{"BURST", run, 5});
+    votes(store, run, 5, 40, true);
+    store.append(phase("BURST", 156, "done", "plan_done", "completed"));
+    // Flew 120 s with a vote every 5 s: 24 votes (12 a minute) in all 12 windows.
+    store.append(seen("PILOT", "W6", 0));
+    store.append(phase("PILOT", 0, "lobby", "accepted"));
+    store.append(phase("PILOT", 36, "flying", "confirmed"));
+    store.append(rows::AssignmentRun{"PILOT", run, 6});
+    for (int i = 0; i < 24; ++i) store.vote(run, 1.0 + i * 5.0, 6, agg::Action::left, true, "");
+    store.append(phase("PILOT", 156, "done", "plan_done", "completed"));
+    // Waited 300 s and timed out: waiting pay, no base (it never flew).
     store.append(seen("WAITED", "W2", 0));
     store.append(phase("WAITED", 0, "lobby", "accepted"));
     store.append(phase("WAITED", 300, "done", "lobby_max_wait", "lobby_timeout"));
@@ -436,23 +472,38 @@ TEST_CASE("a worker who voted too little gets no base, a lobby timeout gets base
   CHECK(lazy.waiting_usd == Approx(0.06));  // 36 s: 0.06
   CHECK(lazy.total_usd == Approx(0.06));
 
+  const PayRow burst = pay_of(file, "BURST");
+  CHECK(burst.votes_per_min == Approx(20));
+  CHECK(burst.windows == 12);
+  CHECK(burst.active_windows == 2);
+  CHECK(burst.active_share == Approx(2.0 / 12));
+  CHECK_FALSE(burst.participated);
+  CHECK(burst.base_usd == 0);
+
+  const PayRow pilot = pay_of(file, "PILOT");
+  CHECK(pilot.votes_per_min == Approx(12));
+  CHECK(pilot.active_windows == 12);
+  CHECK(pilot.active_share == Approx(1));
+  CHECK(pilot.participated);
+  CHECK(pilot.base_usd == Approx(0.50));
+
   const PayRow waited = pay_of(file, "WAITED");
   CHECK(waited.exit_status == "lobby_timeout");
-  CHECK(waited.participated);
+  CHECK_FALSE(waited.participated);
   CHECK(waited.flying_s == 0);
-  CHECK(waited.base_usd == Approx(0.50));
+  CHECK(waited.base_usd == 0);
   CHECK(waited.waiting_usd == Approx(0.50));  // 5 min at 0.10
-  CHECK(waited.total_usd == Approx(1.00));
+  CHECK(waited.total_usd == Approx(0.50));
 
   const PayRow extra = pay_of(file, "EXTRA");
-  CHECK(extra.participated);
-  CHECK(extra.total_usd == Approx(0.65));  // 0.50 + 1.5 min at 0.10
+  CHECK_FALSE(extra.participated);
+  CHECK(extra.total_usd == Approx(0.15));  // 1.5 min at 0.10
 
   const PayRow gone = pay_of(file, "GONE");
   CHECK_FALSE(gone.participated);
   CHECK(gone.waiting_s == Approx(40));
   CHECK(gone.total_usd == Approx(0.07));  // 0.0667 to the cent
-  CHECK(load_pay(file).size() == 4);
+  CHECK(load_pay(file).size() == 6);
 }
 
 TEST_CASE(
@@ -590,7 +641,7 @@ TEST_CASE("a study log survives closing, and the writer's process being killed",
     store.append(phase("A2", 600, "done", "lobby_max_wait", "lobby_timeout"));
     REQUIRE(store.flush());
   }
-  CHECK(pay_of(file, "A2").total_usd == Approx(0.50 + 0.17));  // 100 s of waiting
+  CHECK(pay_of(file, "A2").total_usd == Approx(0.17));  // 100 s of waiting (no flight: no base)
   CHECK(scalar(file, "PRAGMA integrity_check") == 0);
 }
 

@@ -196,12 +196,14 @@ TEST_CASE("a lobby timeout releases the worker with a code and its waiting pay",
   REQUIRE(done.is_object());
   CHECK(done["exit"] == "lobby_timeout");
   CHECK(!done["code"].get<std::string>().empty());
-  CHECK(done["earned_usd"].get<double>() >= 0.25 + 0.2);  // base + about 2 s at $0.10/s
+  // About 2 s at $0.10/s, and no base: it never flew (waiting alone is not taking part).
+  CHECK(done["earned_usd"].get<double>() >= 0.2);
+  CHECK(done["earned_usd"].get<double>() < 0.25);
   server.stop(SIGTERM);
   Db log(db);
   CHECK(log.text("SELECT exit_status FROM pay") == "lobby_timeout");
-  CHECK(log.scalar("SELECT participated FROM pay") == 1);
-  CHECK(log.scalar("SELECT base_usd FROM pay") == Approx(0.25));
+  CHECK(log.scalar("SELECT participated FROM pay") == 0);
+  CHECK(log.scalar("SELECT base_usd FROM pay") == 0);
   CHECK(log.scalar("SELECT waiting_s FROM pay") == Approx(2).margin(0.3));
   CHECK(log.scalar("SELECT total_usd FROM pay") ==
         Approx(done["earned_usd"].get<double>()).margin(0.011));
