@@ -110,7 +110,7 @@ target_compile_definitions(mturk_test PRIVATE
   CROWDDRONE_SIGV4_SUITE="${PROJECT_SOURCE_DIR}/../shared/conformance/aws-sig-v4-test-suite")
 catch_discover_tests(mturk_test TEST_PREFIX "mturk/")
 # `crowddrone hits` and serve --recruit: the real binary against the double, over loopback.
-add_executable(mturk_cli_test mturk/hits_cli_test.cpp)
+add_executable(mturk_cli_test mturk/hits_cli_test.cpp mturk/trust_test.cpp)
 target_include_directories(mturk_cli_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(mturk_cli_test PRIVATE fake_mturk crowddrone::store SQLite::SQLite3
   Boost::system nlohmann_json::nlohmann_json catch_main crowddrone_warnings)

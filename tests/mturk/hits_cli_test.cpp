@@ -12,69 +12,17 @@
 
 #include "server/store/store.hpp"
 #include "tests/mturk/fake_mturk.hpp"
+#include "tests/mturk/hits_support.hpp"
 #include "tests/support/loopback.hpp"
 #include "tests/support/server_process.hpp"
 
 using namespace loopback;
+using namespace hits_support;
 using crowddrone::server::Store;
 namespace rows = crowddrone::server::rows;
 
 namespace {
 
-const fake_mturk::Options fake_options;
-
-void use_fake_credentials() {
-  ::setenv("AWS_ACCESS_KEY_ID", fake_options.access_key_id.c_str(), 1);
-  ::setenv("AWS_SECRET_ACCESS_KEY", fake_options.secret_access_key.c_str(), 1);
-  ::unsetenv("AWS_SESSION_TOKEN");
-  ::unsetenv("AWS_PROFILE");
-}
-
-struct Ran {
-  int status = -1;
-  std::string out, err;
-};
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// Starts `crowddrone hits ARGS` with stdout and stderr to files; returns its pid.
-pid_t start(const fs::path& dir, const std::vector<std::string>& hits_args) {
-  std::vector<std::string> args = {CROWDDRONE_BIN, "hits"};
-  args.insert(args.end(), hits_args.begin(), hits_args.end());
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
-  posix_spawn_file_actions_addopen(&fa, 1, (dir / "out").c_str(), O_WRONLY | O_CREAT | O_TRUNC,
-                                   0644);
-  posix_spawn_file_actions_addopen(&fa, 2, (dir / "err").c_str(), O_WRONLY | O_CREAT | O_TRUNC,
-                                   0644);
-  pid_t pid = -1;
-  REQUIRE(posix_spawn(&pid, args[0].c_str(), &fa, nullptr, argv.data(), environ) == 0);
-  posix_spawn_file_actions_destroy(&fa);
-  return pid;
-}
-
-Ran finish(const fs::path& dir, pid_t pid) {
-  int status = 0;
-  waitpid(pid, &status, 0);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status), slurp(dir / "out"),
-          slurp(dir / "err")};
-}
-
-Ran hits(const fs::path& dir, const std::vector<std::string>& args) {
-  return finish(dir, start(dir, args));
-}
-
-// A study's log of two assignments, as the lobby writes it: A1 waited 120 s
-// and was released (lobby_timeout: took part), A2 waited 60 s and dropped.
 // A1 (W1) waited 120 s, then flew 120 s voting every 5 s: it took part. A2
 // (W2) waited 60 s and went away. VICTIM's assignment was only typed into a
 // page's URL: MTurk has no such assignment.
