@@ -425,3 +425,96 @@ TEST_CASE(
   REQUIRE(lobby.set_plan({{"figure-of-eight", "weighted_borda", 45}}));
   CHECK(lobby.plan().runs.size() == 1);
 }
+
+TEST_CASE(
+    "lobby: only the study's HITs; past MTurk's counts an arrival waits in checking until a poll "
+    "lets it in or refuses it",
+    "[study][trust]") {
+  Runs runs;
+  Lobby lobby(two_runs(), "secret-secret-secret", nullptr, runs, 0);
+  // Before the study has HITs (and without study.require_hit) any hitId is let in.
+  auto early = std::make_shared<Recorder>();
+  REQUIRE(lobby.attach(visit("W0", "A0"), early, 1).ok);
+  CHECK(early->last() == Phase::lobby);
+  // H1 is the study's, counted on MTurk: 1 pending so far, which A0 holds.
+  lobby.set_hits({{"H1", 1000, true, 1, 0}}, 5, 5);
+  auto other = std::make_shared<Recorder>();
+  const Admission refused =
+      lobby.attach({"W9", "A9", "HIT-OF-ANOTHER-STUDY", "https://x", ""}, other, 10);
+  CHECK_FALSE(refused.ok);
+  CHECK(refused.error_code == "unknown_hit");
+  CHECK_FALSE(lobby.phase_of("A9"));  // no assignment of it, nothing to log
+  CHECK(other->views.empty());
+
+  // No room: A1 (invented, or accepted after the last poll) waits in checking.
+  auto a1 = std::make_shared<Recorder>(), a2 = std::make_shared<Recorder>();
+  REQUIRE(lobby.attach(visit("W1", "A1"), a1, 11).ok);
+  CHECK(a1->last() == Phase::checking);
+  CHECK(a1->views.back().message.find("Checking") != std::string::npos);
+  REQUIRE(lobby.attach(visit("W2", "A2"), a2, 12).ok);
+  CHECK(lobby.stats().phases["checking"] == 2);
+  CHECK(lobby.confirmed_waiting() == 1);  // only A0 counts for the recruiter
+  lobby.heartbeat("A1", 13);
+  lobby.heartbeat("A2", 13);
+  // A poll begun before they arrived: no verdict yet (MTurk may not have counted them).
+  lobby.set_hits({{"H1", 1000, true, 1, 0}}, 10.5, 14);
+  CHECK(a1->last() == Phase::checking);
+  CHECK(a1->closed.empty());
+  // The next poll counts 2 pending: one more place, the first to arrive takes it.
+  lobby.set_hits({{"H1", 1000, true, 2, 0}}, 15, 16);
+  CHECK(a1->last() == Phase::lobby);
+  CHECK(a2->closed == std::vector<std::string>{"not_accepted"});
+  CHECK_FALSE(lobby.phase_of("A2"));  // forgotten: never an assignment
+  CHECK(lobby.confirmed_waiting() == 2);
+  // A HIT past its open_until takes no new visit.
+  lobby.set_hits({{"HIT2", 20, true, 5, 0}}, 17, 17);
+  auto late = std::make_shared<Recorder>();
+  CHECK(lobby.attach({"W3", "A3", "HIT2", "https://x", ""}, late, 21).error_code == "unknown_hit");
+  // A checking arrival whose page went away is forgotten at the heartbeat timeout.
+  auto gone = std::make_shared<Recorder>();
+  REQUIRE(lobby.attach(visit("W4", "A4"), gone, 30).ok);
+  CHECK(gone->last() == Phase::checking);
+  lobby.tick(30 + 11);
+  CHECK_FALSE(lobby.phase_of("A4"));
+}
+
+TEST_CASE("lobby: study.require_hit refuses every visit while the study has no HITs",
+          "[study][trust]") {
+  Settings s = two_runs();
+  s.require_hit = true;
+  Runs runs;
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0);
+  auto a = std::make_shared<Recorder>();
+  CHECK(lobby.attach(visit("W1", "A1"), a, 1).error_code == "unknown_hit");
+  lobby.set_hits({{"H1", 1000, false, std::nullopt, std::nullopt}}, 0, 2);
+  REQUIRE(lobby.attach(visit("W1", "A1"), a, 3).ok);  // not counted on MTurk: let in
+  CHECK(a->last() == Phase::lobby);
+}
+
+TEST_CASE("lobby: base pay is for attention, not for pings or a burst of votes", "[study][trust]") {
+  Runs runs;
+  Settings s = two_runs();
+  s.plan = {{"figure-of-eight", "mob", 60}};
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0);
+  auto pinger = std::make_shared<Recorder>(), burst = std::make_shared<Recorder>(),
+       pilot = std::make_shared<Recorder>();
+  lobby.attach(visit("W1", "PING"), pinger, 0);
+  lobby.attach(visit("W2", "BURST"), burst, 0);
+  lobby.attach(visit("W3", "PILOT"), pilot, 0);
+  lobby.call(1);
+  for (const char* a : {"PING", "BURST", "PILOT"}) lobby.ready(a, 2);
+  REQUIRE(runs.begun.size() == 1);
+  for (int t = 0; t < 61; ++t) {
+    runs.t = t;
+    for (const char* a : {"PING", "BURST", "PILOT"}) lobby.heartbeat(a, 2 + t);
+    if (t < 10)
+      for (int k = 0; k < 3; ++k) lobby.voted("BURST");  // 30 votes, 30 a minute, one window
+    if (t % 4 == 0) lobby.voted("PILOT");                // 15 votes, in every window
+    lobby.tick(2 + t);
+  }
+  REQUIRE(pilot->last() == Phase::done);
+  CHECK(pinger->views.back().exit == ExitStatus::completed);
+  CHECK(pinger->views.back().earned_usd == Approx(0.0));  // confirmed at once: no waiting either
+  CHECK(burst->views.back().earned_usd == Approx(0.0));
+  CHECK(pilot->views.back().earned_usd == Approx(0.50));
+}

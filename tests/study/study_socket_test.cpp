@@ -185,6 +185,42 @@ TEST_CASE("no heartbeat: away, back on a heartbeat, away too long: dropped", "[s
         "lobby,away,lobby,away,dropped");
 }
 
+TEST_CASE(
+    "a pilot who only pings, or votes in one burst, is not a participant; one who votes "
+    "throughout is",
+    "[study][trust]") {
+  const fs::path db = fresh_dir("study-attention") / "s.db";
+  ServerProcess server(db,
+                       study_args("study.plan=figure-of-eight:mob:12,study.min_votes_per_min=5"));
+  Client pinger(server.port(), target("W1", "PING")), burst(server.port(), target("W2", "BURST")),
+      pilot(server.port(), target("W3", "PILOT"));
+  for (Client* c : {&pinger, &burst, &pilot}) REQUIRE(until_phase(*c, "lobby").is_object());
+  REQUIRE(status_of(post(server.port(), "/api/admin/call", admin)) == 200);
+  for (Client* c : {&pinger, &burst, &pilot}) {
+    REQUIRE(until_phase(*c, "called").is_object());
+    c->send(R"({"type":"ready"})");
+  }
+  for (Client* c : {&pinger, &burst, &pilot}) REQUIRE(until_phase(*c, "flying").is_object());
+  // Twelve seconds of flight (two 10-s windows): the burst votes 5 times in
+  // its first second (25 a minute, in one window of two), the pilot every 2 s,
+  // the pinger never.
+  for (int i = 0; i < 5; ++i) burst.vote(i % 2 ? "left" : "right");
+  for (int s = 0; s < 6; ++s) {
+    pinger.send(R"({"type":"ping"})");
+    burst.send(R"({"type":"ping"})");
+    pilot.vote(s % 2 ? "left" : "forward");
+    std::this_thread::sleep_for(2s);
+  }
+  for (Client* c : {&pinger, &burst, &pilot}) REQUIRE(until_phase(*c, "done", 8000ms).is_object());
+  CHECK(server.stop(SIGTERM) == 0);
+  Db log(db);
+  CHECK(log.text("SELECT group_concat(assignment) FROM (SELECT assignment FROM pay WHERE "
+                 "participated = 1)") == "PILOT");
+  CHECK(log.scalar("SELECT base_usd FROM pay WHERE assignment = 'PING'") == 0);
+  CHECK(log.scalar("SELECT votes FROM pay WHERE assignment = 'PING'") == 0);
+  CHECK(log.scalar("SELECT active_windows FROM pay WHERE assignment = 'PILOT'") >= 1);
+}
+
 TEST_CASE("a lobby timeout releases the worker with a code and its waiting pay", "[study]") {
   const fs::path db = fresh_dir("study-timeout") / "s.db";
   ServerProcess server(db, study_args("study.lobby_max_wait_s=2,study.waiting_pay_usd_per_min=6,"
