@@ -23,6 +23,7 @@ extern char** environ;
 
 #include "server/mturk/client.hpp"
 #include "server/mturk/credentials.hpp"
+#include "server/mturk/hit_watch.hpp"
 #include "server/mturk/recruiter.hpp"
 #include "server/store/store.hpp"
 #include "tests/mturk/fake_mturk.hpp"
@@ -511,4 +512,30 @@ TEST_CASE("payment tokens are fixed per assignment and kind, and fit MTurk's 64 
   CHECK(format_usd(0.005) == "0.01");
   CHECK(format_usd(1.234) == "1.23");
   CHECK(format_usd(12) == "12.00");
+}
+
+TEST_CASE("the HITs watched: those that may still have an assignment being worked on",
+          "[mturk][trust]") {
+  const auto stored = [](std::string id, double expires, std::optional<double> expired) {
+    StoredHit h;
+    h.hit = std::move(id);
+    h.endpoint = "http://127.0.0.1:1";
+    h.expires_at = expires;
+    h.expired_at = expired;
+    return h;
+  };
+  // At 1000, with assignments of 600 s: H1 open, H2 expired by us at 500 (its
+  // last accepted assignment may run to 1100), H3 long over, H4 listed until 2000.
+  const std::vector<mturk::WatchedHit> open =
+      mturk::open_hits({stored("H1", 5000, std::nullopt), stored("H2", 5000, 500),
+                        stored("H3", 300, std::nullopt), stored("H4", 2000, std::nullopt)},
+                       600, 1000);
+  REQUIRE(open.size() == 3);
+  CHECK(open[0].hit == "H1");
+  CHECK(open[0].open_until == 5600);
+  CHECK(open[1].hit == "H2");
+  CHECK(open[1].open_until == 1100);
+  CHECK(open[2].hit == "H4");
+  CHECK(open[2].endpoint == "http://127.0.0.1:1");
+  CHECK_FALSE(open[0].counts);  // until a GetHIT
 }
