@@ -364,6 +364,7 @@ std::vector<Due> dues(Session& s, const std::string& not_participated, double bo
     }
   }
   // In the order MTurk's workers accepted: the first assignment of a worker is theirs.
+  // (ties keep MTurk's order of each HIT's listing)
   std::stable_sort(out.begin(), out.end(),
                    [](const Due& x, const Due& y) { return x.a.accepted_at < y.a.accepted_at; });
   std::set<std::string> paid_workers;

@@ -140,7 +140,9 @@ TEST_CASE(
   // MTurk's side: who really accepted and submitted.
   const std::string honest = fake.accept(h, "W1");
   const std::string renamed = fake.accept(h2, "W1");  // W1 again, typing another workerId
-  const std::string first = fake.accept(h, "W2"), again = fake.accept(h2, "W2");
+  const std::string first = fake.accept(h, "W2");
+  std::this_thread::sleep_for(1100ms);  // MTurk's AcceptTime tells them apart (whole seconds)
+  const std::string again = fake.accept(h2, "W2");
   const std::string banned = fake.accept(h, "W7");
   const std::string o1 = fake.accept(theirs, "O1"), o2 = fake.accept(theirs, "O2");
   for (const auto& a : {honest, renamed, first, again, banned, o1, o2}) fake.submit(a);
