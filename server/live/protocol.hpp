@@ -53,8 +53,10 @@ using ClientMessage = std::variant<Vote, Ping, Ready>;
 ///                 new members within a minute: closed
 ///   not_joined    the worker is not in the run (it ended)
 ///   not_flying    (study) a vote outside the flying phase
-///   bad_token     (study) a known assignment without its session token: closed
-///   taken_over    (study) the assignment was opened in another tab: this one is closed
+///   bad_token     a known assignment (study) or a workerId in use (demo) without its
+///                 session token: closed
+///   taken_over    the assignment (or the demo's workerId) was opened in another tab: this
+///                 one is closed
 ///   anonymous_refused  (study) a page without an assignment: closed
 struct Error {
   std::string code;

@@ -63,46 +63,6 @@ int post_status(unsigned short port, const std::string& action, const json& body
       fetch(port, http::verb::post, "/api/admin/" + action, token, body.dump()).result_int());
 }
 
-// A WebSocket to `target` from the local address `from`; `ec` holds why the
-// upgrade failed (a 503 or 429 is in `response`), then why a read ended.
-struct From {
-  net::io_context ioc;
-  websocket::stream<beast::tcp_stream> ws{ioc};
-  beast::flat_buffer buffer;
-  websocket::response_type response;
-  beast::error_code ec;
-
-  From(unsigned short port, const std::string& target, const std::string& from) {
-    auto& socket = beast::get_lowest_layer(ws).socket();
-    socket.open(tcp::v4());
-    socket.bind(tcp::endpoint(net::ip::make_address(from), 0));
-    socket.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
-    beast::get_lowest_layer(ws).expires_after(10s);
-    ws.handshake(response, "127.0.0.1:" + std::to_string(port), target, ec);
-    beast::get_lowest_layer(ws).expires_never();
-  }
-  // The next message, or "" when `timeout` passes or the socket closes.
-  std::string read(std::chrono::milliseconds timeout) {
-    beast::get_lowest_layer(ws).expires_after(timeout);
-    buffer.clear();
-    ws.read(buffer, ec);
-    return ec ? std::string() : beast::buffers_to_string(buffer.data());
-  }
-  // The next message of `type`, parsed (null on timeout or close).
-  json until(const std::string& type, std::chrono::milliseconds timeout = 5000ms) {
-    const auto end = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < end) {
-      const std::string m = read(std::chrono::duration_cast<std::chrono::milliseconds>(
-          end - std::chrono::steady_clock::now()));
-      if (m.empty()) return nullptr;
-      json j = json::parse(m, nullptr, false);
-      if (!j.is_discarded() && j.is_object() && j.value("type", "") == type) return j;
-    }
-    return nullptr;
-  }
-  void send(const std::string& text) { ws.write(net::buffer(text), ec); }
-};
-
 // A dashboard from `from` that has sent the token.
 std::unique_ptr<From> dashboard(unsigned short port, const std::string& from) {
   auto d = std::make_unique<From>(port, "/ws/admin", from);

@@ -24,48 +24,6 @@ namespace ssl = net::ssl;
 
 namespace {
 
-// A WebSocket from the local address `from`, with an Origin header if given.
-struct From {
-  net::io_context ioc;
-  websocket::stream<beast::tcp_stream> ws{ioc};
-  beast::flat_buffer buffer;
-  websocket::response_type response;
-  beast::error_code ec;
-
-  From(unsigned short port, const std::string& target, const std::string& from = "127.0.0.1",
-       const std::string& origin = "") {
-    auto& socket = beast::get_lowest_layer(ws).socket();
-    socket.open(tcp::v4());
-    socket.bind(tcp::endpoint(net::ip::make_address(from), 0));
-    socket.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
-    if (!origin.empty())
-      ws.set_option(websocket::stream_base::decorator(
-          [origin](websocket::request_type& req) { req.set(http::field::origin, origin); }));
-    beast::get_lowest_layer(ws).expires_after(5s);
-    ws.handshake(response, "127.0.0.1:" + std::to_string(port), target, ec);
-    beast::get_lowest_layer(ws).expires_never();
-  }
-  int status() const { return static_cast<int>(response.result_int()); }
-  std::string read(std::chrono::milliseconds timeout = 3000ms) {
-    beast::get_lowest_layer(ws).expires_after(timeout);
-    buffer.clear();
-    ws.read(buffer, ec);
-    return ec ? std::string() : beast::buffers_to_string(buffer.data());
-  }
-  nlohmann::json until(const std::string& type, std::chrono::milliseconds timeout = 5000ms) {
-    const auto end = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < end) {
-      const std::string m = read(std::chrono::duration_cast<std::chrono::milliseconds>(
-          end - std::chrono::steady_clock::now()));
-      if (m.empty()) return nullptr;
-      auto j = nlohmann::json::parse(m, nullptr, false);
-      if (!j.is_discarded() && j.value("type", "") == type) return j;
-    }
-    return nullptr;
-  }
-  void send(const std::string& text) { ws.write(net::buffer(text), ec); }
-};
-
 unsigned short free_port() {
   net::io_context ioc;
   tcp::acceptor a(ioc, tcp::endpoint(net::ip::make_address("127.0.0.1"), 0));
