@@ -123,6 +123,17 @@ catch_discover_tests(mturk_cli_test TEST_PREFIX "mturk/cli/" PROPERTIES RUN_SERI
 add_test(NAME tests/no-semicolon-in-test-names
   COMMAND sh -c "! grep -rnE 'TEST_CASE\\(\"[^\"]*;' '${CMAKE_CURRENT_SOURCE_DIR}' --include=*.cpp")
 
+# A long test name whose first ": " comes late hangs Catch2's console reporter
+# when the test fails (cmake/check_test_names.cmake says why).
+add_test(NAME tests/test-names-catch-can-print
+  COMMAND ${CMAKE_COMMAND} "-DDIR=${CMAKE_CURRENT_SOURCE_DIR}" -P
+          ${PROJECT_SOURCE_DIR}/cmake/check_test_names.cmake)
+# ... and the check itself must be able to fail.
+add_test(NAME tests/test-names-check-refuses-a-late-colon
+  COMMAND ${CMAKE_COMMAND} "-DDIR=${CMAKE_CURRENT_SOURCE_DIR}/layers/names" -P
+          ${PROJECT_SOURCE_DIR}/cmake/check_test_names.cmake)
+set_tests_properties(tests/test-names-check-refuses-a-late-colon PROPERTIES WILL_FAIL TRUE)
+
 # The layer check itself must be able to fail: a file that crosses a room is refused.
 add_test(NAME layers/cross-include-is-refused
   COMMAND ${CMAKE_COMMAND} "-DFILES=${CMAKE_CURRENT_SOURCE_DIR}/layers/crosses.cpp"

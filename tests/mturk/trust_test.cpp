@@ -69,8 +69,8 @@ std::vector<std::string> serve_args(const fake_mturk::FakeMturk& fake, const std
 }  // namespace
 
 TEST_CASE(
-    "a visit must name one of the study's HITs and an assignment MTurk handed out: invented ones "
-    "wait in checking and are refused, nothing of them logged",
+    "invented visits: another study's HIT refused, an assignment MTurk never handed out held in "
+    "checking then refused, nothing of them logged",
     "[mturk][trust]") {
   use_fake_credentials();
   fake_mturk::FakeMturk fake;
