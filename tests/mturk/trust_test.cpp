@@ -32,16 +32,12 @@ std::string page(const std::string& worker, const std::string& assignment, const
 // Reads until a phase message with `phase`, or an error: returns it (null on timeout).
 nlohmann::json until_phase_or_error(Client& c, const std::string& phase,
                                     std::chrono::milliseconds limit = 8000ms) {
-  const auto end = std::chrono::steady_clock::now() + limit;
-  while (std::chrono::steady_clock::now() < end) {
-    const std::string m = c.read(std::chrono::duration_cast<std::chrono::milliseconds>(
-        end - std::chrono::steady_clock::now()));
-    if (m.empty()) return nullptr;
-    nlohmann::json j = nlohmann::json::parse(m, nullptr, false);
-    if (j.value("type", "") == "error") return j;
-    if (j.value("type", "") == "phase" && j.value("phase", "") == phase) return j;
-  }
-  return nullptr;
+  return read_until([&c](std::chrono::milliseconds t) { return c.read(t); },
+                    [&](const nlohmann::json& j) {
+                      return j.value("type", "") == "error" ||
+                             (j.value("type", "") == "phase" && j.value("phase", "") == phase);
+                    },
+                    limit);
 }
 
 // Posts `count` assignments of the study page for the study of `db`; returns the new HITs' ids.

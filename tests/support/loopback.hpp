@@ -31,6 +31,23 @@ inline fs::path fresh_dir(const std::string& name) {
   return d;
 }
 
+// Reads messages with `read(timeout)` (one message, "" on timeout or close)
+// until `wanted` holds for one, parsed (JSON objects only); returns it, or
+// null when `timeout` has passed or the socket closed.
+template <class Read, class Wanted>
+nlohmann::json read_until(Read&& read, Wanted&& wanted, std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < end) {
+    const std::string m = read(std::chrono::duration_cast<std::chrono::milliseconds>(
+        end - std::chrono::steady_clock::now()));
+    if (m.empty()) return nullptr;
+    nlohmann::json j = nlohmann::json::parse(m, nullptr, false);
+    if (j.is_discarded() || !j.is_object()) continue;
+    if (wanted(j)) return j;
+  }
+  return nullptr;
+}
+
 struct Client {
   net::io_context ioc;
   websocket::stream<beast::tcp_stream> ws{ioc};
@@ -55,18 +72,14 @@ struct Client {
   }
   // Reads until a message of `type` arrives; returns it parsed (null on timeout).
   nlohmann::json until(const std::string& type, std::chrono::milliseconds timeout = 5000ms) {
-    const auto end = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < end) {
-      const std::string m = read(std::chrono::duration_cast<std::chrono::milliseconds>(
-          end - std::chrono::steady_clock::now()));
-      if (m.empty()) return nullptr;
-      auto j = nlohmann::json::parse(m, nullptr, false);
-      if (j.is_discarded() || !j.is_object()) continue;
-      if (j.value("type", "") == "you") you = j;
-      if (j.value("type", "") == "state" && you.is_null()) state_before_you = true;
-      if (j.value("type", "") == type) return j;
-    }
-    return nullptr;
+    return read_until([this](std::chrono::milliseconds t) { return read(t); },
+                      [&](const nlohmann::json& j) {
+                        if (j.value("type", "") == "you") you = j;
+                        if (j.value("type", "") == "state" && you.is_null())
+                          state_before_you = true;
+                        return j.value("type", "") == type;
+                      },
+                      timeout);
   }
   void vote(const std::string& action) { send(R"({"type":"vote","action":")" + action + "\"}"); }
 };
@@ -199,15 +212,9 @@ struct From {
     return ec ? std::string() : beast::buffers_to_string(buffer.data());
   }
   nlohmann::json until(const std::string& type, std::chrono::milliseconds timeout = 5000ms) {
-    const auto end = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < end) {
-      const std::string m = read(std::chrono::duration_cast<std::chrono::milliseconds>(
-          end - std::chrono::steady_clock::now()));
-      if (m.empty()) return nullptr;
-      auto j = nlohmann::json::parse(m, nullptr, false);
-      if (!j.is_discarded() && j.value("type", "") == type) return j;
-    }
-    return nullptr;
+    return read_until([this](std::chrono::milliseconds t) { return read(t); },
+                      [&](const nlohmann::json& j) { return j.value("type", "") == type; },
+                      timeout);
   }
   void send(const std::string& text) { ws.write(net::buffer(text), ec); }
 };
