@@ -101,13 +101,13 @@ target_compile_definitions(admin_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crow
 add_dependencies(admin_test crowddrone)
 catch_discover_tests(admin_test TEST_PREFIX "admin/socket/" PROPERTIES RUN_SERIAL TRUE)
 
-# The SigV4 signer against AWS's test suite, from ../shared (every checkout has it).
+# The SigV4 signer against AWS's test suite, kept in tests/mturk/data (a clone has it).
 # The client against the test double (fake_mturk, below), the credentials, the recruiting decision.
 add_executable(mturk_test mturk/sigv4_test.cpp mturk/client_test.cpp)
 target_link_libraries(mturk_test PRIVATE crowddrone::mturk crowddrone::store fake_mturk
   SQLite::SQLite3 catch_main crowddrone_warnings)
 target_compile_definitions(mturk_test PRIVATE
-  CROWDDRONE_SIGV4_SUITE="${PROJECT_SOURCE_DIR}/../shared/conformance/aws-sig-v4-test-suite")
+  CROWDDRONE_SIGV4_SUITE="${CMAKE_CURRENT_SOURCE_DIR}/mturk/data/aws-sig-v4-test-suite")
 catch_discover_tests(mturk_test TEST_PREFIX "mturk/")
 # `crowddrone hits` and serve --recruit: the real binary against the double, over loopback.
 add_executable(mturk_cli_test mturk/hits_cli_test.cpp mturk/trust_test.cpp)

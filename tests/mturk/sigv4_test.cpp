@@ -1,4 +1,4 @@
-// The SigV4 signer against AWS's own test suite (../shared/conformance, read
+// The SigV4 signer against AWS's own test suite (tests/mturk/data, read
 // from disk: every folder of it, checked against the table below so that a
 // case added to the suite fails here until it is looked at), then the shape
 // of an MTurk call, signed with and without a session token, against
