@@ -245,6 +245,7 @@ int serve_command(std::span<const std::string> args) {
   // the assignments of an earlier start, and its clock.
   std::unique_ptr<LiveRunControl> control;
   std::unique_ptr<study::Lobby> lobby;
+  std::vector<StoredHit> stored_hits;  // the database's HITs at start, read once
   const std::string admin_token = config.admin.token.empty() ? random_hex(16) : config.admin.token;
   if (studying) {
     try {
@@ -258,10 +259,10 @@ int serve_command(std::span<const std::string> args) {
       lobby->restore(load_assignments(config.database), load_bans(config.database),
                      study::unix_now());
       // The database's HITs at once (without counts until the watch's first wake).
-      lobby->set_hits(study_hits(mturk::open_hits(load_hits(config.database),
-                                                  config.mturk.duration_s, study::unix_now()),
-                                 ""),
-                      0, study::unix_now());
+      stored_hits = load_hits(config.database);
+      lobby->set_hits(
+          study_hits(mturk::open_hits(stored_hits, config.mturk.duration_s, study::unix_now()), ""),
+          0, study::unix_now());
     } catch (const std::exception& e) {
       std::cerr << "crowddrone serve: " << e.what() << "\n";
       return 1;
@@ -404,10 +405,10 @@ int serve_command(std::span<const std::string> args) {
         mturk_client =
             std::make_unique<mturk::Client>(http->executor(), std::move(cc), store.get());
         // Its HITs' arrivals wait for MTurk's counts from now on.
-        lobby->set_hits(study_hits(mturk::open_hits(load_hits(config.database),
-                                                    config.mturk.duration_s, study::unix_now()),
-                                   mturk_client->endpoint().url),
-                        0, study::unix_now());
+        lobby->set_hits(
+            study_hits(mturk::open_hits(stored_hits, config.mturk.duration_s, study::unix_now()),
+                       mturk_client->endpoint().url),
+            0, study::unix_now());
       }
       hit_watch = std::make_unique<mturk::HitWatch>(
           mturk_client.get(), config.database, config.mturk.duration_s, config.mturk.poll_s,
@@ -425,7 +426,7 @@ int serve_command(std::span<const std::string> args) {
             const study::Lobby::Stats ls = lobby->stats();
             return mturk::LobbyGauge{lobby->confirmed_waiting(), ls.flight != "idle"};
           },
-          log(), load_hits(config.database));
+          log(), stored_hits);
       recruiter->on_posted([&lobby, duration = config.mturk.duration_s](const mturk::Hit& h) {
         lobby->set_hits({{h.id, h.expires_at + duration, true, std::nullopt, std::nullopt}}, 0,
                         study::unix_now());
