@@ -10,6 +10,7 @@
 #include "server/live/listener.hpp"
 
 #include <openssl/ssl.h>
+#include <sys/socket.h>
 #include <algorithm>
 #include <array>
 #include <atomic>
@@ -96,17 +97,43 @@ std::string peer_of(const tcp::socket& socket) {
   return ec ? std::string() : normal_address(ep.address().to_string()).value_or(std::string());
 }
 
+// The request line of a health report (its version's digit may be either).
+constexpr std::string_view health_line = "GET /api/health HTTP/1.";
+
+// Whether an accepted client's first bytes, already there, ask for the
+// health report (looked at, not read: nothing waits).
+bool asks_for_health(tcp::socket& socket) {
+  std::array<char, health_line.size()> line{};
+  const ssize_t n =
+      ::recv(socket.native_handle(), line.data(), line.size(), MSG_PEEK | MSG_DONTWAIT);
+  return n == static_cast<ssize_t>(line.size()) &&
+         std::string_view(line.data(), line.size()) == health_line;
+}
+
+// One place of `limit` taken in `count`, if one is free.
+bool take_place(std::atomic<int>& count, int limit) {
+  if (count.fetch_add(1) < limit) return true;
+  count.fetch_sub(1);
+  return false;
+}
+
 }  // namespace
 
 struct Listener::Impl {
   // Refusals under way at once: fewer than the descriptors serve keeps in
   // reserve past max_connections (64), which the store and the rest need too.
   static constexpr int max_refusing = 32;
+  // Past those, a client whose health request is there when it is accepted
+  // still gets its answer, up to these many at once (a flood that keeps
+  // max_refusing busy, on a busy machine, would otherwise close a monitor's
+  // connection with the rest).
+  static constexpr int max_refusing_health = 16;
   // What the sessions use comes first: the io_contexts, destroyed before it,
   // destroy the sessions still suspended in them (a Slot gives its place
   // back to the book; a session reads ctx).
   Config config;
   std::atomic<int> refusing{0};
+  std::atomic<int> refusing_health{0};
   AddressBook book;
   mutable std::mutex tls_mutex;
   std::shared_ptr<ssl::context> tls;  // null: plain HTTP (set once; replaced on SIGHUP)
@@ -194,7 +221,6 @@ struct Listener::Impl {
     res.prepare_payload();
     cancel_at(std::chrono::milliseconds(100));
     co_await socket->async_wait(tcp::socket::wait_read, net::redirect_error(use_awaitable, ec));
-    static constexpr std::string_view health_line = "GET /api/health HTTP/1.";
     std::array<char, health_line.size()> line{};
     const std::size_t n =
         ec ? 0 : socket->receive(net::buffer(line), tcp::socket::message_peek, ec);
@@ -275,13 +301,19 @@ struct Listener::Impl {
         // clients is closed at once, so that refusing cannot use up the
         // descriptors the limit keeps in reserve.
         // A plaintext 503 is no answer to a TLS client: closed too.
-        if (serving_tls || refusing.fetch_add(1) >= max_refusing) {
-          if (!serving_tls) refusing.fetch_sub(1);
+        std::atomic<int>* counter = nullptr;
+        if (!serving_tls) {
+          if (take_place(refusing, max_refusing))
+            counter = &refusing;
+          else if (asks_for_health(socket) && take_place(refusing_health, max_refusing_health))
+            counter = &refusing_health;
+        }
+        if (counter == nullptr) {
           boost::system::error_code ignored;
           socket.close(ignored);
           continue;
         }
-        net::co_spawn(ex, refuse(std::move(socket), refusing, &ctx.router),
+        net::co_spawn(ex, refuse(std::move(socket), *counter, &ctx.router),
                       LogCompletion{"refuse"});
         continue;
       }
