@@ -280,7 +280,9 @@ json Dashboard::crowd_json(const LiveState& st, const std::vector<WorkerInfo>& i
              {"assignment", a.assignment},
              {"kind", "human"},
              {"phase", study::to_string(a.phase)},
-             {"pay_usd", a.earned_usd}};
+             {"pay_usd", a.earned_usd},
+             {"alert", a.alert ? json(*a.alert ? "on" : "off") : json(nullptr)},
+             {"missed_calls", a.missed_calls}};
       member_fields(r, a.member);
       const auto w = by_assignment.find(a.assignment);
       connection(r, w == by_assignment.end() ? nullptr : w->second);
@@ -293,7 +295,9 @@ json Dashboard::crowd_json(const LiveState& st, const std::vector<WorkerInfo>& i
              {"assignment", ""},
              {"kind", "human"},
              {"phase", "flying"},
-             {"pay_usd", nullptr}};
+             {"pay_usd", nullptr},
+             {"alert", nullptr},
+             {"missed_calls", 0}};
       member_fields(r, w.member);
       connection(r, &w);
       rows.push_back(std::move(r));
@@ -304,7 +308,9 @@ json Dashboard::crowd_json(const LiveState& st, const std::vector<WorkerInfo>& i
            {"assignment", ""},
            {"kind", "bot"},
            {"phase", st.active ? "flying" : "lobby"},
-           {"pay_usd", nullptr}};
+           {"pay_usd", nullptr},
+           {"alert", nullptr},
+           {"missed_calls", 0}};
     member_fields(r, static_cast<agg::MemberId>(i));
     connection(r, nullptr);
     rows.push_back(std::move(r));

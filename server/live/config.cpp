@@ -251,6 +251,8 @@ const std::vector<Key>& keys() {
        [](Config& c, const json& v) { c.study.away_drop_s = as_number(v, 0, 86400); }},
       {"study.call_response_s",
        [](Config& c, const json& v) { c.study.call_response_s = as_number(v, 1, 3600); }},
+      {"study.call_warning_s",
+       [](Config& c, const json& v) { c.study.call_warning_s = as_number(v, 0, 600); }},
       {"study.max_missed_calls",
        [](Config& c, const json& v) {
          c.study.max_missed_calls = static_cast<int>(as_integer(v, 1, 100));

@@ -19,11 +19,21 @@ std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool i
   const auto type = j.find("type");
   if (type == j.end() || !type->is_string()) return error("bad_message", "missing field 'type'");
   const auto& name = type->get_ref<const std::string&>();
-  if (name == "ping") return Ping{};
+  if (name == "ping") {
+    Ping ping;
+    if (const auto alert = j.find("alert"); alert != j.end()) {
+      if (*alert == "on" || *alert == "off")
+        ping.alert = *alert == "on";
+      else
+        return error("bad_alert", "alert must be \"on\" or \"off\"");
+    }
+    return ping;
+  }
   if (name == "ready") return Ready{};
+  if (name == "handoff") return Handoff{};
   if (name != "vote")
     return error("unknown_type",
-                 "unknown message type '" + name + "' (expected vote, ping or ready)");
+                 "unknown message type '" + name + "' (expected vote, ping, ready or handoff)");
   const auto action = j.find("action");
   if (action != j.end() && action->is_string())
     if (auto a = agg::parse_action(action->get_ref<const std::string&>())) return Vote{*a};
@@ -74,6 +84,8 @@ std::string encode(const study::PhaseView& m) {
                  {"ready", m.ready},
                  {"respond_within_s",
                   m.respond_within_s ? ordered_json(*m.respond_within_s) : ordered_json(nullptr)},
+                 {"call_in_s", m.call_in_s ? ordered_json(*m.call_in_s) : ordered_json(nullptr)},
+                 {"missed_calls", m.missed_calls},
                  {"run", nullptr},
                  {"exit", m.exit ? ordered_json(study::to_string(*m.exit)) : ordered_json(nullptr)},
                  {"earned_usd", m.earned_usd},
@@ -98,6 +110,11 @@ std::string encode(const VoteAck& m) {
 std::string encode(const Pong&) {
   return ordered_json{{"type", "pong"}}.dump(-1, ' ', false,
                                              ordered_json::error_handler_t::replace);
+}
+
+std::string encode(const HandoffCode& m) {
+  return ordered_json{{"type", "handoff"}, {"code", m.code}, {"expires_in_s", m.expires_in_s}}.dump(
+      -1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
 std::string encode(const Error& m) {

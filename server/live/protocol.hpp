@@ -4,7 +4,11 @@
 // every error reply directly.
 //
 //   client -> server   {"type":"vote","action":"forward"}   {"type":"ping"}
+//                      {"type":"ping","alert":"on"}   (study: the heartbeat, with whether
+//                      the page's call alert can sound: "on" or "off")
 //                      {"type":"ready"}   (study: answers a call)
+//                      {"type":"handoff"}   (study: asks for a code to open the same
+//                      assignment in a window of its own)
 //   server -> client   {"type":"welcome","id":..,"scenario":..,"stream":..,"mode":..,"token":..}
 //                      {"type":"state",...}   (10 Hz; in a study, while flying): the
 //                      same bytes for every worker, serialized once per tick
@@ -12,6 +16,7 @@
 //                      (the worker's own part: before a state, when it changed)
 //                      {"type":"phase","phase":"lobby",...}   (study: on every change, and 1/s)
 //                      {"type":"vote_ack","action":..}    {"type":"pong"}
+//                      {"type":"handoff","code":..,"expires_in_s":..}   (study: single use)
 //                      {"type":"error","code":..,"message":..}
 #pragma once
 
@@ -33,14 +38,20 @@ namespace crowddrone::server::protocol {
 struct Vote {
   agg::Action action = agg::Action::forward;
 };
-struct Ping {};   ///< also the heartbeat
-struct Ready {};  ///< confirms a call (study)
-using ClientMessage = std::variant<Vote, Ping, Ready>;
+/// Also the heartbeat; in a study it says whether the call's alert can sound
+/// (the page's audio is running), if the page says so.
+struct Ping {
+  std::optional<bool> alert;
+};
+struct Ready {};    ///< confirms a call (study)
+struct Handoff {};  ///< asks for a hand-off code (study)
+using ClientMessage = std::variant<Vote, Ping, Ready, Handoff>;
 
 /// An error reply. The codes a worker can receive:
 ///   bad_message   not a text frame, or no string field 'type'
 ///   bad_json      not a JSON object
-///   unknown_type  a 'type' other than vote, ping or ready
+///   unknown_type  a 'type' other than vote, ping, ready or handoff
+///   bad_alert     a ping whose 'alert' is not "on" or "off"
 ///   bad_vote      a vote whose action is not forward, backward, left or right
 ///   rate_limited  votes beyond the per-worker limit (told once per flood)
 ///   too_many_messages  messages of any kind beyond limits.messages_per_s:
@@ -58,6 +69,11 @@ using ClientMessage = std::variant<Vote, Ping, Ready>;
 ///   taken_over    the assignment (or the demo's workerId) was opened in another tab: this
 ///                 one is closed
 ///   anonymous_refused  (study) a page without an assignment: closed
+///   bad_handoff   (study) a hand-off code that is unknown, used, expired or
+///                 another assignment's: closed
+///   popped_out    (study) the assignment was handed to a window of its own
+///                 with a hand-off code: this page is closed
+///   no_handoff    (study) a hand-off asked for by a page that has no assignment
 struct Error {
   std::string code;
   std::string message;
@@ -94,6 +110,11 @@ struct VoteAck {
   agg::Action action = agg::Action::forward;
 };
 struct Pong {};
+/// The answer to a Handoff: the code for the new window's URL fragment.
+struct HandoffCode {
+  std::string code;
+  double expires_in_s = 0;
+};
 
 /// What every worker sees at 10 Hz (the shared part of a state message).
 struct State {
@@ -129,6 +150,7 @@ double you_weight(double weight);
 std::string encode(const Welcome& m);
 std::string encode(const VoteAck& m);
 std::string encode(const Pong& m);
+std::string encode(const HandoffCode& m);
 std::string encode(const Error& m);
 std::string encode(const study::PhaseView& m);
 /// The state message: one serialization per tick, shared by every worker

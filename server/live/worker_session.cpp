@@ -324,14 +324,18 @@ class WorkerSession final : public WorkerHandle,
   void admit(std::string_view target, const std::string& worker) {
     // Every parameter is text that goes back out (to the page, the log, the
     // dashboard): checked as the worker id is, whole, before the lobby sees it.
-    const study::Visit visit{
-        worker, query_param(target, "assignmentId", 4096), query_param(target, "hitId", 4096),
-        query_param(target, "turkSubmitTo", 4096), query_param(target, "token", 4096)};
+    const study::Visit visit{worker,
+                             query_param(target, "assignmentId", 4096),
+                             query_param(target, "hitId", 4096),
+                             query_param(target, "turkSubmitTo", 4096),
+                             query_param(target, "token", 4096),
+                             query_param(target, "handoff", 4096)};
     const std::tuple<const std::string*, std::size_t, const char*> fields[] = {
         {&visit.assignment, 128, "assignmentId"},
         {&visit.hit, 128, "hitId"},
         {&visit.submit_to, 256, "turkSubmitTo"},
-        {&visit.token, 128, "token"}};
+        {&visit.token, 128, "token"},
+        {&visit.handoff, 64, "handoff"}};
     for (const auto& [value, max, what] : fields)
       if (const std::string why = check_url_text(*value, max, what); !why.empty()) {
         log().info("study: refused a visit from {}: {}", client_, why);
@@ -419,9 +423,17 @@ class WorkerSession final : public WorkerHandle,
     }
     const auto& msg = std::get<protocol::ClientMessage>(parsed);
     const bool study = ctx_.lobby != nullptr && !assignment_.empty();
-    if (study) ctx_.lobby->heartbeat(assignment_, study::unix_now());  // any message is one
-    if (std::holds_alternative<protocol::Ping>(msg))
-      return reply(protocol::encode(protocol::Pong{}));
+    const auto* ping = std::get_if<protocol::Ping>(&msg);
+    if (study)  // any message is one
+      ctx_.lobby->heartbeat(assignment_, study::unix_now(),
+                            ping != nullptr ? ping->alert : std::nullopt);
+    if (ping != nullptr) return reply(protocol::encode(protocol::Pong{}));
+    if (std::holds_alternative<protocol::Handoff>(msg)) {
+      const auto code = study ? ctx_.lobby->handoff(assignment_, study::unix_now()) : std::nullopt;
+      if (!code) return reply_error({"no_handoff", "this page has no assignment to hand over"});
+      log().info("study: {} asked for a hand-off to a window of its own", assignment_);
+      return reply(protocol::encode(protocol::HandoffCode{*code, study::handoff_ttl_s}));
+    }
     if (std::holds_alternative<protocol::Ready>(msg)) {
       if (!study || !ctx_.lobby->ready(assignment_, study::unix_now()))
         reply_error({"no_call", "there is no call to confirm"});

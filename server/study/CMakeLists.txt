@@ -4,6 +4,7 @@ find_package(OpenSSL REQUIRED)
 add_library(crowddrone_study
   lobby.cpp lobby.hpp
   phases.cpp phases.hpp
+  handoff.cpp handoff.hpp
   settings.cpp settings.hpp
   token.cpp token.hpp)
 add_library(crowddrone::study ALIAS crowddrone_study)

@@ -167,20 +167,39 @@ Admission Lobby::attach(const Visit& v, const std::shared_ptr<Connection>& conne
     }
   }
   auto it = entries_.find(visit.assignment);
+  // A hand-off code is for a window of the assignment's own, opened from its
+  // page: it lets in that assignment only, once, within handoff_ttl_s.
+  const bool handed = !visit.handoff.empty();
+  if (handed && (it == entries_.end() || visit.worker != it->second.worker ||
+                 !handoffs_.redeem(visit.handoff, visit.assignment, now))) {
+    a.error_code = "bad_handoff";
+    a.message =
+        "This window's link has expired or was already used. Go back to the HIT's page on "
+        "Mechanical Turk and open the window from there again.";
+    return a;
+  }
   if (it != entries_.end()) {
     Entry& e = it->second;
-    if (visit.worker != e.worker || !check_token(secret_, e.worker, e.assignment, visit.token,
-                                                 static_cast<std::int64_t>(now))) {
+    if (!handed &&
+        (visit.worker != e.worker || !check_token(secret_, e.worker, e.assignment, visit.token,
+                                                  static_cast<std::int64_t>(now)))) {
       a.error_code = "bad_token";
       a.message =
           "This HIT is already open in another browser. Go back to the tab where you started it.";
       return a;
     }
-    if (e.connection && e.connection != connection)
-      e.connection->close("taken_over", "This HIT was opened in another tab; this one is closed.");
+    if (e.connection && e.connection != connection) {
+      if (handed)
+        e.connection->close("popped_out",
+                            "This HIT goes on in its own window. Come back here when it is done "
+                            "(or close that window) to submit.");
+      else
+        e.connection->close("taken_over",
+                            "This HIT was opened in another tab; this one is closed.");
+    }
     e.connection = connection;
     a.ok = true;
-    a.token = visit.token;
+    a.token = handed ? make_token(secret_, e.worker, e.assignment, e.expires) : visit.token;
     a.assignment = e.assignment;
     a.worker = e.worker;
     e.last_beat = now;
@@ -315,18 +334,26 @@ void Lobby::detach(const std::string& assignment, const Connection* connection) 
     it->second.connection.reset();
 }
 
-void Lobby::heartbeat(const std::string& assignment, double now) {
+void Lobby::heartbeat(const std::string& assignment, double now, std::optional<bool> alert) {
   std::lock_guard lock(mutex_);
   auto it = entries_.find(assignment);
   if (it == entries_.end()) return;
   Entry& e = it->second;
   if (is_terminal(e.phase)) return;
   e.last_beat = now;
+  if (alert) e.alert = alert;
   if (store_ != nullptr && e.logged && now - e.last_seen_logged >= 5) {
     store_->append(rows::Seen{e.assignment, now});
     e.last_seen_logged = now;
   }
   come_back(e, now);
+}
+
+std::optional<std::string> Lobby::handoff(const std::string& assignment, double now) {
+  std::lock_guard lock(mutex_);
+  const auto it = entries_.find(assignment);
+  if (it == entries_.end() || is_terminal(it->second.phase)) return std::nullopt;
+  return handoffs_.issue(assignment, now);
 }
 
 void Lobby::come_back(Entry& e, double now) {
@@ -374,9 +401,25 @@ int Lobby::call(double now) {
   std::lock_guard lock(mutex_);
   if (flight_ != Flight::idle || plan_.empty()) return 0;
   if (count(Phase::lobby) == 0 && bots_ == 0) return 0;
+  const int waiting = count(Phase::lobby);
+  if (waiting > 0 && settings_.call_warning_s > 0) {
+    announce(now);
+    return waiting + bots_;
+  }
   const int called = call_lobby(now);
   if (called == 0) start_flight(now);  // bots only: they are always ready
   return called + bots_;
+}
+
+void Lobby::announce(double now) {
+  if (settings_.call_warning_s <= 0) {
+    call_lobby(now);
+    return;
+  }
+  flight_ = Flight::warning;
+  warning_until_ = now + settings_.call_warning_s;
+  for (auto& [key, e] : entries_)
+    if (e.phase == Phase::lobby) notify(e, now);
 }
 
 int Lobby::call_lobby(double now) {
@@ -472,8 +515,8 @@ std::vector<Lobby::AssignmentView> Lobby::assignments(double now) const {
   for (const auto& [key, e] : entries_) {
     if (e.phase == Phase::preview) continue;
     if (!e.member) e.member = runs_.member_of(e.worker);  // the same in every run: asked once
-    out.push_back(
-        {e.assignment, e.worker, e.phase, e.first_seen, cents(earned(e, now)), *e.member});
+    out.push_back({e.assignment, e.worker, e.phase, e.first_seen, cents(earned(e, now)), *e.member,
+                   e.alert, e.missed});
   }
   std::sort(out.begin(), out.end(), [](const AssignmentView& a, const AssignmentView& b) {
     return a.first_seen < b.first_seen;
@@ -530,6 +573,13 @@ void Lobby::tick(double now) {
     }
   }
   for (const std::string& key : gone) forget(key);
+  if (flight_ == Flight::warning && now >= warning_until_) {
+    // The call, for whoever waits now (the lobby may have emptied meanwhile).
+    if (call_lobby(now) == 0) {
+      flight_ = Flight::idle;
+      if (bots_ > 0) start_flight(now);
+    }
+  }
   if (flight_ == Flight::calling && now >= call_deadline_) start_flight(now);
   if (flight_ == Flight::flying) {
     const PlanRun& r = flight_plan_[run_index_];
@@ -537,7 +587,7 @@ void Lobby::tick(double now) {
   }
   if (settings_.auto_call && flight_ == Flight::idle && !plan_.empty() &&
       count(Phase::lobby) + bots_ >= settings_.min_crowd && count(Phase::lobby) > 0)
-    call_lobby(now);
+    announce(now);
   if (now - last_refresh_ >= 1) {  // the pages' clocks and counts
     last_refresh_ = now;
     for (auto& [key, e] : entries_)
@@ -686,6 +736,9 @@ PhaseView Lobby::view(const Entry& e, double now) const {
   v.ready = e.ready;
   if (e.phase == Phase::called)
     v.respond_within_s = std::max(0.0, std::round((e.call_deadline - now) * 10) / 10);
+  if (e.phase == Phase::lobby && flight_ == Flight::warning)
+    v.call_in_s = std::max(0.0, std::round((warning_until_ - now) * 10) / 10);
+  v.missed_calls = e.missed;
   if (flight_ == Flight::flying && (e.phase == Phase::flying || e.phase == Phase::called)) {
     const PlanRun& r = flight_plan_[run_index_];
     v.run = PhaseView::Run{static_cast<int>(run_index_), static_cast<int>(flight_plan_.size()),
@@ -711,7 +764,8 @@ Lobby::Stats Lobby::stats() const {
   std::lock_guard lock(mutex_);
   Stats s;
   for (const auto& [key, e] : entries_) ++s.phases[std::string(to_string(e.phase))];
-  s.flight = flight_ == Flight::idle ? "idle" : flight_ == Flight::calling ? "calling" : "flying";
+  static constexpr const char* flights[] = {"idle", "warning", "calling", "flying"};
+  s.flight = flights[static_cast<int>(flight_)];
   s.run_index = flight_ == Flight::flying ? static_cast<int>(run_index_) : -1;
   s.runs = static_cast<int>(flight_ == Flight::flying ? flight_plan_.size() : plan_.size());
   s.run = run_;

@@ -28,6 +28,7 @@
 #include "aggregators/aggregator.hpp"
 #include "server/store/store.hpp"
 #include "server/store/study_log.hpp"
+#include "server/study/handoff.hpp"
 #include "server/study/phases.hpp"
 #include "server/study/settings.hpp"
 
@@ -52,9 +53,10 @@ struct StudyHit {
   std::optional<int> pending, completed;
 };
 
-/// What a page brings: MTurk's URL parameters and the token it was given.
+/// What a page brings: MTurk's URL parameters and the token it was given, or
+/// (a window of its own, opened from the page) a hand-off code instead.
 struct Visit {
-  std::string worker, assignment, hit, submit_to, token;
+  std::string worker, assignment, hit, submit_to, token, handoff;
 };
 
 /// What a worker's page shows: the phase and its numbers.
@@ -66,6 +68,8 @@ struct PhaseView {
   int crowd_waiting = 0, crowd_flying = 0;
   bool ready = false;                      ///< called: this worker confirmed
   std::optional<double> respond_within_s;  ///< called: seconds left to confirm
+  std::optional<double> call_in_s;         ///< lobby: a call is coming in this many seconds
+  int missed_calls = 0;                    ///< calls this worker did not confirm
   struct Run {
     int index = 0, of = 0;
     std::string scenario, aggregator;
@@ -106,7 +110,8 @@ struct Admission {
   std::string token;       ///< for the page to present on reconnects
   std::string assignment;  ///< the lobby's key for this session ("" for a preview)
   std::string worker;
-  std::string error_code, message;  ///< when refused: bad_token, anonymous_refused, unknown_hit
+  std::string error_code, message;  ///< when refused: bad_token, anonymous_refused, unknown_hit,
+                                    ///< bad_handoff
 };
 
 class Lobby {
@@ -142,14 +147,20 @@ class Lobby {
   /// The session ends (only the assignment's current connection counts).
   void detach(const std::string& assignment, const Connection* connection);
 
-  void heartbeat(const std::string& assignment, double now);
+  /// `alert`: whether the page says its call alert can sound (unchanged if not said).
+  void heartbeat(const std::string& assignment, double now,
+                 std::optional<bool> alert = std::nullopt);
+  /// A hand-off code for the assignment's page to open it in a window of its
+  /// own (Handoffs); nothing for an assignment that is not here or has ended.
+  std::optional<std::string> handoff(const std::string& assignment, double now);
   /// The worker confirms a call. False when there is no call to confirm.
   bool ready(const std::string& assignment, double now);
   /// An accepted vote (the page's earned figure counts them).
   void voted(const std::string& assignment);
 
-  /// Calls everyone waiting; returns how many were called (0: nobody, or a
-  /// flight already on).
+  /// Calls everyone waiting, after study.call_warning_s of warning (the
+  /// lobby's pages are told a call is coming); returns how many will be (or
+  /// were) called (0: nobody, or a call or flight already on).
   int call(double now);
   /// Ends the flight now: flyers are done (completed), the called go back to
   /// the lobby; with `release_lobby`, everyone waiting is released (paid).
@@ -184,9 +195,11 @@ class Lobby {
   struct AssignmentView {
     std::string assignment, worker;
     Phase phase = Phase::preview;
-    double first_seen = 0;     ///< unix seconds
-    double earned_usd = 0;     ///< owed so far, by the pay rules (the page's figure)
-    agg::MemberId member = 0;  ///< the member id it flies as
+    double first_seen = 0;      ///< unix seconds
+    double earned_usd = 0;      ///< owed so far, by the pay rules (the page's figure)
+    agg::MemberId member = 0;   ///< the member id it flies as
+    std::optional<bool> alert;  ///< whether its page says the call's alert can sound
+    int missed_calls = 0;
   };
   /// Every assignment but previews, by arrival.
   std::vector<AssignmentView> assignments(double now) const;
@@ -203,7 +216,7 @@ class Lobby {
 
   struct Stats {
     std::map<std::string, int> phases;  ///< assignments by phase
-    std::string flight;                 ///< idle, calling or flying
+    std::string flight;                 ///< idle, warning, calling or flying
     int run_index = -1, runs = 0;
     std::int64_t run = 0;
     int bots = 0;
@@ -230,17 +243,19 @@ class Lobby {
     std::set<std::int64_t> runs_flown;
     mutable std::optional<agg::MemberId> member;  // runs_.member_of(worker), asked once
     std::optional<ExitStatus> exit;
-    std::int64_t expires = 0;  // the token's
-    bool logged = true;        // false while checking: nothing of it is in the store yet
+    std::int64_t expires = 0;   // the token's
+    bool logged = true;         // false while checking: nothing of it is in the store yet
+    std::optional<bool> alert;  // the page's last word on its call alert
     std::shared_ptr<Connection> connection;
   };
-  enum class Flight { idle, calling, flying };
+  enum class Flight { idle, warning, calling, flying };
 
   bool move(Entry& e, Trigger t, double now, std::string reason = {});
   void notify(Entry& e, double now);
   PhaseView view(const Entry& e, double now) const;
   void call_entry(Entry& e, double now);
   int call_lobby(double now);            // calls everyone in the lobby: the flight is calling
+  void announce(double now);             // the warning, or (none set) the call
   void come_back(Entry& e, double now);  // a heartbeat from an away worker
   void start_flight(double now);
   void begin_run(double now, const std::string& ending = "completed");
@@ -273,6 +288,8 @@ class Lobby {
   std::unordered_map<std::string, StudyHit> hits_;
   Flight flight_ = Flight::idle;
   double call_deadline_ = 0;
+  double warning_until_ = 0;  // the warning's end: the call
+  Handoffs handoffs_;
   std::size_t run_index_ = 0;
   std::int64_t run_ = 0;
   double last_refresh_ = 0;

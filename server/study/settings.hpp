@@ -21,7 +21,9 @@ struct Settings {
   bool shuffle = false;             ///< fly the plan in an order shuffled once per study
   double heartbeat_timeout_s = 10;  ///< no heartbeat this long: away
   double away_drop_s = 60;          ///< away this long: dropped
-  double call_response_s = 10;      ///< to confirm a call
+  double call_response_s = 20;      ///< to confirm a call
+  double call_warning_s = 15;       ///< "the flight starts soon", this long before a call
+                                    ///< (0: called at once)
   int max_missed_calls = 2;         ///< missed calls before being dropped
   bool auto_call = false;           ///< call as soon as min_crowd are waiting
   int min_crowd = 3;                ///< waiting (bots included) for an automatic call

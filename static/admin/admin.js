@@ -444,6 +444,7 @@ const SORT_VALUE = {
   weight: (c) => c.weight,
   leader: (c) => (isLeader(c) ? 1 : 0),
   pay_usd: (c) => c.pay_usd,
+  alert: (c) => (c.alert === 'on' ? 1 : c.alert === 'off' ? 0 : null),
   latency_ms: (c) => c.latency_ms,
   connected_s: (c) => c.connected_s,
 };
@@ -479,7 +480,7 @@ function crowdRow(first) {
   const cells = {};
   const tr = el('tr', { dataset: { member: String(member) } });
   for (const k of ['name', 'phase', 'votes_per_min', 'last_vote', 'weight', 'leader', 'pay_usd',
-                   'latency_ms', 'connected_s', 'actions']) {
+                   'alert', 'latency_ms', 'connected_s', 'actions']) {
     cells[k] = el('td', { class: 'col-' + k });
     tr.append(cells[k]);
   }
@@ -545,6 +546,12 @@ function renderCrowd() {
     cells.leader.title = leader ? 'the leader' : '';
     tr.classList.toggle('leader', leader);
     setText(cells.pay_usd, usd(c.pay_usd));
+    // Whether the worker's page can sound the call (its audio running), and calls missed.
+    setText(cells.alert, (c.alert === 'on' ? '🔔 on' : c.alert === 'off' ? '🔕 off' : '–') +
+      (c.missed_calls > 0 ? ` · missed ${c.missed_calls}` : ''));
+    cells.alert.className = 'col-alert alert-' + (c.alert || 'none');
+    cells.alert.title = c.alert === 'off' ? 'the page cannot sound the call: its worker has not turned the alert on'
+      : c.alert === 'on' ? 'the page can sound the call' : '';
     setText(cells.latency_ms, num(c.latency_ms) ? c.latency_ms.toFixed(1) + ' ms' : '–');
     setText(cells.connected_s, clock(c.connected_s));
     ban.hidden = !(live.mode === 'study' && c.kind !== 'bot' && c.name);

@@ -103,8 +103,9 @@ TEST_CASE("the dashboard over sockets: token, live view, controls a worker sees,
           "[admin][socket]") {
   const fs::path dir = fresh_dir("admin-socket");
   const fs::path db = dir / "a.db";
-  ServerProcess server(db, {"--study", "--set", "admin.token=" + admin, "--set",
-                            "study.plan=figure-of-eight:borda:600,figure-of-eight:mob:600"});
+  ServerProcess server(
+      db, {"--study", "--set", "admin.token=" + admin, "--set",
+           "study.plan=figure-of-eight:borda:600,figure-of-eight:mob:600,study.call_warning_s=0"});
   const unsigned short port = server.port();
 
   // HTTP: 401 without the token or with a wrong one; the page with it.

@@ -15,7 +15,7 @@ import { artifacts, check, finish, launch, startServerFor, stopServer, tempDir }
 const db = join(tempDir('crowddrone-admin-'), 'admin.db');
 const { server, url, admin } = await startServerFor([
   '--study', '--db', db, '--plan', 'figure-of-eight:borda:600,figure-of-eight:mob:600',
-  '--set', 'study.call_response_s=20'],
+  '--set', 'study.call_response_s=20,study.call_warning_s=0'],
 { url: /Open (http:\/\/[^ ]+\/)/, admin: /Admin: (http:\/\/\S+\/admin\?token=\S+)/ });
 const adminToken = new URL(admin).searchParams.get('token');
 const origin = new URL(url).origin;

@@ -37,7 +37,7 @@ const turkSubmitTo = `http://127.0.0.1:${turk.address().port}`;
 
 const { server, url } = await startServer([
   '--study', '--db', db, '--set',
-  `study.plan=figure-of-eight:borda:4,figure-of-eight:mob:4,admin.token=${adminToken}`,
+  `study.plan=figure-of-eight:borda:4,figure-of-eight:mob:4,admin.token=${adminToken},study.call_warning_s=0`,
   '--bots', 'optimal:2']);
 
 async function call(token) {

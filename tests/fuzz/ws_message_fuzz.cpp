@@ -27,8 +27,8 @@ void check_reply(const protocol::Error& e) {
 }
 
 void check_client(std::string_view payload, bool is_text) {
-  static const std::set<std::string> codes = {"bad_message", "bad_json", "unknown_type",
-                                              "bad_vote"};
+  static const std::set<std::string> codes = {"bad_message", "bad_json", "unknown_type", "bad_vote",
+                                              "bad_alert"};
   const auto parsed = protocol::parse_client(payload, is_text);
   if (const auto* e = std::get_if<protocol::Error>(&parsed)) {
     FUZZ_CHECK(codes.count(e->code) == 1, "parse_client: an undocumented error code");
@@ -43,8 +43,13 @@ void check_client(std::string_view payload, bool is_text) {
                "parse_client: a vote for another action");
     const auto ack = nlohmann::json::parse(protocol::encode(protocol::VoteAck{v->action}));
     FUZZ_CHECK(ack.at("action") == j.at("action"), "vote_ack: another action");
-  } else if (std::holds_alternative<protocol::Ping>(m)) {
+  } else if (const auto* p = std::get_if<protocol::Ping>(&m)) {
     FUZZ_CHECK(j.at("type") == "ping", "parse_client: a ping of another type");
+    FUZZ_CHECK(p->alert.has_value() == j.contains("alert") &&
+                   (!p->alert || j.at("alert") == (*p->alert ? "on" : "off")),
+               "parse_client: a ping's alert is not what it said");
+  } else if (std::holds_alternative<protocol::Handoff>(m)) {
+    FUZZ_CHECK(j.at("type") == "handoff", "parse_client: a handoff of another type");
   } else {
     FUZZ_CHECK(j.at("type") == "ready", "parse_client: a ready of another type");
   }

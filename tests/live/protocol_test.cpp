@@ -51,7 +51,7 @@ TEST_CASE("every bad message gets its error reply", "[protocol]") {
   CHECK(error_code(R"({"type":"vote","action":"forward"})").empty());
 
   auto unknown = std::get<Error>(parse_client(R"({"type":"dance"})", true));
-  CHECK(unknown.message == "unknown message type 'dance' (expected vote, ping or ready)");
+  CHECK(unknown.message == "unknown message type 'dance' (expected vote, ping, ready or handoff)");
   // Replies are JSON with the code and the message.
   const json e = json::parse(encode(unknown));
   CHECK(e == json{{"type", "error"}, {"code", "unknown_type"}, {"message", unknown.message}});
@@ -60,7 +60,7 @@ TEST_CASE("every bad message gets its error reply", "[protocol]") {
   // A hostile type name is quoted inside valid JSON, never spliced.
   auto quote = std::get<Error>(parse_client(R"({"type":"\"},{\"x"})", true));
   CHECK(json::parse(encode(quote))["message"] ==
-        "unknown message type '\"},{\"x' (expected vote, ping or ready)");
+        "unknown message type '\"},{\"x' (expected vote, ping, ready or handoff)");
 }
 
 TEST_CASE("server messages encode as the README documents them", "[protocol]") {

@@ -50,12 +50,14 @@ Settings two_runs() {
   Settings s;
   s.enabled = true;
   s.plan = {{"figure-of-eight", "mob", 30}, {"figure-of-eight", "borda", 30}};
+  s.call_response_s = 10;
+  s.call_warning_s = 0;  // called at once (the warning has its own tests)
   return s;
 }
 
 Visit visit(const std::string& worker, const std::string& assignment,
             const std::string& token = {}) {
-  return {worker, assignment, "H1", "https://workersandbox.mturk.com", token};
+  return {worker, assignment, "H1", "https://workersandbox.mturk.com", token, ""};
 }
 
 }  // namespace
@@ -440,7 +442,7 @@ TEST_CASE(
   lobby.set_hits({{"H1", 1000, true, 1, 0}}, 5, 5);
   auto other = std::make_shared<Recorder>();
   const Admission refused =
-      lobby.attach({"W9", "A9", "HIT-OF-ANOTHER-STUDY", "https://x", ""}, other, 10);
+      lobby.attach({"W9", "A9", "HIT-OF-ANOTHER-STUDY", "https://x", "", ""}, other, 10);
   CHECK_FALSE(refused.ok);
   CHECK(refused.error_code == "unknown_hit");
   CHECK_FALSE(lobby.phase_of("A9"));  // no assignment of it, nothing to log
@@ -469,7 +471,8 @@ TEST_CASE(
   // A HIT past its open_until takes no new visit.
   lobby.set_hits({{"HIT2", 20, true, 5, 0}}, 17, 17);
   auto late = std::make_shared<Recorder>();
-  CHECK(lobby.attach({"W3", "A3", "HIT2", "https://x", ""}, late, 21).error_code == "unknown_hit");
+  CHECK(lobby.attach({"W3", "A3", "HIT2", "https://x", "", ""}, late, 21).error_code ==
+        "unknown_hit");
   // A checking arrival whose page went away is forgotten at the heartbeat timeout.
   auto gone = std::make_shared<Recorder>();
   REQUIRE(lobby.attach(visit("W4", "A4"), gone, 30).ok);
@@ -517,4 +520,130 @@ TEST_CASE("lobby: base pay is for attention, not for pings or a burst of votes",
   CHECK(pinger->views.back().earned_usd == Approx(0.0));  // confirmed at once: no waiting either
   CHECK(burst->views.back().earned_usd == Approx(0.0));
   CHECK(pilot->views.back().earned_usd == Approx(0.50));
+}
+
+TEST_CASE("lobby: a call comes after its warning, to whoever waits then; a missed call is told",
+          "[study]") {
+  Settings s = two_runs();
+  s.call_warning_s = 15;
+  s.max_missed_calls = 3;
+  Runs runs;
+  Lobby lobby(s, "secret-secret-secret", nullptr, runs, 0);
+  auto a = std::make_shared<Recorder>();
+  auto b = std::make_shared<Recorder>();
+  auto c = std::make_shared<Recorder>();
+  REQUIRE(lobby.attach(visit("W1", "A1"), a, 100).ok);
+  REQUIRE(lobby.attach(visit("W2", "A2"), b, 100).ok);
+  CHECK_FALSE(a->views.back().call_in_s);  // no call coming
+  CHECK(lobby.call(110) == 2);
+  CHECK(lobby.stats().flight == "warning");
+  CHECK(a->last() == Phase::lobby);  // warned, not called
+  REQUIRE(a->views.back().call_in_s);
+  CHECK(*a->views.back().call_in_s == Approx(15));
+  CHECK(lobby.call(111) == 0);  // one call at a time
+  REQUIRE(lobby.attach(visit("W3", "A3"), c, 112).ok);
+  REQUIRE(c->views.back().call_in_s);  // a newcomer is warned too
+  CHECK(*c->views.back().call_in_s == Approx(13));
+  for (double t = 112; t < 125; t += 1) {
+    for (const char* id : {"A1", "A2", "A3"}) lobby.heartbeat(id, t);
+    lobby.tick(t);
+  }
+  CHECK(a->last() == Phase::lobby);
+  CHECK(*a->views.back().call_in_s == Approx(1));
+  lobby.tick(125);
+  for (const auto& r : {a, b, c}) CHECK(r->last() == Phase::called);
+  CHECK(lobby.stats().flight == "calling");
+  CHECK(a->views.back().respond_within_s == Approx(10));
+  CHECK(a->views.back().missed_calls == 0);
+  CHECK(lobby.ready("A1", 126));
+  CHECK(lobby.ready("A2", 126));
+  for (double t = 126; t <= 136; t += 1) {
+    for (const char* id : {"A1", "A2", "A3"}) lobby.heartbeat(id, t);
+    lobby.tick(t);
+  }
+  CHECK(a->last() == Phase::flying);
+  CHECK(c->last() == Phase::lobby);  // missed it: back to wait, told so
+  CHECK(c->views.back().missed_calls == 1);
+  // The lobby empties during a warning: the call calls nobody, no flight.
+  lobby.end_flight(137, false);
+  Runs runs2;
+  Lobby quiet(s, "secret-secret-secret", nullptr, runs2, 0);
+  auto d = std::make_shared<Recorder>();
+  REQUIRE(quiet.attach(visit("W4", "A4"), d, 200).ok);
+  CHECK(quiet.call(200) == 1);
+  quiet.kick("A4", "test", 201);
+  quiet.tick(216);
+  CHECK(quiet.stats().flight == "idle");
+  CHECK(runs2.begun.empty());
+  // The automatic call is warned too.
+  s.auto_call = true;
+  s.min_crowd = 1;
+  Runs runs3;
+  Lobby automatic(s, "secret-secret-secret", nullptr, runs3, 0);
+  auto e = std::make_shared<Recorder>();
+  REQUIRE(automatic.attach(visit("W5", "A5"), e, 300).ok);
+  automatic.tick(300.1);
+  CHECK(automatic.stats().flight == "warning");
+  CHECK(e->last() == Phase::lobby);
+  automatic.heartbeat("A5", 310);
+  automatic.tick(315.2);
+  CHECK(e->last() == Phase::called);
+}
+
+TEST_CASE("lobby: a hand-off code opens the assignment in a window of its own, once", "[study]") {
+  Runs runs;
+  Lobby lobby(two_runs(), "secret-secret-secret", nullptr, runs, 0);
+  auto frame = std::make_shared<Recorder>();
+  auto window = std::make_shared<Recorder>();
+  auto again = std::make_shared<Recorder>();
+  const Admission in = lobby.attach(visit("W1", "A1"), frame, 100);
+  REQUIRE(in.ok);
+  CHECK_FALSE(lobby.handoff("A9", 100));  // not here
+  const auto code = lobby.handoff("A1", 101);
+  REQUIRE(code);
+  CHECK(code->size() == 32);
+  CHECK(*lobby.handoff("A1", 101) != *code);  // a new code: the old one no longer works
+  const std::string live = *lobby.handoff("A1", 102);
+  Visit other = visit("W1", "A1");
+  other.handoff = *code;
+  CHECK(lobby.attach(other, window, 103).error_code == "bad_handoff");
+  // Another assignment's page cannot use it; the worker's own window can.
+  auto b = std::make_shared<Recorder>();
+  REQUIRE(lobby.attach(visit("W2", "A2"), b, 103).ok);
+  Visit wrong = visit("W2", "A2");
+  wrong.handoff = *lobby.handoff("A1", 104);  // A1's newest code, presented for A2
+  CHECK(lobby.attach(wrong, window, 104).error_code == "bad_handoff");
+  CHECK(b->closed.empty());
+  const std::string fresh = *lobby.handoff("A1", 105);
+  Visit mine = visit("W1", "A1");
+  mine.handoff = fresh;
+  const Admission popped = lobby.attach(mine, window, 106);
+  REQUIRE(popped.ok);
+  CHECK(check_token("secret-secret-secret", "W1", "A1", popped.token, 106));
+  CHECK(frame->closed == std::vector<std::string>{"popped_out"});
+  CHECK(window->last() == Phase::lobby);  // the same member: still waiting, its pay counting
+  CHECK(window->views.back().waiting_s == Approx(6));
+  CHECK(lobby.attach(mine, again, 107).error_code == "bad_handoff");  // used
+  // Expired: handoff_ttl_s later.
+  Visit late = visit("W1", "A1");
+  late.handoff = *lobby.handoff("A1", 110);
+  CHECK(lobby.attach(late, again, 110 + handoff_ttl_s).error_code == "bad_handoff");
+  // The frame comes back with its token: the window is taken over, the member kept.
+  const Admission back = lobby.attach(visit("W1", "A1", in.token), again, 180);
+  REQUIRE(back.ok);
+  CHECK(window->closed == std::vector<std::string>{"taken_over"});
+  (void)live;
+}
+
+TEST_CASE("lobby: the page's alert state reaches the crowd table", "[study]") {
+  Runs runs;
+  Lobby lobby(two_runs(), "secret-secret-secret", nullptr, runs, 0);
+  auto a = std::make_shared<Recorder>();
+  REQUIRE(lobby.attach(visit("W1", "A1"), a, 100).ok);
+  CHECK_FALSE(lobby.assignments(100).at(0).alert);
+  lobby.heartbeat("A1", 101, false);
+  CHECK(lobby.assignments(101).at(0).alert == std::optional<bool>(false));
+  lobby.heartbeat("A1", 102, true);
+  lobby.heartbeat("A1", 103);  // a heartbeat that does not say keeps what was said
+  CHECK(lobby.assignments(103).at(0).alert == std::optional<bool>(true));
 }

@@ -19,7 +19,9 @@ const std::string admin = "test-admin-token-0123456789";
 
 std::vector<std::string> study_args(const std::string& sets) {
   // Two --set flags: they add up.
-  std::vector<std::string> a = {"--study", "--set", "admin.token=" + admin};
+  // The call at once, as before its warning (tested on its own).
+  std::vector<std::string> a = {"--study", "--set",
+                                "admin.token=" + admin + ",study.call_warning_s=0"};
   if (!sets.empty()) a.insert(a.end(), {"--set", sets});
   return a;
 }
@@ -509,4 +511,93 @@ TEST_CASE("new assignments from one address count against its members per minute
   CHECK(server.stop(SIGTERM) == 0);
   Db log(db);
   CHECK(log.scalar("SELECT COUNT(*) FROM assignments") == 2);
+}
+
+TEST_CASE("a window of its own: a hand-off code moves the member once, and the alert is shown",
+          "[study]") {
+  const fs::path dir = fresh_dir("study-handoff");
+  ServerProcess server(dir / "s.db", study_args(""));
+  const unsigned short port = server.port();
+  Client frame(port, target("W1", "A1"));
+  const std::string token = frame.until("welcome").value("token", "");
+  REQUIRE(until_phase(frame, "lobby").is_object());
+  frame.send(R"({"type":"ping","alert":"on"})");
+  CHECK(frame.until("pong").is_object());
+  frame.send(R"({"type":"ping","alert":"loud"})");
+  CHECK(frame.until("error")["code"] == "bad_alert");
+  // The dashboard's crowd table shows it.
+  const auto crowd = [&] {
+    const std::string r = raw_http(port,
+                                   "GET /api/admin/overview HTTP/1.1\r\nHost: x\r\nConnection: "
+                                   "close\r\nAuthorization: Bearer " +
+                                       admin + "\r\n\r\n");
+    REQUIRE(status_of(r) == 200);
+    return nlohmann::json::parse(body_of(r))["live"]["crowd"];
+  };
+  REQUIRE(crowd().size() == 1);
+  CHECK(crowd()[0]["alert"] == "on");
+  CHECK(crowd()[0]["missed_calls"] == 0);
+
+  frame.send(R"({"type":"handoff"})");
+  const nlohmann::json h = frame.until("handoff");
+  REQUIRE(h.is_object());
+  const std::string code = h["code"].get<std::string>();
+  CHECK(code.size() == 32);
+  CHECK(h["expires_in_s"].get<double>() > 0);
+  // A page of another assignment cannot use it; a made-up code neither.
+  {
+    Client other(port, target("W2", "A2") + "&handoff=" + code);
+    CHECK(other.until("error")["code"] == "bad_handoff");
+  }
+  {
+    Client forged(port, target("W1", "A1") + "&handoff=" + std::string(32, 'a'));
+    CHECK(forged.until("error")["code"] == "bad_handoff");
+  }
+  frame.send(R"({"type":"handoff"})");  // the earlier code was spent by A2's try
+  const std::string fresh = frame.until("handoff")["code"].get<std::string>();
+  Client window(port, target("W1", "A1") + "&handoff=" + fresh);
+  const nlohmann::json welcome = window.until("welcome");
+  REQUIRE(welcome["mode"] == "study");
+  CHECK(!welcome.value("token", "").empty());
+  const nlohmann::json moved = until_phase(window, "lobby");
+  REQUIRE(moved.is_object());
+  CHECK(moved["waiting_s"].get<double>() >= 0);
+  CHECK(frame.until("error")["code"] == "popped_out");
+  {
+    Client replay(port, target("W1", "A1") + "&handoff=" + fresh);
+    CHECK(replay.until("error")["code"] == "bad_handoff");
+  }
+  // The window's own token works on a reconnect; the frame's token takes it back.
+  {
+    Client back(port, target("W1", "A1", token));
+    REQUIRE(until_phase(back, "lobby").is_object());
+    CHECK(window.until("error")["code"] == "taken_over");
+  }
+  CHECK(crowd().size() == 1);  // one member throughout
+  CHECK(server.stop(SIGTERM) == 0);
+  Db log(dir / "s.db");
+  CHECK(log.scalar("SELECT COUNT(*) FROM assignments") == 1);
+  CHECK(log.text("SELECT group_concat(phase) FROM phases WHERE assignment = 'A1'") == "lobby");
+}
+
+TEST_CASE("the call's warning: lobby pages are told the call is coming, then called", "[study]") {
+  const fs::path dir = fresh_dir("study-warning");
+  ServerProcess server(dir / "s.db", study_args("study.call_warning_s=2"));
+  const unsigned short port = server.port();
+  Client w(port, target("W1", "A1"));
+  REQUIRE(until_phase(w, "lobby").is_object());
+  const std::string called = post(port, "/api/admin/call", admin);
+  REQUIRE(status_of(called) == 200);
+  const nlohmann::json warned = until_phase(w, "lobby");
+  REQUIRE(warned.is_object());
+  REQUIRE(warned["call_in_s"].is_number());
+  CHECK(warned["call_in_s"].get<double>() > 1);
+  CHECK(warned["call_in_s"].get<double>() <= 2);
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < 6; ++i) w.send(R"({"type":"ping"})");
+  const nlohmann::json call = until_phase(w, "called", 5000ms);
+  REQUIRE(call.is_object());
+  CHECK(std::chrono::steady_clock::now() - t0 > 1s);
+  CHECK(call["respond_within_s"].get<double>() > 15);  // study.call_response_s is 20
+  CHECK(server.stop(SIGTERM) == 0);
 }
