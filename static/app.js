@@ -1,12 +1,16 @@
 // The worker page: sends votes over /ws, shows the crowd's state, reconnects.
 // In study mode (welcome.mode == "study", or any phase message) the server's phase messages
-// choose the panel (study.js), a call sounds the alert (alert.js), the page keeps the session
-// token the server gave its assignment and sends a heartbeat every 2 s (heartbeat.js).
+// choose the panel (study.js), a call and its warning sound the alert (alert.js), the page
+// keeps the session token the server gave its assignment and sends a heartbeat every 2 s
+// (heartbeat.js) saying whether its alert is on. Inside MTurk's frame it can hand the
+// assignment to a window of its own and take it back (popout.js).
 // Without either (demo mode) everyone flies at once; a page opened with a workerId keeps the
 // token the server gave that name, for this tab only, and presents it when it reconnects.
 import { setPhase, showPhase, TERMINAL } from './study.js';
-import { askNotifications, notificationState, startAlert, stopAlert, testSound, unlockAudio }
-  from './alert.js';
+import { alertState, askNotifications, framed, notificationState, startAlert, stopAlert,
+  testSound, turnOn, unlockAudio, watchAlert } from './alert.js';
+import { isOwnWindow, navigateTo, openFromClick, stopWatching, takeHandoffCode,
+  tellOpener, watchWindow } from './popout.js';
 
 const $ = (id) => document.getElementById(id);
 const names = { forward: 'forward ↑', backward: 'backward ↓', left: 'turn left ←', right: 'turn right →' };
@@ -18,6 +22,8 @@ const FINAL_ERRORS = {
   anonymous_refused: 'This page needs to be opened from an MTurk HIT.',
   unknown_hit: "This page must be opened from one of this study's HITs on MTurk.",
   not_accepted: 'MTurk does not show this assignment as accepted: accept the HIT on MTurk first.',
+  bad_handoff: "This window's link has expired or was used: go back to the HIT on MTurk.",
+  popped_out: 'This HIT goes on in its own window.',
 };
 const HEARTBEAT_MS = 2000;
 
@@ -33,6 +39,11 @@ let token = loadToken();
 let ws = null;
 let retry = 500;
 let final = null;       // why this page stopped reconnecting, or null
+let handoff = takeHandoffCode();  // a window of its own presents it once, instead of a token
+const ownWindow = isOwnWindow();
+const inFrame = framed();
+document.body.dataset.framed = String(inFrame);
+document.body.dataset.window = ownWindow ? 'own' : inFrame ? 'frame' : 'top';
 
 // A study's token is its HIT's in every tab (localStorage); the demo's is this tab's only
 // (sessionStorage), so that another tab with the same workerId is refused while this one has it.
@@ -103,7 +114,7 @@ const heartbeat = {
     if (this.worker || this.interval) return;
     try {
       this.worker = new Worker('/heartbeat.js');
-      this.worker.onmessage = () => send({ type: 'ping' });
+      this.worker.onmessage = () => beat();
       this.worker.onerror = () => { this.stop(); this.fallback(); };
       this.worker.postMessage({ every_ms: HEARTBEAT_MS });
     } catch (e) {
@@ -111,7 +122,7 @@ const heartbeat = {
       this.fallback();
     }
   },
-  fallback() { this.interval = setInterval(() => send({ type: 'ping' }), HEARTBEAT_MS); },
+  fallback() { this.interval = setInterval(beat, HEARTBEAT_MS); },
   stop() {
     if (this.worker) this.worker.terminate();
     clearInterval(this.interval);
@@ -120,29 +131,105 @@ const heartbeat = {
   },
 };
 
+// The heartbeat, with whether the call's alert can sound here.
+function beat() {
+  const state = alertState();
+  send(state === 'unavailable' ? { type: 'ping' } : { type: 'ping', alert: state });
+}
+
+// The lobby's words and its alert step, true to where the page is.
+function showAlert() {
+  const state = alertState();
+  document.body.dataset.alert = state;
+  const notify = notificationState();
+  const lead = $('lobby-lead');
+  if (inFrame) {
+    lead.textContent = 'Keep this tab open with your sound on. When the flight is ready this ' +
+      "page chimes (for the whole time you have to answer); it is inside Mechanical Turk's page, " +
+      "so the chime is its only alert: the tab's title cannot flash and notifications cannot " +
+      'be turned on here. You may use other tabs if you can hear this one; for a flashing ' +
+      'title and a notification too, open the lobby in its own window.';
+  } else {
+    lead.textContent = 'Keep this tab open. When the flight is ready it chimes and its title ' +
+      'flashes' + (notify === 'granted' ? ', and a notification appears' : '') +
+      '; you may use other tabs meanwhile.';
+  }
+  $('alert-state').textContent = state === 'on' ? '🔔 Call alert: on'
+    : state === 'unavailable' ? 'This browser cannot play the chime: keep this tab in front.'
+    : '🔕 Call alert: off';
+  $('alert-state').className = 'alert-state alert-' + state;
+  $('alert-step-message').textContent = state === 'off' && alertTried
+    ? 'The browser did not start the sound: click the button again.' : '';
+  $('popout-button').hidden = !inFrame || !tokenKey;
+  $('notify-button').hidden = inFrame || notify !== 'default';
+  $('notify-state').textContent = inFrame ? ''
+    : notify === 'granted' ? 'Notifications are on.'
+    : notify === 'denied' ? 'Notifications are blocked for this site: the chime and the title will alert you.'
+    : '';
+}
+let alertTried = false;
+watchAlert(() => {
+  showAlert();
+  if (mode === 'study') beat();  // the server knows at once, not at the next beat
+});
+
+// Focus during a flight: when the keys go elsewhere (MTurk's page, say), a banner over the
+// camera says where to click.
+function showFocus() {
+  const lost = phase === 'flying' && !document.hasFocus();
+  $('focus-banner').hidden = !lost;
+}
+
 function onPhase(msg) {
   const was = phase;
   mode = 'study';
   phase = msg.phase;
   if (phase === 'called' && !msg.ready) {
     if (was !== 'called') {
-      const seconds = msg.respond_within_s || 10;
-      startAlert(seconds, `Press "I'm ready" within ${Math.round(seconds)} seconds to fly.`);
+      const seconds = msg.respond_within_s || 20;
+      startAlert('call', seconds, `Press "I'm ready" within ${Math.round(seconds)} seconds to fly.`);
+    }
+  } else if (phase === 'lobby' && Number.isFinite(msg.call_in_s)) {
+    if (document.body.dataset.alerting !== 'warning' && !warned) {
+      warned = true;
+      startAlert('warning', 6, `The flight starts in about ${Math.round(msg.call_in_s)} seconds.`);
     }
   } else {
     stopAlert();
   }
+  if (phase !== 'lobby' || !Number.isFinite(msg.call_in_s)) warned = false;
   camera(phase === 'preview' || phase === 'flying');
   showPhase(msg);
+  if (phase === 'lobby') showAlert();
+  if (phase === 'flying' && was !== 'flying') {
+    window.focus();
+    $('btn-forward').focus({ preventScroll: true });
+  }
+  showFocus();
   if (TERMINAL.has(phase)) {
     final = phase;
     heartbeat.stop();
+    if (ownWindow) {
+      $('submit-form').hidden = true;
+      $('done-elsewhere').hidden = false;
+      tellOpener(phase);
+    }
   }
 }
+let warned = false;  // this lobby's warning has sounded
 
 function onError(msg) {
   if (msg.code === 'rate_limited') $('my-vote').textContent = 'slow down: too many votes';
-  else if (FINAL_ERRORS[msg.code]) {
+  else if (msg.code === 'popped_out') {
+    // The assignment went on in the window this frame opened: wait for it here.
+    final = msg.code;
+    heartbeat.stop();
+    stopAlert();
+    camera(false);
+    $('elsewhere-message').textContent = msg.message || '';
+    setPhase('elsewhere');
+    watchWindow(takeBack);
+  } else if (FINAL_ERRORS[msg.code] && !TERMINAL.has(final)) {  // a done page stays done
     final = msg.code;
     heartbeat.stop();
     stopAlert();
@@ -153,10 +240,21 @@ function onError(msg) {
   }
 }
 
+// The frame takes its assignment back from the window of its own (done there, or closed).
+function takeBack() {
+  stopWatching();
+  final = null;
+  setPhase('connecting');
+  connect();
+}
+
 function connect() {
   const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
-  const query = location.search + (token && tokenKey
-    ? (location.search ? '&' : '?') + 'token=' + encodeURIComponent(token) : '');
+  const sep = location.search ? '&' : '?';
+  const query = location.search + (handoff && tokenKey
+    ? sep + 'handoff=' + encodeURIComponent(handoff)
+    : token && tokenKey ? sep + 'token=' + encodeURIComponent(token) : '');
+  handoff = null;  // once: a reconnect presents the token the welcome gave
   ws = new WebSocket(`${proto}//${location.host}/ws${query}`);
   status('connecting', 'connecting…');
   ws.onopen = () => { retry = 500; status('connected', 'connected'); };
@@ -167,12 +265,14 @@ function connect() {
     else if (msg.type === 'you') showYou(msg);
     else if (msg.type === 'vote_ack') $('my-vote').textContent = names[msg.action] + ' ✓';
     else if (msg.type === 'error') onError(msg);
+    else if (msg.type === 'handoff') navigateTo(msg.code);
     else if (msg.type === 'phase') onPhase(msg);
     else if (msg.type === 'welcome') {
       if (msg.mode === 'study') {
         mode = 'study';
         if (msg.token) saveToken(msg.token);
         heartbeat.start();
+        showAlert();
       } else if (msg.mode === 'demo' || mode === 'pending') {
         mode = 'demo';
         if (msg.token) saveToken(msg.token);  // the workerId's: a reconnect takes it back
@@ -206,15 +306,22 @@ function vote(action) {
 // Away: any key or click says the worker is back, at once rather than at the next beat.
 function present() {
   if (mode === 'study') unlockAudio();  // a gesture: the call's chime may play from now on
-  if (phase === 'away') send({ type: 'ping' });
+  if (phase === 'away') beat();
 }
 
 document.addEventListener('keydown', (ev) => {
   present();
   const action = keys[ev.key];
-  if (!action || !canVote()) return;
-  ev.preventDefault();
-  vote(action);
+  if (!action) return;
+  ev.preventDefault();  // never scrolls this page, nor (inside its frame) MTurk's
+  if (canVote()) vote(action);
+});
+window.addEventListener('blur', showFocus);
+window.addEventListener('focus', showFocus);
+$('focus-banner').addEventListener('click', () => {
+  window.focus();
+  $('btn-forward').focus({ preventScroll: true });
+  showFocus();
 });
 document.addEventListener('pointerdown', present);
 for (const btn of document.querySelectorAll('.pad button')) {
@@ -226,20 +333,23 @@ $('ready-button').addEventListener('click', () => {
   $('ready-button').disabled = true;
   $('ready-button').textContent = 'Ready ✓ waiting for the others…';
 });
+$('alert-button').addEventListener('click', () => {
+  alertTried = true;
+  turnOn().then(showAlert);
+});
 $('sound-button').addEventListener('click', () => {
-  $('sound-button').textContent = testSound() ? 'Test the alert sound again'
-                                              : 'This browser cannot play the alert sound';
+  if (!testSound()) $('sound-button').textContent = 'This browser cannot play the chime';
+  showAlert();
 });
-function showNotificationState() {
-  const state = notificationState();
-  $('notify-button').hidden = state !== 'default';
-  $('notify-state').textContent = state === 'granted' ? 'Notifications are on.'
-    : state === 'denied' ? 'Notifications are blocked: the sound and the title will alert you.'
-    : '';
-}
 $('notify-button').addEventListener('click', () => {
-  askNotifications().then(showNotificationState);
+  askNotifications().then(showAlert);
 });
+$('popout-button').addEventListener('click', () => {
+  if (!openFromClick(() => send({ type: 'handoff' })))
+    $('lobby-message').textContent =
+      'The browser did not open the window (pop-ups blocked?): stay on this page.';
+});
+$('return-button').addEventListener('click', takeBack);
 $('takeover-button').addEventListener('click', () => {
   final = null;
   setPhase('connecting');
@@ -250,6 +360,6 @@ $('camera').addEventListener('error', () => {
   if (!cameraOn) return;
   setTimeout(() => { if (cameraOn) $('camera').src = '/stream.mjpg?' + Date.now(); }, 1000);
 });
-showNotificationState();
+showAlert();
 if (mode === 'pending') camera(false);
 connect();

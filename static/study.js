@@ -11,7 +11,7 @@ export const TERMINAL = new Set(['done', 'dropped', 'blocked']);
 const LABELS = {
   connecting: 'Connecting', preview: 'Preview', checking: 'Checking', lobby: 'Waiting room', called: 'Flight ready!',
   flying: 'Flying', done: 'Done', dropped: 'Dropped', away: 'Away?', blocked: 'Not available',
-  closed: 'Disconnected',
+  closed: 'Disconnected', elsewhere: 'In its own window',
 };
 
 // The done panel's heading by exit status; the server's message says the rest.
@@ -79,6 +79,12 @@ const fill = {
     button.disabled = !!m.ready;
     button.textContent = m.ready ? "Ready ✓ waiting for the others…" : "I'm ready";
     $('called-message').textContent = m.message || '';
+    const missed = $('called-missed');
+    missed.hidden = !(m.missed_calls > 0);
+    missed.textContent = m.missed_calls > 0
+      ? `You missed the last call${m.missed_calls > 1 ? 's' : ''}. Press "I'm ready" now, or ` +
+        'you may be dropped from the study.'
+      : '';
     if (!m.ready) button.focus();  // Enter or Space answers too
   },
   flying(m) {
@@ -115,6 +121,9 @@ function tick() {
   if (!last) return;
   const dt = (performance.now() - lastAt) / 1000;
   if (last.phase === 'lobby') {
+    const coming = Number.isFinite(last.call_in_s);
+    $('warning').hidden = !coming;
+    if (coming) $('warning-seconds').textContent = String(Math.max(0, Math.ceil(last.call_in_s - dt)));
     $('lobby-waiting').textContent = clock((last.waiting_s || 0) + dt);
     $('lobby-pay').textContent =
       usd((last.waiting_pay_usd || 0) + dt / 60 * (last.waiting_pay_usd_per_min || 0));

@@ -151,6 +151,24 @@ try {
   await shot(first, 'taken-over');
   await first.close();
 
+  // The lobby's first step: the call alert, one click; until then the waiting room waits.
+  check(await page.isVisible('#alert-button') && !(await page.isVisible('#lobby-waiting')) &&
+        await page.evaluate(() => document.body.dataset.alert) === 'off',
+        'lobby: first the step "Turn on the call alert", the waiting room behind it');
+  await page.click('#alert-button');  // the gesture that lets the call's chime play
+  await page.waitForFunction(() => document.body.dataset.alert === 'on', null, { timeout: 3000 })
+    .catch(() => {});
+  check(await page.evaluate(() => document.body.dataset.alert) === 'on' &&
+        await page.isVisible('#lobby-waiting') && !(await page.isVisible('#alert-button')),
+        `lobby: after the click the alert is on and the waiting room shows (alert ${
+          await page.evaluate(() => document.body.dataset.alert)})`);
+  await page.waitForFunction(() => window.__sent.some((s) => JSON.parse(s).alert === 'on'),
+                             null, { timeout: 4000 }).catch(() => {});
+  check(await page.evaluate(() => window.__sent.some((s) => JSON.parse(s).alert === 'on')),
+        'lobby: the heartbeat says the alert is on');
+  check(await page.evaluate(() => document.body.dataset.framed) === 'false' &&
+        !(await page.isVisible('#popout-button')),
+        'lobby: a top-level page knows it is not framed and offers no window of its own');
   const waited0 = seconds(await page.textContent('#lobby-waiting'));
   await page.waitForTimeout(2500);
   const waited1 = seconds(await page.textContent('#lobby-waiting'));
@@ -159,9 +177,10 @@ try {
         `lobby: waiting pay shown (${await page.textContent('#lobby-pay')})`);
   check(Number(await page.textContent('#lobby-crowd')) >= 1,
         `lobby: the crowd waiting is shown (${await page.textContent('#lobby-crowd')})`);
-  check(/keep this tab open/.test(await page.textContent('#panel-lobby')), 'lobby: says keep this tab open');
+  check(/Keep this tab open/.test(await page.textContent('#lobby-lead')) &&
+        /title flashes, and a notification appears/.test(await page.textContent('#lobby-lead')),
+        `lobby: says what alerts a top-level page ("${await page.textContent('#lobby-lead')}")`);
   check(await sent(page, 'ping') >= 1, `lobby: heartbeats sent (${await sent(page, 'ping')})`);
-  await page.click('#sound-button');  // the gesture that lets the call's chime play
   await shot(page, 'lobby');
 
   // Away: no heartbeat for study.heartbeat_timeout_s (10 s); a key press brings it back.
