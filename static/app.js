@@ -175,8 +175,10 @@ watchAlert(() => {
 
 // Focus during a flight: when the keys go elsewhere (MTurk's page, say), a banner over the
 // camera says where to click.
+// (Not on a touch screen: a tap on the pad votes wherever the focus is.)
+const keysMatter = !matchMedia('(hover: none) and (pointer: coarse)').matches;
 function showFocus() {
-  const lost = phase === 'flying' && !document.hasFocus();
+  const lost = keysMatter && phase === 'flying' && !document.hasFocus();
   $('focus-banner').hidden = !lost;
 }
 

@@ -195,6 +195,14 @@ add_test(NAME browser/study-page
 set_tests_properties(browser/study-page PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
   TIMEOUT 180 RUN_SERIAL TRUE)
+# Workers inside MTurk's cross-origin frame: chromium headful under Xvfb, launched
+# directly and driven over CDP (browser/cdp.mjs), real background tabs for 60 s, the
+# call, the window of its own, keys and a phone.
+add_test(NAME browser/framed-call
+  COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/framed_call.mjs)
+set_tests_properties(browser/framed-call PROPERTIES
+  ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
+  TIMEOUT 300 RUN_SERIAL TRUE)
 
 # The MTurk test double (tests/mturk/fake_mturk.*): an in-memory MTurk Requester
 # API on loopback that checks SigV4 with the test credentials. `fake_mturk` is
