@@ -159,6 +159,22 @@ try {
     (await overview()).filter((c) => c.alert === 'on').length === 3, 6000);
   check(true, "the crowd table shows each worker's alert as on (the heartbeat's alert)");
 
+  // W1 tries the window of its own and closes it at once: the lobby comes back to the frame,
+  // the member and its waiting kept.
+  await browser.activate(w1.page);
+  const waitedBefore = await inFrame(w1, () => document.getElementById('lobby-waiting').textContent);
+  const tryComing = browser.waitForPopup({ openerId: w1.page.targetId });
+  await clickElement(w1.page, w1.frame, '#popout-button');
+  const tried = await tryComing;
+  await until("W1's window in the lobby", async () => (await evaluate(tried, () => document.body.dataset.phase)) === 'lobby');
+  await until('W1 frame waits', async () => (await phaseOf(w1)) === 'elsewhere', 5000);
+  await browser.closeTarget(tried);
+  await until('W1 back in the frame', async () => (await phaseOf(w1)) === 'lobby', 5000);
+  const secs = (c) => { const [m, x] = c.split(':').map(Number); return m * 60 + x; };
+  const waitedAfter = await inFrame(w1, () => document.getElementById('lobby-waiting').textContent);
+  check(secs(waitedAfter) >= secs(waitedBefore) && (await overview()).length === 3,
+        `own window closed early: the lobby is back in the frame, its waiting kept (${waitedBefore} -> ${waitedAfter})`);
+
   // W3: the lobby in its own window, a tab in front of MTurk's.
   await browser.activate(w3.page);
   const popupComing = browser.waitForPopup({ openerId: w3.page.targetId });
@@ -282,20 +298,27 @@ try {
         `keys: after a click on the banner the arrows vote ("${voted}") and MTurk's page does not scroll (${scrollBefore} -> ${scrollAfter})`);
 
   // Everyone flies to the end, voting now and then (the pay's participation).
-  const pilots = [[w1.page, null], [w2.page, null], [own, null], [phonePage, null]];
+  const pilots = [w1, w2, w3, phone];
+  // One vote from worker w: a click on the pad where it flies (a tap on the phone).
+  const voteOnce = async (w) => {
+    if (w === phone) {
+      const b = await inFrame(phone, () => JSON.parse(JSON.stringify(document.getElementById('btn-forward').getBoundingClientRect())));
+      await tap(phonePage, box.left + b.left + b.width / 2, box.top + b.top + b.height / 2, { allowHidden: true });
+      return;
+    }
+    await browser.activate(w.tab);
+    await clickElement(w.tab, w.tab === own ? null : w.frame, '#btn-forward');
+  };
   const end = Date.now() + 40000;
   while (Date.now() < end) {
     const phases = await flying();
     if (phases.every((p) => p !== 'flying')) break;
-    for (const [i, [p]] of pilots.entries()) {
+    for (const [i, w] of pilots.entries()) {
       if (phases[i] !== 'flying') continue;
-      if (p === phonePage) {
-        const b = await inFrame(phone, () => JSON.parse(JSON.stringify(document.getElementById('btn-forward').getBoundingClientRect())));
-        await tap(phonePage, box.left + b.left + b.width / 2, box.top + b.top + b.height / 2, { allowHidden: true });
-      } else {
-        await browser.activate(p);
-        if (p !== own) await clickElement(p, (p === w1.page ? w1 : w2).frame, '#btn-forward');
-        else await clickElement(own, null, '#btn-forward');
+      try {
+        await voteOnce(w);
+      } catch (e) {  // the run ended between the look and the click: the pad is gone
+        if ((await flying())[i] === 'flying') throw e;
       }
     }
     await sleep(300);
