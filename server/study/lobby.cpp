@@ -45,7 +45,8 @@ std::string message_for(Phase p, const std::optional<ExitStatus>& exit, const st
       return "You are in the waiting room. Keep this tab open: we will alert you when the "
              "flight is ready. Waiting is paid.";
     case Phase::called: return "The flight is ready! Confirm now to fly.";
-    case Phase::flying: return "Fly the drone with the crowd: vote with the arrows (keys or buttons).";
+    case Phase::flying:
+      return "Fly the drone with the crowd: vote with the arrows (keys or buttons).";
     case Phase::away:
       return "You seem to be away: come back to this tab to keep your place (waiting is "
              "paid only while you are here).";
