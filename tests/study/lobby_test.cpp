@@ -522,7 +522,7 @@ TEST_CASE("lobby: base pay is for attention, not for pings or a burst of votes",
   CHECK(pilot->views.back().earned_usd == Approx(0.50));
 }
 
-TEST_CASE("lobby: a call comes after its warning, to whoever waits then; a missed call is told",
+TEST_CASE("lobby: a call comes after its warning, to whoever waits then, and a missed call is told",
           "[study]") {
   Settings s = two_runs();
   s.call_warning_s = 15;
