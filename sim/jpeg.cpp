@@ -1,6 +1,7 @@
 #include "sim/jpeg.hpp"
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
 namespace crowddrone::sim {
@@ -24,6 +25,14 @@ const std::vector<std::uint8_t>& JpegEncoder::encode(const Image& image) {
   if (!cv::imencode(".jpg", wrap(image), out_, params_))
     throw std::runtime_error("JPEG encoding failed");
   return out_;
+}
+
+void resize(const Image& image, int width, int height, Image& out) {
+  out.width = width;
+  out.height = height;
+  out.bgr.resize(static_cast<std::size_t>(width) * height * 3);
+  cv::Mat dst(height, width, CV_8UC3, out.bgr.data());
+  cv::resize(wrap(image), dst, dst.size(), 0, 0, cv::INTER_AREA);
 }
 
 void write_image(const std::string& path, const Image& image, int jpeg_quality) {

@@ -25,6 +25,10 @@ class JpegEncoder {
   std::vector<std::uint8_t> out_;
 };
 
+/// Scales `image` to width x height into `out` (area averaging: a smaller
+/// video level of the same picture).
+void resize(const Image& image, int width, int height, Image& out);
+
 /// Writes an image as JPEG or PNG by the file's extension; throws std::runtime_error.
 void write_image(const std::string& path, const Image& image, int jpeg_quality = 80);
 

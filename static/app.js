@@ -9,6 +9,7 @@
 import { setPhase, showPhase, TERMINAL } from './study.js';
 import { alertState, askNotifications, framed, notificationState, startAlert, stopAlert,
   testSound, turnOn, unlockAudio, watchAlert } from './alert.js';
+import { behindText, Camera } from './camera.js';
 import { isOwnWindow, navigateTo, openFromClick, stopWatching, takeHandoffCode,
   tellOpener, watchWindow } from './popout.js';
 
@@ -90,13 +91,13 @@ function showYou(you) {
 }
 
 // The camera streams only where the page shows it: a lobby of a hundred waiting workers
-// should not pull a hundred MJPEG streams.
-let cameraOn = true;
+// should not pull a hundred MJPEG streams. camera.js reads it, and knows each frame's age.
+const cam = new Camera($('camera'), (age) => { $('video-behind').textContent = behindText(age); });
+let cameraOn = false;
 function camera(on) {
   if (on === cameraOn) return;
   cameraOn = on;
-  if (on) $('camera').src = '/stream.mjpg?' + Date.now();
-  else $('camera').removeAttribute('src');
+  if (on) cam.start(); else cam.stop();
 }
 
 // Returns whether the message went out (false while the socket reconnects).
@@ -131,10 +132,16 @@ const heartbeat = {
   },
 };
 
-// The heartbeat, with whether the call's alert can sound here.
+// The heartbeat, with whether the call's alert can sound here (study) and the age of the
+// video shown since the last one; its pong gives the server's clock (the frames' ages).
+let pingSentAt = 0;
 function beat() {
+  const msg = { type: 'ping' };
   const state = alertState();
-  send(state === 'unavailable' ? { type: 'ping' } : { type: 'ping', alert: state });
+  if (mode === 'study' && state !== 'unavailable') msg.alert = state;
+  const video = cameraOn ? cam.summary() : null;
+  if (video) msg.video = video;
+  if (send(msg)) pingSentAt = Date.now();
 }
 
 // The lobby's words and its alert step, true to where the page is.
@@ -268,6 +275,7 @@ function connect() {
     else if (msg.type === 'vote_ack') $('my-vote').textContent = names[msg.action] + ' ✓';
     else if (msg.type === 'error') onError(msg);
     else if (msg.type === 'handoff') navigateTo(msg.code);
+    else if (msg.type === 'pong' && pingSentAt) cam.pong(msg.t, pingSentAt, Date.now());
     else if (msg.type === 'phase') onPhase(msg);
     else if (msg.type === 'welcome') {
       if (msg.mode === 'study') {
@@ -279,6 +287,7 @@ function connect() {
         mode = 'demo';
         if (msg.token) saveToken(msg.token);  // the workerId's: a reconnect takes it back
         camera(true);
+        heartbeat.start();  // the pongs keep the clock offset; the pings say the video's age
         setPhase('demo');
       }
     }
@@ -357,11 +366,6 @@ $('takeover-button').addEventListener('click', () => {
   setPhase('connecting');
   connect();
 });
-// The camera reconnects too: a broken stream is reloaded.
-$('camera').addEventListener('error', () => {
-  if (!cameraOn) return;
-  setTimeout(() => { if (cameraOn) $('camera').src = '/stream.mjpg?' + Date.now(); }, 1000);
-});
 showAlert();
-if (mode === 'pending') camera(false);
+if (mode !== 'pending') camera(true);
 connect();

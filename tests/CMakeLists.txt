@@ -250,6 +250,35 @@ set_tests_properties(deploy/nginx-proxy PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;NGINX_BIN=${NGINX};CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
   TIMEOUT 120 RUN_SERIAL TRUE)
 
+# The line emulator (tests/netem/line_emulator.cpp): delay, jitter, loss and a
+# rate per direction over NFQUEUE, since the test machines' kernel has no
+# sch_netem; scripts/netem runs a command behind it in a network namespace.
+# Built only where libnetfilter_queue is (scripts/setup installs it).
+find_package(PkgConfig)
+if(PkgConfig_FOUND)
+  pkg_check_modules(NFQ IMPORTED_TARGET libnetfilter_queue)
+endif()
+if(NFQ_FOUND)
+  add_executable(line_emulator netem/line_emulator.cpp)
+  target_link_libraries(line_emulator PRIVATE PkgConfig::NFQ crowddrone_warnings)
+  # The video on the typical home line (tests/netem/video_line.mjs): a worker
+  # and a viewer behind it for 30 s, then the viewer pauses 10 s; in a network
+  # namespace of its own (root). The poor line is run by hand for now
+  # (scripts/netem poor ... video_line.mjs poor), its lag's p95 too close to
+  # its bound from run to run for CI.
+  add_test(NAME netem/video-home
+    COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/netem home --port 18080
+            --emulator $<TARGET_FILE:line_emulator> --
+            ${NODE} --experimental-websocket ${CMAKE_CURRENT_SOURCE_DIR}/netem/video_line.mjs
+            home 18080 30)
+  set_tests_properties(netem/video-home PROPERTIES
+    ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>"
+    TIMEOUT 180 RUN_SERIAL TRUE)
+else()
+  message(STATUS "libnetfilter_queue not found (libnetfilter-queue-dev, scripts/setup): "
+    "no line_emulator for scripts/netem")
+endif()
+
 # The tests' own code, with Catch and the Beast clients and servers in it, at
 # the asan preset's -O0 (CROWDDRONE_HEAVY_TU_OPTIONS, the top-level
 # CMakeLists.txt); not the naive reference aggregators, whose 10,000 random

@@ -271,6 +271,11 @@ json Dashboard::crowd_json(const LiveState& st, const std::vector<WorkerInfo>& i
     r["latency_ms"] =
         w != nullptr && w->latency_ms >= 0 ? json(round_to(w->latency_ms, 0.01)) : json(nullptr);
     r["connected_s"] = w != nullptr ? json(std::floor(w->connected_s)) : json(nullptr);
+    const bool lag = w != nullptr && w->video_lag_p50_ms >= 0;
+    r["video_lag_ms"] = lag ? json{{"p50", std::round(w->video_lag_p50_ms)},
+                                   {"p95", std::round(w->video_lag_p95_ms)},
+                                   {"fps", round_to(w->video_fps, 0.1)}}
+                            : json(nullptr);
   };
   if (src_.lobby != nullptr) {
     std::unordered_map<std::string, const WorkerInfo*> by_assignment;

@@ -2,6 +2,7 @@
 // config/crowddrone.json, then --config FILE, then the flags.
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <csignal>
 
 #include <deque>
@@ -280,6 +281,23 @@ int serve_command(std::span<const std::string> args) {
       [&] {
         const LiveRun::Stats rs = run.stats();
         const StoreStats ss = store->stats();
+        // The video's lag as the pages see it: over the workers' last 10-s
+        // windows, the median of their medians and the largest 95th percentile.
+        std::vector<double> lag_p50;
+        double lag_p95 = 0;
+        if (http)
+          for (const WorkerInfo& w : http->workers())
+            if (w.video_lag_p50_ms >= 0) {
+              lag_p50.push_back(w.video_lag_p50_ms);
+              lag_p95 = std::max(lag_p95, w.video_lag_p95_ms);
+            }
+        std::sort(lag_p50.begin(), lag_p50.end());
+        nlohmann::ordered_json lag = {
+            {"reporting", lag_p50.size()},
+            {"p50", lag_p50.empty() ? nlohmann::ordered_json(nullptr)
+                                    : nlohmann::ordered_json(lag_p50[lag_p50.size() / 2])},
+            {"p95", lag_p50.empty() ? nlohmann::ordered_json(nullptr)
+                                    : nlohmann::ordered_json(lag_p95)}};
         // "degraded" while the store cannot write, and for good once a row is lost.
         const bool degraded = ss.degraded || ss.rows_dropped > 0;
         nlohmann::ordered_json j = {
@@ -305,6 +323,11 @@ int serve_command(std::span<const std::string> args) {
               {"sent", counters.frames_sent.load()},
               {"skipped", counters.frames_skipped.load()},
               {"idle", video.idle()},
+              {"viewers_by_level", frames.viewers_by_level()},
+              {"reset", counters.viewers_reset.load()},
+              {"level_changes", counters.video_level_changes.load()},
+              {"congestion", config.server.video_congestion},
+              {"lag_ms", std::move(lag)},
               {"vote_to_frame_ms",
                {{"p50", rs.frame_p50_ms},
                 {"p95", rs.frame_p95_ms},

@@ -130,6 +130,8 @@ const std::vector<Key>& keys() {
       {"server.threads",
        [](Config& c, const json& v) { c.server.threads = static_cast<int>(as_integer(v, 1, 64)); }},
       {"server.static_dir", [](Config& c, const json& v) { c.server.static_dir = as_string(v); }},
+      {"server.video_congestion",
+       [](Config& c, const json& v) { c.server.video_congestion = as_string(v); }},
       {"server.max_connections",
        [](Config& c, const json& v) {
          c.server.max_connections = static_cast<int>(as_integer(v, 1, 100000));
@@ -238,6 +240,7 @@ const std::vector<Key>& keys() {
        }},
       {"video.fov_deg", [](Config& c, const json& v) { c.video.fov_deg = as_number(v, 10, 170); }},
       {"video.fps", [](Config& c, const json& v) { c.video.fps = as_number(v, 0.5, 120); }},
+      {"video.adapt", [](Config& c, const json& v) { c.video.adapt = as_bool(v); }},
       {"video.jpeg_quality",
        [](Config& c, const json& v) {
          c.video.jpeg_quality = static_cast<int>(as_integer(v, 1, 100));

@@ -29,6 +29,10 @@ struct Config {
     int max_http = 1000;            ///< HTTP connections not (yet) upgraded
     int max_workers = 3000;         ///< worker WebSockets
     int max_viewers = 500;          ///< MJPEG viewers
+    /// The MJPEG sockets' congestion control: BBR keeps a lossy line's rate
+    /// (CUBIC under 0.5% random loss carries a fraction of it) and its queue
+    /// short; "system" (or a name the kernel lacks) leaves the system's.
+    std::string video_congestion = "bbr";
     double header_timeout_s = 5;    ///< for a request's header (and between requests)
     double request_timeout_s = 10;  ///< for a request's body, and each write
     int max_request_body_bytes = 8192;
@@ -66,6 +70,7 @@ struct Config {
     double fov_deg = 90;
     double fps = 30;
     int jpeg_quality = 80;
+    bool adapt = true;  ///< each viewer's level from what its line delivers (else the best)
   } video;
   study::Settings study;  ///< serve --study
   mturk::Settings mturk;  ///< `hits` and serve --study --recruit

@@ -30,6 +30,9 @@ struct WorkerInfo {
   std::string assignment;    ///< study: the assignment ("" in the demo)
   double connected_s = 0;    ///< how long it has been open
   double latency_ms = -1;    ///< the last WebSocket ping's round trip (-1: none yet)
+  /// The video's age as the page saw it, over its last 10-s window (-1: none).
+  double video_lag_p50_ms = -1, video_lag_p95_ms = -1;
+  double video_fps = -1;
 };
 
 class Listener {

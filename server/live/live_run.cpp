@@ -260,6 +260,11 @@ void LiveRun::frame_encoded(std::uint64_t step, Clock::time_point at) { seen(ste
 
 void LiveRun::frame_skipped(std::uint64_t step) { seen(step, std::nullopt); }
 
+void LiveRun::video_lag(rows::VideoLag row) {
+  row.run = run_id();
+  if (store_ != nullptr) store_->append(std::move(row));
+}
+
 void LiveRun::seen(std::uint64_t step, std::optional<Clock::time_point> at) {
   std::lock_guard lock(pose_mutex_);
   for (; !unseen_.empty() && unseen_.front().step <= step; unseen_.pop_front())

@@ -157,6 +157,8 @@ class LiveRun {
   /// The camera drew nothing for the pose of `step` (nobody watches): the
   /// votes counted up to it will never be seen, and give no sample.
   void frame_skipped(std::uint64_t step);
+  /// Logs a worker's video lag window (rows::VideoLag), with the current run.
+  void video_lag(rows::VideoLag row);
   std::int64_t run_id() const { return run_id_.load(); }
   /// The current run's scenario (or the idle one).
   const sim::Scenario& scenario() const { return *state()->scenario; }

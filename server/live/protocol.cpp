@@ -27,6 +27,22 @@ std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool i
       else
         return error("bad_alert", "alert must be \"on\" or \"off\"");
     }
+    if (const auto video = j.find("video"); video != j.end()) {
+      const auto number = [&](const char* key, double max) -> std::optional<double> {
+        const auto f = video->find(key);
+        if (f == video->end() || !f->is_number()) return std::nullopt;
+        const double x = f->get<double>();
+        return std::isfinite(x) && x >= 0 && x <= max ? std::optional<double>(x) : std::nullopt;
+      };
+      const auto p50 = video->is_object() ? number("p50_ms", 3.6e6) : std::nullopt;
+      const auto p95 = video->is_object() ? number("p95_ms", 3.6e6) : std::nullopt;
+      const auto fps = video->is_object() ? number("fps", 1000) : std::nullopt;
+      const auto frames = video->is_object() ? number("frames", 1e6) : std::nullopt;
+      if (!p50 || !p95 || !fps || !frames)
+        return error("bad_video",
+                     "video must be {\"p50_ms\",\"p95_ms\",\"fps\",\"frames\"}, numbers in range");
+      ping.video = VideoSeen{*p50, *p95, *fps, static_cast<int>(*frames)};
+    }
     return ping;
   }
   if (name == "ready") return Ready{};
@@ -107,9 +123,9 @@ std::string encode(const VoteAck& m) {
       -1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
-std::string encode(const Pong&) {
-  return ordered_json{{"type", "pong"}}.dump(-1, ' ', false,
-                                             ordered_json::error_handler_t::replace);
+std::string encode(const Pong& m) {
+  return ordered_json{{"type", "pong"}, {"t", m.server_unix_ms}}.dump(
+      -1, ' ', false, ordered_json::error_handler_t::replace);
 }
 
 std::string encode(const HandoffCode& m) {

@@ -6,6 +6,8 @@
 //   client -> server   {"type":"vote","action":"forward"}   {"type":"ping"}
 //                      {"type":"ping","alert":"on"}   (study: the heartbeat, with whether
 //                      the page's call alert can sound: "on" or "off")
+//                      {"type":"ping","video":{"p50_ms":..,"p95_ms":..,"fps":..,"frames":..}}
+//                      (the age of the frames the page showed since its last ping)
 //                      {"type":"ready"}   (study: answers a call)
 //                      {"type":"handoff"}   (study: asks for a code to open the same
 //                      assignment in a window of its own)
@@ -15,7 +17,8 @@
 //                      {"type":"you","id":..,"last_vote":..,"weight":..,"leader":..}
 //                      (the worker's own part: before a state, when it changed)
 //                      {"type":"phase","phase":"lobby",...}   (study: on every change, and 1/s)
-//                      {"type":"vote_ack","action":..}    {"type":"pong"}
+//                      {"type":"vote_ack","action":..}    {"type":"pong","t":..}
+//                      (t: the server's clock, unix ms, for the page's clock offset)
 //                      {"type":"handoff","code":..,"expires_in_s":..}   (study: single use)
 //                      {"type":"error","code":..,"message":..}
 #pragma once
@@ -38,10 +41,18 @@ namespace crowddrone::server::protocol {
 struct Vote {
   agg::Action action = agg::Action::forward;
 };
+/// What a page says of the video it showed since its last ping: the age of
+/// its frames (X-Frame-Time against its estimate of the server's clock).
+struct VideoSeen {
+  double p50_ms = 0, p95_ms = 0;
+  double fps = 0;
+  int frames = 0;
+};
 /// Also the heartbeat; in a study it says whether the call's alert can sound
 /// (the page's audio is running), if the page says so.
 struct Ping {
   std::optional<bool> alert;
+  std::optional<VideoSeen> video;
 };
 struct Ready {};    ///< confirms a call (study)
 struct Handoff {};  ///< asks for a hand-off code (study)
@@ -52,6 +63,7 @@ using ClientMessage = std::variant<Vote, Ping, Ready, Handoff>;
 ///   bad_json      not a JSON object
 ///   unknown_type  a 'type' other than vote, ping, ready or handoff
 ///   bad_alert     a ping whose 'alert' is not "on" or "off"
+///   bad_video     a ping whose 'video' is not an object of numbers in range
 ///   bad_vote      a vote whose action is not forward, backward, left or right
 ///   rate_limited  votes beyond the per-worker limit (told once per flood)
 ///   too_many_messages  messages of any kind beyond limits.messages_per_s:
@@ -109,7 +121,9 @@ struct Welcome {
 struct VoteAck {
   agg::Action action = agg::Action::forward;
 };
-struct Pong {};
+struct Pong {
+  double server_unix_ms = 0;
+};
 /// The answer to a Handoff: the code for the new window's URL fragment.
 struct HandoffCode {
   std::string code;

@@ -10,6 +10,15 @@
 
 namespace crowddrone::server {
 
+const std::shared_ptr<const std::string>& FrameSet::at(std::size_t& level) const {
+  level = std::min(level, video_levels - 1);
+  for (std::size_t d = 0; d < video_levels; ++d) {
+    if (level + d < video_levels && jpeg[level + d]) return jpeg[level += d];
+    if (d <= level && jpeg[level - d]) return jpeg[level -= d];
+  }
+  return jpeg[level];  // none encoded: null
+}
+
 void FrameHub::add(const std::weak_ptr<FrameSink>& sink) {
   {
     std::lock_guard lock(mutex_);
@@ -62,6 +71,22 @@ Frame FrameHub::latest() const {
   return latest_;
 }
 
+unsigned FrameHub::wanted_levels() const {
+  std::lock_guard lock(mutex_);
+  unsigned mask = 0;
+  for (const auto& w : sinks_)
+    if (auto s = w.lock()) mask |= 1U << std::min(s->level(), video_levels - 1);
+  return mask == 0 ? 1U : mask;
+}
+
+std::array<std::size_t, video_levels> FrameHub::viewers_by_level() const {
+  std::lock_guard lock(mutex_);
+  std::array<std::size_t, video_levels> n{};
+  for (const auto& w : sinks_)
+    if (auto s = w.lock()) ++n[std::min(s->level(), video_levels - 1)];
+  return n;
+}
+
 std::size_t FrameHub::viewers() const {
   std::lock_guard lock(mutex_);
   std::size_t n = 0;
@@ -99,8 +124,11 @@ void VideoPipeline::loop() {
     error_ = e.what();
     return;
   }
-  sim::JpegEncoder jpeg(config_.video.jpeg_quality);
+  // One encoder and one scaled image per level (made when first watched).
+  std::array<std::unique_ptr<sim::JpegEncoder>, video_levels> encoders;
+  std::array<sim::Image, video_levels> scaled;
   sim::Image image;
+  std::uint64_t seq = 0;
   const auto period = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(1.0 / config_.video.fps));
   auto next = Clock::now();
@@ -122,9 +150,29 @@ void VideoPipeline::loop() {
     try {
       renderer->render(run_.scenario(), st->progress,
                        sim::onboard_camera(pose.position_m, pose.yaw_rad), image);
-      const std::vector<std::uint8_t>& bytes = jpeg.encode(image);
+      auto set = std::make_shared<FrameSet>();
+      set->seq = ++seq;
+      set->drawn_unix_ms = std::chrono::duration<double, std::milli>(
+                               std::chrono::system_clock::now().time_since_epoch())
+                               .count();
+      const unsigned wanted = hub_.wanted_levels();
+      for (std::size_t k = 0; k < video_levels; ++k) {
+        if ((wanted & (1U << k)) == 0) continue;
+        const VideoLevel& level = video_level_table[k];
+        if (!encoders[k])
+          encoders[k] = std::make_unique<sim::JpegEncoder>(
+              std::min(config_.video.jpeg_quality, level.quality));
+        const sim::Image* picture = &image;
+        if (level.scale < 1) {
+          sim::resize(image, static_cast<int>(image.width * level.scale),
+                      static_cast<int>(image.height * level.scale), scaled[k]);
+          picture = &scaled[k];
+        }
+        const std::vector<std::uint8_t>& bytes = encoders[k]->encode(*picture);
+        set->jpeg[k] = std::make_shared<const std::string>(bytes.begin(), bytes.end());
+      }
       run_.frame_encoded(pose.step, Clock::now());
-      hub_.publish(std::make_shared<const std::string>(bytes.begin(), bytes.end()));
+      hub_.publish(std::move(set));
     } catch (const std::exception& e) {
       std::lock_guard lock(error_mutex_);
       error_ = e.what();

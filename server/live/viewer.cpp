@@ -1,16 +1,50 @@
 // One MJPEG viewer: multipart/x-mixed-replace over a plain HTTP response.
-// The render thread offers each frame (one immutable JPEG shared by every
-// viewer); a viewer keeps at most two (latest frame wins), and one stalled
-// for 30 s is dropped, so a slow viewer costs the others nothing. A plain
-// viewer is moved to the video io_context (its own thread), so that writing
-// frames never waits behind, or delays, a worker's vote.
+// The render thread offers each frame (one immutable JPEG per quality level,
+// shared by every viewer); a viewer keeps only the newest, and sends it once
+// the previous frame has left its socket (TCP_NOTSENT_LOWAT: the socket is
+// writable again only when nothing is left unsent), so no frame waits behind
+// older ones in the kernel and the picture is at most about a frame time plus
+// the line's delay old. Each part carries X-Frame-Time (when it was drawn,
+// unix ms), X-Frame-Seq and X-Frame-Level, so that a page can tell how old
+// what it shows is.
+//
+// The level: from what its line does with it (video.adapt), over 2 s: the
+// share of the frames drawn for it that it delivered, and its load, the time
+// a frame takes to leave the socket over the time between frames. It steps
+// down (smaller, lower quality) below 80% delivered or above a load of 0.6
+// (frames leave just in time: any loss or jitter makes them late); it steps
+// up with 95% or more delivered at a load under 0.3 (the next level's frames
+// are up to twice as large) and no frame in the window longer to leave than
+// the time between two, for up_hold (6 s, doubled up to 60 s after each
+// step up that had to be taken back). A slow renderer (fewer frames drawn) is
+// not a slow line. The video sockets use server.video_congestion (BBR
+// where the kernel has it: under random loss CUBIC carries a fraction of what
+// the line can).
+//
+// A viewer that stops reading must not find a pile of stale frames in its own
+// kernel when it reads again (its receive buffer grows to hundreds of kB on a
+// fast line, and Linux hands queued data over even after a reset). So a frame
+// is sent only while what the viewer has received and not yet read is under
+// two frames (or 32 kB): the peer's advertised window shrinks by what it
+// holds unread, against the largest window it advertised in the last 2 s
+// (a window narrowed for another reason, such as a loss's out-of-order
+// segments, blocks it for 2 s at most).
+// A viewer whose socket has not moved for video_stall (30 s) is dropped.
+// A plain viewer is moved to the
+// video io_context (its own thread), so that writing frames never waits
+// behind, or delays, a worker's vote.
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
 #include <unistd.h>
+
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/asio/use_awaitable.hpp>
-
+#include <cstring>
 #include <deque>
+#include <fmt/format.h>
 #include <optional>
 
 #include "server/live/log.hpp"
@@ -22,17 +56,60 @@ namespace {
 
 using net::use_awaitable;
 using tcp = net::ip::tcp;
+using Clock = std::chrono::steady_clock;
+
+constexpr auto video_stall = std::chrono::seconds(30);
+constexpr auto unread_poll = std::chrono::milliseconds(10);
+constexpr auto adapt_window = std::chrono::seconds(2);
+
+// Sets the video socket's congestion control (once logged when the kernel has
+// not got it) and the low-water mark of unsent bytes.
+void tune(tcp::socket& socket, const std::string& congestion) {
+  const int fd = socket.native_handle();
+  const int lowat = 1;  // writable only when nothing is left unsent
+  ::setsockopt(fd, IPPROTO_TCP, TCP_NOTSENT_LOWAT, &lowat, sizeof lowat);
+  if (congestion.empty() || congestion == "system") return;
+  if (::setsockopt(fd, IPPROTO_TCP, TCP_CONGESTION, congestion.data(),
+                   static_cast<socklen_t>(congestion.size())) != 0) {
+    static std::atomic<bool> told{false};
+    if (!told.exchange(true))
+      log().warn("video: congestion control '{}' is not available here; the system's is used",
+                 congestion);
+  }
+}
+
+// What the peer has taken (tcpi_bytes_acked, u64 at byte 120 of the kernel's
+// struct tcp_info, Linux 4.1 on) and its advertised receive window
+// (tcpi_snd_wnd, u32 at byte 228, Linux 6.2 on): glibc's netinet/tcp.h
+// (which Asio includes, and which clashes with linux/tcp.h) stops before
+// both. Nothing on an older kernel (a shorter struct).
+struct PeerProgress {
+  std::uint64_t acked = 0;
+  std::uint32_t window = 0;
+};
+std::optional<PeerProgress> peer_progress(int fd) {
+  constexpr std::size_t acked_at = 120, window_at = 228;
+  std::array<unsigned char, 256> info{};
+  socklen_t len = info.size();
+  if (::getsockopt(fd, IPPROTO_TCP, TCP_INFO, info.data(), &len) != 0 ||
+      len < window_at + sizeof(std::uint32_t))
+    return std::nullopt;
+  PeerProgress p;
+  std::memcpy(&p.acked, info.data() + acked_at, sizeof p.acked);
+  std::memcpy(&p.window, info.data() + window_at, sizeof p.window);
+  return p;
+}
 
 template <class Stream>
 class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewer<Stream>> {
  public:
-  static constexpr std::size_t max_queued = 2;
-
-  Viewer(Stream stream, AddressBook::Slot slot, ServerCounters& counters)
+  Viewer(Stream stream, AddressBook::Slot slot, ServerCounters& counters, const Config& config)
       : stream_(std::move(stream)),
         signal_(stream_.get_executor()),
         slot_(std::move(slot)),
-        counters_(counters) {
+        counters_(counters),
+        adapt_(config.video.adapt),
+        congestion_(config.server.video_congestion) {
     signal_.expires_at(net::steady_timer::time_point::max());
   }
   ~Viewer() = default;
@@ -44,6 +121,7 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
     net::post(stream_.get_executor(),
               [self = this->shared_from_this(), frame] { self->push(frame); });
   }
+  std::size_t level() const override { return level_.load(); }
 
   net::any_io_executor executor() { return stream_.get_executor(); }
   void count_connection() { counted_.emplace(counters_); }
@@ -55,51 +133,191 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
     static const std::string header =
         "HTTP/1.1 200 OK\r\nContent-Type: multipart/x-mixed-replace; boundary=frame\r\n"
         "Cache-Control: no-cache, no-store\r\nConnection: close\r\n\r\n";
+    tcp::socket& socket = beast::get_lowest_layer(stream_).socket();
+    tune(socket, congestion_);
     boost::system::error_code ec;
-    beast::get_lowest_layer(stream_).expires_after(std::chrono::seconds(30));
+    beast::get_lowest_layer(stream_).expires_after(video_stall);
     co_await net::async_write(stream_, net::buffer(header), net::redirect_error(use_awaitable, ec));
     if (!ec) {
       hub.add(this->weak_from_this());
       if (Frame first = hub.latest()) push(first);
     }
+    level_changed_ = Clock::now();
     while (!ec) {
-      while (queue_.empty()) {
+      while (!pending_) {
         boost::system::error_code wait_ec;
         co_await signal_.async_wait(net::redirect_error(use_awaitable, wait_ec));
       }
-      const Frame frame = std::move(queue_.front());
-      queue_.pop_front();
-      const std::string part = "--frame\r\nContent-Type: image/jpeg\r\nContent-Length: " +
-                               std::to_string(frame->size()) + "\r\n\r\n";
-      const std::array<net::const_buffer, 3> parts = {net::buffer(part), net::buffer(*frame),
+      const Frame frame = std::move(pending_);
+      pending_.reset();
+      std::size_t lvl = level_.load();
+      const std::shared_ptr<const std::string>& jpeg = frame->at(lvl);
+      if (!jpeg) continue;
+      const std::string part = fmt::format(
+          "--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {}\r\nX-Frame-Time: "
+          "{:.1f}\r\nX-Frame-Seq: {}\r\nX-Frame-Level: {}\r\n\r\n",
+          jpeg->size(), frame->drawn_unix_ms, frame->seq, lvl);
+      const std::array<net::const_buffer, 3> parts = {net::buffer(part), net::buffer(*jpeg),
                                                       net::buffer("\r\n", 2)};
-      // A viewer stalled this long is dropped.
-      beast::get_lowest_layer(stream_).expires_after(std::chrono::seconds(30));
+      // Until the viewer has read what it got (or is dropped as stalled); a
+      // newer frame coming meanwhile is sent instead.
+      const bool ready = co_await room(socket, jpeg->size(), ec);
+      if (ec) break;
+      if (!ready) {
+        counters_.frames_skipped.fetch_add(1);
+        continue;
+      }
+      beast::get_lowest_layer(stream_).expires_after(video_stall);
+      const auto sent_at = Clock::now();
       co_await net::async_write(stream_, parts, net::redirect_error(use_awaitable, ec));
-      if (!ec) counters_.frames_sent.fetch_add(1);
+      if (ec) break;
+      // Until it has left the socket (or the viewer is dropped as stalled).
+      co_await drained(socket, ec);
+      if (ec) break;
+      counters_.frames_sent.fetch_add(1);
+      const auto left = Clock::now();
+      adapt(left, left - sent_at);
     }
-    if (ec == beast::error::timeout)
-      log().info("viewer: dropped after 30 s without reading");
-    else if (!is_ordinary_close(ec))
+    if (ec == beast::error::timeout || ec == net::error::operation_aborted) {
+      counters_.viewers_reset.fetch_add(1);
+      log().info("viewer: dropped after {} s without reading", video_stall.count());
+    } else if (!is_ordinary_close(ec)) {
       log().warn("viewer: {}", ec.message());
+    }
   }
 
  private:
-  void push(const Frame& frame) {
-    if (queue_.size() >= max_queued) {  // latest wins: drop the oldest
-      queue_.pop_front();
-      counters_.frames_skipped.fetch_add(1);
+  // Waits until the socket has nothing unsent (TCP_NOTSENT_LOWAT 1 makes it
+  // writable only then); operation_aborted after video_stall.
+  net::awaitable<void> drained(tcp::socket& socket, boost::system::error_code& ec) {
+    // Shared with the timer's handler, which may run after this frame ends
+    // (0: waiting, 1: drained, 2: stalled).
+    const auto state = std::make_shared<int>(0);
+    net::steady_timer stall(socket.get_executor());
+    stall.expires_after(video_stall);
+    stall.async_wait([state, weak = this->weak_from_this()](const boost::system::error_code& e) {
+      if (e || *state != 0) return;
+      *state = 2;
+      if (auto self = weak.lock()) {
+        boost::system::error_code ignored;
+        beast::get_lowest_layer(self->stream_).socket().cancel(ignored);
+      }
+    });
+    co_await socket.async_wait(tcp::socket::wait_write, net::redirect_error(use_awaitable, ec));
+    if (*state == 2) ec = net::error::operation_aborted;
+    *state = 1;
+    stall.cancel();
+  }
+
+  // Waits while the viewer holds more than two frames received and unread
+  // (its window now against its widest in the last 2 s).
+  // True when there is room; false when a newer frame came first.
+  net::awaitable<bool> room(tcp::socket& socket, std::size_t frame_bytes,
+                            boost::system::error_code& ec) {
+    net::steady_timer poll(socket.get_executor());
+    for (;;) {
+      const std::optional<PeerProgress> p = peer_progress(socket.native_handle());
+      if (!p) co_return true;  // not known here: no bound
+      const auto now = Clock::now();
+      if (now - widest_at_ > std::chrono::seconds(2)) widest_ = 0;  // forget an old peak
+      if (p->window >= widest_) {
+        widest_ = p->window;
+        widest_at_ = now;
+      }
+      const std::uint64_t unread = widest_ - p->window;
+      const std::uint64_t allowed =
+          std::max<std::uint64_t>(2 * std::max(frame_bytes, last_frame_bytes_), 32 * 1024);
+      if (unread <= allowed) break;
+      if (!blocked_since_) blocked_since_ = now;
+      if (now - *blocked_since_ > video_stall) {
+        ec = net::error::operation_aborted;
+        co_return false;
+      }
+      poll.expires_after(unread_poll);
+      co_await poll.async_wait(net::redirect_error(use_awaitable, ec));
+      if (ec) co_return false;
+      if (pending_) co_return false;  // a newer frame came meanwhile
     }
-    queue_.push_back(frame);
+    blocked_since_.reset();
+    last_frame_bytes_ = frame_bytes;
+    co_return true;
+  }
+
+  // The level from the frames delivered against those offered in the last
+  // adapt_window.
+  void adapt(Clock::time_point now, Clock::duration took) {
+    delivered_.push_back(now);
+    sending_.emplace_back(now, took);
+    trim(delivered_, now);
+    trim(offered_, now);
+    while (!sending_.empty() && now - sending_.front().first > adapt_window) sending_.pop_front();
+    if (!adapt_ || now - level_changed_ < adapt_window || offered_.size() < 4) return;
+    const double share =
+        static_cast<double>(delivered_.size()) / static_cast<double>(offered_.size());
+    double busy = 0, longest = 0;
+    for (const auto& [at, d] : sending_) {
+      busy += std::chrono::duration<double>(d).count();
+      longest = std::max(longest, std::chrono::duration<double>(d).count());
+    }
+    // The mean (and the longest) time a frame takes to leave, over the mean
+    // time between frames drawn.
+    const double rate = static_cast<double>(offered_.size()) /
+                        std::chrono::duration<double>(adapt_window).count();
+    const double load = busy / static_cast<double>(sending_.size()) * rate;
+    const double peak = longest * rate;
+    const std::size_t lvl = level_.load();
+    if ((share < 0.8 || load > 0.6) && lvl + 1 < video_levels) {
+      // A step up taken back soon: wait longer before the next one.
+      if (now - last_up_ < 3 * adapt_window)
+        up_hold_ = std::min(up_hold_ * 2, std::chrono::seconds(60));
+      set_level(lvl + 1, now, share, load);
+    } else if (share >= 0.95 && load < 0.3 && peak < 1 && lvl > 0 &&
+               now - level_changed_ >= up_hold_) {
+      last_up_ = now;
+      set_level(lvl - 1, now, share, load);
+    }
+  }
+
+  static void trim(std::deque<Clock::time_point>& times, Clock::time_point now) {
+    while (!times.empty() && now - times.front() > adapt_window) times.pop_front();
+  }
+
+  void set_level(std::size_t lvl, Clock::time_point now, double share, double load) {
+    log().debug("viewer: level {} -> {} (delivered {:.2f} of the frames drawn, load {:.2f})",
+                level_.load(), lvl, share, load);
+    level_.store(lvl);
+    level_changed_ = now;
+    delivered_.clear();
+    offered_.clear();
+    sending_.clear();
+    counters_.video_level_changes.fetch_add(1);
+  }
+
+  void push(const Frame& frame) {
+    if (pending_) counters_.frames_skipped.fetch_add(1);  // latest wins
+    pending_ = frame;
+    offered_.push_back(Clock::now());
     signal_.cancel();
   }
 
   Stream stream_;
   net::steady_timer signal_;  // never expires: the writer's condition variable
   AddressBook::Slot slot_;    // the viewer's place in the video budget
-  std::deque<Frame> queue_;
+  Frame pending_;             // the newest frame not yet sent
   ServerCounters& counters_;
   std::optional<ConnectionGuard> counted_;
+  const bool adapt_;
+  const std::string congestion_;
+  std::atomic<std::size_t> level_{0};
+  std::deque<Clock::time_point> delivered_;  // when each frame of the window left
+  std::deque<Clock::time_point> offered_;    // when each frame of the window was drawn
+  std::deque<std::pair<Clock::time_point, Clock::duration>> sending_;  // how long each took
+  Clock::time_point level_changed_{}, last_up_{};
+  std::chrono::seconds up_hold_{6};
+  std::uint32_t widest_ = 0;  // the widest window the viewer advertised lately
+  Clock::time_point widest_at_{};
+  std::size_t last_frame_bytes_ = 0;
+  std::optional<Clock::time_point> blocked_since_;  // since when the viewer has not read
 };
 
 net::awaitable<void> nothing() { co_return; }
@@ -126,14 +344,15 @@ net::awaitable<void> serve_viewer(SessionContext& ctx, Stream stream, AddressBoo
         ::close(fd);
         return nothing();
       }
-      auto viewer =
-          std::make_shared<Viewer<Stream>>(Stream(std::move(moved)), std::move(slot), ctx.counters);
+      auto viewer = std::make_shared<Viewer<Stream>>(Stream(std::move(moved)), std::move(slot),
+                                                     ctx.counters, ctx.config);
       viewer->count_connection();  // serve_http's count ends when it returns
       net::co_spawn(viewer->executor(), viewer->run(ctx.frames, viewer), LogCompletion{"viewer"});
       return nothing();
     }
   }
-  auto viewer = std::make_shared<Viewer<Stream>>(std::move(stream), std::move(slot), ctx.counters);
+  auto viewer = std::make_shared<Viewer<Stream>>(std::move(stream), std::move(slot), ctx.counters,
+                                                 ctx.config);
   return viewer->run(ctx.frames, viewer);
 }
 

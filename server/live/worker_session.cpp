@@ -18,6 +18,7 @@
 // Inbound, every message (pings and bad ones too) passes a token bucket
 // (limits.messages_per_s); those over it are dropped unparsed, and a session
 // that sends limits.bad_messages invalid ones is closed (1008).
+#include <algorithm>
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/use_awaitable.hpp>
@@ -427,7 +428,10 @@ class WorkerSession final : public WorkerHandle,
     if (study)  // any message is one
       ctx_.lobby->heartbeat(assignment_, study::unix_now(),
                             ping != nullptr ? ping->alert : std::nullopt);
-    if (ping != nullptr) return reply(protocol::encode(protocol::Pong{}));
+    if (ping != nullptr) {
+      if (ping->video) video_seen(*ping->video);
+      return reply(protocol::encode(protocol::Pong{unix_ms()}));
+    }
     if (std::holds_alternative<protocol::Handoff>(msg)) {
       const auto code = study ? ctx_.lobby->handoff(assignment_, study::unix_now()) : std::nullopt;
       if (!code) return reply_error({"no_handoff", "this page has no assignment to hand over"});
@@ -519,6 +523,50 @@ class WorkerSession final : public WorkerHandle,
   bool ping_out_ = false;        // strand: sent, no pong yet
   mutable std::mutex info_mutex_;
   WorkerInfo info_;  // name, assignment, latency (guarded by info_mutex_)
+  std::vector<protocol::VideoSeen> video_window_;  // strand: this 10-s window's reports
+  Clock::time_point video_window_start_{};
+
+  static double unix_ms() {
+    return std::chrono::duration<double, std::milli>(
+               std::chrono::system_clock::now().time_since_epoch())
+        .count();
+  }
+
+  // The page's 2-s summaries of the video it showed, gathered per 10 s: a
+  // row of video_lag and the dashboard's figures (the median of the medians,
+  // the largest 95th percentile, the mean frame rate).
+  void video_seen(const protocol::VideoSeen& v) {
+    const auto now = Clock::now();
+    if (video_window_.empty()) video_window_start_ = now;
+    video_window_.push_back(v);
+    if (now - video_window_start_ < std::chrono::seconds(10)) return;
+    std::vector<double> medians;
+    double p95 = 0, fps = 0;
+    for (const protocol::VideoSeen& r : video_window_) {
+      medians.push_back(r.p50_ms);
+      p95 = std::max(p95, r.p95_ms);
+      fps += r.fps;
+    }
+    std::sort(medians.begin(), medians.end());
+    const double p50 = medians[medians.size() / 2];
+    fps /= static_cast<double>(video_window_.size());
+    rows::VideoLag row;
+    {
+      std::lock_guard lock(info_mutex_);
+      info_.video_lag_p50_ms = p50;
+      info_.video_lag_p95_ms = p95;
+      info_.video_fps = fps;
+      row.worker = info_.name;
+      row.assignment = info_.assignment;
+    }
+    row.at = unix_ms() / 1000.0;
+    row.lag_p50_ms = p50;
+    row.lag_p95_ms = p95;
+    row.fps = fps;
+    row.reports = static_cast<int>(video_window_.size());
+    ctx_.run.video_lag(std::move(row));
+    video_window_.clear();
+  }
 };
 
 namespace {

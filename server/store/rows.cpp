@@ -143,6 +143,20 @@ void PayRefusal::bind(sqlite::Statement& s) const {
   s.bind(6, at);
 }
 
+void VideoLag::bind(sqlite::Statement& s) const {
+  if (run > 0)
+    s.bind(1, run);
+  else
+    s.bind(1, std::nullopt);
+  s.bind(2, worker);
+  s.bind(3, assignment);
+  s.bind(4, at);
+  s.bind(5, lag_p50_ms);
+  s.bind(6, lag_p95_ms);
+  s.bind(7, fps);
+  s.bind(8, reports);
+}
+
 void AdminAction::bind(sqlite::Statement& s) const {
   s.bind(1, at);
   s.bind(2, action);

@@ -349,9 +349,29 @@ struct PayRefusal {
   void bind(sqlite::Statement& s) const;
 };
 
-using Row =
-    std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event, RunEnd,
-                 AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban, HitPosted, HitExpired,
-                 MturkCall, PaymentRequested, PaymentSettled, AdminAction, PayRefusal>;
+/// How old the video a worker's page showed was, per 10 s (schema version
+/// 6): each frame's age is when the page showed it minus when the server drew
+/// it (X-Frame-Time, against the page's estimate of the server's clock). The
+/// page sums up every 2 s; a row is the median of those medians and the
+/// largest of their 95th percentiles, over `reports` of them.
+struct VideoLag {
+  std::int64_t run = 0;  ///< the run on at the window's end (0: none)
+  std::string worker;    ///< the workerId ("" for an anonymous visitor)
+  std::string assignment;
+  double at = 0;  ///< unix seconds, the window's end
+  double lag_p50_ms = 0, lag_p95_ms = 0;
+  double fps = 0;  ///< frames shown per second
+  int reports = 0;
+
+  static constexpr std::string_view sql =
+      "INSERT INTO video_lag (run, worker, assignment, at, lag_p50_ms, lag_p95_ms, fps, reports) "
+      "VALUES (?,?,?,?,?,?,?,?)";
+  void bind(sqlite::Statement& s) const;
+};
+
+using Row = std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event,
+                         RunEnd, AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban, HitPosted,
+                         HitExpired, MturkCall, PaymentRequested, PaymentSettled, AdminAction,
+                         PayRefusal, VideoLag>;
 
 }  // namespace crowddrone::server::rows

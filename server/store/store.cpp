@@ -311,6 +311,21 @@ SELECT assignment, worker, hit, phase, exit_status, code, waiting_s, flying_s, v
        CASE WHEN participated = 1 THEN base_rule_usd ELSE 0.0 END + waiting_usd AS total_usd
 FROM paid;
 )sql",
+    // 5 -> 6: the video's lag as each worker's page saw it (issue 27).
+    R"sql(
+CREATE TABLE video_lag (
+  id          INTEGER PRIMARY KEY,
+  run         INTEGER REFERENCES runs(id),  -- the run on at the window's end (NULL: none)
+  worker      TEXT NOT NULL,                -- the workerId ('' for an anonymous visitor)
+  assignment  TEXT NOT NULL,                -- '' outside a study
+  at          REAL NOT NULL,                -- unix seconds, the 10-s window's end
+  lag_p50_ms  REAL NOT NULL,                -- median age of the frames shown
+  lag_p95_ms  REAL NOT NULL,                -- largest of the page's 2-s 95th percentiles
+  fps         REAL NOT NULL,                -- frames shown per second
+  reports     INTEGER NOT NULL              -- the page's 2-s summaries in the window
+);
+CREATE INDEX video_lag_by_worker ON video_lag (worker, at);
+)sql",
 };
 
 // One migration per version step, no more, no fewer.

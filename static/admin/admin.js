@@ -445,6 +445,7 @@ const SORT_VALUE = {
   leader: (c) => (isLeader(c) ? 1 : 0),
   pay_usd: (c) => c.pay_usd,
   alert: (c) => (c.alert === 'on' ? 1 : c.alert === 'off' ? 0 : null),
+  video_lag_ms: (c) => (c.video_lag_ms ? c.video_lag_ms.p95 : null),
   latency_ms: (c) => c.latency_ms,
   connected_s: (c) => c.connected_s,
 };
@@ -480,11 +481,11 @@ function crowdRow(first) {
   const cells = {};
   const tr = el('tr', { dataset: { member: String(member) } });
   for (const k of ['name', 'phase', 'votes_per_min', 'last_vote', 'weight', 'leader', 'pay_usd',
-                   'alert', 'latency_ms', 'connected_s', 'actions']) {
+                   'alert', 'video_lag_ms', 'latency_ms', 'connected_s', 'actions']) {
     cells[k] = el('td', { class: 'col-' + k });
     tr.append(cells[k]);
   }
-  for (const k of ['votes_per_min', 'weight', 'pay_usd', 'latency_ms', 'connected_s']) {
+  for (const k of ['votes_per_min', 'weight', 'pay_usd', 'video_lag_ms', 'latency_ms', 'connected_s']) {
     cells[k].classList.add('num');
   }
   cells.worker = el('strong');
@@ -552,6 +553,11 @@ function renderCrowd() {
     cells.alert.className = 'col-alert alert-' + (c.alert || 'none');
     cells.alert.title = c.alert === 'off' ? 'the page cannot sound the call: its worker has not turned the alert on'
       : c.alert === 'on' ? 'the page can sound the call' : '';
+    // The video's age as the worker's page saw it (its last 10 s): median / 95th percentile.
+    const lag = c.video_lag_ms;
+    setText(cells.video_lag_ms, lag ? `${lag.p50} / ${lag.p95} ms` : '–');
+    cells.video_lag_ms.title = lag ? `${lag.fps} frames/s shown` : '';
+    cells.video_lag_ms.classList.toggle('late', !!lag && lag.p95 >= 1000);
     setText(cells.latency_ms, num(c.latency_ms) ? c.latency_ms.toFixed(1) + ' ms' : '–');
     setText(cells.connected_s, clock(c.connected_s));
     ban.hidden = !(live.mode === 'study' && c.kind !== 'bot' && c.name);

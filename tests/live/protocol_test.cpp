@@ -101,7 +101,8 @@ TEST_CASE("server messages encode as the README documents them", "[protocol]") {
   CHECK(phase["respond_within_s"].is_null());
   CHECK(json::parse(encode(VoteAck{agg::Action::left})) ==
         json{{"type", "vote_ack"}, {"action", "left"}});
-  CHECK(json::parse(encode(Pong{})) == json{{"type", "pong"}});
+  CHECK(json::parse(encode(Pong{1766551234567.5})) ==
+        json{{"type", "pong"}, {"t", 1766551234567.5}});
 }
 
 TEST_CASE("the state is one message for all, and 'you' is a message of its own", "[protocol]") {
@@ -179,4 +180,32 @@ TEST_CASE("a dashboard's first message: the token, or unauthorized", "[protocol]
   CHECK(token(R"({"type":7,"token":"abc"})") == "<refused>");
   CHECK(token(R"({"type":"auth","token":42})") == "<refused>");
   CHECK(token(R"({"type":"auth"})") == "<refused>");
+}
+
+TEST_CASE("a ping says what video the page showed, in range, or is refused", "[protocol]") {
+  const auto ping = [](const std::string& text) {
+    const auto parsed = parse_client(text, true);
+    REQUIRE(std::holds_alternative<ClientMessage>(parsed));
+    return std::get<Ping>(std::get<ClientMessage>(parsed));
+  };
+  const Ping p =
+      ping(R"({"type":"ping","video":{"p50_ms":120,"p95_ms":310.5,"fps":24.5,"frames":49}})");
+  REQUIRE(p.video);
+  CHECK(p.video->p50_ms == 120);
+  CHECK(p.video->p95_ms == 310.5);
+  CHECK(p.video->fps == 24.5);
+  CHECK(p.video->frames == 49);
+  CHECK_FALSE(ping(R"({"type":"ping"})").video);
+  const auto code = [](const std::string& text) {
+    const auto parsed = parse_client(text, true);
+    return std::holds_alternative<Error>(parsed) ? std::get<Error>(parsed).code : "";
+  };
+  CHECK(code(R"({"type":"ping","video":7})") == "bad_video");
+  CHECK(code(R"({"type":"ping","video":{"p50_ms":-1,"p95_ms":1,"fps":1,"frames":1}})") ==
+        "bad_video");
+  CHECK(code(R"({"type":"ping","video":{"p50_ms":1,"p95_ms":1,"fps":1}})") == "bad_video");
+  CHECK(code(R"({"type":"ping","video":{"p50_ms":"1","p95_ms":1,"fps":1,"frames":1}})") ==
+        "bad_video");
+  CHECK(code(R"({"type":"ping","video":{"p50_ms":1,"p95_ms":1,"fps":1,"frames":1e9}})") ==
+        "bad_video");
 }

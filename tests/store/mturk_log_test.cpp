@@ -94,15 +94,17 @@ void make_v2(const fs::path& file) {
   // Version 5 undone: its table, its column, and version 2's pay view again.
   const std::string v2 = schema_migrations()[1];
   exec(file,
-       "DROP TABLE pay_refusals; DROP VIEW pay; ALTER TABLE assignments DROP COLUMN "
+       "DROP TABLE video_lag; DROP TABLE pay_refusals; DROP VIEW pay; ALTER TABLE assignments "
+       "DROP COLUMN "
        "min_active_share; " +
            v2.substr(v2.find("CREATE VIEW pay AS")));
   exec(file,
        "DROP TABLE hits; DROP TABLE mturk_calls; DROP TABLE payments; DROP TABLE admin_actions; "
        "PRAGMA user_version = 2;");
   // Version 3's 3 tables, 2 indexes, 2 primary-key indexes; version 4's table
-  // and index; version 5's table and its primary-key index.
-  CHECK(now.size() - objects(file).size() == 11);
+  // and index; version 5's table and its primary-key index; version 6's table
+  // and index.
+  CHECK(now.size() - objects(file).size() == 13);
 }
 
 }  // namespace

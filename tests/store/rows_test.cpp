@@ -52,6 +52,7 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
     store.append(rows::AdminAction{1.7e9 + 9, "kick", run, 4.5, R"({"reason":"x, y"})", "::1"});
     store.append(rows::AdminAction{1.7e9 + 10, "call", 0, 0, "{}", "127.0.0.1"});
     store.append(rows::PayRefusal{"AS2", "H1", "W7", "A9REAL", "worker_mismatch", 1.7e9 + 11});
+    store.append(rows::VideoLag{run, "W1", "AS1", 1.7e9 + 12, 84.5, 230, 24.5, 5});
     REQUIRE(store.flush());
     CHECK(store.stats().rows_written == std::variant_size_v<rows::Row> + 1);
   }
@@ -130,6 +131,10 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
                "worker = 'W7' AND mturk_worker = 'A9REAL' AND reason = 'worker_mismatch' AND "
                "at = 1700000011") == 1);
   CHECK(scalar(file,
+               "SELECT COUNT(*) FROM video_lag WHERE worker = 'W1' AND assignment = 'AS1' AND "
+               "at = 1700000012 AND lag_p50_ms = 84.5 AND lag_p95_ms = 230 AND fps = 24.5 AND "
+               "reports = 5" + r) == 1);
+  CHECK(scalar(file,
                "SELECT COUNT(*) FROM assignments WHERE assignment = 'AS1' AND "
                "min_active_share = 0.75") == 1);
   // No run then: NULL, not 0.
@@ -175,4 +180,5 @@ TEST_CASE("each row kind's SQL prepares against the schema and binds", "[store][
   CHECK(check(rows::PaymentSettled{}) == 4);
   CHECK(check(rows::AdminAction{}) == 6);
   CHECK(check(rows::PayRefusal{}) == 6);
+  CHECK(check(rows::VideoLag{}) == 8);
 }

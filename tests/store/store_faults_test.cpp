@@ -121,7 +121,7 @@ TEST_CASE("a database file replaced under the store is never written, and the st
 TEST_CASE("after a full disk, retries commit in chunks, oldest first, never redoing committed rows",
           "[store][fault]") {
   const fs::path file = fresh("chunks");
-  Store store(file, 1'000'000, 40);  // room for the schema and ~1,000 votes
+  Store store(file, 1'000'000, 44);  // room for the schema and ~1,000 votes
   const std::int64_t run = store.begin_run({"s", "a", "{}", 1, "live"});
   votes(store, run, 0, 50'000);
   CHECK_FALSE(store.flush());
@@ -147,7 +147,7 @@ TEST_CASE("after a full disk, retries commit in chunks, oldest first, never redo
 TEST_CASE("degraded and error_now say the store is failing now, last_error stays after recovery",
           "[store][fault]") {
   const fs::path file = fresh("degraded");
-  Store store(file, 1'000'000, 40);
+  Store store(file, 1'000'000, 44);
   const std::int64_t run = store.begin_run({"s", "a", "{}", 1, "live"});
   CHECK_FALSE(store.stats().degraded);
   votes(store, run, 0, 5'000);
@@ -172,7 +172,7 @@ TEST_CASE("loss accounting: every queued row is in the file or counted dropped",
     const fs::path file = fresh("accounting");
     StoreStats st;
     {
-      Store store(file, 3'000, 40);
+      Store store(file, 3'000, 44);
       const std::int64_t run = store.begin_run({"s", "a", "{}", 1, "live"});
       votes(store, run, 0, 10'000);  // far past what the file and the queue can take
       CHECK_FALSE(store.flush());
@@ -193,7 +193,7 @@ TEST_CASE("loss accounting: every queued row is in the file or counted dropped",
     const fs::path file = fresh("accounting-shutdown");
     StoreStats st;
     {
-      Store store(file, 1'000'000, 40);
+      Store store(file, 1'000'000, 44);
       const std::int64_t run = store.begin_run({"s", "a", "{}", 1, "live"});
       votes(store, run, 0, 20'000);
       CHECK_FALSE(store.flush());

@@ -166,13 +166,14 @@ PRAGMA user_version = 1;
     REQUIRE(store.flush());
   }
   // Every step ran: the study's tables (2), the MTurk log's (3), the
-  // dashboard's (4), the pay refusals and the pay view by attention (5).
-  CHECK(scalar(file, "PRAGMA user_version") == 5);
-  CHECK(schema_version == 5);
+  // dashboard's (4), the pay refusals and the pay view by attention (5), the
+  // video's lag (6).
+  CHECK(scalar(file, "PRAGMA user_version") == 6);
+  CHECK(schema_version == 6);
   CHECK(scalar(file,
                "SELECT COUNT(*) FROM sqlite_master WHERE name IN ('assignments', 'phases', "
                "'assignment_runs', 'bans', 'pay', 'hits', 'mturk_calls', 'payments', "
-               "'admin_actions', 'pay_refusals')") == 10);
+               "'admin_actions', 'pay_refusals', 'video_lag')") == 11);
   CHECK(scalar(file, "SELECT min_active_share FROM assignments WHERE assignment = 'A1'") ==
         Approx(0.6));
   // Every old row is still there, unchanged.
