@@ -62,6 +62,16 @@ try {
   check(await page.textContent('#status') === 'connected' &&
         (await page.textContent('#you-detail')).startsWith(`pilot #${pilot} `),
         'the tab that has the workerId keeps it');
+  // The video's age as the page sees it: sent with the heartbeat, gathered per 10 s, shown
+  // in /api/health (and the dashboard's crowd table); small on loopback, so not shown.
+  let lag = null;
+  for (let i = 0; i < 30 && !(lag && lag.reporting >= 1); i++) {
+    await page.waitForTimeout(500);
+    lag = (await (await fetch(url + 'api/health')).json()).video.lag_ms;
+  }
+  check(lag && lag.reporting === 1 && lag.p50 >= 0 && lag.p50 < 400 && lag.p95 >= lag.p50,
+        `the page reports the video's age: /api/health video.lag_ms ${JSON.stringify(lag)}`);
+  check(await page.textContent('#video-behind') === '', 'a current picture is not marked behind');
 } catch (e) {
   check(false, 'the page works: ' + e.message);
 } finally {
@@ -74,4 +84,8 @@ const rows = execFileSync('sqlite3', [db,
   "SELECT v.action FROM votes v JOIN workers w ON w.run = v.run AND w.worker = v.worker " +
   "WHERE w.name = 'E2E_WORKER' AND v.accepted = 1 ORDER BY v.t"]).toString().trim().split('\n');
 check(rows[0] === 'forward' && rows.includes('left'), `the votes are in the database (${rows.join(',')})`);
+const lagRows = execFileSync('sqlite3', [db,
+  "SELECT COUNT(*), MIN(fps) > 5, MAX(lag_p50_ms) < 400 FROM video_lag WHERE worker = 'E2E_WORKER'"])
+  .toString().trim();
+check(/^[1-9]\d*\|1\|1$/.test(lagRows), `the video's lag is logged per 10 s in video_lag (${lagRows})`);
 finish();
