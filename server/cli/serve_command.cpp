@@ -296,8 +296,8 @@ int serve_command(std::span<const std::string> args) {
             {"reporting", lag_p50.size()},
             {"p50", lag_p50.empty() ? nlohmann::ordered_json(nullptr)
                                     : nlohmann::ordered_json(lag_p50[lag_p50.size() / 2])},
-            {"p95", lag_p50.empty() ? nlohmann::ordered_json(nullptr)
-                                    : nlohmann::ordered_json(lag_p95)}};
+            {"p95",
+             lag_p50.empty() ? nlohmann::ordered_json(nullptr) : nlohmann::ordered_json(lag_p95)}};
         // "degraded" while the store cannot write, and for good once a row is lost.
         const bool degraded = ss.degraded || ss.rows_dropped > 0;
         nlohmann::ordered_json j = {

@@ -25,10 +25,10 @@ struct Config {
     int port = 8080;  ///< 0 picks a free port (tests)
     int threads = 2;  ///< io_context threads
     std::string static_dir = "static";
-    int max_connections = 4000;     ///< all sockets at once; beyond it new clients get 503
-    int max_http = 1000;            ///< HTTP connections not (yet) upgraded
-    int max_workers = 3000;         ///< worker WebSockets
-    int max_viewers = 500;          ///< MJPEG viewers
+    int max_connections = 4000;  ///< all sockets at once; beyond it new clients get 503
+    int max_http = 1000;         ///< HTTP connections not (yet) upgraded
+    int max_workers = 3000;      ///< worker WebSockets
+    int max_viewers = 500;       ///< MJPEG viewers
     /// The MJPEG sockets' congestion control: BBR keeps a lossy line's rate
     /// (CUBIC under 0.5% random loss carries a fraction of it) and its queue
     /// short; "system" (or a name the kernel lacks) leaves the system's.

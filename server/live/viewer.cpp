@@ -38,13 +38,13 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <fmt/format.h>
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/asio/use_awaitable.hpp>
 #include <cstring>
 #include <deque>
-#include <fmt/format.h>
 #include <optional>
 
 #include "server/live/log.hpp"
@@ -225,8 +225,8 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
         widest_at_ = now;
       }
       const std::uint64_t unread = widest_ - p->window;
-      const std::uint64_t allowed =
-          std::max<std::uint64_t>(2 * std::max(frame_bytes, last_frame_bytes_), 32 * 1024);
+      const std::uint64_t allowed = std::max<std::uint64_t>(
+          2 * std::max(frame_bytes, last_frame_bytes_), std::uint64_t{32} * 1024);
       if (unread <= allowed) break;
       if (!blocked_since_) blocked_since_ = now;
       if (now - *blocked_since_ > video_stall) {
@@ -261,8 +261,8 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
     }
     // The mean (and the longest) time a frame takes to leave, over the mean
     // time between frames drawn.
-    const double rate = static_cast<double>(offered_.size()) /
-                        std::chrono::duration<double>(adapt_window).count();
+    const double rate =
+        static_cast<double>(offered_.size()) / std::chrono::duration<double>(adapt_window).count();
     const double load = busy / static_cast<double>(sending_.size()) * rate;
     const double peak = longest * rate;
     const std::size_t lvl = level_.load();

@@ -369,9 +369,9 @@ struct VideoLag {
   void bind(sqlite::Statement& s) const;
 };
 
-using Row = std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event,
-                         RunEnd, AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban, HitPosted,
-                         HitExpired, MturkCall, PaymentRequested, PaymentSettled, AdminAction,
-                         PayRefusal, VideoLag>;
+using Row =
+    std::variant<WorkerJoined, WorkerLeft, Vote, Decision, Weight, TrajectorySample, Event, RunEnd,
+                 AssignmentSeen, PhaseChange, Seen, AssignmentRun, Ban, HitPosted, HitExpired,
+                 MturkCall, PaymentRequested, PaymentSettled, AdminAction, PayRefusal, VideoLag>;
 
 }  // namespace crowddrone::server::rows

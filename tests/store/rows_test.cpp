@@ -133,7 +133,8 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
   CHECK(scalar(file,
                "SELECT COUNT(*) FROM video_lag WHERE worker = 'W1' AND assignment = 'AS1' AND "
                "at = 1700000012 AND lag_p50_ms = 84.5 AND lag_p95_ms = 230 AND fps = 24.5 AND "
-               "reports = 5" + r) == 1);
+               "reports = 5" +
+                   r) == 1);
   CHECK(scalar(file,
                "SELECT COUNT(*) FROM assignments WHERE assignment = 'AS1' AND "
                "min_active_share = 0.75") == 1);
