@@ -27,8 +27,8 @@ void check_reply(const protocol::Error& e) {
 }
 
 void check_client(std::string_view payload, bool is_text) {
-  static const std::set<std::string> codes = {"bad_message", "bad_json", "unknown_type", "bad_vote",
-                                              "bad_alert"};
+  static const std::set<std::string> codes = {"bad_message", "bad_json",  "unknown_type",
+                                              "bad_vote",    "bad_alert", "bad_video"};
   const auto parsed = protocol::parse_client(payload, is_text);
   if (const auto* e = std::get_if<protocol::Error>(&parsed)) {
     FUZZ_CHECK(codes.count(e->code) == 1, "parse_client: an undocumented error code");
@@ -45,6 +45,9 @@ void check_client(std::string_view payload, bool is_text) {
     FUZZ_CHECK(ack.at("action") == j.at("action"), "vote_ack: another action");
   } else if (const auto* p = std::get_if<protocol::Ping>(&m)) {
     FUZZ_CHECK(j.at("type") == "ping", "parse_client: a ping of another type");
+    FUZZ_CHECK(!p->video || (p->video->p50_ms >= 0 && p->video->p95_ms >= 0 && p->video->fps >= 0 &&
+                             p->video->frames >= 0),
+               "parse_client: a ping's video out of range");
     FUZZ_CHECK(p->alert.has_value() == j.contains("alert") &&
                    (!p->alert || j.at("alert") == (*p->alert ? "on" : "off")),
                "parse_client: a ping's alert is not what it said");
