@@ -5,8 +5,8 @@
 // age of the frames shown is summed up for the heartbeat (p50, p95, frames per second) and,
 // when large, shown on the page ("video N ms behind").
 //
-// A stream that breaks (the server resets a viewer that stopped reading, so that its stale
-// frames are not shown) is opened again at once, then with a growing pause.
+// A stream that breaks (the server drops a viewer that has not read for 30 s, or the line
+// fails) is opened again at once, then with a growing pause.
 
 const SHOW_BEHIND_MS = 400;  // "video N ms behind" from this age on
 
@@ -22,7 +22,6 @@ export class Camera {
     this.ages = [];           // since the last summary
     this.since = performance.now();
     this.retry = 0;
-    this.level = null;
   }
 
   // A pong's server time, for the clock offset (the sample with the shortest round trip
@@ -99,7 +98,6 @@ export class Camera {
     this.url = url;
     this.img.src = url;
     if (old) URL.revokeObjectURL(old);
-    this.level = part.level;
     if (Number.isFinite(part.time)) {
       const age = Math.max(0, Date.now() + this.offsetMs - part.time);
       this.ages.push(age);
@@ -131,7 +129,7 @@ function indexOf(buf, seq, from = 0) {
 }
 
 // One part of the multipart stream from the start of `buf` ("--frame" line, headers, a
-// blank line, Content-Length bytes, CRLF): {jpeg, time, level, end}, or null until all of
+// blank line, Content-Length bytes, CRLF): {jpeg, time, end}, or null until all of
 // it is there.
 function nextPart(buf) {
   const head = indexOf(buf, CRLFCRLF);
@@ -146,5 +144,5 @@ function nextPart(buf) {
   const start = head + 4;
   if (buf.length < start + length + 2) return null;
   return { jpeg: buf.slice(start, start + length), time: Number(header('X-Frame-Time')),
-           level: Number(header('X-Frame-Level')), end: start + length + 2 };
+           end: start + length + 2 };
 }

@@ -324,7 +324,7 @@ int serve_command(std::span<const std::string> args) {
               {"skipped", counters.frames_skipped.load()},
               {"idle", video.idle()},
               {"viewers_by_level", frames.viewers_by_level()},
-              {"reset", counters.viewers_reset.load()},
+              {"stalled", counters.viewers_stalled.load()},
               {"level_changes", counters.video_level_changes.load()},
               {"congestion", config.server.video_congestion},
               {"lag_ms", std::move(lag)},

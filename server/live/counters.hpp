@@ -21,7 +21,7 @@ struct ServerCounters {
   std::atomic<std::uint64_t> replies_dropped{0};   ///< replies to a worker that never reads
   std::atomic<std::uint64_t> frames_sent{0};       ///< MJPEG frames written
   std::atomic<std::uint64_t> frames_skipped{0};    ///< dropped for slow viewers
-  std::atomic<std::uint64_t> viewers_reset{0};     ///< stalled viewers reset (their unread frames)
+  std::atomic<std::uint64_t> viewers_stalled{0};   ///< viewers dropped after 30 s without reading
   std::atomic<std::uint64_t> video_level_changes{0};  ///< viewers' quality steps
 };
 

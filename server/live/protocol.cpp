@@ -34,10 +34,13 @@ std::variant<ClientMessage, Error> parse_client(std::string_view payload, bool i
         const double x = f->get<double>();
         return std::isfinite(x) && x >= 0 && x <= max ? std::optional<double>(x) : std::nullopt;
       };
-      const auto p50 = video->is_object() ? number("p50_ms", 3.6e6) : std::nullopt;
-      const auto p95 = video->is_object() ? number("p95_ms", 3.6e6) : std::nullopt;
-      const auto fps = video->is_object() ? number("fps", 1000) : std::nullopt;
-      const auto frames = video->is_object() ? number("frames", 1e6) : std::nullopt;
+      std::optional<double> p50, p95, fps, frames;
+      if (video->is_object()) {
+        p50 = number("p50_ms", 3.6e6);
+        p95 = number("p95_ms", 3.6e6);
+        fps = number("fps", 1000);
+        frames = number("frames", 1e6);
+      }
       if (!p50 || !p95 || !fps || !frames)
         return error("bad_video",
                      "video must be {\"p50_ms\",\"p95_ms\",\"fps\",\"frames\"}, numbers in range");

@@ -153,12 +153,6 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
       std::size_t lvl = level_.load();
       const std::shared_ptr<const std::string>& jpeg = frame->at(lvl);
       if (!jpeg) continue;
-      const std::string part = fmt::format(
-          "--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {}\r\nX-Frame-Time: "
-          "{:.1f}\r\nX-Frame-Seq: {}\r\nX-Frame-Level: {}\r\n\r\n",
-          jpeg->size(), frame->drawn_unix_ms, frame->seq, lvl);
-      const std::array<net::const_buffer, 3> parts = {net::buffer(part), net::buffer(*jpeg),
-                                                      net::buffer("\r\n", 2)};
       // Until the viewer has read what it got (or is dropped as stalled); a
       // newer frame coming meanwhile is sent instead.
       const bool ready = co_await room(socket, jpeg->size(), ec);
@@ -167,6 +161,12 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
         counters_.frames_skipped.fetch_add(1);
         continue;
       }
+      const std::string part = fmt::format(
+          "--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {}\r\nX-Frame-Time: "
+          "{:.1f}\r\nX-Frame-Seq: {}\r\nX-Frame-Level: {}\r\n\r\n",
+          jpeg->size(), frame->drawn_unix_ms, frame->seq, lvl);
+      const std::array<net::const_buffer, 3> parts = {net::buffer(part), net::buffer(*jpeg),
+                                                      net::buffer("\r\n", 2)};
       beast::get_lowest_layer(stream_).expires_after(video_stall);
       const auto sent_at = Clock::now();
       co_await net::async_write(stream_, parts, net::redirect_error(use_awaitable, ec));
@@ -179,7 +179,7 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
       adapt(left, left - sent_at);
     }
     if (ec == beast::error::timeout || ec == net::error::operation_aborted) {
-      counters_.viewers_reset.fetch_add(1);
+      counters_.viewers_stalled.fetch_add(1);
       log().info("viewer: dropped after {} s without reading", video_stall.count());
     } else if (!is_ordinary_close(ec)) {
       log().warn("viewer: {}", ec.message());

@@ -430,7 +430,7 @@ class WorkerSession final : public WorkerHandle,
                             ping != nullptr ? ping->alert : std::nullopt);
     if (ping != nullptr) {
       if (ping->video) video_seen(*ping->video);
-      return reply(protocol::encode(protocol::Pong{unix_ms()}));
+      return reply(protocol::encode(protocol::Pong{study::unix_now() * 1000}));
     }
     if (std::holds_alternative<protocol::Handoff>(msg)) {
       const auto code = study ? ctx_.lobby->handoff(assignment_, study::unix_now()) : std::nullopt;
@@ -526,12 +526,6 @@ class WorkerSession final : public WorkerHandle,
   std::vector<protocol::VideoSeen> video_window_;  // strand: this 10-s window's reports
   Clock::time_point video_window_start_{};
 
-  static double unix_ms() {
-    return std::chrono::duration<double, std::milli>(
-               std::chrono::system_clock::now().time_since_epoch())
-        .count();
-  }
-
   // The page's 2-s summaries of the video it showed, gathered per 10 s: a
   // row of video_lag and the dashboard's figures (the median of the medians,
   // the largest 95th percentile, the mean frame rate).
@@ -559,7 +553,7 @@ class WorkerSession final : public WorkerHandle,
       row.worker = info_.name;
       row.assignment = info_.assignment;
     }
-    row.at = unix_ms() / 1000.0;
+    row.at = study::unix_now();
     row.lag_p50_ms = p50;
     row.lag_p95_ms = p95;
     row.fps = fps;

@@ -21,7 +21,6 @@ class Handoffs {
   /// Whether `code` was issued for `assignment`, unused and unexpired; it is
   /// used up either way it is redeemed (a wrong assignment spends it too).
   bool redeem(const std::string& code, const std::string& assignment, double now);
-  std::size_t size() const { return codes_.size(); }
 
  private:
   struct Pending {

@@ -23,8 +23,8 @@
 import { createServer } from 'node:http';
 import { join } from 'node:path';
 import { artifacts, check, finish, startServerFor, stopServer, tempDir } from './harness.mjs';
-import { clickAt, clickElement, evaluate, screenshot, setDeviceMetrics, startHeadful, tap,
-  pressKey, waitForVisibility } from './cdp.mjs';
+import { clickElement, evaluate, pressKey, screenshot, setDeviceMetrics, startHeadful, tap }
+  from './cdp.mjs';
 import { execFileSync } from 'node:child_process';
 
 const BACKGROUND_S = Number(process.env.CROWDDRONE_BACKGROUND_S || 60);

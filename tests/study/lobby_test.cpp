@@ -603,7 +603,6 @@ TEST_CASE("lobby: a hand-off code opens the assignment in a window of its own, o
   REQUIRE(code);
   CHECK(code->size() == 32);
   CHECK(*lobby.handoff("A1", 101) != *code);  // a new code: the old one no longer works
-  const std::string live = *lobby.handoff("A1", 102);
   Visit other = visit("W1", "A1");
   other.handoff = *code;
   CHECK(lobby.attach(other, window, 103).error_code == "bad_handoff");
@@ -632,7 +631,6 @@ TEST_CASE("lobby: a hand-off code opens the assignment in a window of its own, o
   const Admission back = lobby.attach(visit("W1", "A1", in.token), again, 180);
   REQUIRE(back.ok);
   CHECK(window->closed == std::vector<std::string>{"taken_over"});
-  (void)live;
 }
 
 TEST_CASE("lobby: the page's alert state reaches the crowd table", "[study]") {
