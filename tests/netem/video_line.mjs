@@ -4,8 +4,8 @@
 // viewer who reads the MJPEG stream. A frame's lag is when its last byte arrived minus its
 // X-Frame-Time (the same host's clock: no offset to estimate). Checked, per line (its RTT):
 //   home  lag p95 <= RTT + 150 ms at >= 20 frames/s; poor  lag p95 <= RTT + 300 ms;
-//   then the viewer stops reading for 10 s: the first frame it gets after is current
-//   (lag <= RTT + 300 ms), reconnecting if the server reset it.
+//   then the viewer stops reading for 10 s: under 512 kB of stale frames come first, then a
+//   current one (lag <= RTT + 300 ms) within 1.5 s; it reconnects if the connection breaks.
 // Prints the figures (the table's columns) and ok:/FAILED: lines, then the count.
 //
 //   scripts/netem home --port 18080 -- node tests/netem/video_line.mjs home 18080 30
