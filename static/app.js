@@ -134,14 +134,16 @@ const heartbeat = {
 
 // The heartbeat, with whether the call's alert can sound here (study) and the age of the
 // video shown since the last one; its pong gives the server's clock (the frames' ages).
-let pingSentAt = 0;
+// The pongs come in the order of the pings on one socket, so each is timed against its own
+// ping (a pong late by more than a beat must not be taken for the next one's).
+let pingsSent = [];
 function beat() {
   const msg = { type: 'ping' };
   const state = alertState();
   if (mode === 'study' && state !== 'unavailable') msg.alert = state;
   const video = cameraOn ? cam.summary() : null;
   if (video) msg.video = video;
-  if (send(msg)) pingSentAt = Date.now();
+  if (send(msg)) pingsSent = [...pingsSent.slice(-7), Date.now()];
 }
 
 // The lobby's words and its alert step, true to where the page is.
@@ -266,7 +268,7 @@ function connect() {
   handoff = null;  // once: a reconnect presents the token the welcome gave
   ws = new WebSocket(`${proto}//${location.host}/ws${query}`);
   status('connecting', 'connecting…');
-  ws.onopen = () => { retry = 500; status('connected', 'connected'); };
+  ws.onopen = () => { retry = 500; pingsSent = []; status('connected', 'connected'); };
   ws.onmessage = (ev) => {
     let msg;
     try { msg = JSON.parse(ev.data); } catch (e) { return; }
@@ -275,7 +277,7 @@ function connect() {
     else if (msg.type === 'vote_ack') $('my-vote').textContent = names[msg.action] + ' ✓';
     else if (msg.type === 'error') onError(msg);
     else if (msg.type === 'handoff') navigateTo(msg.code);
-    else if (msg.type === 'pong' && pingSentAt) cam.pong(msg.t, pingSentAt, Date.now());
+    else if (msg.type === 'pong' && pingsSent.length) cam.pong(msg.t, pingsSent.shift(), Date.now());
     else if (msg.type === 'phase') onPhase(msg);
     else if (msg.type === 'welcome') {
       if (msg.mode === 'study') {

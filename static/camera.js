@@ -5,10 +5,25 @@
 // age of the frames shown is summed up for the heartbeat (p50, p95, frames per second) and,
 // when large, shown on the page ("video N ms behind").
 //
+// After a pause (a tab the browser froze, a phone asleep, a line that stalled) the first
+// frames read are the ones that waited in the buffers meanwhile: seconds old. Frames go to
+// the screen at its next paint, the newest of those read since the last (a backlog read in
+// one go shows only its last, a hidden tab none). A frame older than usual (twice the
+// median age of the last 30 shown, at least STALE_MIN_MS; STALE_MS before any) that comes
+// when nothing was shown for STALE_WAIT_MS is held, not shown, and
+// a newer one takes its place; the newest is shown once STALE_WAIT_MS pass without a
+// current one (so a line that is simply slow still shows its picture, and is marked
+// behind). The <img> carries the seq and age of the frame it shows (data-frame-seq,
+// data-frame-age) and how many stale frames were skipped (data-frames-skipped).
+//
 // A stream that breaks (the server drops a viewer that has not read for 30 s, or the line
 // fails) is opened again at once, then with a growing pause.
 
 const SHOW_BEHIND_MS = 400;  // "video N ms behind" from this age on
+const STALE_MS = 1000;       // a frame this old, after a gap, waits for a newer one (at first;
+                             // then twice the median age of the last frames shown, >= 300 ms)
+const STALE_MIN_MS = 300;
+const STALE_WAIT_MS = 1000;  // the gap, and how long it waits
 
 export class Camera {
   constructor(img, onAge) {
@@ -18,10 +33,18 @@ export class Camera {
     this.abort = null;
     this.url = null;          // the blob URL shown now
     this.offsetMs = 0;        // server clock - this page's clock
+    this.synced = false;      // a pong has set offsetMs (no ages before it)
     this.bestRtt = Infinity;
     this.ages = [];           // since the last summary
     this.since = performance.now();
     this.retry = 0;
+    this.shownAt = -Infinity; // performance.now() of the last frame shown
+    this.held = null;         // a stale frame waiting for a newer one
+    this.heldTimer = null;
+    this.skipped = 0;
+    this.recent = [];         // the ages of the last 30 frames shown
+    this.next = null;         // the newest frame read, for the next paint
+    this.painting = false;
   }
 
   // A pong's server time, for the clock offset (the sample with the shortest round trip
@@ -32,6 +55,7 @@ export class Camera {
     if (!Number.isFinite(serverMs) || rtt > this.bestRtt) return;
     this.bestRtt = rtt;
     this.offsetMs = serverMs - (sentAt + receivedAt) / 2;
+    this.synced = true;
   }
 
   start() {
@@ -44,6 +68,8 @@ export class Camera {
     this.on = false;
     if (this.abort) this.abort.abort();
     this.abort = null;
+    this.next = null;
+    this.release(false);
     this.img.removeAttribute('src');
     if (this.url) URL.revokeObjectURL(this.url);
     this.url = null;
@@ -79,7 +105,7 @@ export class Camera {
           const part = nextPart(buf);
           if (!part) break;
           buf = buf.subarray(part.end);
-          this.show(part);
+          this.queue(part);
         }
         this.retry = 0;
       }
@@ -92,14 +118,70 @@ export class Camera {
     this.retry = Math.min(Math.max(this.retry * 2, 250), 4000);
   }
 
+  // The newest frame read goes to the screen at its next paint: frames read in a burst
+  // (the buffers' backlog after a pause) are skipped but the last.
+  queue(part) {
+    if (this.next) this.skip();
+    this.next = part;
+    if (this.painting) return;
+    this.painting = true;
+    requestAnimationFrame(() => {
+      this.painting = false;
+      const next = this.next;
+      this.next = null;
+      if (next && this.on) this.show(next);
+    });
+  }
+
   show(part) {
+    const age = this.age(part);
+    if (age !== null && age > this.staleMs() && performance.now() - this.shownAt > STALE_WAIT_MS) {
+      if (this.held) this.skip();
+      this.held = part;
+      if (!this.heldTimer) this.heldTimer = setTimeout(() => this.release(true), STALE_WAIT_MS);
+      return;
+    }
+    if (this.held) this.skip();
+    this.release(false);
+    this.display(part);
+  }
+
+  staleMs() {
+    if (!this.recent.length) return STALE_MS;
+    const sorted = [...this.recent].sort((a, b) => a - b);
+    return Math.max(STALE_MIN_MS, 2 * sorted[sorted.length >> 1]);
+  }
+
+  age(part) {
+    return this.synced && Number.isFinite(part.time)
+      ? Math.max(0, Date.now() + this.offsetMs - part.time) : null;
+  }
+
+  skip() {
+    this.img.dataset.framesSkipped = String(++this.skipped);
+  }
+
+  // The held frame: shown (no current one came in time), or let go.
+  release(show) {
+    clearTimeout(this.heldTimer);
+    this.heldTimer = null;
+    const held = this.held;
+    this.held = null;
+    if (show && held && this.on) this.display(held);
+  }
+
+  display(part) {
     const url = URL.createObjectURL(new Blob([part.jpeg], { type: 'image/jpeg' }));
     const old = this.url;
     this.url = url;
     this.img.src = url;
     if (old) URL.revokeObjectURL(old);
-    if (Number.isFinite(part.time)) {
-      const age = Math.max(0, Date.now() + this.offsetMs - part.time);
+    this.shownAt = performance.now();
+    const age = this.age(part);
+    this.img.dataset.frameSeq = String(part.seq);
+    if (age !== null) {
+      this.img.dataset.frameAge = String(Math.round(age));
+      this.recent = [...this.recent.slice(-29), age];
       this.ages.push(age);
       this.onAge(age);
     }
@@ -129,7 +211,7 @@ function indexOf(buf, seq, from = 0) {
 }
 
 // One part of the multipart stream from the start of `buf` ("--frame" line, headers, a
-// blank line, Content-Length bytes, CRLF): {jpeg, time, end}, or null until all of
+// blank line, Content-Length bytes, CRLF): {jpeg, time, seq, end}, or null until all of
 // it is there.
 function nextPart(buf) {
   const head = indexOf(buf, CRLFCRLF);
@@ -144,5 +226,5 @@ function nextPart(buf) {
   const start = head + 4;
   if (buf.length < start + length + 2) return null;
   return { jpeg: buf.slice(start, start + length), time: Number(header('X-Frame-Time')),
-           end: start + length + 2 };
+           seq: Number(header('X-Frame-Seq') ?? NaN), end: start + length + 2 };
 }

@@ -261,18 +261,31 @@ endif()
 if(NFQ_FOUND)
   add_executable(line_emulator netem/line_emulator.cpp)
   target_link_libraries(line_emulator PRIVATE PkgConfig::NFQ crowddrone_warnings)
-  # The video on the typical home line (tests/netem/video_line.mjs): a worker
-  # and a viewer behind it for 30 s, then the viewer pauses 10 s; in a network
-  # namespace of its own (root). The poor line is run by hand for now
-  # (scripts/netem poor ... video_line.mjs poor), its lag's p95 too close to
-  # its bound from run to run for CI.
-  add_test(NAME netem/video-home
-    COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/netem home --port 18080
+  # The video on the typical home and the poor line (tests/netem/video_line.mjs): a
+  # worker, a viewer behind the line and a reference viewer beside it (unshaped) for
+  # 20 s, then the viewer pauses 10 s; in a network namespace of its own (root).
+  foreach(line home poor)
+    add_test(NAME netem/video-${line}
+      COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/netem ${line} --port 18080 --unshaped-port 18099
+              --emulator $<TARGET_FILE:line_emulator> --
+              ${NODE} --experimental-websocket ${CMAKE_CURRENT_SOURCE_DIR}/netem/video_line.mjs
+              ${line} 18080 20 18099)
+  endforeach()
+  # The worker page and the dashboard in Chromium on the home line (frames current, the
+  # lag in the crowd table, a page frozen for 10 s shows a current frame on waking) and on
+  # a line of 500 ms each way ("video N ms behind"), tests/netem/video_page.mjs.
+  add_test(NAME netem/video-page-home
+    COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/netem home --port 18082
             --emulator $<TARGET_FILE:line_emulator> --
-            ${NODE} --experimental-websocket ${CMAKE_CURRENT_SOURCE_DIR}/netem/video_line.mjs
-            home 18080 30)
-  set_tests_properties(netem/video-home PROPERTIES
-    ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>"
+            ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/netem/video_page.mjs home 18082)
+  add_test(NAME netem/video-page-slow
+    COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/netem home --port 18083
+            --down-delay-ms 500 --up-delay-ms 500
+            --emulator $<TARGET_FILE:line_emulator> --
+            ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/netem/video_page.mjs slow 18083)
+  set_tests_properties(netem/video-home netem/video-poor netem/video-page-home
+                       netem/video-page-slow PROPERTIES
+    ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
     TIMEOUT 180 RUN_SERIAL TRUE)
 else()
   message(STATUS "libnetfilter_queue not found (libnetfilter-queue-dev, scripts/setup): "

@@ -1,17 +1,19 @@
 // A dashboard's WebSocket (/ws/admin). A browser cannot put a bearer header
-// on a WebSocket, so the token is the first message, within 1 s of the
-// upgrade: a socket that sends nothing by then is told so (auth_timeout) and
-// closed (1008). A wrong token is answered with an error and closed (1008),
-// and counted against the address like the HTTP API's. Until its token is
-// right a socket holds its place in the HTTP budget only; then it takes one
-// in the dashboards' (AddressBook: 16 in all, 4 per address), or is told
-// too_many_dashboards and closed (1013), so that idle sockets that never
-// authenticate cannot keep the real dashboard out. Then the dashboard
-// (AdminFeed) says hello and Listener::publish_admin pushes its live
-// messages, about 4 a second, through a bounded queue: a dashboard that
+// on a WebSocket, so the token is the first message, within 5 s of the
+// upgrade (a round trip and more on a slow line: at 1 s, an operator behind
+// 500 ms each way was never let in): a socket that sends nothing by then is
+// told so (auth_timeout) and closed (1008). A wrong token is answered with an
+// error and closed (1008), and counted against the address like the HTTP
+// API's. Until its token is right a socket holds its place in the HTTP budget
+// only; then it takes one in the dashboards' (AddressBook: 16 in all, 4 per
+// address), or is told too_many_dashboards and closed (1013), so that idle
+// sockets that never authenticate cannot keep the real dashboard out. Then
+// the dashboard (AdminFeed) says hello and Listener::publish_admin pushes its
+// live messages, about 4 a second, through a bounded queue: a dashboard that
 // falls behind is sent a fresh hello instead of the backlog. What the page
-// sends after the token is ignored (controls go through POST
-// /api/admin/*, with the bearer header).
+// sends after the token is ignored (controls go through POST /api/admin/*,
+// with the bearer header).
+#include <fmt/format.h>
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/use_awaitable.hpp>
@@ -33,7 +35,7 @@ class AdminSession final : public AdminHandle,
                            public std::enable_shared_from_this<AdminSession<Stream>> {
  public:
   static constexpr std::size_t max_queued = 64;
-  static constexpr auto auth_within = std::chrono::seconds(1);
+  static constexpr auto auth_within = std::chrono::seconds(5);
   // A refusal's error and closing handshake, and a token's frame begun in
   // time: this much longer at most, whatever the client does.
   static constexpr auto close_within = std::chrono::seconds(2);
@@ -80,8 +82,10 @@ class AdminSession final : public AdminHandle,
     beast::get_lowest_layer(ws_).expires_at(deadline + close_within);
     co_await ws_.async_accept(req, use_awaitable);
     if (!co_await sent_by(deadline)) {
-      log().info("admin: {} sent no token within 1 s", address_);
-      protocol::Error late{"auth_timeout", "no token within 1 s: send it as the first message"};
+      log().info("admin: {} sent no token within {} s", address_, auth_within.count());
+      protocol::Error late{
+          "auth_timeout",
+          fmt::format("no token within {} s: send it as the first message", auth_within.count())};
       co_await refuse(std::move(late), websocket::close_code::policy_error);
       co_return;
     }

@@ -16,7 +16,11 @@
 // up with 95% or more delivered at a load under 0.3 (the next level's frames
 // are up to twice as large) and no frame in the window longer to leave than
 // the time between two, for up_hold (6 s, doubled up to 60 s after each
-// step up that had to be taken back). A slow renderer (fewer frames drawn) is
+// step up that had to be taken back), and no queue on the line. The queue is
+// the smoothed round trip over its floor (the least of the last 10 s): past
+// 50 ms it steps down at once (at most once a second), so that a step up the
+// line cannot carry is taken back before it has cost the picture seconds; a
+// step up needs it under 25 ms. A slow renderer (fewer frames drawn) is
 // not a slow line. The video sockets use server.video_congestion (BBR
 // where the kernel has it: under random loss CUBIC carries a fraction of what
 // the line can).
@@ -28,7 +32,10 @@
 // two frames (or 32 kB): the peer's advertised window shrinks by what it
 // holds unread, against the largest window it advertised in the last 2 s
 // (a window narrowed for another reason, such as a loss's out-of-order
-// segments, blocks it for 2 s at most).
+// segments, blocks it for 2 s at most). A held viewer is sent a byte of the
+// next part's fixed start every 200 ms: the kernel announces a window that
+// opens by less than half only in an acknowledgement, and this one tells the
+// server within a fifth of a second that the viewer reads again.
 // A viewer whose socket has not moved for video_stall (30 s) is dropped.
 // A plain viewer is moved to the
 // video io_context (its own thread), so that writing frames never waits
@@ -39,12 +46,14 @@
 #include <unistd.h>
 
 #include <fmt/format.h>
+#include <algorithm>
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/asio/use_awaitable.hpp>
 #include <cstring>
 #include <deque>
+#include <limits>
 #include <optional>
 
 #include "server/live/log.hpp"
@@ -61,6 +70,13 @@ using Clock = std::chrono::steady_clock;
 constexpr auto video_stall = std::chrono::seconds(30);
 constexpr auto unread_poll = std::chrono::milliseconds(10);
 constexpr auto adapt_window = std::chrono::seconds(2);
+// Every part begins so; a held viewer is sent one byte of it every probe_every.
+constexpr std::string_view part_prefix = "--frame\r\nContent-Type: image/jpeg\r\nContent-Length: ";
+constexpr auto probe_every = std::chrono::milliseconds(200);
+// A queue on the line past queue_down_ms steps down (at most once a
+// queue_hold); a step up needs it under queue_up_ms.
+constexpr double queue_down_ms = 50, queue_up_ms = 25;
+constexpr auto queue_hold = std::chrono::seconds(1);
 
 // Sets the video socket's congestion control (once logged when the kernel has
 // not got it) and the low-water mark of unsent bytes.
@@ -79,16 +95,18 @@ void tune(tcp::socket& socket, const std::string& congestion) {
 }
 
 // What the peer has taken (tcpi_bytes_acked, u64 at byte 120 of the kernel's
-// struct tcp_info, Linux 4.1 on) and its advertised receive window
-// (tcpi_snd_wnd, u32 at byte 228, Linux 6.2 on): glibc's netinet/tcp.h
-// (which Asio includes, and which clashes with linux/tcp.h) stops before
-// both. Nothing on an older kernel (a shorter struct).
+// struct tcp_info, Linux 4.1 on), its advertised receive window (tcpi_snd_wnd,
+// u32 at byte 228, Linux 6.2 on) and the smoothed round trip (tcpi_rtt, u32
+// microseconds at byte 68): glibc's netinet/tcp.h (which Asio includes, and
+// which clashes with linux/tcp.h) stops before the first two. Nothing on an
+// older kernel (a shorter struct).
 struct PeerProgress {
   std::uint64_t acked = 0;
   std::uint32_t window = 0;
+  std::uint32_t rtt_us = 0;
 };
 std::optional<PeerProgress> peer_progress(int fd) {
-  constexpr std::size_t acked_at = 120, window_at = 228;
+  constexpr std::size_t rtt_at = 68, acked_at = 120, window_at = 228;
   std::array<unsigned char, 256> info{};
   socklen_t len = info.size();
   if (::getsockopt(fd, IPPROTO_TCP, TCP_INFO, info.data(), &len) != 0 ||
@@ -97,8 +115,37 @@ std::optional<PeerProgress> peer_progress(int fd) {
   PeerProgress p;
   std::memcpy(&p.acked, info.data() + acked_at, sizeof p.acked);
   std::memcpy(&p.window, info.data() + window_at, sizeof p.window);
+  std::memcpy(&p.rtt_us, info.data() + rtt_at, sizeof p.rtt_us);
   return p;
 }
+
+// The queue a viewer's line holds, from the smoothed round trip against its
+// floor: the smallest of the last 10 s (two 5-s buckets). The kernel's own
+// tcpi_min_rtt is the least single sample of 5 minutes, far below the smoothed
+// value on a line with jitter, so it is not the floor here.
+class QueueDelay {
+ public:
+  void add(Clock::time_point now, std::uint32_t rtt_us) {
+    if (rtt_us == 0) return;
+    if (now - bucket_at_ > std::chrono::seconds(5)) {
+      previous_ = current_;
+      current_ = rtt_us;
+      bucket_at_ = now;
+    }
+    current_ = std::min(current_, rtt_us);
+    rtt_us_ = rtt_us;
+  }
+  double queue_ms() const {
+    const std::uint32_t floor = std::min(previous_, current_);
+    return rtt_us_ > floor && floor != 0 ? (rtt_us_ - floor) / 1000.0 : 0.0;
+  }
+
+ private:
+  std::uint32_t rtt_us_ = 0;
+  std::uint32_t current_ = std::numeric_limits<std::uint32_t>::max();
+  std::uint32_t previous_ = std::numeric_limits<std::uint32_t>::max();
+  Clock::time_point bucket_at_{};
+};
 
 template <class Stream>
 class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewer<Stream>> {
@@ -162,11 +209,13 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
         continue;
       }
       const std::string part = fmt::format(
-          "--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {}\r\nX-Frame-Time: "
-          "{:.1f}\r\nX-Frame-Seq: {}\r\nX-Frame-Level: {}\r\n\r\n",
-          jpeg->size(), frame->drawn_unix_ms, frame->seq, lvl);
-      const std::array<net::const_buffer, 3> parts = {net::buffer(part), net::buffer(*jpeg),
-                                                      net::buffer("\r\n", 2)};
+          "{}{}\r\nX-Frame-Time: {:.1f}\r\nX-Frame-Seq: {}\r\nX-Frame-Level: {}\r\n\r\n",
+          part_prefix, jpeg->size(), frame->drawn_unix_ms, frame->seq, lvl);
+      // What the probes sent of it already is not sent again.
+      const std::array<net::const_buffer, 3> parts = {
+          net::buffer(part.data() + probed_, part.size() - probed_), net::buffer(*jpeg),
+          net::buffer("\r\n", 2)};
+      probed_ = 0;
       beast::get_lowest_layer(stream_).expires_after(video_stall);
       const auto sent_at = Clock::now();
       co_await net::async_write(stream_, parts, net::redirect_error(use_awaitable, ec));
@@ -219,6 +268,7 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
       const std::optional<PeerProgress> p = peer_progress(socket.native_handle());
       if (!p) co_return true;  // not known here: no bound
       const auto now = Clock::now();
+      queue_.add(now, p->rtt_us);
       if (now - widest_at_ > std::chrono::seconds(2)) widest_ = 0;  // forget an old peak
       if (p->window >= widest_) {
         widest_ = p->window;
@@ -232,6 +282,16 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
       if (now - *blocked_since_ > video_stall) {
         ec = net::error::operation_aborted;
         co_return false;
+      }
+      // A byte of the next part's fixed start now and then: the viewer's
+      // acknowledgement of it says its window now (a window that opens by
+      // less than half is not announced by itself).
+      if (now - probed_at_ >= probe_every && probed_ < part_prefix.size()) {
+        probed_at_ = now;
+        co_await net::async_write(stream_, net::buffer(part_prefix.data() + probed_, 1),
+                                  net::redirect_error(use_awaitable, ec));
+        if (ec) co_return false;
+        ++probed_;
       }
       poll.expires_after(unread_poll);
       co_await poll.async_wait(net::redirect_error(use_awaitable, ec));
@@ -251,7 +311,17 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
     trim(delivered_, now);
     trim(offered_, now);
     while (!sending_.empty() && now - sending_.front().first > adapt_window) sending_.pop_front();
-    if (!adapt_ || now - level_changed_ < adapt_window || offered_.size() < 4) return;
+    if (!adapt_) return;
+    const std::size_t lvl = level_.load();
+    // A queue building up on the line: down at once, not at the window's end.
+    const double queue_ms = queue_.queue_ms();
+    if (queue_ms > queue_down_ms && lvl + 1 < video_levels && now - level_changed_ >= queue_hold) {
+      if (now - last_up_ < 3 * adapt_window)
+        up_hold_ = std::min(up_hold_ * 2, std::chrono::seconds(60));
+      set_level(lvl + 1, now, -1, queue_ms);
+      return;
+    }
+    if (now - level_changed_ < adapt_window || offered_.size() < 4) return;
     const double share =
         static_cast<double>(delivered_.size()) / static_cast<double>(offered_.size());
     double busy = 0, longest = 0;
@@ -265,13 +335,12 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
         static_cast<double>(offered_.size()) / std::chrono::duration<double>(adapt_window).count();
     const double load = busy / static_cast<double>(sending_.size()) * rate;
     const double peak = longest * rate;
-    const std::size_t lvl = level_.load();
     if ((share < 0.8 || load > 0.6) && lvl + 1 < video_levels) {
       // A step up taken back soon: wait longer before the next one.
       if (now - last_up_ < 3 * adapt_window)
         up_hold_ = std::min(up_hold_ * 2, std::chrono::seconds(60));
       set_level(lvl + 1, now, share, load);
-    } else if (share >= 0.95 && load < 0.3 && peak < 1 && lvl > 0 &&
+    } else if (share >= 0.95 && load < 0.3 && peak < 1 && queue_ms < queue_up_ms && lvl > 0 &&
                now - level_changed_ >= up_hold_) {
       last_up_ = now;
       set_level(lvl - 1, now, share, load);
@@ -282,9 +351,14 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
     while (!times.empty() && now - times.front() > adapt_window) times.pop_front();
   }
 
+  // share < 0: for the queue (load is then its ms).
   void set_level(std::size_t lvl, Clock::time_point now, double share, double load) {
-    log().debug("viewer: level {} -> {} (delivered {:.2f} of the frames drawn, load {:.2f})",
-                level_.load(), lvl, share, load);
+    if (share < 0)
+      log().debug("viewer: level {} -> {} (a queue of {:.0f} ms on the line)", level_.load(), lvl,
+                  load);
+    else
+      log().debug("viewer: level {} -> {} (delivered {:.2f} of the frames drawn, load {:.2f})",
+                  level_.load(), lvl, share, load);
     level_.store(lvl);
     level_changed_ = now;
     delivered_.clear();
@@ -314,9 +388,12 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
   std::deque<std::pair<Clock::time_point, Clock::duration>> sending_;  // how long each took
   Clock::time_point level_changed_{}, last_up_{};
   std::chrono::seconds up_hold_{6};
+  QueueDelay queue_;
   std::uint32_t widest_ = 0;  // the widest window the viewer advertised lately
   Clock::time_point widest_at_{};
   std::size_t last_frame_bytes_ = 0;
+  std::size_t probed_ = 0;  // bytes of part_prefix already sent by probes
+  Clock::time_point probed_at_{};
   std::optional<Clock::time_point> blocked_since_;  // since when the viewer has not read
 };
 

@@ -269,13 +269,13 @@ TEST_CASE("sixteen idle /ws/admin sockets from four addresses do not keep the da
   CHECK(dashboards_open(port) == 1);
   // Each idle socket was told why it was closed (it has read nothing since).
   for (const auto& s : idle) {
-    const json e = s->until("error");
+    const json e = s->until("error", 10000ms);
     REQUIRE(e.is_object());
     CHECK(e["code"] == "auth_timeout");
   }
 }
 
-TEST_CASE("a /ws/admin socket without a token is told and closed within about a second",
+TEST_CASE("a /ws/admin socket without a token is told and closed after about 5 s",
           "[admin][socket]") {
   const fs::path dir = fresh_dir("admin-deadline");
   ServerProcess server(dir / "a.db", {"--set", "admin.token=" + admin});
@@ -283,21 +283,21 @@ TEST_CASE("a /ws/admin socket without a token is told and closed within about a 
   From idle(port, "/ws/admin", "127.0.0.1");
   REQUIRE_FALSE(idle.ec);
   const auto opened = std::chrono::steady_clock::now();
-  // One read with a deadline: the error comes at about 1 s (5 s of slack for
+  // One read with a deadline: the error comes at about 5 s (5 s of slack for
   // a loaded machine under the sanitizers).
-  const json e = idle.until("error", 5000ms);
+  const json e = idle.until("error", 10000ms);
   const double told_s = seconds_since(opened);
   REQUIRE(e.is_object());
   CHECK(e["code"] == "auth_timeout");
-  CHECK(told_s > 0.5);
-  CHECK(told_s < 5);
+  CHECK(told_s > 4.5);
+  CHECK(told_s < 10);
   // Then the close: 1008, the code as its reason.
   CHECK(idle.read(3000ms).empty());
   CHECK(idle.ec == websocket::error::closed);
   CHECK(idle.ws.reason().code == websocket::close_code::policy_error);
   const auto& why = idle.ws.reason().reason;
   CHECK(std::string(why.data(), why.size()) == "auth_timeout");
-  CHECK(seconds_since(opened) < 5);
+  CHECK(seconds_since(opened) < 10);
   // A dashboard that takes a moment to send its token is still in time.
   From slow(port, "/ws/admin", "127.0.0.1");
   REQUIRE_FALSE(slow.ec);

@@ -33,9 +33,10 @@ export async function startServer(args) {
 
 // Starts `crowddrone serve ARGS` and resolves once stdout has matched every pattern of
 // `wanted` ({name: a regex with one group}): the process and, by name, each match's group
-// (e.g. {url: /Open (http:\/\/[^ ]+\/)/, admin: /Admin: (http:\/\/\S+)/}).
-export async function startServerFor(args, wanted) {
-  const server = spawn(bin, ['serve', '--port', '0', ...args],
+// (e.g. {url: /Open (http:\/\/[^ ]+\/)/, admin: /Admin: (http:\/\/\S+)/}); on a free port, or
+// on `port` (a test behind scripts/netem, whose line shapes one port).
+export async function startServerFor(args, wanted, port = 0) {
+  const server = spawn(bin, ['serve', '--port', String(port), ...args],
                        { stdio: ['ignore', 'pipe', 'inherit'] });
   const found = await new Promise((resolve, reject) => {
     let out = '';
