@@ -130,7 +130,27 @@ Bot::Bot(BotKind kind, std::uint64_t seed, const HumanModel& human)
     if (join > 0) absent_.emplace_back(0.0, join);
     present_ = join <= 0;
     planned_phase_end_s_ = join;  // the first spell of voting starts on joining
+    if (human_.view_delay_s > 0)
+      view_delay_s_ = std::min(
+          max_view_delay_s,
+          human_.view_delay_s *
+              (human_.view_delay_spread > 0 ? lognormal_factor(human_.view_delay_spread) : 1.0));
   }
+}
+
+void ViewHistory::record(double t_s, const Observation& o) {
+  if (!snapshots_.empty() && t_s - snapshots_.back().t_s < 0.01) return;
+  snapshots_.push_back({t_s, o.drone, o.progress, o.executing});
+  // Keep the last one at or before the horizon: it is what a member sees then.
+  while (snapshots_.size() > 2 && snapshots_[1].t_s <= t_s - max_view_delay_s)
+    snapshots_.pop_front();
+}
+
+const ViewHistory::Snapshot* ViewHistory::at(double t_s) const {
+  if (snapshots_.empty()) return nullptr;
+  auto it = std::upper_bound(snapshots_.begin(), snapshots_.end(), t_s,
+                             [](double t, const Snapshot& s) { return t < s.t_s; });
+  return it == snapshots_.begin() ? &snapshots_.front() : &*std::prev(it);
 }
 
 // The longest reaction: a member looks at most this long before pressing.
@@ -195,8 +215,16 @@ agg::Action human_judgement(double opening_error_rad, std::optional<double> side
   return e > 0 ? agg::Action::left : agg::Action::right;
 }
 
-// Decides every planned vote whose moment to look has come, on what is seen now.
-void Bot::decide_human(double t_s, const Observation& o) {
+// Decides every planned vote whose moment to look has come, on what the member
+// sees then: the drone as it was view_delay_s_ before.
+void Bot::decide_human(double t_s, const Observation& now, const ViewHistory* history) {
+  auto seen_at = [&](double t) -> Observation {
+    if (history != nullptr && view_delay_s_ > 0)
+      if (const ViewHistory::Snapshot* s = history->at(t - view_delay_s_))
+        return {now.scenario, s->progress, s->drone, s->executing};
+    return now;
+  };
+  const Observation o = seen_at(t_s);
   // A wall has appeared: this member may keep to its side of it for a while.
   if (o.progress.walls.size() > walls_seen_) {
     walls_seen_ = o.progress.walls.size();
@@ -208,23 +236,24 @@ void Bot::decide_human(double t_s, const Observation& o) {
   for (Planned& p : plan_) {
     if (p.action || p.decide_s > t_s) continue;
     const bool mistake = uniform() < human_.mistake_rate;
+    const Observation seen = seen_at(p.decide_s);
     if (mistake) {
       p.action = static_cast<agg::Action>(rng_() % 4);
     } else {
-      const Vec2 at = o.drone.position_m.xy();
+      const Vec2 at = seen.drone.position_m.xy();
       auto error = [&](Vec2 to) {
-        return wrap_angle(std::atan2(to.y - at.y, to.x - at.x) - o.drone.yaw_rad());
+        return wrap_angle(std::atan2(to.y - at.y, to.x - at.x) - seen.drone.yaw_rad());
       };
       std::optional<double> side_error;
       if (t_s < side_until_s_)
         if (const auto side =
-                o.scenario.rules().side_target(o.scenario, o.progress, at, left_, 1.5))
+                seen.scenario.rules().side_target(seen.scenario, seen.progress, at, left_, 1.5))
           side_error = error(*side);
-      p.action = human_judgement(error(pursuit_target(o)), side_error, last_cast_, tolerance_rad_,
-                                 release_ratio_);
+      p.action = human_judgement(error(pursuit_target(seen)), side_error, last_cast_,
+                                 tolerance_rad_, release_ratio_);
     }
     if (human_.sees_drone) {
-      const bool content = o.executing && *o.executing == agg::decision_of(*p.action);
+      const bool content = seen.executing && *seen.executing == agg::decision_of(*p.action);
       if (content && uniform() < human_.content_skip) p.skip = true;
       if (!content && uniform() < human_.discontent_repeat)
         repeats.push_back({p.vote_s, p.vote_s + human_.repeat_after_s, p.action});
@@ -244,8 +273,8 @@ void Bot::plan_vote(const Planned& p) {
                p);
 }
 
-std::optional<agg::Action> Bot::poll(double t_s, const Observation& o) {
-  if (kind_ == BotKind::human) return poll_human(t_s, o);
+std::optional<agg::Action> Bot::poll(double t_s, const Observation& o, const ViewHistory* history) {
+  if (kind_ == BotKind::human) return poll_human(t_s, o, history);
   if (kind_ == BotKind::idle || t_s < next_vote_s_) return std::nullopt;
   // A flooder votes at the rate limit (10/s); everyone else waits U(0.2, 2) s.
   // A sybil, just under it (9/s).
@@ -258,12 +287,13 @@ std::optional<agg::Action> Bot::poll(double t_s, const Observation& o) {
   return decide(o);
 }
 
-std::optional<agg::Action> Bot::poll_human(double t_s, const Observation& o) {
+std::optional<agg::Action> Bot::poll_human(double t_s, const Observation& o,
+                                           const ViewHistory* history) {
   // Votes are planned ahead (the member looks up to max_reaction_s before pressing).
   plan_human(t_s + max_reaction_s);
   while (!absent_.empty() && absent_.front().second <= t_s) absent_.pop_front();
   present_ = absent_.empty() || t_s < absent_.front().first;
-  decide_human(t_s, o);
+  decide_human(t_s, o, history);
   while (!plan_.empty() && plan_.front().vote_s <= t_s) {
     const Planned p = plan_.front();
     plan_.pop_front();
@@ -299,15 +329,19 @@ Crowd::Crowd(const std::vector<BotKind>& kinds, std::uint64_t seed, agg::MemberI
   for (std::size_t i = 0; i < kinds.size(); ++i)
     bots_.emplace_back(kinds[i], mix(seed * 1000003 + i), human);
   was_present_.reserve(bots_.size());
-  for (const Bot& b : bots_) was_present_.push_back(b.present());
+  for (const Bot& b : bots_) {
+    was_present_.push_back(b.present());
+    keeps_history_ = keeps_history_ || b.view_delay_s() > 0;
+  }
 }
 
 void Crowd::poll(Arena& arena) {
   const Observation o{arena.scenario(), arena.progress(), arena.drone(), arena.executing()};
   const double t = arena.time_s();
+  if (keeps_history_) history_.record(t, o);
   for (std::size_t i = 0; i < bots_.size(); ++i) {
     const auto id = first_id_ + static_cast<agg::MemberId>(i);
-    const std::optional<agg::Action> a = bots_[i].poll(t, o);
+    const std::optional<agg::Action> a = bots_[i].poll(t, o, keeps_history_ ? &history_ : nullptr);
     // A member who was present and is not now has disconnected; one who comes
     // back simply votes again (the aggregators take that vote as the return).
     const bool present = bots_[i].present();

@@ -65,6 +65,30 @@ struct Observation {
   std::optional<agg::Decision> executing = std::nullopt;  ///< what the drone does now
 };
 
+/// The longest a member's view may lag (a member's view_delay_s, with its
+/// spread, is cut to this).
+constexpr double max_view_delay_s = 5.0;
+
+/// What the crowd has seen lately: the drone, the scenario's progress and what
+/// the drone executes, every 10 ms, for max_view_delay_s; a member whose view
+/// lags sees the snapshot of that long ago (HumanModel::view_delay_s).
+class ViewHistory {
+ public:
+  struct Snapshot {
+    double t_s;
+    DroneState drone;
+    Progress progress;
+    std::optional<agg::Decision> executing;
+  };
+  void record(double t_s, const Observation& o);
+  /// The latest snapshot at or before t_s (the first one for a time before
+  /// it); null before any.
+  const Snapshot* at(double t_s) const;
+
+ private:
+  std::deque<Snapshot> snapshots_;
+};
+
 /// The point 1.5 m ahead on the optimal path from the drone (pure pursuit), by
 /// the scenario's rules.
 Vec2 pursuit_target(const Observation& o, double lookahead_m = 1.5);
@@ -86,7 +110,12 @@ class Bot {
   /// `human` is used by a human member only.
   Bot(BotKind kind, std::uint64_t seed, const HumanModel& human = {});
   /// The vote due at time t, if one is due; advances the bot's own clock.
-  std::optional<agg::Action> poll(double t_s, const Observation& o);
+  /// `o` is what is there now; a human member whose view lags decides on
+  /// `history` (without it, on `o`).
+  std::optional<agg::Action> poll(double t_s, const Observation& o,
+                                  const ViewHistory* history = nullptr);
+  /// How old what this member sees is (0 but for a human member).
+  double view_delay_s() const { return view_delay_s_; }
   BotKind kind() const { return kind_; }
   /// Whether the member is connected now (humans leave during long pauses).
   bool present() const { return present_; }
@@ -94,9 +123,10 @@ class Bot {
  private:
   agg::Action decide(const Observation& o);
   agg::Action pursue(const Observation& o, bool away);
-  std::optional<agg::Action> poll_human(double t_s, const Observation& o);
+  std::optional<agg::Action> poll_human(double t_s, const Observation& o,
+                                        const ViewHistory* history);
   void plan_human(double until_s);
-  void decide_human(double t_s, const Observation& o);
+  void decide_human(double t_s, const Observation& now, const ViewHistory* history);
   struct Planned;
   void plan_vote(const Planned& p);
   double gap();
@@ -114,6 +144,7 @@ class Bot {
   // A human member: its model, its own draws, and its plan of votes.
   HumanModel human_;
   double pace_ = 1, reaction_scale_ = 1, tolerance_rad_ = 0.4;
+  double view_delay_s_ = 0;
   // Its habits: the ratio at which it lets go of a turn, the last vote it
   // pressed (what it holds when it looks), its side and, while it keeps to
   // that side of a new wall, until when.
@@ -150,6 +181,8 @@ class Crowd {
   std::vector<Bot> bots_;
   std::vector<bool> was_present_;  // by bot, at the last poll
   agg::MemberId first_id_;
+  bool keeps_history_ = false;  // some member's view lags
+  ViewHistory history_;
 };
 
 }  // namespace crowddrone::sim

@@ -31,7 +31,7 @@ constexpr std::string_view paper_spells =
     "seconds' with 4 to 13 members: a member votes in a 2 s window with probability 0.58 x "
     "(1 - e^(-2/0.87)) = 0.52, so 8.5 members (the middle of 4..13) give 4.4";
 
-const std::array<HumanParameter, 24> parameters = {{
+const std::array<HumanParameter, 26> parameters = {{
     {"interval_mean_s", "s", 0.05, 60, paper_rate, get<&HumanModel::interval_mean_s>,
      set<&HumanModel::interval_mean_s>},
     {"interval_shape", "", 0.05, 20,
@@ -42,11 +42,20 @@ const std::array<HumanParameter, 24> parameters = {{
      get<&HumanModel::interval_min_s>, set<&HumanModel::interval_min_s>},
     {"reaction_median_s", "s", 0.01, 3,
      "an assumption: the paper reports no individual reaction times (its 1.2-1.6 s are the "
-     "drone's, after aggregation); 0.7 s is a visual choice reaction plus a key press plus video "
-     "latency",
+     "drone's, after aggregation); 0.7 s is a visual choice reaction plus a key press (and once "
+     "the video's latency, which is now view_delay_s, on top of it)",
      get<&HumanModel::reaction_median_s>, set<&HumanModel::reaction_median_s>},
     {"reaction_sigma", "", 0, 3, "an assumption (a lognormal's typical spread of reaction times)",
      get<&HumanModel::reaction_sigma>, set<&HumanModel::reaction_sigma>},
+    {"view_delay_s", "s", 0, 3,
+     "measured: the age of the frames the worker page shows on the typical home line (RTT 80 ms, "
+     "0.5% loss, 10/2 Mbit/s; netem/video-page-home, p50 62-73 ms; video_line.mjs 60-61 ms at the "
+     "last byte). Before the video was paced to the line (the paper's MJPEG over the internet) it "
+     "was 0.47-0.53 s there and 4.6-4.7 s on a poor line (README, The video on a real line)",
+     get<&HumanModel::view_delay_s>, set<&HumanModel::view_delay_s>},
+    {"view_delay_spread", "", 0, 3,
+     "an assumption: members' lines alike (calibrate fits it from the pages' video_lag)",
+     get<&HumanModel::view_delay_spread>, set<&HumanModel::view_delay_spread>},
     {"active_mean_s", "s", 0.5, 3600, paper_spells, get<&HumanModel::active_mean_s>,
      set<&HumanModel::active_mean_s>},
     {"pause_mean_s", "s", 0.1, 3600, paper_spells, get<&HumanModel::pause_mean_s>,

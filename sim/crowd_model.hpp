@@ -45,6 +45,11 @@ struct HumanModel {
   double interval_min_s = 0.15;   ///< the shift: no gap is shorter (a key press)
   double reaction_median_s = 0.7;
   double reaction_sigma = 0.4;  ///< of log(reaction)
+  /// What the member sees is the drone as it was this long before it looks
+  /// (the picture's age: the video's lag), each member its own, a lognormal
+  /// factor (log-sd `view_delay_spread`) times this median.
+  double view_delay_s = 0.065;
+  double view_delay_spread = 0.0;
   double active_mean_s = 12.0;  ///< exponential spells of voting...
   double pause_mean_s = 8.7;    ///< ...and of not voting
   double leave_after_s = 15.0;  ///< a pause longer than this is a departure (and its end a return)

@@ -196,7 +196,7 @@ set_tests_properties(browser/study-page PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
   TIMEOUT 180 RUN_SERIAL TRUE)
 # Workers inside MTurk's cross-origin frame: chromium headful under Xvfb, launched
-# directly and driven over CDP (browser/cdp.mjs), real background tabs for 60 s, the
+# directly and driven over CDP (browser/cdp.mjs), real background tabs for 30 s, the
 # call, the window of its own, keys and a phone.
 add_test(NAME browser/framed-call
   COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/framed_call.mjs)

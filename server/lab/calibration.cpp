@@ -404,6 +404,38 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
     std::vector<std::vector<double>> opening(runs.size());
     for (std::size_t r = 0; r < runs.size(); ++r)
       for (const Seen& s : error[r]) opening[r].push_back(s.opening);
+    // The view's delay: each member's video lag as its page reported it
+    // (video_lag); the judgement's reaction is then what is left of the lag.
+    std::vector<double> member_delay(members.size(), model.view_delay_s);
+    {
+      std::vector<double> logs;
+      for (std::size_t mi = 0; mi < members.size(); ++mi) {
+        const auto& lags = runs[members[mi].run].run.view_delay_s;
+        if (const auto it = lags.find(members[mi].id); it != lags.end() && it->second > 0) {
+          member_delay[mi] = it->second;
+          logs.push_back(std::log(it->second));
+        }
+      }
+      if (logs.empty()) {
+        c.not_fitted.push_back(
+            "view_delay_s, view_delay_spread: the log has no video lag from the workers' pages "
+            "(video_lag): the default kept, and the reaction fitted net of it");
+      } else {
+        const stats::Summary ls = stats::summarize(logs);
+        const double median = std::exp(ls.mean);
+        const auto n = static_cast<long>(logs.size());
+        const std::string how = "the members' video lag (the median of each one's video_lag p50)";
+        fitted("view_delay_s", median, std::exp(ls.mean - ls.ci95_half),
+               std::exp(ls.mean + ls.ci95_half), n, how + ": their geometric mean");
+        if (logs.size() >= 3)
+          fitted("view_delay_spread", ls.sd, ls.sd, ls.sd, n, how + ": the sd of their logs");
+        else
+          c.not_fitted.push_back("view_delay_spread: fewer than three members with a video lag");
+        for (std::size_t mi = 0; mi < members.size(); ++mi)
+          if (!runs[members[mi].run].run.view_delay_s.contains(members[mi].id))
+            member_delay[mi] = model.view_delay_s;
+      }
+    }
     std::vector<fit::JudgedVote> judged;
     for (std::size_t mi = 0; mi < members.size(); ++mi) {
       const Member& m = members[mi];
@@ -414,12 +446,14 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
           walled_then =
               !std::isnan(seen_when(error[m.run], error_dt[m.run], m.votes[i] - back).left);
         if (!walled_then)
-          judged.push_back({opening[m.run], error_dt[m.run], m.votes, m.actions, i, mi});
+          judged.push_back(
+              {opening[m.run], error_dt[m.run], m.votes, m.actions, i, mi, member_delay[mi]});
       }
     }
     try {
-      c.judgement =
-          fit::fit_judgement(judged, members.size(), best->first, c.tolerance->threshold.value);
+      c.judgement = fit::fit_judgement(judged, members.size(),
+                                       std::max(0.05, best->first - model.view_delay_s),
+                                       c.tolerance->threshold.value);
     } catch (const std::invalid_argument& e) {
       c.not_fitted.push_back(std::string("turn_release_ratio, release_spread, reaction_sigma: ") +
                              e.what());
@@ -445,9 +479,10 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       from("release_spread", j.release_spread);
       from("mistake_rate", j.mistake_rate);
     } else {
-      fitted("reaction_median_s", best->first, lo, hi, static_cast<long>(y.size()),
+      fitted("reaction_median_s", best->first - model.view_delay_s, lo - model.view_delay_s,
+             hi - model.view_delay_s, static_cast<long>(y.size()),
              "the lag (0..3 s, to 0.05 s) at which the heading error best explains the turn "
-             "votes (profile likelihood)");
+             "votes (profile likelihood), less the view's delay");
       const fit::Estimate& t = c.tolerance->threshold;
       fitted("turn_tolerance_rad", t.value, t.lo, t.hi, c.tolerance->n,
              "logistic regression of turn votes on the heading error one reaction before the vote "
@@ -497,12 +532,12 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
         c.not_fitted.push_back("tolerance_spread: fewer than 3 members with 40 votes to fit");
     }
 
-    // Going around walls (habits.hpp), judged with the fitted reaction,
-    // tolerance and hold.
+    // Going around walls (habits.hpp), judged with the fitted reaction (and
+    // the view's delay: what was seen is that much older), tolerance and hold.
     try {
-      const fit::SideHabit side = fit::fit_side_habit(
-          wall_decisions(members, runs, error, error_dt, model.reaction_median_s,
-                         model.turn_tolerance_rad, model.turn_release_ratio));
+      const fit::SideHabit side = fit::fit_side_habit(wall_decisions(
+          members, runs, error, error_dt, model.reaction_median_s + model.view_delay_s,
+          model.turn_tolerance_rad, model.turn_release_ratio));
       const std::string how =
           "maximum likelihood over members' decisions after walls appeared where a side off the "
           "opening's way calls for another vote (" +

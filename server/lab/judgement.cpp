@@ -127,8 +127,8 @@ Judgement fit_judgement(std::span<const JudgedVote> votes, std::size_t members,
         const JudgedVote& v = votes[i];
         // (between samples, linearly, so that the likelihood moves smoothly
         // with the reaction; not across the wrap of the angle at the back)
-        const double at =
-            std::clamp((v.t_s() - r) / v.dt_s, 0.0, static_cast<double>(v.seen.size() - 1));
+        const double at = std::clamp((v.t_s() - r - v.view_delay_s) / v.dt_s, 0.0,
+                                     static_cast<double>(v.seen.size() - 1));
         const auto j = static_cast<std::size_t>(at);
         const double a = v.seen[j], b = v.seen[std::min(j + 1, v.seen.size() - 1)],
                      f = at - static_cast<double>(j);

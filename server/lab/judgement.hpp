@@ -47,6 +47,9 @@ struct JudgedVote {
   std::span<const agg::Action> actions;
   std::size_t index;
   std::size_t member;  ///< 0 .. members - 1
+  /// How old the picture the member looked at was (its video lag): the
+  /// member saw the error at t - reaction - view_delay_s.
+  double view_delay_s = 0;
   double t_s() const { return times[index]; }
   agg::Action vote() const { return actions[index]; }
 };

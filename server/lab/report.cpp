@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <map>
 #include <sstream>
 #include <stdexcept>
@@ -39,7 +40,7 @@ std::string mean_ci(const stats::Summary& s) {
 const std::vector<MetricInfo>& paper_metrics() {
   static const std::vector<MetricInfo> m = {
       {"time_between_rings_s", "Time between rings", "s",
-       [](const sim::Metrics& x) { return x.time_between_rings_s; }},
+       [](const sim::Metrics& x) { return x.time_between_rings_s; }, true},
       {"positional_error_m", "Positional error", "m",
        [](const sim::Metrics& x) { return x.positional_error_m; }},
       {"stationary_s_per_min", "Stationary time", "s per min",
@@ -49,7 +50,7 @@ const std::vector<MetricInfo>& paper_metrics() {
       {"input_rate_per_min", "Input rate", "votes per min",
        [](const sim::Metrics& x) { return std::optional<double>(x.input_rate_per_min); }},
       {"reaction_time_s", "Reaction time", "s",
-       [](const sim::Metrics& x) { return x.reaction_time_s; }},
+       [](const sim::Metrics& x) { return x.reaction_time_s; }, true},
   };
   return m;
 }
@@ -104,11 +105,17 @@ Verdict judge(const Finding& f, const std::map<std::string, std::vector<double>>
     if (rival == values.end()) continue;
     if (rival->second.size() < 2) return Verdict::not_applicable;
     ++rivals;
-    const stats::Welch w = stats::welch(subject->second, rival->second);
-    if (!(w.p < alpha)) continue;
-    const double ms = stats::summarize(subject->second).mean;
-    const double mr = stats::summarize(rival->second).mean;
-    if ((ms < mr) == f.lower_is_better)
+    bool lower = false;  // the subject's values lower than the rival's
+    if (paper_metric(f.metric).censored) {
+      const stats::MannWhitney u = stats::mann_whitney(subject->second, rival->second);
+      if (!(u.p < alpha)) continue;
+      lower = u.mean_rank_a < u.mean_rank_b;
+    } else {
+      const stats::Welch w = stats::welch(subject->second, rival->second);
+      if (!(w.p < alpha)) continue;
+      lower = stats::summarize(subject->second).mean < stats::summarize(rival->second).mean;
+    }
+    if (lower == f.lower_is_better)
       ++beaten;
     else
       beaten_by_one = true;
@@ -165,6 +172,28 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
         if (auto x = m.get(r.metrics); x && std::isfinite(*x)) v.push_back(*x);
     return v;
   };
+  // What the tests compare: the values, and for a censored metric, where any
+  // run of the scenario at that point has one, every other run as +infinity.
+  auto applies = [&](const std::string& s, double f, const MetricInfo& m) {
+    for (const EvalRun& r : runs)
+      if (r.scenario == s && point_of(r) == f)
+        if (auto x = m.get(r.metrics); x && std::isfinite(*x)) return true;
+    return false;
+  };
+  auto compared = [&](const std::string& s, const std::string& a, double f, const MetricInfo& m) {
+    if (!m.censored || !applies(s, f, m)) return values(s, a, f, m);
+    std::vector<double> v;
+    for (const EvalRun& r : runs)
+      if (r.scenario == s && r.aggregator == a && point_of(r) == f) {
+        const auto x = m.get(r.metrics);
+        v.push_back(x && std::isfinite(*x) ? *x : std::numeric_limits<double>::infinity());
+      }
+    return v;
+  };
+  auto censored = [&](const std::string& s, const std::string& a, double f, const MetricInfo& m) {
+    const auto v = compared(s, a, f, m);
+    return std::count(v.begin(), v.end(), std::numeric_limits<double>::infinity());
+  };
 
   // runs.csv: one row per run.
   {
@@ -199,7 +228,12 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
   md << "Means with 95% confidence intervals (Student's t) over the repeats; pairwise Welch "
         "t-tests, significant (*) at the Bonferroni-corrected level p < 0.05 / "
      << pairs << " = " << alpha
-     << ". `n/a`: the metric does not apply to the scenario (or no run had a value).\n\n";
+     << ". `n/a`: the metric does not apply to the scenario (or no run had a value). Time "
+        "between rings and reaction time are censored where a run passed fewer than two rings "
+        "or never reacted to a wall that other runs reacted to: such a run did worse than any "
+        "measured one, so it is not left out but ranked behind them (`+k censored` after the "
+        "mean of the measured runs), and those two metrics are compared by Mann-Whitney rank "
+        "tests on every run, at the same level.\n\n";
   for (double f : fractions) {
     for (const std::string& s : scenarios) {
       md << "## " << s;
@@ -211,8 +245,11 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
       md << "\n";
       for (const std::string& a : aggregators) {
         md << "| " << a << " |";
-        for (const MetricInfo& m : metrics)
-          md << " " << mean_ci(stats::summarize(values(s, a, f, m))) << " |";
+        for (const MetricInfo& m : metrics) {
+          md << " " << mean_ci(stats::summarize(values(s, a, f, m)));
+          if (const auto k = censored(s, a, f, m); k > 0) md << " +" << k << " censored";
+          md << " |";
+        }
         const std::vector<sim::Metrics> in_group = group(s, a, f);
         std::vector<double> coll;
         coll.reserve(in_group.size());
@@ -220,23 +257,33 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
         md << " " << rules(s).completion(in_group) << " | " << mean_ci(stats::summarize(coll))
            << " |\n";
       }
-      md << "\nSignificant differences (Welch, p < " << alpha << "):\n\n";
+      md << "\nSignificant differences (Welch, or Mann-Whitney for a censored metric, p < " << alpha
+         << "):\n\n";
       bool any = false;
       for (const MetricInfo& m : metrics)
         for (std::size_t i = 0; i < aggregators.size(); ++i)
           for (std::size_t j = i + 1; j < aggregators.size(); ++j) {
-            const auto x = values(s, aggregators[i], f, m), y = values(s, aggregators[j], f, m);
+            const auto x = compared(s, aggregators[i], f, m), y = compared(s, aggregators[j], f, m);
             if (x.size() < 2 || y.size() < 2) continue;
-            const stats::Welch w = stats::welch(x, y);
-            if (w.p < alpha) {
-              char line[256];
+            char line[256];
+            if (m.censored) {
+              const stats::MannWhitney u = stats::mann_whitney(x, y);
+              if (!(u.p < alpha)) continue;
+              std::snprintf(line, sizeof line,
+                            "- %s: %s %s %s (mean ranks %.1f and %.1f, U = %.1f, p = %.2g) *\n",
+                            m.title, aggregators[i].c_str(),
+                            u.mean_rank_a < u.mean_rank_b ? "<" : ">", aggregators[j].c_str(),
+                            u.mean_rank_a, u.mean_rank_b, u.u, u.p);
+            } else {
+              const stats::Welch w = stats::welch(x, y);
+              if (!(w.p < alpha)) continue;
               std::snprintf(line, sizeof line, "- %s: %s %s %s (t = %.2f, df = %.1f, p = %.2g) *\n",
                             m.title, aggregators[i].c_str(),
                             stats::summarize(x).mean < stats::summarize(y).mean ? "<" : ">",
                             aggregators[j].c_str(), w.t, w.df, w.p);
-              md << line;
-              any = true;
             }
+            md << line;
+            any = true;
           }
       if (!any) md << "- none\n";
       md << "\n";
@@ -245,14 +292,21 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
 
   // The paper's findings, at each sweep point and in each scenario where the
   // metric has values.
-  md << "## The paper's findings\n\nEach claim of the paper's section 5.3, judged by Welch "
-        "t-tests at the level above: *holds* when the subject is significantly better than every "
+  const bool swept_points = fractions.size() > 1;
+  md << "## The paper's findings\n\nEach claim of the paper's section 5.3, judged by the tests "
+        "at the level above (Mann-Whitney on every run for time between rings and reaction "
+        "time, Welch otherwise): *holds* when the subject is significantly better than every "
         "rival among the paper's four aggregators, *reversed* when a rival is significantly "
-        "better than it, *not significant* otherwise.\n\n| claim | scenario |";
+        "better than it, *not significant* otherwise.";
+  if (swept_points)
+    md << " *Changes at*: the sweep points where the verdict differs from the "
+          "point before.";
+  md << "\n\n| claim | scenario |";
   for (double f : fractions)
     md << " " << (f >= 0 ? sweep_label + " " + csv_number(f) : "verdict") << " |";
+  if (swept_points) md << " changes at |";
   md << "\n|---|---|";
-  for (std::size_t i = 0; i < fractions.size(); ++i) md << "---|";
+  for (std::size_t i = 0; i < fractions.size() + (swept_points ? 1 : 0); ++i) md << "---|";
   md << "\n";
   for (const Finding& finding : paper_findings()) {
     const MetricInfo& m = paper_metric(finding.metric);
@@ -261,13 +315,22 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
       bool any = false;
       for (double f : fractions) {
         std::map<std::string, std::vector<double>> by;
-        for (const std::string& a : aggregators) by[a] = values(s, a, f, m);
+        for (const std::string& a : aggregators) by[a] = compared(s, a, f, m);
         row.push_back(judge(finding, by, alpha));
         any = any || row.back() != Verdict::not_applicable;
       }
       if (!any) continue;  // the metric does not apply to this scenario
       md << "| " << finding.claim << " | " << s << " |";
       for (Verdict v : row) md << " " << to_string(v) << " |";
+      if (swept_points) {
+        std::string changes;
+        for (std::size_t i = 1; i < row.size(); ++i)
+          if (row[i] != row[i - 1])
+            changes += (changes.empty() ? "" : "; ") + csv_number(fractions[i]) + " (" +
+                       std::string(to_string(row[i - 1])) + " → " + std::string(to_string(row[i])) +
+                       ")";
+        md << " " << (changes.empty() ? "none" : changes) << " |";
+      }
       md << "\n";
     }
   }
@@ -281,17 +344,32 @@ void write_report(const std::vector<EvalRun>& runs, const std::filesystem::path&
       std::function<std::optional<double>(const std::string&, double)> value;
     };
     std::vector<Row> rows;
+    auto metric_row = [&](const std::string& sc, std::string_view key) {
+      const MetricInfo* m = &paper_metric(key);
+      return Row{std::string(m->title) + " (" + m->unit + "), " + sc,
+                 "sweep_" + sc + "_" + m->key + ".png",
+                 [&, sc, m](const std::string& a, double f) -> std::optional<double> {
+                   const auto v = values(sc, a, f, *m);
+                   if (v.empty()) return std::nullopt;
+                   return stats::summarize(v).mean;
+                 }};
+    };
     for (const std::string& sc : scenarios) {
-      for (std::string_view key : rules(sc).sweep_metrics()) {
-        const MetricInfo* m = &paper_metric(key);
-        rows.push_back({std::string(m->title) + " (" + m->unit + "), " + sc,
-                        "sweep_" + sc + "_" + m->key + ".png",
-                        [&, sc, m](const std::string& a, double f) -> std::optional<double> {
-                          const auto v = values(sc, a, f, *m);
+      for (std::string_view key : rules(sc).sweep_metrics()) rows.push_back(metric_row(sc, key));
+      // Speed and stationary time against the sweep, whatever the kind's own rows.
+      const auto& own = rules(sc).sweep_metrics();
+      if (std::find(own.begin(), own.end(), "time_between_rings_s") != own.end())
+        rows.push_back({"Rings per minute (speed, every run), " + sc,
+                        "sweep_" + sc + "_rings_per_min.png",
+                        [&, sc](const std::string& a, double f) -> std::optional<double> {
+                          std::vector<double> v;
+                          for (const sim::Metrics& m : group(sc, a, f))
+                            v.push_back(m.rings_per_min);
                           if (v.empty()) return std::nullopt;
                           return stats::summarize(v).mean;
                         }});
-      }
+      if (std::find(own.begin(), own.end(), "stationary_s_per_min") == own.end())
+        rows.push_back(metric_row(sc, "stationary_s_per_min"));
       rows.push_back({"Completion (share of runs that completed), " + sc,
                       "sweep_" + sc + "_completion.png", [&, sc](const std::string& a, double f) {
                         return rules(sc).completion_share(group(sc, a, f));

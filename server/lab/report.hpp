@@ -22,6 +22,11 @@ struct MetricInfo {
   const char* title;
   const char* unit;
   std::optional<double> (*get)(const sim::Metrics&);
+  /// A run without a value did worse than any value (it is censored: fewer
+  /// than two rings passed, a wall never reacted to), where other runs of
+  /// its scenario have values: ranked behind them, not left out, and judged
+  /// by a rank test (lower is better for both such metrics).
+  bool censored = false;
 };
 const std::vector<MetricInfo>& paper_metrics();
 /// The paper metric with this key. Throws std::out_of_range for an unknown key.
@@ -47,10 +52,12 @@ enum class Verdict { holds, reversed, not_significant, not_applicable };
 std::string_view to_string(Verdict v);
 
 /// `f` judged on each aggregator's values of its metric: holds when the
-/// subject is significantly better than every rival (Welch, p < alpha),
-/// reversed when some rival is significantly better than the subject, not
-/// significant otherwise; not applicable without the subject, without a
-/// rival, or with fewer than two values on a side of any comparison.
+/// subject is significantly better than every rival (p < alpha), reversed
+/// when some rival is significantly better than the subject, not significant
+/// otherwise; not applicable without the subject, without a rival, or with
+/// fewer than two values on a side of any comparison. The test is Welch's
+/// on the means, or for a censored metric Mann-Whitney's on the ranks, where
+/// a censored run is +infinity.
 Verdict judge(const Finding& f, const std::map<std::string, std::vector<double>>& values,
               double alpha);
 

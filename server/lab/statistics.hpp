@@ -1,7 +1,9 @@
 // The statistics of the evaluation report: means with 95% confidence
 // intervals (Student's t), and Welch's two-sample t-test with its p-value,
-// as the paper's comparisons use. Pure functions; no I/O. The t
-// distribution comes from Boost.Math (header-only).
+// as the paper's comparisons use; and the Mann-Whitney rank test, for a
+// metric some runs leave undefined (censored: ranked behind every value).
+// Pure functions; no I/O. The t and normal distributions come from
+// Boost.Math (header-only).
 #pragma once
 
 #include <span>
@@ -26,6 +28,19 @@ struct Welch {
 /// Welch's t-test of mean(a) = mean(b). Needs at least two values on each side;
 /// with no variance at all, p is 1 for equal means and 0 otherwise.
 Welch welch(std::span<const double> a, std::span<const double> b);
+
+struct MannWhitney {
+  double u = 0;  ///< U of a: pairs (x in a, y in b) with x > y, ties counting half
+  double z = 0;  ///< the normal approximation's, with the tie and continuity corrections
+  double p = 1;  ///< two-sided
+  double mean_rank_a = 0, mean_rank_b = 0;  ///< in the pooled ranking (1 = smallest)
+};
+
+/// The Mann-Whitney U test of "a and b come from one distribution". Values
+/// may be +infinity (a run whose metric is censored above every value: they
+/// tie with each other); NaN is not allowed. Needs at least one value on each
+/// side; with every value tied, p is 1.
+MannWhitney mann_whitney(std::span<const double> a, std::span<const double> b);
 
 // Student's t distribution with `df` degrees of freedom, from Boost.Math.
 // Outside the domain (df <= 0 or NaN, q outside (0, 1)) Boost's default

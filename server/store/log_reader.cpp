@@ -4,8 +4,11 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
+#include <map>
 #include <optional>
 #include <string_view>
+#include <vector>
 
 namespace crowddrone::server {
 
@@ -121,12 +124,38 @@ void read_run_rows(sqlite::Connection& c, std::int64_t id, RunCursor& cursor, St
   });
 }
 
+namespace {
+
+// The members' video lag (StoredRun::view_delay_s); nothing where the file
+// has no video_lag table (schema < 6).
+void read_view_delays(sqlite::Connection& c, std::int64_t id, StoredRun& r) {
+  bool table = false;
+  each(c, "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'video_lag'", -1,
+       [&](const sqlite::Statement&) { table = true; });
+  if (!table) return;
+  std::map<agg::MemberId, std::vector<double>> lags;
+  each(c,
+       "SELECT w.worker, v.lag_p50_ms FROM video_lag v JOIN workers w ON w.run = v.run AND "
+       "w.name = v.worker WHERE v.run = ? AND v.lag_p50_ms IS NOT NULL ORDER BY v.rowid",
+       id, [&](const sqlite::Statement& s) {
+         lags[static_cast<agg::MemberId>(s.int64(0))].push_back(s.real(1) / 1000);
+       });
+  for (auto& [member, v] : lags) {
+    std::sort(v.begin(), v.end());
+    const std::size_t n = v.size();
+    r.view_delay_s[member] = n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
+  }
+}
+
+}  // namespace
+
 StoredRun load_run(const std::filesystem::path& db, std::int64_t id) {
   sqlite::Connection c = open_log(db);
   StoredRun r;
   if (!read_run(c, id, r)) throw StoreError(c.file() + ": no run " + std::to_string(id));
   RunCursor from_start;
   read_run_rows(c, id, from_start, r);
+  read_view_delays(c, id, r);
   if (r.duration_s < 0) r.duration_s = r.log.samples.empty() ? 0 : r.log.samples.back().t_s;
   return r;
 }

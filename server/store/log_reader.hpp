@@ -26,6 +26,11 @@ struct StoredRun {
   /// Events of kinds the simulator does not know (aggregator_switched, ...),
   /// by kind: how many were left out of `log.events`.
   std::map<std::string, int> skipped_events;
+  /// Each member's video lag as its page reported it (video_lag, joined to
+  /// the run's workers by name): the median of its rows' p50, in seconds.
+  /// Empty for a simulated run, a log from before schema 6, or pages that
+  /// reported none.
+  std::map<agg::MemberId, double> view_delay_s;
 };
 
 /// The ids of every run in the file, in order. Throws StoreError.

@@ -11,7 +11,7 @@
 //   W3  in the frame: turns it on, opens the lobby in its own window (a tab in front), turns
 //       it on there too and allows notifications (the grant stands in for the prompt's Allow).
 //   W4  a phone (390x844, touch) in the frame: taps the alert on, stays in front.
-// W1-W3 put a news tab in front of their HIT for 60 s, then the admin calls. Each comes back
+// W1-W3 put a news tab in front of their HIT for 30 s, then the admin calls. Each comes back
 // only on what their page makes perceivable: inside the frame the chime (its alert sounding
 // with the audio running: the tab's title is MTurk's and cannot flash there, which is
 // checked), in the own window its tab title flashing. Each must answer within the call's
@@ -27,7 +27,7 @@ import { clickElement, evaluate, pressKey, screenshot, setDeviceMetrics, startHe
   from './cdp.mjs';
 import { execFileSync } from 'node:child_process';
 
-const BACKGROUND_S = Number(process.env.CROWDDRONE_BACKGROUND_S || 60);
+const BACKGROUND_S = Number(process.env.CROWDDRONE_BACKGROUND_S || 30);  // past the 10 s after which Chromium budgets a hidden page's timers
 const adminToken = 'framed-admin-token-0123456789abcdef';
 const db = join(tempDir('crowddrone-framed-'), 'study.db');
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));

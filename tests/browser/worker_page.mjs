@@ -58,6 +58,7 @@ try {
   check(/in use/.test(await other.textContent('#closed-message')),
         `another tab without the token is refused (${await other.textContent('#closed-message')})`);
   await other.close();
+  await page.bringToFront();  // a tab behind another paints no frames (camera.js), so sees no age
   await page.waitForTimeout(500);
   check(await page.textContent('#status') === 'connected' &&
         (await page.textContent('#you-detail')).startsWith(`pilot #${pilot} `),
@@ -65,7 +66,7 @@ try {
   // The video's age as the page sees it: sent with the heartbeat, gathered per 10 s, shown
   // in /api/health (and the dashboard's crowd table); small on loopback, so not shown.
   let lag = null;
-  for (let i = 0; i < 30 && !(lag && lag.reporting >= 1); i++) {
+  for (let i = 0; i < 50 && !(lag && lag.reporting >= 1); i++) {  // 10-s windows: up to 25 s
     await page.waitForTimeout(500);
     lag = (await (await fetch(url + 'api/health')).json()).video.lag_ms;
   }

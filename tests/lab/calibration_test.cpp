@@ -2,14 +2,18 @@
 // known parameters are logged, calibrated from the log, and every fitted
 // parameter must come back within a stated tolerance (the test fails when a
 // fit is biased beyond it).
+#include <sqlite3.h>
 #include <unistd.h>
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
+#include <optional>
+#include <vector>
 
 #include "server/lab/calibration.hpp"
 #include "server/lab/evaluation.hpp"
 #include "server/store/log_reader.hpp"
+#include "server/store/sqlite.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server;
@@ -19,9 +23,50 @@ namespace {
 
 const fs::path config = CROWDDRONE_CONFIG_DIR;
 
+// What the live server logs beside a flight: each member as a worker of the
+// run (workers) and its page's video lag every 10 s (video_lag), here
+// `lag_ms` for every member of every run.
+void log_video_lag(const fs::path& db, double lag_ms) {
+  sqlite::Connection c = sqlite::Connection::open(db, SQLITE_OPEN_READWRITE);
+  std::vector<std::pair<std::int64_t, std::int64_t>> members;
+  {
+    sqlite::Statement s = c.prepare("SELECT DISTINCT run, worker FROM votes ORDER BY run, worker");
+    while (s.step()) members.emplace_back(s.int64(0), s.int64(1));
+  }
+  c.exec("BEGIN");
+  for (const auto& [run, worker] : members) {
+    // (a simulated run lists its members already; the name is the workers row's)
+    sqlite::Statement w = c.prepare(
+        "INSERT OR IGNORE INTO workers (run, worker, name, kind, joined_t) "
+        "VALUES (?, ?, 'bot-' || ?, 'human', 0)");
+    w.bind(1, run);
+    w.bind(2, worker);
+    w.bind(3, worker);
+    w.step();
+    sqlite::Statement named = c.prepare("SELECT name FROM workers WHERE run = ? AND worker = ?");
+    named.bind(1, run);
+    named.bind(2, worker);
+    REQUIRE(named.step());
+    const std::string name = named.text(0);
+    for (int k = 0; k < 30; ++k) {
+      sqlite::Statement v = c.prepare(
+          "INSERT INTO video_lag (run, worker, assignment, at, lag_p50_ms, lag_p95_ms, fps, "
+          "reports) VALUES (?, ?, '', ?, ?, ?, 28, 5)");
+      v.bind(1, run);
+      v.bind(2, name);
+      v.bind(3, 1.7e9 + 10.0 * k);
+      v.bind(4, lag_ms * (0.9 + 0.2 * (k % 5) / 4));  // 0.9..1.1 of it, median 1
+      v.bind(5, lag_ms * 1.5);
+      v.step();
+    }
+  }
+  c.exec("COMMIT");
+}
+
 // Logs `repeats` runs of eight members of `truth` in both scenarios and
-// calibrates from the file.
-Calibration recover(const sim::HumanModel& truth, const std::string& name, int repeats) {
+// calibrates from the file (with their pages' video lag, when given).
+Calibration recover(const sim::HumanModel& truth, const std::string& name, int repeats,
+                    std::optional<double> lag_ms = std::nullopt) {
   const fs::path dir =
       fs::temp_directory_path() / ("crowddrone-calib-" + name + "-" + std::to_string(::getpid()));
   fs::remove_all(dir);
@@ -34,6 +79,7 @@ Calibration recover(const sim::HumanModel& truth, const std::string& name, int r
   spec.duration_s = 300;
   spec.seed = 11;
   evaluate(spec, config, dir / "log.db");
+  if (lag_ms) log_video_lag(dir / "log.db", *lag_ms);
   std::vector<sim::Scenario> scenarios;
   std::vector<CalibrationRun> runs;
   const std::vector<std::int64_t> ids = list_runs(dir / "log.db");
@@ -139,6 +185,27 @@ TEST_CASE("calibrate finds lognormal gaps and members who differ in pace", "[cal
   CHECK(fitted(c, "interval_mean_s").value == Approx(truth.interval_mean_s).epsilon(0.12));
   // Too little to fit: a clear error.
   CHECK_THROWS_WITH(calibrate({}), Catch::Contains("too few votes"));
+}
+
+TEST_CASE("calibrate fits the view's delay from the pages' video lag, and the reaction net of it",
+          "[calibrate]") {
+  // Members who see the drone 0.8 s late and react in 0.7 s: a log without the lag
+  // reads one reaction of about 1.5 s (less the default view delay it assumes); with
+  // their pages' lag the two parts come apart.
+  sim::HumanModel truth;
+  truth.view_delay_s = 0.8;
+  const Calibration folded = recover(truth, "nolag", 6);
+  INFO(describe(folded));
+  CHECK(fitted(folded, "reaction_median_s").value > 1.1);
+  CHECK_THAT(describe(folded), Catch::Contains("no video lag"));
+  const Calibration c = recover(truth, "lag", 6, 800.0);
+  INFO(describe(c));
+  check_recovered(c, {
+                         {"view_delay_s", 0.8, 0.02},
+                         {"reaction_median_s", 0.7, 0.15},
+                     });
+  CHECK(fitted(c, "view_delay_spread").value < 0.1);  // all alike
+  CHECK(c.model.view_delay_s == Approx(0.8).margin(0.02));
 }
 
 TEST_CASE("calibrate recovers the side members keep to at walls", "[calibrate]") {

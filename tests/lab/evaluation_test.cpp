@@ -2,6 +2,7 @@
 #include <catch2/catch.hpp>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -65,8 +66,11 @@ TEST_CASE("sweep specs and sweep crowds", "[eval]") {
 TEST_CASE("the paper's findings: holds, reversed, not significant, n/a", "[eval]") {
   const Finding& fastest = paper_findings()[0];  // Borda fastest between rings (lower is better)
   REQUIRE(std::string(fastest.subject) == "borda");
-  const std::vector<double> quick = {5.0, 5.2, 4.9, 5.1, 5.0}, slow = {8.0, 8.3, 7.9, 8.1, 8.2},
-                            same = {5.1, 4.9, 5.0, 5.2, 5.0};
+  // (Its metric is censored, so it is judged by ranks: eight runs a side can be told apart
+  // at 0.01, five cannot.)
+  const std::vector<double> quick = {5.0, 5.2, 4.9, 5.1, 5.0, 4.8, 5.3, 5.05},
+                            slow = {8.0, 8.3, 7.9, 8.1, 8.2, 8.4, 7.8, 8.05},
+                            same = {5.1, 4.9, 5.0, 5.2, 5.0, 4.85, 5.25, 5.02};
   using Values = std::map<std::string, std::vector<double>>;
   CHECK(judge(fastest, Values{{"borda", quick}, {"mob", slow}, {"leader", slow}}, 0.01) ==
         Verdict::holds);
@@ -80,6 +84,23 @@ TEST_CASE("the paper's findings: holds, reversed, not significant, n/a", "[eval]
         Verdict::not_applicable);
   CHECK(judge(fastest, Values{{"borda", {5.0}}, {"mob", slow}}, 0.01) == Verdict::not_applicable);
   CHECK(judge(fastest, Values{{"mob", slow}}, 0.01) == Verdict::not_applicable);
+  // Censored runs (fewer than two rings: +infinity) count, behind every measured one: a
+  // rival that never passed two rings is beaten (dropped, it would leave the claim n/a), as
+  // is one that did so once in eight runs; a subject that never did is beaten by all.
+  const double never = std::numeric_limits<double>::infinity();
+  const std::vector<double> stuck(8, never);
+  std::vector<double> once(7, never);
+  once.push_back(6.0);
+  CHECK(judge(fastest, Values{{"borda", quick}, {"mob", stuck}, {"leader", slow}}, 0.01) ==
+        Verdict::holds);
+  CHECK(judge(fastest, Values{{"borda", quick}, {"mob", once}}, 0.01) == Verdict::holds);
+  CHECK(judge(fastest, Values{{"borda", stuck}, {"mob", slow}}, 0.01) == Verdict::reversed);
+  CHECK(judge(fastest, Values{{"borda", stuck}, {"mob", stuck}}, 0.01) == Verdict::not_significant);
+  // A metric that is not censored is judged by Welch on the means, as before.
+  const Finding& precise = paper_findings()[2];
+  REQUIRE(std::string(precise.metric) == "positional_error_m");
+  CHECK(judge(precise, Values{{"majority", {1.0, 1.1, 0.9}}, {"leader", {2.0, 2.1, 1.9}}}, 0.01) ==
+        Verdict::holds);
   // "Most inactive" is higher-is-worse turned round: the subject must be higher.
   const Finding& inactive = paper_findings()[3];
   REQUIRE(std::string(inactive.subject) == "leader");

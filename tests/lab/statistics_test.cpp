@@ -1,6 +1,7 @@
 // The report's statistics against textbook values and an independent integration.
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "server/lab/statistics.hpp"
@@ -70,4 +71,35 @@ TEST_CASE("Welch's t-test", "[stats]") {
   CHECK(welch(lo, lo).p == Approx(1.0));
   const std::vector<double> same = {2, 2, 2};
   CHECK(welch(same, same).p == 1.0);
+}
+
+TEST_CASE("the Mann-Whitney rank test, with ties and censored values", "[stats]") {
+  // R: wilcox.test(1:3, 4:6, exact = FALSE, correct = TRUE) gives W = 0, p = 0.08086.
+  const std::vector<double> a = {1, 2, 3}, b = {4, 5, 6};
+  const MannWhitney u = mann_whitney(a, b);
+  CHECK(u.u == 0);
+  CHECK(u.p == Approx(0.08086).margin(5e-6));
+  CHECK(u.mean_rank_a == Approx(2));
+  CHECK(u.mean_rank_b == Approx(5));
+  CHECK(mann_whitney(b, a).u == 9);
+  CHECK(mann_whitney(b, a).p == Approx(u.p));
+  // +infinity (a censored run) ranks last and ties with its like: ranks 1, 2, 3, then 5, 5,
+  // 5; U = 8 - 6 = 2; var = 9/12 (7 - 24/30) = 4.65; z = (2 - 4.5 + 0.5) / sqrt(4.65).
+  const double never = std::numeric_limits<double>::infinity();
+  const std::vector<double> c = {1, 2, never}, d = {never, never, 3};
+  const MannWhitney t = mann_whitney(c, d);
+  CHECK(t.u == 2);
+  CHECK(t.z == Approx(-2 / std::sqrt(4.65)));
+  CHECK(t.p == Approx(std::erfc(2 / std::sqrt(4.65) / std::sqrt(2.0))));
+  // All tied: no evidence; an empty side: no test.
+  const std::vector<double> all = {never, never};
+  CHECK(mann_whitney(all, all).p == 1.0);
+  CHECK(mann_whitney(a, std::vector<double>{}).p == 1.0);
+  // Two groups of ten apart: p well under the report's Bonferroni level (0.005).
+  std::vector<double> lo, hi;
+  for (int i = 0; i < 10; ++i) {
+    lo.push_back(i);
+    hi.push_back(100 + i);
+  }
+  CHECK(mann_whitney(lo, hi).p < 0.001);
 }

@@ -22,7 +22,8 @@
 // 512 kB of stale frames come first, then a current one (lag <= RTT + 300 ms) within 1.5 s.
 // (What a page shows after a pause is browser/netem-page's: camera.js skips stale frames.)
 // Prints the figures and ok:/FAILED: lines, then the count. CHECK=0 prints the figures only
-// (for a server from before this work, which has none of what is checked).
+// (for a server from before this work, which has none of what is checked); VIDEO=0 runs the
+// worker alone and prints its acks (the votes' time without video on the line).
 //
 //   scripts/netem home --port 18080 --unshaped-port 18099 -- \
 //     node --experimental-websocket tests/netem/video_line.mjs home 18080 30 18099
@@ -127,6 +128,17 @@ const voter = setInterval(() => {
   ws.send(JSON.stringify({ type: 'vote', action: ['forward', 'left', 'right'][votes.length % 3] }));
 }, 300);
 
+// VIDEO=0: the worker alone, no viewer (what its acks take without video on its line).
+if (process.env.VIDEO === '0') {
+  await sleep((4 + seconds) * 1000);
+  const acks = votes.filter((v) => v.at > Date.now() - seconds * 1000).map((v) => v.ack);
+  console.log(`line ${profile} (RTT ${RTT} ms), no video: vote -> ack p50 ${ms(pct(acks, 0.5))} / ` +
+              `p95 ${ms(pct(acks, 0.95))} ms (${acks.length})`);
+  clearInterval(voter);
+  ws.close();
+  server.kill('SIGTERM');
+  process.exit((await new Promise((resolve) => server.on('exit', resolve))) === 0 ? 0 : 1);
+}
 const reference = unshapedPort ? new Viewer(unshapedPort) : null;
 const viewer = new Viewer();
 

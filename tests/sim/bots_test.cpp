@@ -262,6 +262,43 @@ TEST_CASE("a human member holds a turn until the error falls under its release r
   }
 }
 
+TEST_CASE("a human member whose view lags decides on the drone as it was that long ago", "[sim]") {
+  const Scenario s = corridor();
+  const Progress progress;
+  const Observation off{s, progress, facing({0, 0}, -1.0)};   // 1 rad right of the goal
+  const Observation ahead{s, progress, facing({0, 0}, 0.0)};  // on course
+  HumanModel m = steady_member();
+  m.view_delay_s = 1.0;
+  Bot lagging(BotKind::human, 3, m);
+  m.view_delay_s = 0;
+  Bot current(BotKind::human, 3, m);
+  CHECK(lagging.view_delay_s() == 1.0);
+  // Off course until 2 s, then on course; the crowd's history records it every 10 ms.
+  ViewHistory history;
+  std::vector<agg::Action> late, now;
+  for (double t = 0; t < 3.0; t += 0.001) {
+    const Observation& o = t < 2 ? off : ahead;
+    history.record(t, o);
+    const auto a = lagging.poll(t, o, &history);
+    const auto b = current.poll(t, o, &history);
+    if (t < 2.05 || t >= 2.95) continue;
+    if (a) late.push_back(*a);
+    if (b) now.push_back(*b);
+  }
+  auto all = [](const std::vector<agg::Action>& v, agg::Action a) {
+    return !v.empty() && std::all_of(v.begin(), v.end(), [a](agg::Action b) { return a == b; });
+  };
+  // From 2 s to 3 s the lagging member still sees the drone off course and turns.
+  CHECK(all(late, agg::Action::left));
+  CHECK(all(now, agg::Action::forward));
+  // The history: the last snapshot at or before a time, the first before any.
+  REQUIRE(history.at(2.5) != nullptr);
+  CHECK(history.at(2.5)->t_s <= 2.5);
+  CHECK(history.at(2.5)->t_s > 2.48);
+  CHECK(history.at(-1)->t_s == 0);
+  CHECK(ViewHistory().at(1) == nullptr);
+}
+
 TEST_CASE("a human member with a side habit first heads for its side of a new wall", "[sim]") {
   const Scenario s = corridor();
   const Progress open;
