@@ -140,7 +140,17 @@ Bot::Bot(BotKind kind, std::uint64_t seed, const HumanModel& human)
 
 void ViewHistory::record(double t_s, const Observation& o) {
   if (!snapshots_.empty() && t_s - snapshots_.back().t_s < 0.01) return;
-  snapshots_.push_back({t_s, o.drone, o.progress, o.executing});
+  // (Progress::extra is a kind's own state, not something a member sees.)
+  auto same = [](const Progress& a, const Progress& b) {
+    return a.next_ring == b.next_ring && a.rings_passed == b.rings_passed &&
+           a.goal_reached == b.goal_reached && a.collisions == b.collisions && a.fired == b.fired &&
+           a.walls.size() == b.walls.size();
+  };
+  std::shared_ptr<const Progress> progress =
+      !snapshots_.empty() && same(*snapshots_.back().progress, o.progress)
+          ? snapshots_.back().progress
+          : std::make_shared<const Progress>(o.progress);
+  snapshots_.push_back({t_s, o.drone, std::move(progress), o.executing});
   // Keep the last one at or before the horizon: it is what a member sees then.
   while (snapshots_.size() > 2 && snapshots_[1].t_s <= t_s - max_view_delay_s)
     snapshots_.pop_front();
@@ -221,13 +231,13 @@ void Bot::decide_human(double t_s, const Observation& now, const ViewHistory* hi
   auto seen_at = [&](double t) -> Observation {
     if (history != nullptr && view_delay_s_ > 0)
       if (const ViewHistory::Snapshot* s = history->at(t - view_delay_s_))
-        return {now.scenario, s->progress, s->drone, s->executing};
+        return {now.scenario, *s->progress, s->drone, s->executing};
     return now;
   };
-  const Observation o = seen_at(t_s);
-  // A wall has appeared: this member may keep to its side of it for a while.
-  if (o.progress.walls.size() > walls_seen_) {
-    walls_seen_ = o.progress.walls.size();
+  // A wall has appeared (in what the member sees: walls are never taken away,
+  // so only once there are more now): it may keep to its side of it a while.
+  if (now.progress.walls.size() > walls_seen_ && seen_at(t_s).progress.walls.size() > walls_seen_) {
+    walls_seen_ = seen_at(t_s).progress.walls.size();
     side_until_s_ = -1;
     if (human_.wall_side_habit > 0 && uniform() < human_.wall_side_habit)
       side_until_s_ = t_s + exponential(human_.wall_search_mean_s);

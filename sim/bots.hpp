@@ -25,6 +25,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <memory>
 #include <optional>
 #include <random>
 #include <stdexcept>
@@ -71,13 +72,14 @@ constexpr double max_view_delay_s = 5.0;
 
 /// What the crowd has seen lately: the drone, the scenario's progress and what
 /// the drone executes, every 10 ms, for max_view_delay_s; a member whose view
-/// lags sees the snapshot of that long ago (HumanModel::view_delay_s).
+/// lags sees the snapshot of that long ago (HumanModel::view_delay_s). The
+/// progress, which changes a few times a run, is copied only when it has.
 class ViewHistory {
  public:
   struct Snapshot {
     double t_s;
     DroneState drone;
-    Progress progress;
+    std::shared_ptr<const Progress> progress;
     std::optional<agg::Decision> executing;
   };
   void record(double t_s, const Observation& o);

@@ -10,11 +10,11 @@
 // the screen at its next paint, the newest of those read since the last (a backlog read in
 // one go shows only its last, a hidden tab none). A frame older than usual (twice the
 // median age of the last 30 shown, at least STALE_MIN_MS; STALE_MS before any) that comes
-// when nothing was shown for STALE_WAIT_MS is held, not shown, and
-// a newer one takes its place; the newest is shown once STALE_WAIT_MS pass without a
-// current one (so a line that is simply slow still shows its picture, and is marked
-// behind). The <img> carries the seq and age of the frame it shows (data-frame-seq,
-// data-frame-age) and how many stale frames were skipped (data-frames-skipped).
+// when nothing was shown for STALE_WAIT_MS is held, not shown, and a newer one takes its
+// place; the newest is shown once STALE_WAIT_MS pass without a current one (so a line that
+// is simply slow still shows its picture, and is marked behind). The <img> carries the seq
+// and age of the frame it shows (data-frame-seq, data-frame-age) and how many frames read
+// were not shown (data-frames-skipped: replaced before a paint, or stale).
 //
 // A stream that breaks (the server drops a viewer that has not read for 30 s, or the line
 // fails) is opened again at once, then with a growing pause.

@@ -115,9 +115,10 @@ try {
                              null, { timeout: 10000 }).catch(() => {});
   check(await page.textContent('#status') === 'live',
         `admin: /ws/admin is live (${await page.textContent('#status')})`);
-  await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
-                             null, { timeout: 10000 }).catch(() => {});
-  check(await page.evaluate(() => document.getElementById('camera').naturalWidth) === 640,
+  // (the wait's own answer: naturalWidth reads 0 for a moment while the next frame's
+  // blob loads)
+  check(await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
+                                   null, { timeout: 10000 }).then(() => true, () => false),
         'admin: the camera streams (natural width 640)');
 
   // The lobby fills; the researcher calls the flight.

@@ -106,9 +106,10 @@ try {
   check(await preview.isVisible('#panel-preview') && await preview.isVisible('.instructions') &&
         !(await preview.isVisible('.pad')) && !(await preview.isVisible('#panel-lobby')),
         'preview: instructions and the key diagram, no pad, no lobby');
-  await preview.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
-                                null, { timeout: 15000 }).catch(() => {});
-  check(await preview.evaluate(() => document.getElementById('camera').naturalWidth) === 640,
+  // (the wait's own answer: naturalWidth reads 0 for a moment while the next frame's
+  // blob loads)
+  check(await preview.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
+                                   null, { timeout: 15000 }).then(() => true, () => false),
         'preview: the live camera is shown (natural width 640)');
   await preview.keyboard.press('ArrowUp');
   await preview.waitForTimeout(500);
@@ -226,9 +227,10 @@ try {
   await waitPhase(page, 'flying', 15000);
   check(await page.isVisible('#camera') && await page.isVisible('.pad'), 'flying: camera and pad shown');
   check(await page.title() === title, 'flying: the title stops flashing');
-  await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
-                             null, { timeout: 5000 }).catch(() => {});
-  check(await page.evaluate(() => document.getElementById('camera').naturalWidth) === 640,
+  // (the wait's own answer: naturalWidth reads 0 for a moment while the next frame's
+  // blob loads)
+  check(await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
+                                   null, { timeout: 5000 }).then(() => true, () => false),
         'flying: camera frames arrive (natural width 640)');
   check(/\d of 2/.test(await page.textContent('#run-label')),
         `flying: the run index is shown ("${await page.textContent('#run-label')}")`);

@@ -16,9 +16,10 @@ const context = await launch();
 try {
   const page = await context.newPage();
   await page.goto(url + '?workerId=E2E_WORKER');
-  await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
-                             null, { timeout: 15000 });
-  check(await page.evaluate(() => document.getElementById('camera').naturalWidth) === 640,
+  // (the wait's own answer: naturalWidth reads 0 for a moment while the next frame's
+  // blob loads)
+  check(await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
+                                   null, { timeout: 15000 }).then(() => true, () => false),
         'camera frames arrive (natural width 640)');
   await page.waitForFunction(() => document.getElementById('status').textContent === 'connected',
                              null, { timeout: 10000 });

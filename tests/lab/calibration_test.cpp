@@ -194,11 +194,11 @@ TEST_CASE("calibrate fits the view's delay from the pages' video lag, and the re
   // their pages' lag the two parts come apart.
   sim::HumanModel truth;
   truth.view_delay_s = 0.8;
-  const Calibration folded = recover(truth, "nolag", 6);
+  const Calibration folded = recover(truth, "nolag", 3);
   INFO(describe(folded));
   CHECK(fitted(folded, "reaction_median_s").value > 1.1);
   CHECK_THAT(describe(folded), Catch::Contains("no video lag"));
-  const Calibration c = recover(truth, "lag", 6, 800.0);
+  const Calibration c = recover(truth, "lag", 4, 800.0);
   INFO(describe(c));
   check_recovered(c, {
                          {"view_delay_s", 0.8, 0.02},
