@@ -135,6 +135,9 @@ Bot::Bot(BotKind kind, std::uint64_t seed, const HumanModel& human)
           max_view_delay_s,
           human_.view_delay_s *
               (human_.view_delay_spread > 0 ? lognormal_factor(human_.view_delay_spread) : 1.0));
+    lookahead_m_ = human_.lookahead_m * lognormal_factor(human_.lookahead_spread);
+    if (human_.aim_offset_m > 0)
+      aim_offset_m_ = std::normal_distribution<>(0, human_.aim_offset_m)(rng_);
   }
 }
 
@@ -256,11 +259,11 @@ void Bot::decide_human(double t_s, const Observation& now, const ViewHistory* hi
       };
       std::optional<double> side_error;
       if (t_s < side_until_s_)
-        if (const auto side =
-                seen.scenario.rules().side_target(seen.scenario, seen.progress, at, left_, 1.5))
+        if (const auto side = seen.scenario.rules().side_target(seen.scenario, seen.progress, at,
+                                                                left_, lookahead_m_))
           side_error = error(*side);
-      p.action = human_judgement(error(pursuit_target(seen)), side_error, last_cast_,
-                                 tolerance_rad_, release_ratio_);
+      p.action = human_judgement(error(aim_point(seen)), side_error, last_cast_, tolerance_rad_,
+                                 release_ratio_);
     }
     if (human_.sees_drone) {
       const bool content = seen.executing && *seen.executing == agg::decision_of(*p.action);
@@ -270,6 +273,17 @@ void Bot::decide_human(double t_s, const Observation& now, const ViewHistory* hi
     }
   }
   for (const Planned& r : repeats) plan_vote(r);
+}
+
+// The point the member steers for: its look-ahead on the path, its offset
+// beside that (at right angles to its line of sight; none from on the point).
+Vec2 Bot::aim_point(const Observation& seen) const {
+  const Vec2 target = pursuit_target(seen, lookahead_m_);
+  if (aim_offset_m_ == 0) return target;
+  const Vec2 sight = target - seen.drone.position_m.xy();
+  const double d = norm(sight);
+  if (d < 1e-9) return target;
+  return target + (aim_offset_m_ / d) * Vec2{-sight.y, sight.x};
 }
 
 // Keeps the plan in vote-time order (a repeat may come after votes planned later).

@@ -12,8 +12,8 @@
 //    steers away from the path.
 //  - random: one of the four actions, uniformly.
 //  - idle: never votes.
-//  - human: the pursuit with a person's timing, tolerance, habits and
-//    errors, by a HumanModel (crowd_model.hpp; its table says where each
+//  - human: the pursuit with a person's timing, view delay, aim, tolerance,
+//    habits and errors, by a HumanModel (crowd_model.hpp; its table says where each
 //    number comes from): a pause longer than leave_after_s is a departure, which
 //    Crowd::poll reports to the arena, and the next vote is the return.
 //  - flooder: a malicious member voting at the rate limit (10 votes/s),
@@ -129,6 +129,7 @@ class Bot {
                                         const ViewHistory* history);
   void plan_human(double until_s);
   void decide_human(double t_s, const Observation& now, const ViewHistory* history);
+  Vec2 aim_point(const Observation& seen) const;
   struct Planned;
   void plan_vote(const Planned& p);
   double gap();
@@ -147,6 +148,7 @@ class Bot {
   HumanModel human_;
   double pace_ = 1, reaction_scale_ = 1, tolerance_rad_ = 0.4;
   double view_delay_s_ = 0;
+  double lookahead_m_ = 1.5, aim_offset_m_ = 0;  // where it aims: how far ahead, how far beside
   // Its habits: the ratio at which it lets go of a turn, the last vote it
   // pressed (what it holds when it looks), its side and, while it keeps to
   // that side of a new wall, until when.

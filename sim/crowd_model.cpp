@@ -31,7 +31,7 @@ constexpr std::string_view paper_spells =
     "seconds' with 4 to 13 members: a member votes in a 2 s window with probability 0.58 x "
     "(1 - e^(-2/0.87)) = 0.52, so 8.5 members (the middle of 4..13) give 4.4";
 
-const std::array<HumanParameter, 26> parameters = {{
+const std::array<HumanParameter, 29> parameters = {{
     {"interval_mean_s", "s", 0.05, 60, paper_rate, get<&HumanModel::interval_mean_s>,
      set<&HumanModel::interval_mean_s>},
     {"interval_shape", "", 0.05, 20,
@@ -73,6 +73,15 @@ const std::array<HumanParameter, 26> parameters = {{
      get<&HumanModel::turn_tolerance_rad>, set<&HumanModel::turn_tolerance_rad>},
     {"mistake_rate", "", 0, 1, "an assumption", get<&HumanModel::mistake_rate>,
      set<&HumanModel::mistake_rate>},
+    {"lookahead_m", "m", 0.1, 10,
+     "the original's simulated input: pure pursuit of the optimal path 1.5 m ahead",
+     get<&HumanModel::lookahead_m>, set<&HumanModel::lookahead_m>},
+    {"lookahead_spread", "", 0, 3, "an assumption: members alike in how far ahead they aim",
+     get<&HumanModel::lookahead_spread>, set<&HumanModel::lookahead_spread>},
+    {"aim_offset_m", "m", 0, 3,
+     "an assumption: members take the same line (the optimal path); a ring's radius is 0.75 m, so "
+     "a member offset by more aims past it",
+     get<&HumanModel::aim_offset_m>, set<&HumanModel::aim_offset_m>},
     {"pace_spread", "", 0, 3, "an assumption: members alike in pace", get<&HumanModel::pace_spread>,
      set<&HumanModel::pace_spread>},
     {"reaction_spread", "", 0, 3, "an assumption: members alike in reaction",

@@ -13,9 +13,10 @@
 // reaction shows as the lag to a wall's appearance. Its judgement: the
 // pursuit of the optimal path, a turn vote when the heading error exceeds the
 // member's turn tolerance, otherwise forward; `mistake_rate` of votes are a
-// random action instead. Members differ: each draws its own pace, reaction
-// and tolerance as the model's value times a lognormal factor of median 1
-// and log-sd `*_spread`; and its habits: how long it holds a turn, and which
+// random action instead. Members differ: each draws its own pace, reaction,
+// view delay, tolerance and look-ahead as the model's value times a
+// lognormal factor of median 1 and log-sd `*_spread`, and its aim beside the
+// path (`aim_offset_m`); and its habits: how long it holds a turn, and which
 // way it first goes around a wall that appears.
 //
 // A model file (config/crowd/default.json; `crowddrone calibrate` writes
@@ -58,6 +59,15 @@ struct HumanModel {
   // Judgement.
   double turn_tolerance_rad = 0.4;  ///< heading error beyond which the member votes a turn
   double mistake_rate = 0.08;       ///< share of votes that are a random action
+  /// Where the member aims: the point `lookahead_m` ahead on the optimal path
+  /// (pure pursuit), each member its own look-ahead, a lognormal factor
+  /// (log-sd `lookahead_spread`) times this; and `aim_offset_m` beside it:
+  /// each member's offset, a normal draw of mean 0 and this sd (positive: to
+  /// its left, at right angles to its line of sight), is the line it takes
+  /// through a ring or a gap. Members who differ here disagree on where to go.
+  double lookahead_m = 1.5;
+  double lookahead_spread = 0.0;
+  double aim_offset_m = 0.0;
   // How members differ (log-sd of each member's factor; 0: all alike).
   double pace_spread = 0.0;
   double reaction_spread = 0.0;

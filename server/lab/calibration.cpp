@@ -427,9 +427,11 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
         const std::string how = "the members' video lag (the median of each one's video_lag p50)";
         fitted("view_delay_s", median, std::exp(ls.mean - ls.ci95_half),
                std::exp(ls.mean + ls.ci95_half), n, how + ": their geometric mean");
-        if (logs.size() >= 3)
-          fitted("view_delay_spread", ls.sd, ls.sd, ls.sd, n, how + ": the sd of their logs");
-        else
+        if (logs.size() >= 3) {
+          const auto [spread_lo, spread_hi] = stats::sd_ci95(ls.sd, logs.size());
+          fitted("view_delay_spread", ls.sd, spread_lo, spread_hi, n,
+                 how + ": the sd of their logs (chi-squared interval)");
+        } else
           c.not_fitted.push_back("view_delay_spread: fewer than three members with a video lag");
         for (std::size_t mi = 0; mi < members.size(); ++mi)
           if (!runs[members[mi].run].run.view_delay_s.contains(members[mi].id))

@@ -1,6 +1,7 @@
 #include "server/lab/statistics.hpp"
 
 #include <algorithm>
+#include <boost/math/distributions/chi_squared.hpp>
 #include <boost/math/distributions/normal.hpp>
 #include <boost/math/distributions/students_t.hpp>
 #include <cmath>
@@ -9,6 +10,13 @@
 #include <vector>
 
 namespace crowddrone::server::stats {
+
+std::pair<double, double> sd_ci95(double sd, std::size_t n) {
+  const boost::math::chi_squared_distribution<double> chi2(static_cast<double>(n - 1));
+  const double k = static_cast<double>(n - 1);
+  return {sd * std::sqrt(k / boost::math::quantile(chi2, 0.975)),
+          sd * std::sqrt(k / boost::math::quantile(chi2, 0.025))};
+}
 
 double t_cdf(double t, double df) {
   return boost::math::cdf(boost::math::students_t_distribution<double>(df), t);

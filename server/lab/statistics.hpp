@@ -7,6 +7,7 @@
 #pragma once
 
 #include <span>
+#include <utility>
 
 namespace crowddrone::server::stats {
 
@@ -41,6 +42,10 @@ struct MannWhitney {
 /// tie with each other); NaN is not allowed. Needs at least one value on each
 /// side; with every value tied, p is 1.
 MannWhitney mann_whitney(std::span<const double> a, std::span<const double> b);
+
+/// The 95% interval of a normal population's sd from a sample's sd `sd` of n
+/// values (n >= 2): sd sqrt((n - 1) / chi2(0.975 or 0.025, n - 1)).
+std::pair<double, double> sd_ci95(double sd, std::size_t n);
 
 // Student's t distribution with `df` degrees of freedom, from Boost.Math.
 // Outside the domain (df <= 0 or NaN, q outside (0, 1)) Boost's default

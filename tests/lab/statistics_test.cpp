@@ -73,6 +73,17 @@ TEST_CASE("Welch's t-test", "[stats]") {
   CHECK(welch(same, same).p == 1.0);
 }
 
+TEST_CASE("the interval of a standard deviation, from the chi-squared law", "[stats]") {
+  // sqrt(9 / chi2) with chi2(0.975, 9) = 19.0228 and chi2(0.025, 9) = 2.70039: 0.68784, 1.82561.
+  const auto [lo, hi] = sd_ci95(1.0, 10);
+  CHECK(lo == Approx(0.68784).margin(1e-5));
+  CHECK(hi == Approx(1.82561).margin(1e-5));
+  // With 2 df, chi2 quantile q is -2 ln(1 - q): 2 sqrt(2 / 7.3778), 2 sqrt(2 / 0.050636).
+  const auto [lo3, hi3] = sd_ci95(2.0, 3);
+  CHECK(lo3 == Approx(1.04132).margin(1e-4));
+  CHECK(hi3 == Approx(12.5695).margin(1e-3));
+}
+
 TEST_CASE("the Mann-Whitney rank test, with ties and censored values", "[stats]") {
   // R: wilcox.test(1:3, 4:6, exact = FALSE, correct = TRUE) gives W = 0, p = 0.08086.
   const std::vector<double> a = {1, 2, 3}, b = {4, 5, 6};

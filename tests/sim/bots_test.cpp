@@ -339,3 +339,53 @@ TEST_CASE("a human member with a side habit first heads for its side of a new wa
   CHECK_FALSE(s.rules().side_target(s, walled, {12.0, -8.9}, true, 1.5).has_value());
   CHECK(s.rules().side_target(s, walled, d.position_m.xy(), true, 1.5)->y > 0);
 }
+
+TEST_CASE("members whose aim differs disagree: each steers for its own line beside the path",
+          "[sim]") {
+  const Scenario s = corridor();
+  const Progress progress;
+  const Observation on_course{s, progress, facing({0, 0}, 0.0)};  // the goal dead ahead
+  // Each of 40 members' votes from 1 s to 4 s on course: all one way, or mixed.
+  struct Tally {
+    int left = 0, right = 0, forward = 0, mixed = 0;
+  };
+  auto tally = [&](const HumanModel& m) {
+    Tally out;
+    for (std::uint64_t seed = 1; seed <= 40; ++seed) {
+      Bot bot(BotKind::human, seed, m);
+      (void)votes(bot, on_course, 0, 1);
+      const std::vector<agg::Action> v = votes(bot, on_course, 1, 4);
+      REQUIRE(!v.empty());
+      if (std::any_of(v.begin(), v.end(), [&](agg::Action a) { return a != v.front(); }))
+        ++out.mixed;
+      else if (v.front() == agg::Action::left)
+        ++out.left;
+      else if (v.front() == agg::Action::right)
+        ++out.right;
+      else
+        ++out.forward;
+    }
+    return out;
+  };
+  HumanModel m = steady_member();
+  const Tally same = tally(m);  // no offset: everyone on course goes forward
+  CHECK(same.forward == 40);
+  // An offset of sd 2 m, 1.5 m ahead: a member offset by more than 1.5 x
+  // tan(0.4) = 0.63 m turns towards its own line, and keeps to it.
+  m.aim_offset_m = 2;
+  const Tally apart = tally(m);
+  CHECK(apart.mixed == 0);
+  CHECK(apart.left >= 8);
+  CHECK(apart.right >= 8);
+  CHECK(apart.forward >= 4);
+  CHECK(apart.left + apart.right >= 20);  // P(|N(0, 2)| > 0.63) = 0.75
+  // Aiming 10 m ahead, the same offsets are a smaller angle: fewer turn
+  // (|offset| > 4.2 m: 4% of members).
+  m.lookahead_m = 10;
+  const Tally far = tally(m);
+  CHECK(far.left + far.right <= 5);
+  // Members who differ in look-ahead but not in aim all go straight here.
+  m.aim_offset_m = 0;
+  m.lookahead_spread = 1;
+  CHECK(tally(m).forward == 40);
+}
