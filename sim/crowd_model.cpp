@@ -51,7 +51,7 @@ const std::array<HumanParameter, 29> parameters = {{
      "measured: the age of the frames the worker page shows on the typical home line (RTT 80 ms, "
      "0.5% loss, 10/2 Mbit/s; netem/video-page-home, p50 62-73 ms; video_line.mjs 60-61 ms at the "
      "last byte). Before the video was paced to the line (the paper's MJPEG over the internet) it "
-     "was 0.47-0.54 s there and 4.2-5.5 s on a poor line (README, The video on a real line)",
+     "was 0.47-0.54 s there and 4.2-5.5 s on a poor line (docs/VIDEO.md)",
      get<&HumanModel::view_delay_s>, set<&HumanModel::view_delay_s>},
     {"view_delay_spread", "", 0, 3,
      "an assumption: members' lines alike (calibrate fits it from the pages' video_lag)",

@@ -1,7 +1,7 @@
 // The human-like crowd member's model (bots.hpp, kind `human`): every
 // parameter as one typed field, with its range, unit and the source of its
 // default, in one table that the model file, the evaluation's sweep and the
-// README's table all use.
+// table in docs/SIMULATION.md all use.
 //
 // A member's timing is an alternating renewal process: spells of voting and
 // pauses, each exponential; within a spell its votes follow a renewal

@@ -228,6 +228,15 @@ target_compile_definitions(fake_mturk_test PRIVATE
   FAKE_MTURK_BIN="$<TARGET_FILE:fake_mturk_server>")
 add_dependencies(fake_mturk_test fake_mturk_server)
 catch_discover_tests(fake_mturk_test TEST_PREFIX "mturk/fake/")
+# The documentation against the program (tests/docs/docs_check.mjs): every
+# command the README and docs/ show exists with its options, and every
+# configuration key they name exists and is documented.
+add_test(NAME docs/commands-and-keys
+  COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/docs/docs_check.mjs $<TARGET_FILE:crowddrone>
+          ${PROJECT_SOURCE_DIR})
+set_tests_properties(docs/commands-and-keys PROPERTIES TIMEOUT 120)
+add_test(NAME docs/reads-nothing-outside-the-repository
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/docs/self_contained.sh ${PROJECT_SOURCE_DIR})
 add_test(NAME mturk/aws-sdk-js COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/mturk/sdk_check.mjs)
 set_tests_properties(mturk/aws-sdk-js PROPERTIES
   ENVIRONMENT "FAKE_MTURK_BIN=$<TARGET_FILE:fake_mturk_server>"

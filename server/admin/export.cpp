@@ -17,7 +17,7 @@ struct Table {
   std::string_view sql;  // one parameter: the run
 };
 
-// Columns as stored (run time t in seconds; the schema is in the README).
+// Columns as stored (run time t in seconds; the schema is in docs/LOG.md).
 constexpr std::array<Table, 5> tables{{
     {"votes", "SELECT t, worker, action, accepted, reason FROM votes WHERE run = ? ORDER BY rowid"},
     {"decisions", "SELECT t, linear, angular FROM decisions WHERE run = ? ORDER BY rowid"},

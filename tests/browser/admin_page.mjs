@@ -1,4 +1,4 @@
-// End-to-end: the admin dashboard (issue 12; the README's "The admin dashboard") in Debian's chromium against a
+// End-to-end: the admin dashboard (docs/DASHBOARD.md) in Debian's chromium against a
 // real study server, driven as a researcher would: log in with the printed URL (the token
 // leaves the address bar), see three workers fill the lobby, call the flight, watch them fly
 // (the crowd table, sorted; their votes on the live Figure 4 timeline; the metrics), switch the

@@ -1,4 +1,4 @@
-// End-to-end behind nginx (issue 14; the README's "Deploying"): a real server
+// End-to-end behind nginx (docs/DEPLOYING.md): a real server
 // with server.trusted_proxies=127.0.0.1, and nginx, run as the calling user
 // from a temporary prefix, whose server block includes the shipped
 // deploy/crowddrone-locations.conf unchanged. Through the proxy, as a user

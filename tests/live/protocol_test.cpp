@@ -63,7 +63,7 @@ TEST_CASE("every bad message gets its error reply", "[protocol]") {
         "unknown message type '\"},{\"x' (expected vote, ping, ready or handoff)");
 }
 
-TEST_CASE("server messages encode as the README documents them", "[protocol]") {
+TEST_CASE("server messages encode as docs/PROTOCOL.md documents them", "[protocol]") {
   Welcome w;
   w.id = 7;
   w.scenario = "figure-of-eight";

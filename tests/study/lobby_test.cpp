@@ -84,8 +84,8 @@ TEST_CASE("the phases table: every move leads somewhere sensible", "[study]") {
   for (int i = 0; i < 8; ++i) CHECK(parse_phase(to_string(static_cast<Phase>(i))));
 }
 
-TEST_CASE("the README's phases table is the code's", "[study]") {
-  std::ifstream in(std::string(CROWDDRONE_SOURCE_DIR) + "/README.md");
+TEST_CASE("the phases table of docs/STUDY.md is the code's", "[study]") {
+  std::ifstream in(std::string(CROWDDRONE_SOURCE_DIR) + "/docs/STUDY.md");
   REQUIRE(in);
   std::stringstream text;
   text << in.rdbuf();
