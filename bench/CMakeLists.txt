@@ -14,7 +14,7 @@ find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
 add_executable(load_bench load_bench.cpp)
 target_link_libraries(load_bench PRIVATE Boost::system crowddrone_warnings)
 
-# Adversarial probes (issue 13): an attacker from one loopback address, an
+# Adversarial probes: an attacker from one loopback address, an
 # honest client beside it; run by hand (scripts/probe).
 add_executable(probe probe.cpp)
 target_link_libraries(probe PRIVATE Boost::system crowddrone_warnings)

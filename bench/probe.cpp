@@ -1,5 +1,5 @@
-// Adversarial probes of a running `crowddrone serve`, run by hand (issue 13's
-// budgets): an attacker from one loopback address (--from, 127.0.0.2 by
+// Adversarial probes of a running `crowddrone serve`, run by hand (against the
+// connection budgets): an attacker from one loopback address (--from, 127.0.0.2 by
 // default: any 127/8 address is this machine) and, beside it, an honest
 // client from 127.0.0.1 whose experience is what the probe reports.
 //   probe --port P --attack slowloris --count 3200 --duration 20

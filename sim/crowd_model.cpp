@@ -135,7 +135,7 @@ std::string_view to_string(IntervalLaw law) {
     case IntervalLaw::gamma: return "gamma";
     case IntervalLaw::lognormal: return "lognormal";
   }
-  return "?";
+  throw std::invalid_argument("unknown law " + std::to_string(static_cast<int>(law)));
 }
 
 std::optional<IntervalLaw> parse_interval_law(std::string_view text) {

@@ -35,6 +35,7 @@
 namespace crowddrone::sim {
 
 enum class IntervalLaw { exponential, gamma, lognormal };
+/// Throws std::invalid_argument for a value that is not one of the three.
 std::string_view to_string(IntervalLaw law);
 std::optional<IntervalLaw> parse_interval_law(std::string_view text);
 

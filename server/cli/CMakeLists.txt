@@ -4,7 +4,8 @@ add_library(crowddrone_cli
   calibrate_command.cpp
   cli.cpp cli.hpp
   evaluate_command.cpp
-  hits_command.cpp
+  health.cpp health.hpp
+  hits_command.cpp hits.hpp hits_pay.cpp
   render_command.cpp
   replay_command.cpp
   report_command.cpp
@@ -12,7 +13,7 @@ add_library(crowddrone_cli
   simulate_command.cpp
   vote_lines.cpp vote_lines.hpp)
 add_library(crowddrone::cli ALIAS crowddrone_cli)
-crowddrone_heavy_sources(hits_command.cpp serve_command.cpp)
+crowddrone_heavy_sources(hits_command.cpp hits_pay.cpp serve_command.cpp)
 target_include_directories(crowddrone_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_cli
   PUBLIC crowddrone::live crowddrone::admin crowddrone::lab crowddrone::mturk crowddrone::store crowddrone::sim

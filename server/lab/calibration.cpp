@@ -235,9 +235,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
   fitted("interval_mean_s", typical, typical_lo, typical_hi, gm.n, typical_method);
   c.interval_laws = fit::fit_all(rest);
   const fit::DistributionFit& law = c.interval_laws.front();
-  model.interval_law = law.law == fit::Law::gamma       ? sim::IntervalLaw::gamma
-                       : law.law == fit::Law::lognormal ? sim::IntervalLaw::lognormal
-                                                        : sim::IntervalLaw::exponential;
+  model.interval_law = law.law;
   if (law.law == fit::Law::gamma)
     fitted("interval_shape", law.p1.value, law.p1.lo, law.p1.hi, law.n,
            "the gamma law's shape k (gamma best by AIC)");
@@ -511,6 +509,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       }
       // Members' own thresholds.
       std::vector<std::pair<double, double>> own;
+      std::size_t unfit = 0;  // members whose votes give no threshold (one answer only)
       for (std::size_t mi = 0; mi < members.size(); ++mi) {
         std::vector<double> mx;
         std::vector<std::uint8_t> my;
@@ -525,13 +524,17 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
           if (l.converged && l.threshold.value > 0 && std::isfinite(l.threshold.hi))
             own.emplace_back(l.threshold.value, (l.threshold.hi - l.threshold.lo) / (2 * z95));
         } catch (const std::invalid_argument&) {
+          ++unfit;  // every vote a turn, or none (or one heading): no threshold in the data
         }
       }
+      const std::string unfit_note =
+          unfit > 0 ? " (" + std::to_string(unfit) + " members with one answer only left out)" : "";
       if (const auto s = spread(own))
         fitted("tolerance_spread", *s, *s, *s, static_cast<long>(own.size()),
-               "the spread of members' own thresholds less their sampling error");
+               "the spread of members' own thresholds less their sampling error" + unfit_note);
       else
-        c.not_fitted.push_back("tolerance_spread: fewer than 3 members with 40 votes to fit");
+        c.not_fitted.push_back("tolerance_spread: fewer than 3 members with 40 votes to fit" +
+                               unfit_note);
     }
 
     // Going around walls (habits.hpp), judged with the fitted reaction (and

@@ -197,15 +197,6 @@ bool usable(const LogisticState& s) {
 
 }  // namespace
 
-std::string_view to_string(Law law) {
-  switch (law) {
-    case Law::exponential: return "exponential";
-    case Law::gamma: return "gamma";
-    case Law::lognormal: return "lognormal";
-  }
-  throw std::invalid_argument("fit: unknown law " + std::to_string(static_cast<int>(law)));
-}
-
 DistributionFit fit(Law law, std::span<const double> x) {
   check_sample(x);
   switch (law) {

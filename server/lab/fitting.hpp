@@ -1,4 +1,4 @@
-// The statistics `crowddrone calibrate` fits to the logs (issue 15, item 1):
+// The statistics `crowddrone calibrate` fits to the logs:
 // maximum-likelihood fits of positive durations (vote intervals, reaction
 // delays, pause lengths) to the exponential, gamma and lognormal laws with
 // 95% confidence intervals, AIC and a Kolmogorov-Smirnov check; a logistic
@@ -14,13 +14,13 @@
 #include <string_view>
 #include <vector>
 
+#include "sim/crowd_model.hpp"
+
 namespace crowddrone::server::fit {
 
-/// A law for positive durations.
-enum class Law { exponential, gamma, lognormal };
-
-/// "exponential", "gamma" or "lognormal". Throws std::invalid_argument for any other value.
-std::string_view to_string(Law law);
+/// A law for positive durations: the crowd model's own (one enum for both).
+using Law = sim::IntervalLaw;
+using sim::to_string;  // "exponential", "gamma" or "lognormal"
 
 /// A point estimate with its 95% confidence interval [lo, hi].
 struct Estimate {

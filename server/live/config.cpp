@@ -122,40 +122,45 @@ std::vector<study::PlanRun> as_plan(const json& v) {
   return plan;
 }
 
+// A key that sets one field of a section: text, a flag, a number or a whole
+// number in [lo, hi] (the table below is made of these, and of the keys
+// whose checks are their own).
+template <class S, class T>
+std::function<void(Config&, const json&)> text(S Config::*section, T S::*field) {
+  return [=](Config& c, const json& v) { (c.*section).*field = as_string(v); };
+}
+template <class S>
+std::function<void(Config&, const json&)> flag(S Config::*section, bool S::*field) {
+  return [=](Config& c, const json& v) { (c.*section).*field = as_bool(v); };
+}
+template <class S>
+std::function<void(Config&, const json&)> number(S Config::*section, double S::*field, double lo,
+                                                 double hi) {
+  return [=](Config& c, const json& v) { (c.*section).*field = as_number(v, lo, hi); };
+}
+template <class S>
+std::function<void(Config&, const json&)> whole(S Config::*section, int S::*field, long long lo,
+                                                long long hi) {
+  return [=](Config& c, const json& v) {
+    (c.*section).*field = static_cast<int>(as_integer(v, lo, hi));
+  };
+}
+
 const std::vector<Key>& keys() {
   static const std::vector<Key> table = {
-      {"server.bind", [](Config& c, const json& v) { c.server.bind = as_string(v); }},
-      {"server.port",
-       [](Config& c, const json& v) { c.server.port = static_cast<int>(as_integer(v, 0, 65535)); }},
-      {"server.threads",
-       [](Config& c, const json& v) { c.server.threads = static_cast<int>(as_integer(v, 1, 64)); }},
-      {"server.static_dir", [](Config& c, const json& v) { c.server.static_dir = as_string(v); }},
-      {"server.video_congestion",
-       [](Config& c, const json& v) { c.server.video_congestion = as_string(v); }},
-      {"server.max_connections",
-       [](Config& c, const json& v) {
-         c.server.max_connections = static_cast<int>(as_integer(v, 1, 100000));
-       }},
-      {"server.max_http",
-       [](Config& c, const json& v) {
-         c.server.max_http = static_cast<int>(as_integer(v, 1, 100000));
-       }},
-      {"server.max_workers",
-       [](Config& c, const json& v) {
-         c.server.max_workers = static_cast<int>(as_integer(v, 0, 100000));
-       }},
-      {"server.max_viewers",
-       [](Config& c, const json& v) {
-         c.server.max_viewers = static_cast<int>(as_integer(v, 0, 100000));
-       }},
-      {"server.header_timeout_s",
-       [](Config& c, const json& v) { c.server.header_timeout_s = as_number(v, 0.1, 3600); }},
-      {"server.tls_cert", [](Config& c, const json& v) { c.server.tls_cert = as_string(v); }},
-      {"server.tls_key", [](Config& c, const json& v) { c.server.tls_key = as_string(v); }},
-      {"server.redirect_http_port",
-       [](Config& c, const json& v) {
-         c.server.redirect_http_port = static_cast<int>(as_integer(v, 0, 65535));
-       }},
+      {"server.bind", text(&Config::server, &Config::Server::bind)},
+      {"server.port", whole(&Config::server, &Config::Server::port, 0, 65535)},
+      {"server.threads", whole(&Config::server, &Config::Server::threads, 1, 64)},
+      {"server.static_dir", text(&Config::server, &Config::Server::static_dir)},
+      {"server.video_congestion", text(&Config::server, &Config::Server::video_congestion)},
+      {"server.max_connections", whole(&Config::server, &Config::Server::max_connections, 1, 100000)},
+      {"server.max_http", whole(&Config::server, &Config::Server::max_http, 1, 100000)},
+      {"server.max_workers", whole(&Config::server, &Config::Server::max_workers, 0, 100000)},
+      {"server.max_viewers", whole(&Config::server, &Config::Server::max_viewers, 0, 100000)},
+      {"server.header_timeout_s", number(&Config::server, &Config::Server::header_timeout_s, 0.1, 3600)},
+      {"server.tls_cert", text(&Config::server, &Config::Server::tls_cert)},
+      {"server.tls_key", text(&Config::server, &Config::Server::tls_key)},
+      {"server.redirect_http_port", whole(&Config::server, &Config::Server::redirect_http_port, 0, 65535)},
       {"server.allowed_origins",
        [](Config& c, const json& v) {
          std::vector<std::string> list = as_string_list(v);
@@ -176,20 +181,11 @@ const std::vector<Key>& keys() {
          }
          c.server.trusted_proxies = std::move(list);
        }},
-      {"server.request_timeout_s",
-       [](Config& c, const json& v) { c.server.request_timeout_s = as_number(v, 0.1, 3600); }},
-      {"server.max_request_body_bytes",
-       [](Config& c, const json& v) {
-         c.server.max_request_body_bytes = static_cast<int>(as_integer(v, 0, 1 << 24));
-       }},
-      {"server.max_ws_frame_bytes",
-       [](Config& c, const json& v) {
-         c.server.max_ws_frame_bytes = static_cast<int>(as_integer(v, 64, 1 << 20));
-       }},
-      {"server.state_hz",
-       [](Config& c, const json& v) { c.server.state_hz = as_number(v, 0.1, 100); }},
-      {"server.realtime_loop",
-       [](Config& c, const json& v) { c.server.realtime_loop = as_bool(v); }},
+      {"server.request_timeout_s", number(&Config::server, &Config::Server::request_timeout_s, 0.1, 3600)},
+      {"server.max_request_body_bytes", whole(&Config::server, &Config::Server::max_request_body_bytes, 0, 1 << 24)},
+      {"server.max_ws_frame_bytes", whole(&Config::server, &Config::Server::max_ws_frame_bytes, 64, 1 << 20)},
+      {"server.state_hz", number(&Config::server, &Config::Server::state_hz, 0.1, 100)},
+      {"server.realtime_loop", flag(&Config::server, &Config::Server::realtime_loop)},
       {"server.log_level",
        [](Config& c, const json& v) {
          const std::string level = as_string(v);
@@ -201,7 +197,7 @@ const std::vector<Key>& keys() {
          throw std::invalid_argument("expected trace, debug, info, warn, error, critical or off");
        }},
       {"database", [](Config& c, const json& v) { c.database = as_string(v); }},
-      {"run.scenario", [](Config& c, const json& v) { c.run.scenario = as_string(v); }},
+      {"run.scenario", text(&Config::run, &Config::Run::scenario)},
       {"run.aggregator",
        [](Config& c, const json& v) {
          const std::string name = as_string(v);
@@ -232,64 +228,34 @@ const std::vector<Key>& keys() {
          }
          c.run.bots = spec;
        }},
-      {"video.width",
-       [](Config& c, const json& v) { c.video.width = static_cast<int>(as_integer(v, 16, 4096)); }},
-      {"video.height",
-       [](Config& c, const json& v) {
-         c.video.height = static_cast<int>(as_integer(v, 16, 4096));
-       }},
-      {"video.fov_deg", [](Config& c, const json& v) { c.video.fov_deg = as_number(v, 10, 170); }},
-      {"video.fps", [](Config& c, const json& v) { c.video.fps = as_number(v, 0.5, 120); }},
-      {"video.adapt", [](Config& c, const json& v) { c.video.adapt = as_bool(v); }},
-      {"video.jpeg_quality",
-       [](Config& c, const json& v) {
-         c.video.jpeg_quality = static_cast<int>(as_integer(v, 1, 100));
-       }},
-      {"study.enabled", [](Config& c, const json& v) { c.study.enabled = as_bool(v); }},
+      {"video.width", whole(&Config::video, &Config::Video::width, 16, 4096)},
+      {"video.height", whole(&Config::video, &Config::Video::height, 16, 4096)},
+      {"video.fov_deg", number(&Config::video, &Config::Video::fov_deg, 10, 170)},
+      {"video.fps", number(&Config::video, &Config::Video::fps, 0.5, 120)},
+      {"video.adapt", flag(&Config::video, &Config::Video::adapt)},
+      {"video.jpeg_quality", whole(&Config::video, &Config::Video::jpeg_quality, 1, 100)},
+      {"study.enabled", flag(&Config::study, &study::Settings::enabled)},
       {"study.plan", [](Config& c, const json& v) { c.study.plan = as_plan(v); }},
-      {"study.shuffle", [](Config& c, const json& v) { c.study.shuffle = as_bool(v); }},
-      {"study.heartbeat_timeout_s",
-       [](Config& c, const json& v) { c.study.heartbeat_timeout_s = as_number(v, 1, 3600); }},
-      {"study.away_drop_s",
-       [](Config& c, const json& v) { c.study.away_drop_s = as_number(v, 0, 86400); }},
-      {"study.call_response_s",
-       [](Config& c, const json& v) { c.study.call_response_s = as_number(v, 1, 3600); }},
-      {"study.call_warning_s",
-       [](Config& c, const json& v) { c.study.call_warning_s = as_number(v, 0, 600); }},
-      {"study.max_missed_calls",
-       [](Config& c, const json& v) {
-         c.study.max_missed_calls = static_cast<int>(as_integer(v, 1, 100));
-       }},
-      {"study.auto_call", [](Config& c, const json& v) { c.study.auto_call = as_bool(v); }},
-      {"study.min_crowd",
-       [](Config& c, const json& v) {
-         c.study.min_crowd = static_cast<int>(as_integer(v, 1, 100000));
-       }},
-      {"study.flight_size",
-       [](Config& c, const json& v) {
-         c.study.flight_size = static_cast<int>(as_integer(v, 0, 100000));
-       }},
-      {"study.lobby_target",
-       [](Config& c, const json& v) {
-         c.study.lobby_target = static_cast<int>(as_integer(v, 0, 100000));
-       }},
-      {"study.join_mid_run", [](Config& c, const json& v) { c.study.join_mid_run = as_bool(v); }},
-      {"study.lobby_max_wait_s",
-       [](Config& c, const json& v) { c.study.lobby_max_wait_s = as_number(v, 1, 7 * 86400); }},
-      {"study.waiting_pay_usd_per_min",
-       [](Config& c, const json& v) { c.study.waiting_pay_usd_per_min = as_number(v, 0, 100); }},
-      {"study.base_reward_usd",
-       [](Config& c, const json& v) { c.study.base_reward_usd = as_number(v, 0, 1000); }},
-      {"study.min_votes_per_min",
-       [](Config& c, const json& v) { c.study.min_votes_per_min = as_number(v, 0, 600); }},
-      {"study.min_active_share",
-       [](Config& c, const json& v) { c.study.min_active_share = as_number(v, 0, 1); }},
-      {"study.require_hit", [](Config& c, const json& v) { c.study.require_hit = as_bool(v); }},
-      {"study.allow_repeat", [](Config& c, const json& v) { c.study.allow_repeat = as_bool(v); }},
-      {"study.allow_anonymous",
-       [](Config& c, const json& v) { c.study.allow_anonymous = as_bool(v); }},
-      {"study.token_ttl_s",
-       [](Config& c, const json& v) { c.study.token_ttl_s = as_number(v, 60, 365 * 86400); }},
+      {"study.shuffle", flag(&Config::study, &study::Settings::shuffle)},
+      {"study.heartbeat_timeout_s", number(&Config::study, &study::Settings::heartbeat_timeout_s, 1, 3600)},
+      {"study.away_drop_s", number(&Config::study, &study::Settings::away_drop_s, 0, 86400)},
+      {"study.call_response_s", number(&Config::study, &study::Settings::call_response_s, 1, 3600)},
+      {"study.call_warning_s", number(&Config::study, &study::Settings::call_warning_s, 0, 600)},
+      {"study.max_missed_calls", whole(&Config::study, &study::Settings::max_missed_calls, 1, 100)},
+      {"study.auto_call", flag(&Config::study, &study::Settings::auto_call)},
+      {"study.min_crowd", whole(&Config::study, &study::Settings::min_crowd, 1, 100000)},
+      {"study.flight_size", whole(&Config::study, &study::Settings::flight_size, 0, 100000)},
+      {"study.lobby_target", whole(&Config::study, &study::Settings::lobby_target, 0, 100000)},
+      {"study.join_mid_run", flag(&Config::study, &study::Settings::join_mid_run)},
+      {"study.lobby_max_wait_s", number(&Config::study, &study::Settings::lobby_max_wait_s, 1, 7 * 86400)},
+      {"study.waiting_pay_usd_per_min", number(&Config::study, &study::Settings::waiting_pay_usd_per_min, 0, 100)},
+      {"study.base_reward_usd", number(&Config::study, &study::Settings::base_reward_usd, 0, 1000)},
+      {"study.min_votes_per_min", number(&Config::study, &study::Settings::min_votes_per_min, 0, 600)},
+      {"study.min_active_share", number(&Config::study, &study::Settings::min_active_share, 0, 1)},
+      {"study.require_hit", flag(&Config::study, &study::Settings::require_hit)},
+      {"study.allow_repeat", flag(&Config::study, &study::Settings::allow_repeat)},
+      {"study.allow_anonymous", flag(&Config::study, &study::Settings::allow_anonymous)},
+      {"study.token_ttl_s", number(&Config::study, &study::Settings::token_ttl_s, 60, 365 * 86400)},
       {"study.secret",
        [](Config& c, const json& v) {
          const std::string s = as_string(v);
@@ -311,8 +277,8 @@ const std::vector<Key>& keys() {
            throw std::invalid_argument("expected an https:// URL (or empty: the sandbox)");
          c.mturk.endpoint = e;
        }},
-      {"mturk.live", [](Config& c, const json& v) { c.mturk.live = as_bool(v); }},
-      {"mturk.profile", [](Config& c, const json& v) { c.mturk.profile = as_string(v); }},
+      {"mturk.live", flag(&Config::mturk, &mturk::Settings::live)},
+      {"mturk.profile", text(&Config::mturk, &mturk::Settings::profile)},
       {"mturk.url",
        [](Config& c, const json& v) {
          const std::string u = as_string(v);
@@ -320,75 +286,30 @@ const std::vector<Key>& keys() {
            throw std::invalid_argument("expected the study page's https:// URL");
          c.mturk.url = u;
        }},
-      {"mturk.title", [](Config& c, const json& v) { c.mturk.title = as_string(v); }},
-      {"mturk.description", [](Config& c, const json& v) { c.mturk.description = as_string(v); }},
-      {"mturk.keywords", [](Config& c, const json& v) { c.mturk.keywords = as_string(v); }},
-      {"mturk.duration_s",
-       [](Config& c, const json& v) {
-         c.mturk.duration_s = static_cast<int>(as_integer(v, 30, 365LL * 86400));
-       }},
-      {"mturk.lifetime_s",
-       [](Config& c, const json& v) {
-         c.mturk.lifetime_s = static_cast<int>(as_integer(v, 30, 365LL * 86400));
-       }},
-      {"mturk.auto_approve_s",
-       [](Config& c, const json& v) {
-         c.mturk.auto_approve_s = static_cast<int>(as_integer(v, 0, 30LL * 86400));
-       }},
-      {"mturk.frame_height",
-       [](Config& c, const json& v) {
-         c.mturk.frame_height = static_cast<int>(as_integer(v, 0, 10000));
-       }},
-      {"mturk.min_approval",
-       [](Config& c, const json& v) {
-         c.mturk.min_approval = static_cast<int>(as_integer(v, 0, 100));
-       }},
-      {"mturk.locale", [](Config& c, const json& v) { c.mturk.locale = as_string(v); }},
-      {"mturk.exclude_previous",
-       [](Config& c, const json& v) { c.mturk.exclude_previous = as_bool(v); }},
-      {"mturk.batch",
-       [](Config& c, const json& v) { c.mturk.batch = static_cast<int>(as_integer(v, 1, 1000)); }},
-      {"mturk.margin",
-       [](Config& c, const json& v) { c.mturk.margin = static_cast<int>(as_integer(v, 0, 1000)); }},
-      {"mturk.max_open_hits",
-       [](Config& c, const json& v) {
-         c.mturk.max_open_hits = static_cast<int>(as_integer(v, 1, 1000));
-       }},
-      {"mturk.budget_usd",
-       [](Config& c, const json& v) { c.mturk.budget_usd = as_number(v, 0, 1e6); }},
-      {"mturk.poll_s", [](Config& c, const json& v) { c.mturk.poll_s = as_number(v, 0.05, 3600); }},
-      {"limits.votes_per_s",
-       [](Config& c, const json& v) { c.limits.votes_per_s = as_number(v, 0.1, 1000); }},
-      {"limits.vote_burst",
-       [](Config& c, const json& v) {
-         c.limits.vote_burst = static_cast<int>(as_integer(v, 1, 1000));
-       }},
-      {"limits.messages_per_s",
-       [](Config& c, const json& v) { c.limits.messages_per_s = as_number(v, 0.1, 100000); }},
-      {"limits.message_burst",
-       [](Config& c, const json& v) {
-         c.limits.message_burst = static_cast<int>(as_integer(v, 1, 100000));
-       }},
-      {"limits.bad_messages",
-       [](Config& c, const json& v) {
-         c.limits.bad_messages = static_cast<int>(as_integer(v, 1, 100000));
-       }},
-      {"limits.http_per_address",
-       [](Config& c, const json& v) {
-         c.limits.http_per_address = static_cast<int>(as_integer(v, 0, 100000));
-       }},
-      {"limits.workers_per_address",
-       [](Config& c, const json& v) {
-         c.limits.workers_per_address = static_cast<int>(as_integer(v, 0, 100000));
-       }},
-      {"limits.viewers_per_address",
-       [](Config& c, const json& v) {
-         c.limits.viewers_per_address = static_cast<int>(as_integer(v, 0, 100000));
-       }},
-      {"limits.members_per_minute",
-       [](Config& c, const json& v) {
-         c.limits.members_per_minute = static_cast<int>(as_integer(v, 0, 100000));
-       }},
+      {"mturk.title", text(&Config::mturk, &mturk::Settings::title)},
+      {"mturk.description", text(&Config::mturk, &mturk::Settings::description)},
+      {"mturk.keywords", text(&Config::mturk, &mturk::Settings::keywords)},
+      {"mturk.duration_s", whole(&Config::mturk, &mturk::Settings::duration_s, 30, 365LL * 86400)},
+      {"mturk.lifetime_s", whole(&Config::mturk, &mturk::Settings::lifetime_s, 30, 365LL * 86400)},
+      {"mturk.auto_approve_s", whole(&Config::mturk, &mturk::Settings::auto_approve_s, 0, 30LL * 86400)},
+      {"mturk.frame_height", whole(&Config::mturk, &mturk::Settings::frame_height, 0, 10000)},
+      {"mturk.min_approval", whole(&Config::mturk, &mturk::Settings::min_approval, 0, 100)},
+      {"mturk.locale", text(&Config::mturk, &mturk::Settings::locale)},
+      {"mturk.exclude_previous", flag(&Config::mturk, &mturk::Settings::exclude_previous)},
+      {"mturk.batch", whole(&Config::mturk, &mturk::Settings::batch, 1, 1000)},
+      {"mturk.margin", whole(&Config::mturk, &mturk::Settings::margin, 0, 1000)},
+      {"mturk.max_open_hits", whole(&Config::mturk, &mturk::Settings::max_open_hits, 1, 1000)},
+      {"mturk.budget_usd", number(&Config::mturk, &mturk::Settings::budget_usd, 0, 1e6)},
+      {"mturk.poll_s", number(&Config::mturk, &mturk::Settings::poll_s, 0.05, 3600)},
+      {"limits.votes_per_s", number(&Config::limits, &Config::Limits::votes_per_s, 0.1, 1000)},
+      {"limits.vote_burst", whole(&Config::limits, &Config::Limits::vote_burst, 1, 1000)},
+      {"limits.messages_per_s", number(&Config::limits, &Config::Limits::messages_per_s, 0.1, 100000)},
+      {"limits.message_burst", whole(&Config::limits, &Config::Limits::message_burst, 1, 100000)},
+      {"limits.bad_messages", whole(&Config::limits, &Config::Limits::bad_messages, 1, 100000)},
+      {"limits.http_per_address", whole(&Config::limits, &Config::Limits::http_per_address, 0, 100000)},
+      {"limits.workers_per_address", whole(&Config::limits, &Config::Limits::workers_per_address, 0, 100000)},
+      {"limits.viewers_per_address", whole(&Config::limits, &Config::Limits::viewers_per_address, 0, 100000)},
+      {"limits.members_per_minute", whole(&Config::limits, &Config::Limits::members_per_minute, 0, 100000)},
   };
   return table;
 }

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 
+#include "server/live/log.hpp"
 #include "sim/jpeg.hpp"
 #include "sim/render.hpp"
 
@@ -120,6 +121,7 @@ void VideoPipeline::loop() {
     renderer =
         sim::make_renderer({config_.video.width, config_.video.height, config_.video.fov_deg});
   } catch (const std::exception& e) {
+    log().error("video: cannot render the camera ({}): no frames will be drawn", e.what());
     std::lock_guard lock(error_mutex_);
     error_ = e.what();
     return;
@@ -175,6 +177,8 @@ void VideoPipeline::loop() {
       hub_.publish(std::move(set));
     } catch (const std::exception& e) {
       std::lock_guard lock(error_mutex_);
+      if (error_ != e.what())  // logged once per new failure, not every frame
+        log().error("video: a frame failed ({}); /api/health's video.error keeps it", e.what());
       error_ = e.what();
     }
     last_frame_ms_.store(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());

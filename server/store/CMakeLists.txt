@@ -8,7 +8,8 @@ add_library(crowddrone_store
   rows.cpp rows.hpp
   run_params.cpp run_params.hpp
   sqlite.cpp sqlite.hpp
-  store.cpp store.hpp
+  schema.cpp schema.hpp
+  store.cpp store.hpp store_db.hpp store_file.cpp
   log_rows.hpp
   study_log.cpp study_log.hpp)
 add_library(crowddrone::store ALIAS crowddrone_store)

@@ -1,4 +1,4 @@
-// Reads the MTurk log back (schema version 3, store.cpp): the HITs posted
+// Reads the MTurk log back (schema version 3, schema.cpp): the HITs posted
 // (and which were expired), and the payments with their state, so that
 // `hits list`, `hits review` and `hits pay` know what was done before, by
 // this process or an earlier one that crashed half way.

@@ -1,6 +1,6 @@
 // The rows of the run log, one struct per kind, each with the SQL that writes
 // it and the code that binds it side by side, so that a column and its value
-// cannot drift apart. The schema itself (CREATE TABLE) is in store.cpp.
+// cannot drift apart. The schema itself (CREATE TABLE) is in schema.cpp.
 //
 // Workload: built on the producers' threads (the control loop, the sessions)
 // at up to ~20,000 a second, moved into the store's queue, bound once on the
@@ -135,8 +135,8 @@ struct RunEnd {
   void bind(sqlite::Statement& s) const;
 };
 
-// The study's rows (issue 10): an assignment's life and who is banned. The
-// pay owed is computed from these by the `pay` view (store.cpp), never kept
+// The study's rows: an assignment's life and who is banned. The
+// pay owed is computed from these by the `pay` view (schema.cpp), never kept
 // in memory.
 
 /// An assignment seen for the first time; later sightings change nothing
@@ -211,7 +211,7 @@ struct Ban {
   void bind(sqlite::Statement& s) const;
 };
 
-// The MTurk log's rows (issue 11, schema version 3): the HITs posted and
+// The MTurk log's rows (schema version 3): the HITs posted and
 // expired, every requester API call with its result, and the payments. A few
 // a minute at most. Payments are written with Store::write_now, before and
 // after each call, so that `hits pay` never pays twice (see PaymentRequested).
@@ -316,7 +316,7 @@ struct PaymentSettled {
   void bind(sqlite::Statement& s) const;
 };
 
-/// A control an operator used on the dashboard (issue 12, schema version 4).
+/// A control an operator used on the dashboard (schema version 4).
 struct AdminAction {
   double at = 0;  ///< unix seconds
   std::string action;

@@ -17,11 +17,11 @@
 // still the one it opened (st_dev, st_ino). When it was deleted or replaced,
 // every row this store had written is gone from the log at that path: they
 // are counted as lost, and the store is degraded until it writes to the right
-// file again (see ensure_file() in store.cpp for what it does about it).
+// file again (see ensure_file() in store_file.cpp for what it does about it).
 //
 // The same file keeps a study's log (schema version 2): assignments, their
 // phases, the runs they flew in, bans, and the `pay` view over them (see the
-// migrations in store.cpp; study_log.hpp reads them back). And the MTurk log
+// migrations in schema.cpp; study_log.hpp reads them back). And the MTurk log
 // (schema version 3): the HITs posted and expired, every requester API call,
 // and the payments (mturk_log.hpp reads them back). Payments are not queued:
 // write_now() commits each one before it returns, a few a second at most.
@@ -52,17 +52,12 @@
 #include <vector>
 
 #include "server/store/rows.hpp"
+#include "server/store/schema.hpp"
 #include "server/store/sqlite.hpp"
 #include "sim/arena.hpp"
 #include "sim/run_log.hpp"
 
 namespace crowddrone::server {
-
-/// The schema version this program writes (PRAGMA user_version).
-inline constexpr int schema_version = 6;
-/// The SQL of each migration (i takes version i to i + 1), so that a test can
-/// build a file of an older version as that version's program wrote it.
-std::span<const char* const> schema_migrations();
 
 struct RunInfo {
   std::string scenario;

@@ -1,4 +1,4 @@
-// Reads a study's log back (schema version 2, store.cpp): the assignments
+// Reads a study's log back (schema version 2, schema.cpp): the assignments
 // with their current phase, the bans, and what each assignment is owed (the
 // `pay` view), so that a server starting up knows who was where and a restart
 // loses no pay.

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "server/study/texts.hpp"
 #include "server/study/token.hpp"
 
 namespace crowddrone::server::study {
@@ -16,61 +17,6 @@ namespace {
 std::string reason_of(Trigger t) {
   if (t == Trigger::start_not_ready || t == Trigger::too_many_missed) return "missed_call";
   return std::string(to_string(t));
-}
-
-// MTurk's turkSubmitTo is a scheme and host ("https://www.mturk.com"); the
-// form posts to its /mturk/externalSubmit. Anything else is not a target.
-std::string submit_target(const std::string& turk_submit_to) {
-  if (turk_submit_to.rfind("https://", 0) != 0 && turk_submit_to.rfind("http://", 0) != 0)
-    return {};
-  std::string base = turk_submit_to;
-  while (!base.empty() && base.back() == '/') base.pop_back();
-  return base + "/mturk/externalSubmit";
-}
-
-// Dollars to cents as SQLite's ROUND(x, 2) does (half a cent up), so the
-// page shows what the pay view computes.
-double cents(double usd) { return std::floor(usd * 100 + 0.5 + 1e-9) / 100; }
-
-std::string message_for(Phase p, const std::optional<ExitStatus>& exit, const std::string& reason) {
-  switch (p) {
-    case Phase::preview: return "Accept the HIT to join the crowd.";
-    case Phase::checking:
-      return "Checking your assignment with Mechanical Turk: this takes a few seconds. Keep this "
-             "tab open.";
-    case Phase::lobby:
-      if (reason == "missed_call")
-        return "You missed the call to fly. Keep this tab open and confirm the next call in "
-               "time: waiting is still paid.";
-      return "You are in the waiting room. Keep this tab open: we will alert you when the "
-             "flight is ready. Waiting is paid.";
-    case Phase::called: return "The flight is ready! Confirm now to fly.";
-    case Phase::flying:
-      return "Fly the drone with the crowd: vote with the arrows (keys or buttons).";
-    case Phase::away:
-      return "You seem to be away: come back to this tab to keep your place (waiting is "
-             "paid only while you are here).";
-    case Phase::blocked:
-      return "You have already taken part in this study (or cannot take part): please return "
-             "this HIT.";
-    case Phase::done:
-    case Phase::dropped: break;
-  }
-  if (!exit) return {};
-  switch (*exit) {
-    case ExitStatus::completed: return "Thank you for flying! Submit the HIT to be paid.";
-    case ExitStatus::lobby_timeout:
-      return "Sorry: no flight started in time. Submit the HIT to be paid for waiting.";
-    case ExitStatus::released:
-      return "The study has enough pilots. Submit the HIT to be paid for waiting.";
-    case ExitStatus::missed_calls:
-      return "You missed the calls to fly. Submit the HIT to be paid for your waiting time.";
-    case ExitStatus::dropped:
-      return "You were away too long. Submit the HIT to be paid for your waiting time.";
-    case ExitStatus::kicked: return "You have been removed from this study.";
-    case ExitStatus::blocked: return "You cannot take part in this study.";
-  }
-  return {};
 }
 
 }  // namespace
@@ -700,63 +646,6 @@ bool Lobby::move(Entry& e, Trigger t, double now, std::string reason) {
 
 void Lobby::notify(Entry& e, double now) {
   if (e.connection) e.connection->phase(view(e, now));
-}
-
-double Lobby::waited(const Entry& e, double now) const {
-  return e.waited_s + (is_paid_waiting(e.phase) ? std::max(0.0, now - e.since) : 0.0);
-}
-
-double Lobby::flown(const Entry& e, double now) const {
-  return e.flown_s + (e.phase == Phase::flying ? std::max(0.0, now - e.since) : 0.0);
-}
-
-double Lobby::earned(const Entry& e, double now) const {
-  const double waiting = cents(waited(e, now) / 60.0 * settings_.waiting_pay_usd_per_min);
-  const double minutes = flown(e, now) / 60.0;
-  const double rate = minutes > 0 ? static_cast<double>(e.votes) / minutes : 0.0;
-  // As the pay view judges it: to the end, with votes in enough of its 10-s windows.
-  const double windows = std::ceil(flown(e, now) / 10.0 - 1e-9);
-  const double share =
-      windows > 0 ? std::min(1.0, static_cast<double>(e.windows.size()) / windows) : 0.0;
-  const bool took_part = e.exit == ExitStatus::completed && rate >= settings_.min_votes_per_min &&
-                         share >= settings_.min_active_share - 1e-9;
-  return waiting + (took_part ? settings_.base_reward_usd : 0.0);
-}
-
-PhaseView Lobby::view(const Entry& e, double now) const {
-  PhaseView v;
-  v.phase = e.phase;
-  v.reason = e.reason;
-  v.waiting_s = std::round(waited(e, now) * 10) / 10;
-  v.waiting_pay_usd_per_min = settings_.waiting_pay_usd_per_min;
-  v.waiting_pay_usd = cents(waited(e, now) / 60.0 * settings_.waiting_pay_usd_per_min);
-  v.base_usd = settings_.base_reward_usd;
-  v.crowd_waiting =
-      count(Phase::lobby) + count(Phase::called) + (flight_ == Flight::flying ? 0 : bots_);
-  v.crowd_flying = count(Phase::flying) + (flight_ == Flight::flying ? bots_ : 0);
-  v.ready = e.ready;
-  if (e.phase == Phase::called)
-    v.respond_within_s = std::max(0.0, std::round((e.call_deadline - now) * 10) / 10);
-  if (e.phase == Phase::lobby && flight_ == Flight::warning)
-    v.call_in_s = std::max(0.0, std::round((warning_until_ - now) * 10) / 10);
-  v.missed_calls = e.missed;
-  if (flight_ == Flight::flying && (e.phase == Phase::flying || e.phase == Phase::called)) {
-    const PlanRun& r = flight_plan_[run_index_];
-    v.run = PhaseView::Run{static_cast<int>(run_index_), static_cast<int>(flight_plan_.size()),
-                           r.scenario, r.aggregator,
-                           std::max(0.0, std::round((r.duration_s - runs_.elapsed_s()) * 10) / 10)};
-  }
-  v.exit = e.exit;
-  v.assignment_id = e.assignment;
-  if (e.phase == Phase::done || e.phase == Phase::dropped) {
-    v.earned_usd = cents(earned(e, now));
-    if (e.exit != ExitStatus::kicked) {
-      v.code = e.code;
-      v.submit_to = submit_target(e.submit_to);
-    }
-  }
-  v.message = message_for(e.phase, e.exit, e.reason);
-  return v;
 }
 
 int Lobby::count(Phase p) const { return counts_[static_cast<std::size_t>(p)]; }

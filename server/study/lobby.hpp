@@ -36,6 +36,9 @@ namespace crowddrone::server::study {
 
 /// The study's clock: wall-clock time in unix seconds (pay is wall time).
 double unix_now();
+/// Dollars to cents as SQLite's ROUND(x, 2) does (half a cent up), so that the
+/// page shows what the log's pay view computes.
+double cents(double usd);
 
 /// MTurk's assignmentId while a worker previews the HIT.
 inline constexpr std::string_view preview_assignment = "ASSIGNMENT_ID_NOT_AVAILABLE";

@@ -208,7 +208,11 @@ TEST_CASE("the dashboard over sockets: token, live view, controls a worker sees,
   REQUIRE(post_status(port, "end", json::object()) == 200);
 
   // The first run's votes as CSV: chunked, parsed, as many rows as stored.
-  std::this_thread::sleep_for(400ms);  // committed (the store's 100 ms, and the run's end)
+  // Committed: the run's end is queued after its votes, so once it is in the file they are.
+  REQUIRE(eventually([&] {
+    return Db(db).scalar("SELECT COUNT(*) FROM runs WHERE ended_at IS NOT NULL AND id = " +
+                         std::to_string(first)) == 1;
+  }));
   const auto csv = fetch(port, http::verb::get,
                          "/api/admin/export?run=" + std::to_string(first) + "&table=votes", admin);
   REQUIRE(csv.result_int() == 200);
@@ -233,8 +237,8 @@ TEST_CASE("the dashboard over sockets: token, live view, controls a worker sees,
   CHECK(static_cast<double>(rows.size() - 1) ==
         log.scalar("SELECT COUNT(*) FROM votes WHERE run = " + std::to_string(first)));
 
-  // What the operator did is in the file, even after a SIGKILL.
-  std::this_thread::sleep_for(300ms);
+  // What the operator did is in the file, even after a SIGKILL (once committed).
+  REQUIRE(eventually([&] { return Db(db).scalar("SELECT COUNT(*) FROM admin_actions") == 5; }));
   server.stop(SIGKILL);
   Db after(db);
   CHECK(after.scalar("SELECT COUNT(*) FROM admin_actions") == 5);  // call, switch, hold, kick, end

@@ -448,7 +448,7 @@ TEST_CASE("the live view: the crowd, the log's votes once each, the hello", "[ad
   // been sent, once.
   s.post("end", json::object());
   REQUIRE(s.until([&] { return !s.run->state()->active; }));
-  std::this_thread::sleep_for(300ms);  // the store's 100 ms
+  REQUIRE(s.store->flush());  // every row the run appended is committed
   std::size_t after = votes;
   for (int i = 0; i < 2; ++i) {
     const json m = json::parse(*s.dash->tick());  // kept: the loop reads into it

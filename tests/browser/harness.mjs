@@ -2,7 +2,7 @@
 // the environment, ok:/FAILED: lines with the closing count, the server
 // started on a free loopback port, and Debian's chromium.
 import { spawn } from 'node:child_process';
-import { mkdtempSync, mkdirSync } from 'node:fs';
+import { mkdtempSync, mkdirSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { chromium } from 'playwright-core';
@@ -23,7 +23,23 @@ export function finish() {
   process.exit(failed === 0 ? 0 : 1);
 }
 
-export const tempDir = (prefix) => mkdtempSync(join(tmpdir(), prefix));
+// A directory of the test's own under the system's temporary one; removed at
+// exit when every check passed (kept, and named, for a failure's evidence).
+const tempDirs = [];
+export function tempDir(prefix) {
+  const dir = mkdtempSync(join(tmpdir(), prefix));
+  tempDirs.push(dir);
+  return dir;
+}
+process.on('exit', () => {
+  if (failed > 0 || process.exitCode) {
+    if (tempDirs.length) console.log(`kept for inspection: ${tempDirs.join(' ')}`);
+    return;
+  }
+  for (const dir of tempDirs) {
+    try { rmSync(dir, { recursive: true, force: true }); } catch { /* a process still writing */ }
+  }
+});
 
 // Starts `crowddrone serve ARGS` and resolves with the process and the page's URL.
 export async function startServer(args) {

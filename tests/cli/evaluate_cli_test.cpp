@@ -5,18 +5,13 @@
 #include <nlohmann/json.hpp>
 
 #include "tests/support/run_binary.hpp"
+#include "tests/support/scratch.hpp"
 #include "tests/support/server_process.hpp"
 
 namespace fs = std::filesystem;
 
 namespace {
-fs::path fresh(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("crowddrone-evalcli-" + name + "-" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path fresh(const std::string& name) { return crowddrone::test::scratch_dir("evalcli-" + name); }
 }  // namespace
 
 TEST_CASE("evaluate: bad options are clear usage errors", "[cli][eval]") {

@@ -6,12 +6,12 @@
 #include <sstream>
 
 #include "tests/support/run_binary.hpp"
+#include "tests/support/scratch.hpp"
 
 namespace fs = std::filesystem;
 
 TEST_CASE("simulate prints the metrics as JSON and a summary line", "[cli]") {
-  const fs::path dir = fs::temp_directory_path() / "crowddrone-simulate-test";
-  fs::create_directories(dir);
+  const fs::path dir = crowddrone::test::scratch_dir("simulate-test");
   const std::string out = (dir / "metrics.json").string(), csv = (dir / "trajectory.csv").string();
   const auto r = run_binary(
       "simulate --scenario figure-of-eight --aggregator majority --crowd "
@@ -70,7 +70,7 @@ TEST_CASE("simulate: bad options and files are clear errors", "[cli]") {
   bad("--scenario figure-of-eight --seed 1.5", "--seed");
   bad("--crowd optimal:1", "'--scenario' is required");
   bad("--scenario nowhere", "nowhere.json: cannot open the scenario file", 1);
-  const fs::path broken = fs::temp_directory_path() / "crowddrone-broken-scenario.json";
+  const fs::path broken = crowddrone::test::scratch_file("broken-scenario.json");
   { std::ofstream(broken) << R"({"name": "x", "kind": "figure-of-eight"})"; }
   bad("--scenario " + broken.string(), "field 'drone_start': missing", 1);
   fs::remove(broken);

@@ -14,6 +14,7 @@
 #include "server/lab/evaluation.hpp"
 #include "server/store/log_reader.hpp"
 #include "server/store/sqlite.hpp"
+#include "tests/support/scratch.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server;
@@ -67,10 +68,7 @@ void log_video_lag(const fs::path& db, double lag_ms) {
 // calibrates from the file (with their pages' video lag, when given).
 Calibration recover(const sim::HumanModel& truth, const std::string& name, int repeats,
                     std::optional<double> lag_ms = std::nullopt) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("crowddrone-calib-" + name + "-" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = crowddrone::test::scratch_dir("calib-" + name);
   { std::ofstream(dir / "truth.json") << sim::to_json(truth).dump(2); }
   EvalSpec spec;
   spec.aggregators = {"borda"};

@@ -10,6 +10,7 @@
 #include "server/lab/replay.hpp"
 #include "server/lab/report.hpp"
 #include "server/store/log_reader.hpp"
+#include "tests/support/scratch.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server;
@@ -17,13 +18,7 @@ namespace fs = std::filesystem;
 
 namespace {
 const fs::path config = CROWDDRONE_CONFIG_DIR;
-fs::path fresh(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("crowddrone-eval-" + name + "-" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path fresh(const std::string& name) { return crowddrone::test::scratch_dir("eval-" + name); }
 }  // namespace
 
 TEST_CASE("sweep specs and sweep crowds", "[eval]") {

@@ -3,13 +3,14 @@
 #include <fstream>
 
 #include "server/live/config.hpp"
+#include "tests/support/scratch.hpp"
 
 using namespace crowddrone::server;
 namespace fs = std::filesystem;
 
 namespace {
 std::string error_of(const std::string& json) {
-  const fs::path f = fs::temp_directory_path() / "crowddrone-config-test.json";
+  const fs::path f = crowddrone::test::scratch_file("config-test.json");
   { std::ofstream(f) << json; }
   try {
     load_config(f);

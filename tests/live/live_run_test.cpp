@@ -124,9 +124,9 @@ TEST_CASE("vote to frame: a vote is measured at the first frame of a step that c
   run.frame_encoded(run.pose().step, std::chrono::steady_clock::now());
   const LiveRun::Stats s = run.stats();
   CHECK(s.frame_samples == 1);
-  CHECK(s.frame_p50_ms >= 20);  // it waited at least the 20 ms before that frame
-  CHECK(s.frame_p50_ms < 400);  // not the overflow bin (0.5 s and more reads 500)
-  CHECK(s.frame_p99_ms >= s.frame_p50_ms);
+  CHECK(s.frame_p50_ms >= 20);              // it waited at least the 20 ms before that frame
+  CHECK(s.frame_p50_ms < 400);              // not the overflow bin (0.5 s and more reads 500)
+  CHECK(s.frame_p99_ms == s.frame_p50_ms);  // one sample: every percentile is its bin
   // Once measured, never again.
   run.frame_encoded(run.pose().step, std::chrono::steady_clock::now());
   CHECK(run.stats().frame_samples == 1);

@@ -5,12 +5,13 @@
 #include <fstream>
 
 #include "server/live/router.hpp"
+#include "tests/support/scratch.hpp"
 
 using namespace crowddrone::server;
 namespace fs = std::filesystem;
 
 TEST_CASE("static paths never leave the static directory", "[http]") {
-  const fs::path root = fs::temp_directory_path() / "crowddrone-router-test" / "static";
+  const fs::path root = crowddrone::test::scratch_dir("router-test") / "static";
   fs::create_directories(root / "sub");
   { std::ofstream(root / "index.html") << "<p>hi</p>"; }
   { std::ofstream(root / "sub" / "a.js") << "x"; }
@@ -105,8 +106,7 @@ TEST_CASE("the dashboard's routes go to the admin handler, and only those", "[ht
   CHECK(seen.size() == 7);
 
   // The page's file by any other spelling goes to the handler too; its assets do not.
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("crowddrone-router-admin-" + std::to_string(::getpid()));
+  const auto dir = crowddrone::test::scratch_dir("router-admin");
   std::filesystem::create_directories(dir / "admin");
   std::ofstream(dir / "admin" / "index.html") << "page";
   std::ofstream(dir / "admin" / "admin.js") << "code";

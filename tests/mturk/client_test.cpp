@@ -27,6 +27,7 @@ extern char** environ;
 #include "server/mturk/recruiter.hpp"
 #include "server/store/store.hpp"
 #include "tests/mturk/fake_mturk.hpp"
+#include "tests/support/scratch.hpp"
 
 using namespace crowddrone::server;
 using namespace crowddrone::server::mturk;
@@ -320,9 +321,7 @@ ApiError tls_error(const std::string& url, const fs::path& bundle) {
 }  // namespace
 
 TEST_CASE("https: the certificate and its host name are verified, SNI is sent", "[mturk][tls]") {
-  const fs::path dir = fs::temp_directory_path() / ("crowddrone-tls-" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = crowddrone::test::scratch_dir("tls");
   const fs::path cert = dir / "cert.pem", key = dir / "key.pem";
   const fs::path other = dir / "other.pem", other_key = dir / "other-key.pem";
   make_certificate(cert, key, "DNS:localhost,IP:127.0.0.1");
@@ -362,10 +361,7 @@ TEST_CASE("https: the certificate and its host name are verified, SNI is sent", 
 }
 
 TEST_CASE("every call is a row of mturk_calls, with no secret in it", "[mturk][client][store]") {
-  const fs::path dir =
-      fs::temp_directory_path() / ("crowddrone-mturk-calls-" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = crowddrone::test::scratch_dir("mturk-calls");
   const fs::path db = dir / "calls.db";
   {
     Store store(db);
@@ -421,8 +417,7 @@ TEST_CASE("endpoints: https anywhere, http only to loopback", "[mturk]") {
 }
 
 TEST_CASE("credentials: the environment, then the profile of the shared file", "[mturk]") {
-  const fs::path file =
-      fs::temp_directory_path() / ("crowddrone-credentials-" + std::to_string(::getpid()));
+  const fs::path file = crowddrone::test::scratch_file("credentials");
   std::ofstream(file) << "# comment\n[default]\naws_access_key_id = AKIDDEFAULT\n"
                          "aws_secret_access_key=secret-default \n\n; other\n[study]\n"
                          "aws_access_key_id=AKIDSTUDY\naws_secret_access_key = s2\n"

@@ -1,4 +1,4 @@
-// Issue 25's attacks, as an attacker who edits the page's URL makes them:
+// Attacks on the study's trust, as someone who edits the page's URL makes them:
 // the real binary over loopback, the MTurk test double holding the HITs and
 // assignments (pending, submitted, with their WorkerIds), the study's log in
 // a real SQLite file read back after the server stopped. Each case is

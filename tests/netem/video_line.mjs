@@ -29,7 +29,7 @@
 //     node --experimental-websocket tests/netem/video_line.mjs home 18080 30 18099
 import { execFile, spawn } from 'node:child_process';
 import { createHash } from 'node:crypto';
-import { mkdtempSync } from 'node:fs';
+import { mkdtempSync, rmSync } from 'node:fs';
 import net from 'node:net';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
@@ -57,6 +57,11 @@ const pct = (xs, q) => { const s = [...xs].sort((a, b) => a - b); return s.lengt
 const ms = (x) => Number.isFinite(x) ? Math.round(x) : '-';
 
 const dir = mkdtempSync(join(tmpdir(), 'crowddrone-netem-'));
+// The run's log is removed at exit unless a check failed (then it is kept, and named).
+process.on('exit', (code) => {
+  if (code === 0) rmSync(dir, { recursive: true, force: true });
+  else console.log(`kept for inspection: ${dir}`);
+});
 const server = spawn(bin, ['serve', '--port', String(port), '--db', join(dir, 'run.db'), '--bots', 'optimal:2', ...(process.env.VIDEO_LOG ? ['--set', 'server.log_level=debug'] : [])],
                      { stdio: ['ignore', 'pipe', 'inherit'] });
 await new Promise((resolve, reject) => {

@@ -10,6 +10,7 @@
 #include "sim/bots.hpp"
 #include "sim/crowd_model.hpp"
 #include "sim/simulation.hpp"
+#include "tests/support/scratch.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::sim;
@@ -20,8 +21,7 @@ namespace {
 const fs::path config = CROWDDRONE_CONFIG_DIR;
 
 fs::path write(const std::string& name, const std::string& text) {
-  fs::path p = fs::temp_directory_path() /
-               ("crowddrone-model-" + std::to_string(::getpid()) + "-" + name + ".json");
+  fs::path p = crowddrone::test::scratch_file("model-" + name + ".json");
   std::ofstream(p) << text;
   return p;
 }

@@ -10,6 +10,7 @@
 #include "sim/metrics.hpp"
 #include "sim/scenario.hpp"
 #include "sim/scenario_rules.hpp"
+#include "tests/support/scratch.hpp"
 
 using namespace crowddrone::sim;
 namespace fs = std::filesystem;
@@ -20,7 +21,7 @@ const fs::path config = CROWDDRONE_CONFIG_DIR;
 
 // Writes `j` to a temporary file and returns the loader's error message ("" if it loaded).
 std::string load_error(const std::string& text) {
-  const fs::path file = fs::temp_directory_path() / "crowddrone-scenario-test.json";
+  const fs::path file = crowddrone::test::scratch_file("scenario-test.json");
   { std::ofstream(file) << text; }
   try {
     load_scenario(file);
@@ -89,7 +90,7 @@ TEST_CASE("a missing or malformed scenario file names the file and the field", "
 
   nlohmann::json j = shipped("figure-of-eight");
   j["rings"][3].erase("yaw");
-  CHECK_THAT(load_error(j.dump()), Catch::Contains("crowddrone-scenario-test.json") &&
+  CHECK_THAT(load_error(j.dump()), Catch::Contains("scenario-test.json") &&
                                        Catch::Contains("field 'rings[3].yaw': missing"));
   j = shipped("figure-of-eight");
   j["rings"][0]["x"] = "left";

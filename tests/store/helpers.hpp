@@ -10,15 +10,13 @@
 #include <stdexcept>
 #include <string>
 
+#include "tests/support/scratch.hpp"
+
 namespace crowddrone::test {
 
 /// An empty directory of the test's own, and the path of a database in it.
 inline std::filesystem::path fresh(const std::string& name) {
-  const std::filesystem::path d = std::filesystem::temp_directory_path() /
-                                  ("crowddrone-store-" + name + "-" + std::to_string(::getpid()));
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d / "log.db";
+  return scratch_dir("store-" + name) / "log.db";
 }
 
 /// The first column of the first row of `sql` on `file`, opened read-only by

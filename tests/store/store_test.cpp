@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "server/store/store.hpp"
+#include "tests/support/scratch.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server;
@@ -14,11 +15,7 @@ namespace fs = std::filesystem;
 
 namespace {
 fs::path fresh(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("crowddrone-store-" + name + "-" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d / "log.db";
+  return crowddrone::test::scratch_dir("store-" + name) / "log.db";
 }
 double scalar(const fs::path& file, const char* sql) {
   sqlite3* db = nullptr;

@@ -12,6 +12,9 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
+
+#include "tests/support/scratch.hpp"
 
 namespace loopback {
 
@@ -24,11 +27,7 @@ using namespace std::chrono_literals;
 namespace fs = std::filesystem;
 
 inline fs::path fresh_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("crowddrone-live-" + name + "-" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
+  return crowddrone::test::scratch_dir("live-" + name);
 }
 
 // Reads messages with `read(timeout)` (one message, "" on timeout or close)
@@ -115,6 +114,18 @@ inline int status_of(const std::string& response) {
 
 inline std::string get(unsigned short port, const std::string& target) {
   return raw_http(port, "GET " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+}
+
+/// Polls `done` every 20 ms until it holds or `limit` has passed (a slow,
+/// sanitized build may take long: a deadline, not a timing); returns whether it held.
+template <class F>
+bool eventually(F&& done, std::chrono::milliseconds limit = 10000ms) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (!done()) {
+    if (std::chrono::steady_clock::now() >= end) return false;
+    std::this_thread::sleep_for(20ms);
+  }
+  return true;
 }
 
 struct Db {

@@ -11,6 +11,8 @@
 #include <sstream>
 #include <string>
 
+#include "tests/support/scratch.hpp"
+
 struct BinaryResult {
   int status = -1;
   std::string out, err;
@@ -24,9 +26,7 @@ inline std::string slurp(const std::filesystem::path& p) {
 }
 
 inline BinaryResult run_binary(const std::string& args, const std::string& input = "") {
-  const auto dir =
-      std::filesystem::temp_directory_path() / ("crowddrone-cli-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  const auto dir = crowddrone::test::scratch_dir("cli-run");
   { std::ofstream(dir / "in") << input; }
   const std::string cmd = std::string(CROWDDRONE_BIN) + " " + args + " < " + (dir / "in").string() +
                           " > " + (dir / "out").string() + " 2> " + (dir / "err").string();
