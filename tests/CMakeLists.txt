@@ -83,7 +83,7 @@ target_link_libraries(study_test PRIVATE SQLite::SQLite3 Boost::system
   nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
 target_compile_definitions(study_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(study_test crowddrone)
-catch_discover_tests(study_test TEST_PREFIX "study/socket/" PROPERTIES RUN_SERIAL TRUE)
+catch_discover_tests(study_test TEST_PREFIX "study/socket/" PROPERTIES RESOURCE_LOCK servers)
 
 # The dashboard: its API without sockets (admin_unit_test), and over loopback
 # against the real binary (admin_test).
@@ -99,7 +99,7 @@ target_link_libraries(admin_test PRIVATE SQLite::SQLite3 Boost::system
   nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
 target_compile_definitions(admin_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(admin_test crowddrone)
-catch_discover_tests(admin_test TEST_PREFIX "admin/socket/" PROPERTIES RUN_SERIAL TRUE)
+catch_discover_tests(admin_test TEST_PREFIX "admin/socket/" PROPERTIES RESOURCE_LOCK servers)
 
 # The SigV4 signer against AWS's test suite, kept in tests/mturk/data (a clone has it).
 # The client against the test double (fake_mturk, below), the credentials, the recruiting decision.
@@ -116,7 +116,7 @@ target_link_libraries(mturk_cli_test PRIVATE fake_mturk crowddrone::store SQLite
   Boost::system nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
 target_compile_definitions(mturk_cli_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(mturk_cli_test crowddrone)
-catch_discover_tests(mturk_cli_test TEST_PREFIX "mturk/cli/" PROPERTIES RUN_SERIAL TRUE)
+catch_discover_tests(mturk_cli_test TEST_PREFIX "mturk/cli/" PROPERTIES RESOURCE_LOCK servers)
 
 # A test name with a ';' is cut there by catch_discover_tests (a CMake list), and
 # ctest then runs a filter that matches no test case: it "passes" without running.
@@ -150,7 +150,7 @@ target_link_libraries(live_test PRIVATE crowddrone::sim SQLite::SQLite3 Boost::s
   nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
 target_compile_definitions(live_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(live_test crowddrone)
-catch_discover_tests(live_test TEST_PREFIX "live/socket/" PROPERTIES RUN_SERIAL TRUE)
+catch_discover_tests(live_test TEST_PREFIX "live/socket/" PROPERTIES RESOURCE_LOCK servers)
 
 # Facing the internet: TLS (a certificate made by the openssl command),
 # origins, per-address limits, malformed input.
@@ -161,7 +161,7 @@ target_link_libraries(security_test PRIVATE SQLite::SQLite3 Boost::system OpenSS
   OpenSSL::Crypto nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
 target_compile_definitions(security_test PRIVATE CROWDDRONE_BIN="$<TARGET_FILE:crowddrone>")
 add_dependencies(security_test crowddrone)
-catch_discover_tests(security_test TEST_PREFIX "live/security/" PROPERTIES RUN_SERIAL TRUE)
+catch_discover_tests(security_test TEST_PREFIX "live/security/" PROPERTIES RESOURCE_LOCK servers)
 
 # Faults: SIGKILL under load, a full file system, SIGSTOP, a reconnect storm,
 # a burst of pings, a worker that never reads.
@@ -184,17 +184,17 @@ add_test(NAME browser/worker-page
   COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/worker_page.mjs)
 set_tests_properties(browser/worker-page PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
-  TIMEOUT 180 RUN_SERIAL TRUE)
+  TIMEOUT 180 RESOURCE_LOCK chromium)
 add_test(NAME browser/admin-page
   COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/admin_page.mjs)
 set_tests_properties(browser/admin-page PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
-  TIMEOUT 180 RUN_SERIAL TRUE)
+  TIMEOUT 180 RESOURCE_LOCK chromium)
 add_test(NAME browser/study-page
   COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/study_page.mjs)
 set_tests_properties(browser/study-page PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
-  TIMEOUT 180 RUN_SERIAL TRUE)
+  TIMEOUT 180 RESOURCE_LOCK chromium)
 # Workers inside MTurk's cross-origin frame: chromium headful under Xvfb, launched
 # directly and driven over CDP (browser/cdp.mjs), real background tabs for 30 s, the
 # call, the window of its own, keys and a phone.
@@ -202,7 +202,7 @@ add_test(NAME browser/framed-call
   COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/framed_call.mjs)
 set_tests_properties(browser/framed-call PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
-  TIMEOUT 300 RUN_SERIAL TRUE)
+  TIMEOUT 300 RESOURCE_LOCK chromium)
 
 # The MTurk test double (tests/mturk/fake_mturk.*): an in-memory MTurk Requester
 # API on loopback that checks SigV4 with the test credentials. `fake_mturk` is
@@ -257,7 +257,7 @@ add_test(NAME deploy/nginx-proxy
   COMMAND ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/deploy/nginx_proxy.mjs)
 set_tests_properties(deploy/nginx-proxy PROPERTIES
   ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;NGINX_BIN=${NGINX};CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
-  TIMEOUT 120 RUN_SERIAL TRUE)
+  TIMEOUT 120 RESOURCE_LOCK chromium)
 
 # The line emulator (tests/netem/line_emulator.cpp): delay, jitter, loss and a
 # rate per direction over NFQUEUE, since the test machines' kernel has no
