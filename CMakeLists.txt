@@ -27,7 +27,7 @@ target_compile_options(crowddrone_warnings INTERFACE
 # The asan preset builds them at -O0: at -O2 they were over four fifths of its
 # compile time (worker_session.cpp alone 310 s, 124 s at -O0), while what the
 # tests spend their time running (the simulation, the aggregators, the fits)
-# stays optimised (-O1). The sanitizers check -O0 code at least as closely.
+# stays at -O2. The sanitizers check -O0 code at least as closely.
 set(CROWDDRONE_HEAVY_TU_OPTIONS "" CACHE STRING
     "Compile options added to the Beast and Asio translation units and the tests' code")
 function(crowddrone_heavy_sources)
