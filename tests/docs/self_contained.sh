@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
 # Nothing the build, the tests or the scripts read lies outside the
-# repository: no path into a folder beside the clone (../shared, where the
-# project's shared material was) and none of the machine it was written on.
-# A user's clone has nothing beside it.
+# repository: no path that climbs above the source tree (from the build's
+# source directory, or into a folder beside the clone that holds the
+# project's conformance data or its paper) and no absolute path of the
+# machine it was written on. A user's clone has nothing beside it.
 set -euo pipefail
 cd "$1"
-if hits=$(git grep -nE '\.\./shared|/work/|\$\{(CMAKE|PROJECT)_SOURCE_DIR\}/\.\.' -- \
+above='\$\{(CMAKE|PROJECT)_SOURCE_DIR\}/\.\.'
+beside='\.\./(\.\./)*[A-Za-z_-]+/(conformance|paper)/'
+machine='/work/'
+if hits=$(git grep -nE "$above|$beside|$machine" -- \
     CMakeLists.txt CMakePresets.json cmake tests scripts .ci bench server sim aggregators static config \
     ':!tests/node_modules' ':!tests/docs/self_contained.sh'); then
   echo "paths outside the repository:" >&2
