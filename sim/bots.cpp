@@ -239,12 +239,13 @@ void Bot::decide_human(double t_s, const Observation& now, const ViewHistory* hi
   };
   // A wall has appeared (in what the member sees: walls are never taken away,
   // so only once there are more now): it may keep to its side of it a while.
-  if (now.progress.walls.size() > walls_seen_ && seen_at(t_s).progress.walls.size() > walls_seen_) {
-    walls_seen_ = seen_at(t_s).progress.walls.size();
-    side_until_s_ = -1;
-    if (human_.wall_side_habit > 0 && uniform() < human_.wall_side_habit)
-      side_until_s_ = t_s + exponential(human_.wall_search_mean_s);
-  }
+  if (now.progress.walls.size() > walls_seen_)
+    if (const std::size_t seen = seen_at(t_s).progress.walls.size(); seen > walls_seen_) {
+      walls_seen_ = seen;
+      side_until_s_ = -1;
+      if (human_.wall_side_habit > 0 && uniform() < human_.wall_side_habit)
+        side_until_s_ = t_s + exponential(human_.wall_search_mean_s);
+    }
   std::vector<Planned> repeats;
   for (Planned& p : plan_) {
     if (p.action || p.decide_s > t_s) continue;

@@ -6,6 +6,7 @@ include(Catch)
 # -Werror: GCC 12 with sanitizers warns inside libstdc++'s <regex> that Catch uses.
 add_library(catch_main STATIC main.cpp)
 target_link_libraries(catch_main PUBLIC Catch2::Catch2)
+target_include_directories(catch_main PRIVATE ${PROJECT_SOURCE_DIR})
 
 # The naive reference aggregators, shared by the tests and the benchmark.
 add_library(crowddrone_reference STATIC aggregators/reference.cpp aggregators/streams.cpp)

@@ -1,18 +1,15 @@
 // The tests' main: Catch2's, then this process's scratch directory removed
 // (tests/support/scratch.hpp), whatever the tests' outcome.
 #define CATCH_CONFIG_RUNNER
-#include <unistd.h>
-
 #include <catch2/catch.hpp>
 #include <filesystem>
-#include <string>
 #include <system_error>
+
+#include "tests/support/scratch.hpp"
 
 int main(int argc, char* argv[]) {
   const int result = Catch::Session().run(argc, argv);
   std::error_code ignored;
-  std::filesystem::remove_all(
-      std::filesystem::temp_directory_path() / ("crowddrone-test-" + std::to_string(::getpid())),
-      ignored);
+  std::filesystem::remove_all(crowddrone::test::scratch_root_path(), ignored);
   return result;
 }

@@ -15,6 +15,12 @@ namespace crowddrone::server::admin {
 using nlohmann::json;
 using namespace detail;
 
+namespace {
+
+double round_to(double x, double step) { return std::round(x / step) * step; }
+
+}  // namespace
+
 Dashboard::Dashboard(Sources sources, std::string token, Gate::Limits limits, Keep keep)
     : src_(std::move(sources)),
       gate_(std::move(token), limits),

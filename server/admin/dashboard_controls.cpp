@@ -2,6 +2,7 @@
 // checked against its shape, carried out, and logged (admin_actions and the
 // run's events).
 #include <algorithm>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -16,6 +17,13 @@ using nlohmann::json;
 using namespace detail;
 
 namespace {
+
+// A string field of a control's body: nullopt when absent or not a string.
+std::optional<std::string> text_field(const json& body, const char* key) {
+  const auto it = body.find(key);
+  if (it == body.end() || !it->is_string()) return std::nullopt;
+  return it->get<std::string>();
+}
 
 enum class Kind { boolean, string, integer, array };
 

@@ -1,8 +1,11 @@
 // The dashboard's HTTP (dashboard.hpp): the page, the login, and the read
 // API (overview, runs, one run, export); a control goes to dashboard_controls.cpp.
 #include <algorithm>
+#include <charconv>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "server/admin/dashboard.hpp"
@@ -16,6 +19,27 @@ using nlohmann::json;
 using namespace detail;
 
 namespace {
+
+constexpr std::string_view api_prefix = "/api/admin/";
+
+HttpResponse json_response(int status, const json& body) {
+  HttpResponse r;
+  r.status = status;
+  r.content_type = "application/json";
+  r.body = dump(body);
+  return r;
+}
+
+HttpResponse failure(int status, const std::string& error) {
+  return json_response(status, {{"ok", false}, {"error", error}});
+}
+
+std::optional<std::int64_t> parse_int(std::string_view text) {
+  std::int64_t v = 0;
+  const auto r = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (r.ec != std::errc() || r.ptr != text.data() + text.size()) return std::nullopt;
+  return v;
+}
 
 std::string read_file(const std::filesystem::path& file) {
   std::ifstream in(file, std::ios::binary);

@@ -76,12 +76,8 @@ struct Session {
   }
 };
 
-/// A unix time as "YYYY-MM-DD HH:MM:SSZ" ("-" for none).
-std::string when(double unix_s);
 /// Seconds as minutes with one decimal.
 std::string minutes(double s);
-/// --NAME as a whole number in [lo, hi] (`fallback` when absent); UsageError otherwise.
-int integer_option(const Options& opts, std::string_view name, int fallback, int lo, int hi);
 
 /// `hits review`: MTurk's submitted assignments beside the log, and what pay would do.
 int review(Session& s, const Options& opts);

@@ -6,14 +6,12 @@
 // skipped, one that was requested is asked again with the same
 // UniqueRequestToken, which MTurk refuses if the first call got through.
 // The subcommands but review and pay (hits_pay.cpp), and the dispatch.
-#include <unistd.h>
-
 #include <algorithm>
 #include <boost/asio/io_context.hpp>
 #include <cmath>
+#include <ctime>
 #include <iomanip>
 #include <iostream>
-#include <map>
 #include <optional>
 #include <set>
 #include <sstream>
@@ -26,12 +24,23 @@
 #include "server/mturk/recruiter.hpp"
 #include "server/store/mturk_log.hpp"
 #include "server/store/store.hpp"
-#include "server/store/study_log.hpp"
 #include "server/study/lobby.hpp"
 
 namespace crowddrone::server {
 
 namespace hits_cli {
+
+std::string minutes(double s) {
+  std::ostringstream o;
+  o << std::fixed << std::setprecision(1) << s / 60.0;
+  return o.str();
+}
+
+}  // namespace hits_cli
+
+namespace {
+
+using namespace hits_cli;  // the session, minutes(), review and pay; and mt = mturk
 
 std::string when(double unix_s) {
   if (unix_s <= 0) return "-";
@@ -43,12 +52,6 @@ std::string when(double unix_s) {
   return buf;
 }
 
-std::string minutes(double s) {
-  std::ostringstream o;
-  o << std::fixed << std::setprecision(1) << s / 60.0;
-  return o.str();
-}
-
 int integer_option(const Options& opts, std::string_view name, int fallback, int lo, int hi) {
   const double v = opts.number(name, fallback);
   if (v != std::floor(v) || v < lo || v > hi)
@@ -56,12 +59,6 @@ int integer_option(const Options& opts, std::string_view name, int fallback, int
                      std::to_string(lo) + " to " + std::to_string(hi));
   return static_cast<int>(v);
 }
-
-}  // namespace hits_cli
-
-namespace {
-
-using namespace hits_cli;  // the session, the helpers, review and pay; and mt = mturk
 
 constexpr OptionSpec common_options[] = {
     {"db", "FILE", "the study's database (default: the configuration's `database`)"},

@@ -8,7 +8,6 @@
 #include <deque>
 #include <iostream>
 #include <map>
-#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "server/admin/dashboard.hpp"

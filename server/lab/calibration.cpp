@@ -509,7 +509,7 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
       }
       // Members' own thresholds.
       std::vector<std::pair<double, double>> own;
-      std::size_t unfit = 0;  // members whose votes give no threshold (one answer only)
+      std::size_t unfit = 0;  // members with 40 votes whose votes give no threshold
       for (std::size_t mi = 0; mi < members.size(); ++mi) {
         std::vector<double> mx;
         std::vector<std::uint8_t> my;
@@ -523,12 +523,16 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
           const fit::Logistic l = fit::logistic(mx, my);
           if (l.converged && l.threshold.value > 0 && std::isfinite(l.threshold.hi))
             own.emplace_back(l.threshold.value, (l.threshold.hi - l.threshold.lo) / (2 * z95));
+          else
+            ++unfit;  // no threshold, or none with a bounded interval
         } catch (const std::invalid_argument&) {
-          ++unfit;  // every vote a turn, or none (or one heading): no threshold in the data
+          ++unfit;  // every vote a turn, or none, or one heading: no threshold
         }
       }
       const std::string unfit_note =
-          unfit > 0 ? " (" + std::to_string(unfit) + " members with one answer only left out)" : "";
+          unfit > 0
+              ? " (" + std::to_string(unfit) + " members whose votes give no threshold left out)"
+              : "";
       if (const auto s = spread(own))
         fitted("tolerance_spread", *s, *s, *s, static_cast<long>(own.size()),
                "the spread of members' own thresholds less their sampling error" + unfit_note);

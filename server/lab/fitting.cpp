@@ -1,4 +1,5 @@
 #include "server/lab/fitting.hpp"
+#include "server/lab/statistics.hpp"
 
 #include <algorithm>
 #include <array>
@@ -104,8 +105,8 @@ DistributionFit fit_lognormal(std::span<const double> x) {
   f.law = Law::lognormal;
   f.p1 = {mu, mu - half, mu + half};
   // (n - 1) s^2 / sigma^2 ~ chi2(n - 1).
-  f.p2 = {sigma, std::sqrt(ss / chi2_quantile(n - 1, 0.975)),
-          std::sqrt(ss / chi2_quantile(n - 1, 0.025))};
+  const auto [sigma_lo, sigma_hi] = stats::sd_ci95(s, x.size());
+  f.p2 = {sigma, sigma_lo, sigma_hi};
   f.parameters = 2;
   finish(f, bm::lognormal_distribution<double>(mu, sigma), x);
   return f;

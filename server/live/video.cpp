@@ -176,10 +176,14 @@ void VideoPipeline::loop() {
       run_.frame_encoded(pose.step, Clock::now());
       hub_.publish(std::move(set));
     } catch (const std::exception& e) {
-      std::lock_guard lock(error_mutex_);
-      if (error_ != e.what())  // logged once per new failure, not every frame
+      bool fresh = false;  // logged once per new failure, not every frame (outside the lock)
+      {
+        std::lock_guard lock(error_mutex_);
+        fresh = error_ != e.what();
+        error_ = e.what();
+      }
+      if (fresh)
         log().error("video: a frame failed ({}); /api/health's video.error keeps it", e.what());
-      error_ = e.what();
     }
     last_frame_ms_.store(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
     next += period;

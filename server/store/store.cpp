@@ -25,9 +25,7 @@
 
 namespace crowddrone::server {
 
-namespace fs = std::filesystem;
-
-using namespace store_detail;
+using namespace store_detail;  // and fs = std::filesystem
 
 namespace {
 

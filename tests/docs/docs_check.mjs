@@ -141,9 +141,14 @@ for (const [k, where] of named) {
       problems.push(`${w}: \`${k}\` is not a configuration key (config/crowddrone.json)`);
 }
 const docsText = pages.filter((p) => p.startsWith('docs')).map((p) => text[p]).join('\n');
+const namedInDocs = new Set([...named].filter(([, where]) => where.some((w) => w.startsWith('docs')))
+  .map(([k]) => k));
 for (const k of keys)
-  if (!docsText.includes('`' + k + '`') && !docsText.includes('`' + k + '=') && !named.has(k))
+  if (!docsText.includes('`' + k + '`') && !docsText.includes('`' + k + '=') && !namedInDocs.has(k))
     problems.push(`configuration key ${k} is documented nowhere in docs/`);
+// So few found means the patterns above no longer read the pages: no check was made.
+if (shown < 30) problems.push(`only ${shown} commands found in the pages: the reading is broken`);
+if (keys.size < 50) problems.push(`only ${keys.size} configuration keys read: config/crowddrone.json?`);
 
 for (const p of problems) console.error(p);
 console.log(`docs: ${pages.length} pages, ${shown} commands shown, ${named.size} dotted names, ` +

@@ -9,11 +9,13 @@ cd "$1"
 above='\$\{(CMAKE|PROJECT)_SOURCE_DIR\}/\.\.'
 beside='\.\./(\.\./)*[A-Za-z_-]+/(conformance|paper)/'
 machine='/work/'
-if hits=$(git grep -nE "$above|$beside|$machine" -- \
+# git grep: 0 found, 1 none found, anything else could not look (not a clone).
+status=0
+hits=$(git grep -nE "$above|$beside|$machine" -- \
     CMakeLists.txt CMakePresets.json cmake tests scripts .ci bench server sim aggregators static config \
-    ':!tests/node_modules' ':!tests/docs/self_contained.sh'); then
-  echo "paths outside the repository:" >&2
-  echo "$hits" >&2
-  exit 1
-fi
-echo "self-contained: no path outside the repository"
+    ':!tests/node_modules' ':!tests/docs/self_contained.sh') || status=$?
+case $status in
+  0) echo "paths outside the repository:" >&2; echo "$hits" >&2; exit 1 ;;
+  1) echo "self-contained: no path outside the repository" ;;
+  *) echo "self-contained: git grep failed ($status): not a git checkout?" >&2; exit 2 ;;
+esac

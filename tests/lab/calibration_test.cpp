@@ -3,7 +3,6 @@
 // parameter must come back within a stated tolerance (the test fails when a
 // fit is biased beyond it).
 #include <sqlite3.h>
-#include <unistd.h>
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>

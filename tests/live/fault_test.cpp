@@ -154,14 +154,10 @@ nlohmann::json health(unsigned short port) {
   return nlohmann::json::parse(r.substr(body + 4), nullptr, false);
 }
 
+// (A poll every 50 ms: health and /proc reads are not free.)
 template <class Pred>
 bool wait_for(Pred pred, std::chrono::milliseconds limit) {
-  const auto end = std::chrono::steady_clock::now() + limit;
-  while (std::chrono::steady_clock::now() < end) {
-    if (pred()) return true;
-    std::this_thread::sleep_for(50ms);
-  }
-  return pred();
+  return eventually(pred, limit, 50ms);
 }
 
 long rss_kib(pid_t pid) {

@@ -6,6 +6,7 @@
 
 #include "server/live/live_run.hpp"
 #include "sim/scenario.hpp"
+#include "tests/support/eventually.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server;
@@ -16,16 +17,7 @@ const sim::Scenario& figure_of_eight() {
   static const sim::Scenario s = sim::find_scenario("figure-of-eight", CROWDDRONE_CONFIG_DIR);
   return s;
 }
-// Waits up to `limit` for `ok`.
-template <class F>
-bool eventually(F ok, std::chrono::milliseconds limit = 5000ms) {
-  const auto end = std::chrono::steady_clock::now() + limit;
-  while (!ok()) {
-    if (std::chrono::steady_clock::now() > end) return false;
-    std::this_thread::sleep_for(5ms);
-  }
-  return true;
-}
+using crowddrone::test::eventually;
 }  // namespace
 
 TEST_CASE("only a member's newest session ends it", "[live]") {

@@ -384,8 +384,41 @@ TEST_CASE("members whose aim differs disagree: each steers for its own line besi
   m.lookahead_m = 10;
   const Tally far = tally(m);
   CHECK(far.left + far.right <= 5);
-  // Members who differ in look-ahead but not in aim all go straight here.
-  m.aim_offset_m = 0;
+}
+
+TEST_CASE("how far ahead a member aims, and members who differ in it", "[sim]") {
+  // In the figure-of-eight, 1 m to the left of the leg into the first ring, a
+  // tenth of the way along it, facing along it: the point L ahead on the leg
+  // is atan(1 / L) to the right, a turn for L = 1.5 m (0.59 rad over the
+  // tolerance of 0.4); from L = 2.4 m on it is under it (past the ring, 3.1 m
+  // on, the point stays at the ring: 0.31 rad).
+  const Scenario s = find_scenario("figure-of-eight", CROWDDRONE_CONFIG_DIR);
+  const Progress progress;
+  const Vec2 a = s.rings[static_cast<std::size_t>(s.path.back())].centre.xy();
+  const Vec2 b = s.rings[static_cast<std::size_t>(s.path.front())].centre.xy();
+  const double length = std::hypot(b.x - a.x, b.y - a.y);
+  const Vec2 d{(b.x - a.x) / length, (b.y - a.y) / length};
+  const Vec2 at = a + 0.1 * (b - a) + Vec2{-d.y, d.x};
+  const Observation beside{s, progress, facing(at, std::atan2(d.y, d.x))};
+  auto turning = [&](const HumanModel& m) {  // of 40 members, those who vote right
+    int n = 0;
+    for (std::uint64_t seed = 1; seed <= 40; ++seed) {
+      Bot bot(BotKind::human, seed, m);
+      const std::vector<agg::Action> v = votes(bot, beside, 0.5, 3);
+      REQUIRE(!v.empty());
+      n += std::all_of(v.begin(), v.end(), [](agg::Action x) { return x == agg::Action::right; });
+    }
+    return n;
+  };
+  HumanModel m = steady_member();
+  CHECK(turning(m) == 40);
+  m.lookahead_m = 10;
+  CHECK(turning(m) == 0);
+  // Each member its own: factors over 2.4 / 1.5 = 1.6 (a third of them, for
+  // a log-sd of 1) go straight, the others turn.
+  m.lookahead_m = 1.5;
   m.lookahead_spread = 1;
-  CHECK(tally(m).forward == 40);
+  const int some = turning(m);
+  CHECK(some >= 15);
+  CHECK(some <= 35);
 }

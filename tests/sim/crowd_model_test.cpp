@@ -1,6 +1,5 @@
 // The human crowd model as a typed parameter set: its file, its ranges, the
 // crowd spec that names a file, and what the defaults give a crowd.
-#include <unistd.h>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>

@@ -11,6 +11,7 @@
 
 #include "server/store/store.hpp"
 #include "tests/store/helpers.hpp"
+#include "tests/support/eventually.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server;
@@ -26,15 +27,7 @@ void votes(Store& store, std::int64_t run, int from, int count) {
     store.vote(run, i * 0.01, 1, agg::Action::forward, true);
 }
 
-/// Polls `done` for up to 10 s (slow sanitized builds), without timing anything.
-template <class F>
-bool eventually(F done) {
-  for (int i = 0; i < 1000; ++i) {
-    if (done()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  return done();
-}
+using crowddrone::test::eventually;
 
 void check_counts(const StoreStats& st) {
   CHECK(st.rows_written + st.rows_dropped + st.pending == st.rows_queued);

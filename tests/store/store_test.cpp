@@ -7,27 +7,14 @@
 #include <thread>
 
 #include "server/store/store.hpp"
-#include "tests/support/scratch.hpp"
+#include "tests/store/helpers.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server;
 namespace fs = std::filesystem;
 
-namespace {
-fs::path fresh(const std::string& name) {
-  return crowddrone::test::scratch_dir("store-" + name) / "log.db";
-}
-double scalar(const fs::path& file, const char* sql) {
-  sqlite3* db = nullptr;
-  sqlite3_open_v2(file.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
-  sqlite3_stmt* s = nullptr;
-  REQUIRE(sqlite3_prepare_v2(db, sql, -1, &s, nullptr) == SQLITE_OK);
-  const double v = sqlite3_step(s) == SQLITE_ROW ? sqlite3_column_double(s, 0) : -1;
-  sqlite3_finalize(s);
-  sqlite3_close(db);
-  return v;
-}
-}  // namespace
+using crowddrone::test::fresh;  // tests/store/helpers.hpp
+using crowddrone::test::scalar;
 
 TEST_CASE("a new database gets the schema, WAL and the version, and reopening keeps the data",
           "[store]") {

@@ -14,6 +14,7 @@
 #include <string>
 #include <thread>
 
+#include "tests/support/eventually.hpp"
 #include "tests/support/scratch.hpp"
 
 namespace loopback {
@@ -116,17 +117,7 @@ inline std::string get(unsigned short port, const std::string& target) {
   return raw_http(port, "GET " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
 }
 
-/// Polls `done` every 20 ms until it holds or `limit` has passed (a slow,
-/// sanitized build may take long: a deadline, not a timing); returns whether it held.
-template <class F>
-bool eventually(F&& done, std::chrono::milliseconds limit = 10000ms) {
-  const auto end = std::chrono::steady_clock::now() + limit;
-  while (!done()) {
-    if (std::chrono::steady_clock::now() >= end) return false;
-    std::this_thread::sleep_for(20ms);
-  }
-  return true;
-}
+using crowddrone::test::eventually;
 
 struct Db {
   sqlite3* db = nullptr;

@@ -11,11 +11,15 @@
 
 namespace crowddrone::test {
 
+/// Where this process's directory is (nothing made).
+inline std::filesystem::path scratch_root_path() {
+  return std::filesystem::temp_directory_path() / ("crowddrone-test-" + std::to_string(::getpid()));
+}
+
 /// This process's directory (made on first use).
 inline const std::filesystem::path& scratch_root() {
   static const std::filesystem::path root = [] {
-    const std::filesystem::path r =
-        std::filesystem::temp_directory_path() / ("crowddrone-test-" + std::to_string(::getpid()));
+    const std::filesystem::path r = scratch_root_path();
     std::filesystem::create_directories(r);
     return r;
   }();
