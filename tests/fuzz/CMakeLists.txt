@@ -36,6 +36,7 @@ endforeach()
 # (tests/CMakeLists.txt builds the same file for the other presets' ctest).
 add_library(fuzz_catch_main STATIC ${root}/tests/main.cpp)
 target_link_libraries(fuzz_catch_main PUBLIC Catch2::Catch2)
+target_include_directories(fuzz_catch_main PRIVATE ${root})
 # Catch2's main needs neither sanitizers nor coverage: without them it compiles six times faster.
 target_compile_options(fuzz_catch_main PRIVATE -fno-sanitize=all -O0 -g0)
 add_executable(fuzz_regressions_test regressions_test.cpp)
