@@ -1,4 +1,5 @@
 # The process, one folder per idea (each its own library):
+#   base/   the process's log and its configuration, below live/, admin/ and cli/
 #   store/  the SQLite log: the store, the log reader, one RAII SQLite wrapper
 #   study/  the retainer lobby: phases, plan, pay rules, session tokens
 #   mturk/  the MTurk requester API: SigV4, credentials, the HTTPS client, the recruiting loop
@@ -6,8 +7,9 @@
 #   live/   the live server: listener, sessions, protocol, router, video, control loop
 #   admin/  the dashboard: token gate, live view, controls, runs, CSV export
 #   cli/    main and one file per subcommand
-# lab/ and live/ never include each other, and nothing but cli/ includes
-# admin/: check_layers fails the build if they do.
+# lab/ and live/ never include each other, base/ includes none of the rooms
+# above it, and nothing but cli/ includes admin/: check_layers fails the
+# build if they do.
 find_package(nlohmann_json 3 REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(Boost 1.81 REQUIRED CONFIG COMPONENTS system)
@@ -17,6 +19,7 @@ find_package(spdlog REQUIRED)
 add_subdirectory(store)
 add_subdirectory(study)
 add_subdirectory(mturk)
+add_subdirectory(base)
 add_subdirectory(lab)
 add_subdirectory(live)
 add_subdirectory(admin)
@@ -39,6 +42,7 @@ function(crowddrone_forbid_includes target pattern)
   add_custom_target(${target}_layers DEPENDS ${stamp})
   add_dependencies(${target} ${target}_layers)
 endfunction()
+crowddrone_forbid_includes(crowddrone_base "server/(live|lab|cli|admin|store)/")
 crowddrone_forbid_includes(crowddrone_live "server/(lab|admin)/")
 crowddrone_forbid_includes(crowddrone_lab "server/(live|admin)/")
 crowddrone_forbid_includes(crowddrone_store "server/(live|lab|cli|study|admin)/")

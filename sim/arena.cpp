@@ -1,6 +1,7 @@
 #include "sim/arena.hpp"
 
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -156,7 +157,7 @@ void Arena::detect_events(Vec3 before, Vec3 after, double t_s) {
       if (observer_ != nullptr)
         observer_->on_event(
             {t_s, EventKind::collision, progress_.collisions,
-             "{\"x\":" + event_number(after.x) + ",\"y\":" + event_number(after.y) + "}"});
+             nlohmann::json{{"x", event_number(after.x)}, {"y", event_number(after.y)}}.dump()});
     }
     last_touch_s_ = t_s;
   }

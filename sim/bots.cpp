@@ -143,7 +143,6 @@ Bot::Bot(BotKind kind, std::uint64_t seed, const HumanModel& human)
 
 void ViewHistory::record(double t_s, const Observation& o) {
   if (!snapshots_.empty() && t_s - snapshots_.back().t_s < 0.01) return;
-  // (Progress::extra is a kind's own state, not something a member sees.)
   auto same = [](const Progress& a, const Progress& b) {
     return a.next_ring == b.next_ring && a.rings_passed == b.rings_passed &&
            a.goal_reached == b.goal_reached && a.collisions == b.collisions && a.fired == b.fired &&

@@ -9,7 +9,6 @@
 // (sim/scenario_rules.hpp); the rest of the code asks the rules.
 #pragma once
 
-#include <any>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
@@ -62,9 +61,6 @@ struct Scenario {
   std::vector<double> section_centres_y;
   Vec3 section_size;  ///< x, y, z extent of one wall section
 
-  /// A kind's own constant data beyond the fields above, set and read by its rules only.
-  std::any extra;
-
   /// The rules of `kind`. Throws ScenarioError for a kind no file under sim/kinds/ defines.
   const ScenarioRules& rules() const;
 
@@ -85,8 +81,6 @@ struct Progress {
   std::vector<Box> walls;   ///< wall sections that have appeared (they collide)
   bool goal_reached = false;
   int collisions = 0;
-  /// A kind's own mutable state beyond the fields above, kept by its rules only.
-  std::any extra;
 };
 
 /// Reads a scenario file. Throws ScenarioError naming the file and the field.

@@ -1,15 +1,12 @@
 #include "sim/scenario_rules.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 
 namespace crowddrone::sim {
 
-std::string event_number(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3f", v);
-  return buf;
-}
+double event_number(double v) { return std::round(v * 1000) / 1000; }
 
 const ScenarioRules& rules_for(std::string_view kind) {
   for (const ScenarioRules* k : scenario_kinds())

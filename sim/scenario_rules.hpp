@@ -138,8 +138,8 @@ class ScenarioRules {
   ~ScenarioRules() = default;
 };
 
-/// `v` with three decimals, as the events' JSON data writes coordinates.
-std::string event_number(double v);
+/// `v` rounded to the millimetre, as the events' JSON data holds coordinates.
+double event_number(double v);
 
 /// Every registered kind, in the order of their file names.
 std::span<const ScenarioRules* const> scenario_kinds();

@@ -66,7 +66,7 @@ target_compile_definitions(lab_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOU
 catch_discover_tests(lab_test TEST_PREFIX "lab/")
 
 add_executable(live_unit_test live/config_test.cpp live/live_run_test.cpp live/outbound_test.cpp
-  live/protocol_test.cpp live/router_test.cpp live/guard_test.cpp)
+  live/protocol_test.cpp live/registry_test.cpp live/router_test.cpp live/guard_test.cpp)
 target_link_libraries(live_unit_test PRIVATE crowddrone::live catch_main crowddrone_warnings)
 target_compile_definitions(live_unit_test PRIVATE
   CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")

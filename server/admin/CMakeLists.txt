@@ -12,5 +12,5 @@ add_library(crowddrone::admin ALIAS crowddrone_admin)
 crowddrone_heavy_sources(dashboard.cpp dashboard_controls.cpp dashboard_http.cpp)
 target_include_directories(crowddrone_admin PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_admin
-  PUBLIC crowddrone::live crowddrone::lab crowddrone::study crowddrone::mturk nlohmann_json::nlohmann_json
+  PUBLIC crowddrone::base crowddrone::live crowddrone::lab crowddrone::study crowddrone::mturk nlohmann_json::nlohmann_json
   PRIVATE SQLite::SQLite3 crowddrone_warnings)

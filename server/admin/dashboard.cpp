@@ -7,7 +7,7 @@
 #include <unordered_map>
 
 #include "server/admin/dashboard_util.hpp"
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 #include "server/study/phases.hpp"
 
 namespace crowddrone::server::admin {
@@ -28,28 +28,15 @@ Dashboard::Dashboard(Sources sources, std::string token, Gate::Limits limits, Ke
       bots_(src_.config.run.bots.empty()
                 ? 0
                 : static_cast<int>(sim::parse_crowd(src_.config.run.bots).size())),
-      keep_(keep) {}
+      keep_(keep),
+      clock_("crowddrone-dash", "admin: the live view", std::chrono::milliseconds(250),
+             [this] { tick(); }) {}
 
 Dashboard::~Dashboard() { stop(); }
 
-void Dashboard::start() {
-  clock_ = std::jthread([this](const std::stop_token& stop) {
-    while (!stop.stop_requested()) {
-      try {
-        tick();
-      } catch (const std::exception& e) {
-        log().warn("admin: the live view failed: {}", e.what());
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(250));
-    }
-  });
-}
+void Dashboard::start() { clock_.start(); }
 
-void Dashboard::stop() {
-  if (!clock_.joinable()) return;
-  clock_.request_stop();
-  clock_.join();
-}
+void Dashboard::stop() { clock_.stop(); }
 
 AdminAuth Dashboard::authorize(std::string_view token, const std::string& address) {
   const AdminAuth a = gate_.check(token, address, steady_s());

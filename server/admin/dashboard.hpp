@@ -7,8 +7,9 @@
 // the recruiting loop's counters, and the log itself: the run being flown is
 // read back from the SQLite file as the store commits it (RunCursor), so the
 // votes on the timeline and the metrics are those of the log, and the control
-// loop does nothing for the dashboard beyond reading the hold flag. A clock thread builds one live
-// message 4 times a second and hands it to every dashboard.
+// loop does nothing for the dashboard beyond reading the hold flag. A clock of
+// its own (base/clock.hpp) builds one live message 4 times a second and hands
+// it to every dashboard.
 //
 // Controls are POSTs, each written to admin_actions (and, during a run, as an
 // admin_<action> event of that run) with the time, what was asked, what it
@@ -26,13 +27,13 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include "server/admin/gate.hpp"
 #include "server/admin/runs.hpp"
+#include "server/base/clock.hpp"
+#include "server/base/config.hpp"
 #include "server/live/admin_feed.hpp"
-#include "server/live/config.hpp"
 #include "server/live/listener.hpp"
 #include "server/live/live_run.hpp"
 #include "server/live/router.hpp"
@@ -142,7 +143,7 @@ class Dashboard final : public AdminFeed {
   bool trimmed_ = false;  // the run's early rows were let go
   bool idle_ = true;      // no dashboard at the last tick: rows_ is behind the log
 
-  std::jthread clock_;
+  Clock clock_;  // last: stopped first, while what tick() reads is still there
 };
 
 }  // namespace crowddrone::server::admin

@@ -8,7 +8,7 @@
 
 #include "server/admin/dashboard.hpp"
 #include "server/admin/dashboard_util.hpp"
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 #include "server/study/phases.hpp"
 
 namespace crowddrone::server::admin {
@@ -161,7 +161,7 @@ Dashboard::Control Dashboard::control(std::string_view action, const json& body)
     if (auto a = text_field(body, "aggregator")) aggregator = *a;
     if (auto e = check_aggregator(aggregator)) return refuse(400, *e);
     if (auto e = check_scenario(scenario)) return refuse(400, *e);
-    return ok({{"run", src_.run.begin(src_.scenario(scenario), aggregator, "restarted")}});
+    return ok({{"run", src_.run.begin(src_.scenario(scenario), aggregator, rows::RunOutcome::restarted)}});
   }
   if (action == "end") {
     if (lobby != nullptr)
@@ -169,7 +169,7 @@ Dashboard::Control Dashboard::control(std::string_view action, const json& body)
                  ? ok()
                  : refuse(409, "no flight is on");
     if (!st->active) return refuse(409, "no run is on");
-    src_.run.end("ended");
+    src_.run.end(rows::RunOutcome::ended);
     return ok();
   }
   if (action == "aggregator") {
@@ -180,7 +180,7 @@ Dashboard::Control Dashboard::control(std::string_view action, const json& body)
       const std::int64_t run = lobby->switch_aggregator(*name, now);
       return ok({{"run", run > 0 ? json(run) : json(nullptr)}, {"next_flight", run == 0}});
     }
-    return ok({{"run", src_.run.begin(*st->scenario, *name, "switched")}});
+    return ok({{"run", src_.run.begin(*st->scenario, *name, rows::RunOutcome::switched)}});
   }
   if (action == "hold") {
     if (!body.contains("on")) return refuse(400, "on must be true or false");

@@ -11,7 +11,7 @@
 #include "server/admin/dashboard.hpp"
 #include "server/admin/dashboard_util.hpp"
 #include "server/admin/export.hpp"
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 
 namespace crowddrone::server::admin {
 

@@ -16,7 +16,7 @@ add_library(crowddrone::cli ALIAS crowddrone_cli)
 crowddrone_heavy_sources(hits_command.cpp hits_pay.cpp serve_command.cpp)
 target_include_directories(crowddrone_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_cli
-  PUBLIC crowddrone::live crowddrone::admin crowddrone::lab crowddrone::mturk crowddrone::store crowddrone::sim
+  PUBLIC crowddrone::base crowddrone::live crowddrone::admin crowddrone::lab crowddrone::mturk crowddrone::store crowddrone::sim
   PRIVATE nlohmann_json::nlohmann_json spdlog::spdlog crowddrone_warnings)
 target_compile_definitions(crowddrone_cli PRIVATE CROWDDRONE_VERSION="${PROJECT_VERSION}"
   CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")

@@ -6,7 +6,7 @@
 
 #include <string>
 
-#include "server/live/config.hpp"
+#include "server/base/config.hpp"
 #include "server/live/counters.hpp"
 #include "server/live/live_run.hpp"
 #include "server/live/video.hpp"

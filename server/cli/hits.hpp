@@ -11,8 +11,8 @@
 #include <string>
 #include <string_view>
 
+#include "server/base/config.hpp"
 #include "server/cli/cli.hpp"
-#include "server/live/config.hpp"
 #include "server/mturk/client.hpp"
 #include "server/mturk/credentials.hpp"
 #include "server/store/store.hpp"

@@ -16,9 +16,9 @@
 #include <set>
 #include <sstream>
 
+#include "server/base/config.hpp"
 #include "server/cli/cli.hpp"
 #include "server/cli/hits.hpp"
-#include "server/live/config.hpp"
 #include "server/mturk/client.hpp"
 #include "server/mturk/credentials.hpp"
 #include "server/mturk/recruiter.hpp"

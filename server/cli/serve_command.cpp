@@ -4,19 +4,19 @@
 
 #include <algorithm>
 #include <csignal>
-
 #include <deque>
 #include <iostream>
 #include <map>
-#include <thread>
+#include <optional>
 
 #include "server/admin/dashboard.hpp"
+#include "server/base/clock.hpp"
+#include "server/base/config.hpp"
+#include "server/base/log.hpp"
 #include "server/cli/cli.hpp"
 #include "server/cli/health.hpp"
-#include "server/live/config.hpp"
 #include "server/live/listener.hpp"
 #include "server/live/live_run.hpp"
-#include "server/live/log.hpp"
 #include "server/live/protocol.hpp"
 #include "server/live/router.hpp"
 #include "server/live/video.hpp"
@@ -97,10 +97,10 @@ std::vector<study::StudyHit> study_hits(const std::vector<mturk::WatchedHit>& hi
 class LiveRunControl final : public study::RunControl {
  public:
   LiveRunControl(LiveRun& run, ScenarioShelf& scenarios) : run_(run), scenarios_(scenarios) {}
-  std::int64_t begin(const study::PlanRun& r, const std::string& ending) override {
+  std::int64_t begin(const study::PlanRun& r, rows::RunOutcome ending) override {
     return run_.begin(scenarios_.get(r.scenario), r.aggregator, ending);
   }
-  void end(const std::string& outcome) override { run_.end(outcome); }
+  void end(rows::RunOutcome outcome) override { run_.end(outcome); }
   double elapsed_s() const override { return run_.time_s(); }
   bool finished() const override { return run_.finished(); }
   agg::MemberId member_of(const std::string& worker) override { return run_.member_of(worker); }
@@ -135,95 +135,104 @@ constexpr OptionSpec serve_options[] = {
     {"help", "", "this text"},
 };
 
-}  // namespace
-
-int serve_command(std::span<const std::string> args) {
-  const Options opts(args, serve_options);
-  if (opts.has("help")) {
-    std::cout << "Usage: crowddrone serve [--config FILE] [--port N] [--db FILE] [--bots SPEC] "
-                 "...\nServes the worker page, the camera stream and the WebSocket, flies the "
-                 "drone by the crowd's votes\nand logs every vote and movement to SQLite. "
-                 "SIGINT or SIGTERM stops it after flushing the log.\n\n"
-              << describe(serve_options);
-    return 0;
-  }
-  const std::filesystem::path cdir = config_dir(opts);
+// The serve command's parts, in the order they are made: each stage below
+// makes some and may use those before it; they go in the reverse order (the
+// dashboard before the listener, the listener before the lobby and the run).
+struct Serving {
   Config config;
-  try {
-    config = load_config(cdir / "crowddrone.json");
-    if (auto file = opts.get("config")) config = load_config(*file, config);
-    const std::pair<const char*, const char*> flags[] = {{"port", "server.port"},
-                                                         {"bind", "server.bind"},
-                                                         {"threads", "server.threads"},
-                                                         {"db", "database"},
-                                                         {"scenario", "run.scenario"},
-                                                         {"aggregator", "run.aggregator"},
-                                                         {"bots", "run.bots"},
-                                                         {"seed", "run.seed"},
-                                                         {"static-dir", "server.static_dir"},
-                                                         {"log-level", "server.log_level"},
-                                                         {"plan", "study.plan"}};
-    for (const auto& [flag, key] : flags)
-      if (auto v = opts.get(flag)) set_config_value(config, key, *v);
-    if (opts.has("study")) config.study.enabled = true;
-    if (auto sets = opts.get("set")) {
-      for (const std::string& item : split_sets(*sets)) {
-        const std::size_t eq = item.find('=');
-        if (eq == std::string::npos)
-          throw ConfigError("--set: expected KEY=VALUE, got '" + item + "'");
-        set_config_value(config, item.substr(0, eq), item.substr(eq + 1));
-      }
-    }
-    validate(config);
-  } catch (const ConfigError& e) {
-    std::cerr << "crowddrone serve: " << e.what() << "\n";
-    return 2;
-  } catch (const std::invalid_argument& e) {
-    std::cerr << "crowddrone serve: " << e.what() << "\n";
-    return 2;
-  }
-  std::filesystem::path static_dir = config.server.static_dir;
-  if (static_dir.is_relative() && !std::filesystem::exists(static_dir))
-    static_dir = cdir.parent_path() / static_dir;  // the project's static/ next to config/
-
-  // A study flies its plan's scenarios; the demo, run.scenario.
-  const bool studying = config.study.enabled;
-  if (studying && config.study.plan.empty())
-    config.study.plan.push_back({config.run.scenario, config.run.aggregator, 120});
-  ScenarioShelf scenarios(cdir);
+  std::filesystem::path config_dir, static_dir;
+  bool studying = false;           // a study flies its plan's scenarios; the demo, run.scenario
+  std::vector<std::size_t> order;  // the plan's runs in the order flown
+  std::unique_ptr<ScenarioShelf> scenarios;
   std::unique_ptr<Store> store;
-  std::vector<std::size_t> order;
-  try {
-    std::vector<std::string> names = {config.run.scenario};
-    if (studying) {
-      order =
-          study::plan_order(config.study.plan.size(), config.study.shuffle, config.run.arena.seed);
-      names.clear();
-      for (std::size_t i : order) names.push_back(config.study.plan[i].scenario);
-    }
-    for (const std::string& name : names) scenarios.get(name);  // every one loads, or a clear error
-    store = std::make_unique<Store>(config.database);
-  } catch (const std::exception& e) {
-    std::cerr << "crowddrone serve: " << e.what() << "\n";
-    return 1;
-  }
-  const sim::Scenario& scenario =
-      scenarios.get(studying ? config.study.plan[order.front()].scenario : config.run.scenario);
+  const sim::Scenario* scenario = nullptr;  // the first one flown
+  ServerCounters counters;
+  FrameHub frames;
+  std::unique_ptr<LiveRun> run;
+  std::unique_ptr<VideoPipeline> video;
+  std::unique_ptr<LiveRunControl> control;
+  std::unique_ptr<study::Lobby> lobby;
+  std::vector<StoredHit> stored_hits;  // the database's HITs at start, read once
+  std::string admin_token;
+  std::unique_ptr<Router> router;
+  std::unique_ptr<Listener> http;
+  // On the listener's io_context: reset before it is destroyed (shut_down).
+  std::unique_ptr<mturk::Client> mturk_client;
+  std::unique_ptr<mturk::HitWatch> hit_watch;
+  std::unique_ptr<mturk::Recruiter> recruiter;
+  std::unique_ptr<admin::Dashboard> dashboard;  // goes before the listener
+  std::optional<Clock> lobby_clock;             // timeouts, calls, the plan's runs
+};
 
+// config/crowddrone.json, then --config FILE, then the flags and --set.
+// Throws ConfigError (or std::invalid_argument) naming the bad key.
+Config configure(const Options& opts, const std::filesystem::path& cdir) {
+  Config config = load_config(cdir / "crowddrone.json");
+  if (auto file = opts.get("config")) config = load_config(*file, config);
+  const std::pair<const char*, const char*> flags[] = {{"port", "server.port"},
+                                                       {"bind", "server.bind"},
+                                                       {"threads", "server.threads"},
+                                                       {"db", "database"},
+                                                       {"scenario", "run.scenario"},
+                                                       {"aggregator", "run.aggregator"},
+                                                       {"bots", "run.bots"},
+                                                       {"seed", "run.seed"},
+                                                       {"static-dir", "server.static_dir"},
+                                                       {"log-level", "server.log_level"},
+                                                       {"plan", "study.plan"}};
+  for (const auto& [flag, key] : flags)
+    if (auto v = opts.get(flag)) set_config_value(config, key, *v);
+  if (opts.has("study")) config.study.enabled = true;
+  if (auto sets = opts.get("set")) {
+    for (const std::string& item : split_sets(*sets)) {
+      const std::size_t eq = item.find('=');
+      if (eq == std::string::npos)
+        throw ConfigError("--set: expected KEY=VALUE, got '" + item + "'");
+      set_config_value(config, item.substr(0, eq), item.substr(eq + 1));
+    }
+  }
+  validate(config);
+  return config;
+}
+
+// Every scenario the run or the plan flies loads (or a clear error), and the
+// store opens its file.
+void load(Serving& s) {
+  Config& config = s.config;
+  s.static_dir = config.server.static_dir;
+  if (s.static_dir.is_relative() && !std::filesystem::exists(s.static_dir))
+    s.static_dir =
+        s.config_dir.parent_path() / s.static_dir;  // the project's static/ next to config/
+  s.studying = config.study.enabled;
+  if (s.studying && config.study.plan.empty())
+    config.study.plan.push_back({config.run.scenario, config.run.aggregator, 120});
+  s.scenarios = std::make_unique<ScenarioShelf>(s.config_dir);
+  std::vector<std::string> names = {config.run.scenario};
+  if (s.studying) {
+    s.order =
+        study::plan_order(config.study.plan.size(), config.study.shuffle, config.run.arena.seed);
+    names.clear();
+    for (std::size_t i : s.order) names.push_back(config.study.plan[i].scenario);
+  }
+  for (const std::string& name : names) s.scenarios->get(name);
+  s.store = std::make_unique<Store>(config.database);
+  s.scenario = &s.scenarios->get(names.front());
+}
+
+// The process's signals and descriptors: a file grown past RLIMIT_FSIZE is a
+// failed write (EFBIG) the store reports, as on a full disk, not the end of
+// the process; a client gone mid-write is an error on its socket, not
+// SIGPIPE; SIGHUP reloads the certificate while serving (the listener's
+// signal set) and before and after must not end the process mid-start or
+// mid-flush (a certbot hook at the wrong moment). Thousands of workers and
+// viewers need as many descriptors: the hard limit is taken, and no more
+// connections are admitted than it leaves room for past the reserve.
+void prepare_process(Config& config) {
   set_log_level(config.server.log_level);
-  // A file grown past RLIMIT_FSIZE is a failed write (EFBIG) the store
-  // reports, as on a full disk, not the end of the process; a client gone
-  // mid-write is an error on its socket, not SIGPIPE.
   std::signal(SIGXFSZ, SIG_IGN);
   std::signal(SIGPIPE, SIG_IGN);
-  // SIGHUP reloads the certificate while serving (the listener's signal
-  // set); before and after, it must not end the process mid-start or
-  // mid-flush (a certbot hook at the wrong moment).
   std::signal(SIGHUP, SIG_IGN);
-  // Thousands of workers and viewers need as many descriptors: take the hard
-  // limit, and never admit more connections than it leaves room for (the
-  // store, the listener and the refusals need some too).
-  constexpr rlim_t reserve = 64;
+  constexpr auto reserve = static_cast<rlim_t>(Listener::descriptor_reserve);
   rlimit files{};
   if (getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur < files.rlim_max) {
     files.rlim_cur = files.rlim_max;
@@ -236,203 +245,202 @@ int serve_command(std::span<const std::string> args) {
                files.rlim_cur, config.server.max_connections, room);
     config.server.max_connections = static_cast<int>(room);
   }
+}
 
-  ServerCounters counters;
-  FrameHub frames;
-  LiveRun run(config, scenario, store.get(), /*start=*/!studying);
-  VideoPipeline video(config, run, frames);
+// The study: the lobby, its secret (kept in the database unless configured),
+// the assignments of an earlier start and the database's HITs (without
+// counts until the watch's first wake).
+void open_study(Serving& s) {
+  const Config& config = s.config;
+  const std::string secret =
+      config.study.secret.empty() ? s.store->secret("study_secret") : config.study.secret;
+  s.control = std::make_unique<LiveRunControl>(*s.run, *s.scenarios);
+  const int bots =
+      config.run.bots.empty() ? 0 : static_cast<int>(sim::parse_crowd(config.run.bots).size());
+  s.lobby = std::make_unique<study::Lobby>(config.study, secret, s.store.get(), *s.control, bots,
+                                           s.order);
+  s.lobby->restore(load_assignments(config.database), load_bans(config.database),
+                   study::unix_now());
+  s.stored_hits = load_hits(config.database);
+  s.lobby->set_hits(
+      study_hits(mturk::open_hits(s.stored_hits, config.mturk.duration_s, study::unix_now()), ""),
+      0, study::unix_now());
+}
 
-  // The study: the lobby, its secret (kept in the database unless configured),
-  // the assignments of an earlier start, and its clock.
-  std::unique_ptr<LiveRunControl> control;
-  std::unique_ptr<study::Lobby> lobby;
-  std::vector<StoredHit> stored_hits;  // the database's HITs at start, read once
-  const std::string admin_token = config.admin.token.empty() ? random_hex(16) : config.admin.token;
-  if (studying) {
-    try {
-      const std::string secret =
-          config.study.secret.empty() ? store->secret("study_secret") : config.study.secret;
-      control = std::make_unique<LiveRunControl>(run, scenarios);
-      const int bots =
-          config.run.bots.empty() ? 0 : static_cast<int>(sim::parse_crowd(config.run.bots).size());
-      lobby =
-          std::make_unique<study::Lobby>(config.study, secret, store.get(), *control, bots, order);
-      lobby->restore(load_assignments(config.database), load_bans(config.database),
-                     study::unix_now());
-      // The database's HITs at once (without counts until the watch's first wake).
-      stored_hits = load_hits(config.database);
-      lobby->set_hits(
-          study_hits(mturk::open_hits(stored_hits, config.mturk.duration_s, study::unix_now()), ""),
-          0, study::unix_now());
-    } catch (const std::exception& e) {
-      std::cerr << "crowddrone serve: " << e.what() << "\n";
-      return 1;
-    }
-  }
-  // The recruiting loop (--recruit), made once the listener is, on its
-  // io_context; reset before the listener is destroyed (below).
-  std::unique_ptr<mturk::Client> mturk_client;
-  std::unique_ptr<mturk::Recruiter> recruiter;
-  std::unique_ptr<mturk::HitWatch> hit_watch;
-  std::unique_ptr<Listener> http;
-  std::unique_ptr<admin::Dashboard> dashboard;  // goes before the listener
-  Router router(
-      static_dir,
-      [&] {
-        return health_json({config, run, *store, frames, video, counters, studying, http.get(),
-                            dashboard.get(), lobby.get(), recruiter.get()});
+// What --recruit needs before anything is posted. Throws ConfigError.
+void check_recruit(const Serving& s, const Options& opts) {
+  const Config& config = s.config;
+  if (!s.lobby) throw ConfigError("--recruit needs --study");
+  if (config.study.lobby_target <= 0)
+    throw ConfigError("--recruit needs study.lobby_target > 0 (workers to keep waiting)");
+  if (!config.mturk.url.starts_with("https://"))
+    throw ConfigError("--recruit needs mturk.url, the study page's public https:// URL");
+  if (config.mturk.live && !opts.has("yes"))
+    throw ConfigError("mturk.live posts real HITs with real money: add --yes to go ahead");
+}
+
+// The router (its /api/health and /api/state) and the listener, bound.
+void open_listener(Serving& s) {
+  s.router = std::make_unique<Router>(
+      s.static_dir,
+      [&s] {
+        return health_json({s.config, *s.run, *s.store, s.frames, *s.video, s.counters, s.studying,
+                            s.http.get(), s.dashboard.get(), s.lobby.get(), s.recruiter.get()});
       },
-      [&] { return protocol::encode(run.state()->shared); });
+      [&s] { return protocol::encode(s.run->state()->shared); });
+  s.http =
+      std::make_unique<Listener>(s.config, *s.run, s.frames, *s.router, s.counters, s.lobby.get());
+}
 
+// A study's MTurk side, on the listener's io_context: the client (needed to
+// recruit; otherwise, when credentials are there, only to read the HITs'
+// counts the lobby checks arrivals against), the watch of the HITs, and with
+// --recruit the recruiting loop.
+void connect_mturk(Serving& s, bool recruit) {
+  const Config& config = s.config;
+  std::string url = config.mturk.endpoint;
+  if (url.empty()) url = config.mturk.live ? mturk::live_endpoint : mturk::sandbox_endpoint;
+  std::optional<std::string> profile;
+  if (!config.mturk.profile.empty()) profile = config.mturk.profile;
+  std::optional<mturk::Credentials> credentials;
   try {
-    http = std::make_unique<Listener>(config, run, frames, router, counters, lobby.get());
-    if (opts.has("recruit")) {
-      if (!lobby) throw ConfigError("--recruit needs --study");
-      if (config.study.lobby_target <= 0)
-        throw ConfigError("--recruit needs study.lobby_target > 0 (workers to keep waiting)");
-      if (!config.mturk.url.starts_with("https://"))
-        throw ConfigError("--recruit needs mturk.url, the study page's public https:// URL");
-      if (config.mturk.live && !opts.has("yes"))
-        throw ConfigError("mturk.live posts real HITs with real money: add --yes to go ahead");
-    }
-    if (lobby) {
-      // MTurk's client: needed to recruit; otherwise, when credentials are
-      // there, only to read the HITs' counts the lobby checks arrivals against.
-      std::string url = config.mturk.endpoint;
-      if (url.empty()) url = config.mturk.live ? mturk::live_endpoint : mturk::sandbox_endpoint;
-      std::optional<std::string> profile;
-      if (!config.mturk.profile.empty()) profile = config.mturk.profile;
-      std::optional<mturk::Credentials> credentials;
-      try {
-        credentials = mturk::find_credentials(profile).credentials;
-      } catch (const mturk::CredentialsError& e) {
-        if (opts.has("recruit")) throw;
-        log().info(
-            "study: no MTurk credentials ({}): visits are checked against the database's "
-            "HITs, not against MTurk's counts",
-            e.what());
-      }
-      if (credentials) {
-        mturk::ClientConfig cc{mturk::parse_endpoint(url), *credentials, {}, 30};
-        mturk_client =
-            std::make_unique<mturk::Client>(http->executor(), std::move(cc), store.get());
-        // Its HITs' arrivals wait for MTurk's counts from now on.
-        lobby->set_hits(
-            study_hits(mturk::open_hits(stored_hits, config.mturk.duration_s, study::unix_now()),
-                       mturk_client->endpoint().url),
-            0, study::unix_now());
-      }
-      hit_watch = std::make_unique<mturk::HitWatch>(
-          mturk_client.get(), config.database, config.mturk.duration_s, config.mturk.poll_s,
-          [&lobby](const std::vector<mturk::WatchedHit>& hits, double began) {
-            lobby->set_hits(study_hits(hits, ""), began, study::unix_now());
-          },
-          log());
-      hit_watch->start(http->executor());
-    }
-    if (opts.has("recruit")) {
-      recruiter = std::make_unique<mturk::Recruiter>(
-          *mturk_client, store.get(), config.mturk, config.study.lobby_target,
-          config.study.base_reward_usd,
-          [&lobby] {
-            const study::Lobby::Stats ls = lobby->stats();
-            return mturk::LobbyGauge{lobby->confirmed_waiting(), ls.flight != "idle"};
-          },
-          log(), stored_hits);
-      recruiter->on_posted([&lobby, duration = config.mturk.duration_s](const mturk::Hit& h) {
-        lobby->set_hits({{h.id, h.expires_at + duration, true, std::nullopt, std::nullopt}}, 0,
-                        study::unix_now());
-      });
-      recruiter->start(http->executor());
-      log().info("recruit: keeping {} workers waiting (+{}) with HITs on {}",
-                 config.study.lobby_target, config.mturk.margin, mturk_client->endpoint().url);
-    }
-    // The dashboard: /admin, /api/admin/* and /ws/admin.
-    admin::Sources sources(config, run, *store, lobby.get());
-    sources.workers = [&] { return http->workers(); };
-    sources.kick_member = [&](agg::MemberId m, const std::string& why) {
-      return http->kick(m, why);
-    };
-    sources.ban_name = [&](const std::string& name) {
-      http->ban_name(name);
-      http->kick_name(name, "You have been removed by the operator.");
-    };
-    sources.publish = [&](const std::shared_ptr<const std::string>& m) { http->publish_admin(m); };
-    sources.viewers = [&] { return frames.viewers(); };
-    sources.dashboards = [&] { return http->admins(); };
-    if (recruiter)
-      sources.recruit = [&]() -> std::optional<mturk::Recruiter::Stats> {
-        return recruiter ? std::optional(recruiter->stats()) : std::nullopt;
-      };
-    sources.scenario = [&](const std::string& name) -> const sim::Scenario& {
-      return scenarios.get(name);
-    };
-    sources.static_dir = static_dir;
-    sources.config_dir = cdir;
-    dashboard = std::make_unique<admin::Dashboard>(std::move(sources), admin_token);
-    router.set_admin([&](const HttpRequest& req) { return dashboard->handle(req); });
-    http->set_admin(dashboard.get());
-    dashboard->start();
-  } catch (const std::exception& e) {
-    std::cerr << "crowddrone serve: " << e.what() << "\n";
-    return 1;
+    credentials = mturk::find_credentials(profile).credentials;
+  } catch (const mturk::CredentialsError& e) {
+    if (recruit) throw;
+    log().info(
+        "study: no MTurk credentials ({}): visits are checked against the database's "
+        "HITs, not against MTurk's counts",
+        e.what());
   }
+  study::Lobby& lobby = *s.lobby;
+  if (credentials) {
+    mturk::ClientConfig cc{mturk::parse_endpoint(url), *credentials, {}, 30};
+    s.mturk_client =
+        std::make_unique<mturk::Client>(s.http->executor(), std::move(cc), s.store.get());
+    // Its HITs' arrivals wait for MTurk's counts from now on.
+    lobby.set_hits(
+        study_hits(mturk::open_hits(s.stored_hits, config.mturk.duration_s, study::unix_now()),
+                   s.mturk_client->endpoint().url),
+        0, study::unix_now());
+  }
+  s.hit_watch = std::make_unique<mturk::HitWatch>(
+      s.mturk_client.get(), config.database, config.mturk.duration_s, config.mturk.poll_s,
+      [&lobby](const std::vector<mturk::WatchedHit>& hits, double began) {
+        lobby.set_hits(study_hits(hits, ""), began, study::unix_now());
+      },
+      log());
+  s.hit_watch->start(s.http->executor());
+  if (!recruit) return;
+  s.recruiter = std::make_unique<mturk::Recruiter>(
+      *s.mturk_client, s.store.get(), config.mturk, config.study.lobby_target,
+      config.study.base_reward_usd,
+      [&lobby] {
+        const study::Lobby::Stats ls = lobby.stats();
+        return mturk::LobbyGauge{lobby.confirmed_waiting(), ls.flight != "idle"};
+      },
+      log(), s.stored_hits);
+  s.recruiter->on_posted([&lobby, duration = config.mturk.duration_s](const mturk::Hit& h) {
+    lobby.set_hits({{h.id, h.expires_at + duration, true, std::nullopt, std::nullopt}}, 0,
+                   study::unix_now());
+  });
+  s.recruiter->start(s.http->executor());
+  log().info("recruit: keeping {} workers waiting (+{}) with HITs on {}", config.study.lobby_target,
+             config.mturk.margin, s.mturk_client->endpoint().url);
+}
+
+// The dashboard: /admin, /api/admin/* and /ws/admin, and its clock.
+void open_dashboard(Serving& s) {
+  Listener& http = *s.http;
+  admin::Sources sources(s.config, *s.run, *s.store, s.lobby.get());
+  sources.workers = [&http] { return http.workers(); };
+  sources.kick_member = [&http](agg::MemberId m, const std::string& why) {
+    return http.kick(m, why);
+  };
+  sources.ban_name = [&http](const std::string& name) {
+    http.ban_name(name);
+    http.kick_name(name, "You have been removed by the operator.");
+  };
+  sources.publish = [&http](const std::shared_ptr<const std::string>& m) { http.publish_admin(m); };
+  sources.viewers = [&s] { return s.frames.viewers(); };
+  sources.dashboards = [&http] { return http.admins(); };
+  if (s.recruiter)
+    sources.recruit = [&s]() -> std::optional<mturk::Recruiter::Stats> {
+      return s.recruiter ? std::optional(s.recruiter->stats()) : std::nullopt;
+    };
+  sources.scenario = [&s](const std::string& name) -> const sim::Scenario& {
+    return s.scenarios->get(name);
+  };
+  sources.static_dir = s.static_dir;
+  sources.config_dir = s.config_dir;
+  s.admin_token = s.config.admin.token.empty() ? random_hex(16) : s.config.admin.token;
+  s.dashboard = std::make_unique<admin::Dashboard>(std::move(sources), s.admin_token);
+  s.router->set_admin([&s](const HttpRequest& req) { return s.dashboard->handle(req); });
+  http.set_admin(s.dashboard.get());
+  s.dashboard->start();
+}
+
+// What the operator is told on stdout: what runs, where it logs, the
+// dashboard's URL with its token (on a line of its own, as Jupyter does) and
+// the page's.
+void announce(const Serving& s) {
+  const Config& config = s.config;
+  const Listener& http = *s.http;
   const std::string host = config.server.bind == "0.0.0.0" ? "127.0.0.1" : config.server.bind;
-  const std::string scheme = http->tls() ? "https://" : "http://";
-  if (studying)
-    std::cout << "CrowdDrone study: " << config.study.plan.size() << " runs in the plan"
-              << (config.run.bots.empty() ? "" : ", bots " + config.run.bots) << ", logging to "
-              << config.database << "\n";
+  const std::string scheme = http.tls() ? "https://" : "http://";
+  const std::string bots = config.run.bots.empty() ? "" : ", bots " + config.run.bots;
+  if (s.studying)
+    std::cout << "CrowdDrone study: " << config.study.plan.size() << " runs in the plan" << bots
+              << ", logging to " << config.database << "\n";
   else
-    std::cout << "CrowdDrone: " << scenario.name << " with " << config.run.aggregator
-              << (config.run.bots.empty() ? "" : ", bots " + config.run.bots) << ", logging to "
-              << config.database << " (run " << run.run_id() << ")\n";
-  // As Jupyter does: the dashboard's URL with its token, on a line of its own.
-  std::cout << "Admin: " << scheme << host << ":" << http->port() << "/admin?token=" << admin_token
+    std::cout << "CrowdDrone: " << s.scenario->name << " with " << config.run.aggregator << bots
+              << ", logging to " << config.database << " (run " << s.run->run_id() << ")\n";
+  std::cout << "Admin: " << scheme << host << ":" << http.port() << "/admin?token=" << s.admin_token
             << "\n";
-  if (http->redirect_port() != 0)
-    std::cout << "Redirecting http://" << host << ":" << http->redirect_port() << " to HTTPS\n";
-  std::cout << "Open " << scheme << host << ":" << http->port() << "/ (Ctrl-C stops)\n"
+  if (http.redirect_port() != 0)
+    std::cout << "Redirecting http://" << host << ":" << http.redirect_port() << " to HTTPS\n";
+  std::cout << "Open " << scheme << host << ":" << http.port() << "/ (Ctrl-C stops)\n"
             << std::flush;
-  // The lobby's clock: timeouts, calls, the plan's runs.
-  std::jthread ticker;
-  if (lobby)
-    ticker = std::jthread([&](const std::stop_token& stop) {
-      while (!stop.stop_requested()) {
-        try {
-          lobby->tick(study::unix_now());
-        } catch (const std::exception& e) {  // never out of the thread (std::terminate)
-          log().error("study: the lobby's clock failed: {}", e.what());
-        }
-        std::this_thread::sleep_for(std::chrono::milliseconds(100));
-      }
-    });
-  const std::string what = studying
+}
+
+// Until SIGINT or SIGTERM: the lobby's clock and the listener's threads.
+void serve(Serving& s) {
+  const Config& config = s.config;
+  if (s.lobby) {
+    study::Lobby& lobby = *s.lobby;
+    s.lobby_clock.emplace("crowddrone-lob", "study: the lobby's clock",
+                          std::chrono::milliseconds(100),
+                          [&lobby] { lobby.tick(study::unix_now()); });
+    s.lobby_clock->start();
+  }
+  const std::string what = s.studying
                                ? "a study of " + std::to_string(config.study.plan.size()) + " runs"
-                               : scenario.name + " with " + config.run.aggregator;
+                               : s.scenario->name + " with " + config.run.aggregator;
   log().info("serving {} on {}:{} (run {}, database {}, {} io threads, limit {} connections)", what,
-             config.server.bind, http->port(), run.run_id(), config.database, config.server.threads,
-             config.server.max_connections);
-  http->run(/*handle_signals=*/true);
+             config.server.bind, s.http->port(), s.run->run_id(), config.database,
+             config.server.threads, config.server.max_connections);
+  s.http->run(/*handle_signals=*/true);
+}
+
+// Everything stopped in order, the log closed last; 0 when every row it was
+// given is in the file, 1 when some were lost (and which).
+int shut_down(Serving& s) {
   std::signal(SIGHUP, SIG_IGN);
-  dashboard->stop();
+  s.dashboard->stop();
   // The loop's coroutine is suspended in the stopped io_context; the recruiter
   // goes while the io_context still exists (its destruction frees the coroutine).
-  recruiter.reset();
-  hit_watch.reset();
-  mturk_client.reset();
-
-  if (ticker.joinable()) {
-    ticker.request_stop();
-    ticker.join();
-    lobby->checkpoint(study::unix_now());  // who was here until now
+  s.recruiter.reset();
+  s.hit_watch.reset();
+  s.mturk_client.reset();
+  if (s.lobby_clock) {
+    s.lobby_clock->stop();
+    s.lobby->checkpoint(study::unix_now());  // who was here until now
   }
-  video.stop();
-  run.stop();
+  s.video->stop();
+  s.run->stop();
   // close(), not flush(): the rows a full disk still holds back are given up
   // and counted, so these counts are final (after a failed flush they were
   // only pending, and this line said "0 dropped").
-  const StoreStats ss = store->close();
+  const StoreStats ss = s.store->close();
   const bool clean = ss.rows_dropped == 0;
   (clean
        ? log().info("serve: stopped; {} rows logged, {} dropped", ss.rows_written, ss.rows_dropped)
@@ -440,6 +448,50 @@ int serve_command(std::span<const std::string> args) {
                      ss.rows_dropped, describe_drops(ss)));
   log().flush();
   return clean ? 0 : 1;
+}
+
+}  // namespace
+
+int serve_command(std::span<const std::string> args) {
+  const Options opts(args, serve_options);
+  if (opts.has("help")) {
+    std::cout << "Usage: crowddrone serve [--config FILE] [--port N] [--db FILE] [--bots SPEC] "
+                 "...\nServes the worker page, the camera stream and the WebSocket, flies the "
+                 "drone by the crowd's votes\nand logs every vote and movement to SQLite. "
+                 "SIGINT or SIGTERM stops it after flushing the log.\n\n"
+              << describe(serve_options);
+    return 0;
+  }
+  Serving s;
+  s.config_dir = config_dir(opts);
+  try {
+    s.config = configure(opts, s.config_dir);
+  } catch (const ConfigError& e) {
+    std::cerr << "crowddrone serve: " << e.what() << "\n";
+    return 2;
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "crowddrone serve: " << e.what() << "\n";
+    return 2;
+  }
+  const bool recruit = opts.has("recruit");
+  try {
+    load(s);
+    prepare_process(s.config);
+    s.run = std::make_unique<LiveRun>(s.config, *s.scenario, s.store.get(),
+                                      /*start=*/!s.studying);
+    s.video = std::make_unique<VideoPipeline>(s.config, *s.run, s.frames);
+    if (s.studying) open_study(s);
+    open_listener(s);
+    if (recruit) check_recruit(s, opts);
+    if (s.lobby) connect_mturk(s, recruit);
+    open_dashboard(s);
+  } catch (const std::exception& e) {
+    std::cerr << "crowddrone serve: " << e.what() << "\n";
+    return 1;
+  }
+  announce(s);
+  serve(s);
+  return shut_down(s);
 }
 
 }  // namespace crowddrone::server

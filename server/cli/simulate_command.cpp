@@ -128,7 +128,8 @@ int simulate_command(std::span<const std::string> args) {
   const double wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (store) {
-    store->end_run(run_id, r.simulated_s, r.finished ? "goal" : "completed");
+    store->end_run(run_id, r.simulated_s,
+                   r.finished ? rows::RunOutcome::goal : rows::RunOutcome::completed);
     if (!store->flush()) {
       std::cerr << "crowddrone simulate: " << store->path().string()
                 << ": not every row was written (" << store->stats().last_error << ")\n";

@@ -1,7 +1,7 @@
 # The evaluation lab: headless runs, the report, statistics, replay and charts.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 add_library(crowddrone_lab
-  calibration.cpp calibration.hpp
+  calibration.cpp calibration.hpp calibration_text.cpp
   charts.cpp charts.hpp
   evaluation.cpp evaluation.hpp
   fitting.cpp fitting.hpp

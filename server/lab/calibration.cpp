@@ -117,35 +117,64 @@ std::vector<std::vector<fit::WallDecisions>> wall_decisions(
   return out;
 }
 
-}  // namespace
+// One calibration under way: the runs in one order, what each stage found
+// that a later one reads, and the result. calibrate() runs the stages in turn.
+struct Calibrating {
+  Calibrating(std::vector<CalibrationRun> sorted, const CalibrateOptions& options)
+      : runs(std::move(sorted)), tau(options.pause_threshold_s) {}
+  Calibrating(const Calibrating&) = delete;
+  Calibrating& operator=(const Calibrating&) = delete;
 
-Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateOptions& options) {
-  // One order for the same runs however the file numbered them (an
-  // evaluation's workers number them as they finish).
-  std::vector<const CalibrationRun*> order;
-  order.reserve(given.size());
-  for (const CalibrationRun& r : given) order.push_back(&r);
-  std::stable_sort(order.begin(), order.end(),
-                   [](const CalibrationRun* a, const CalibrationRun* b) {
-                     return std::tie(a->run.scenario, a->run.aggregator, a->run.seed, a->run.id) <
-                            std::tie(b->run.scenario, b->run.aggregator, b->run.seed, b->run.id);
-                   });
-  std::vector<CalibrationRun> runs;
-  runs.reserve(order.size());
-  for (const CalibrationRun* r : order) runs.push_back(*r);
-  Calibration c;
-  sim::HumanModel& model = c.model;
-  const double tau = options.pause_threshold_s;
-  auto fitted = [&](const std::string& name, double v, double lo, double hi, long n,
-                    const std::string& method) {
+  // A parameter fitted: clamped to its range, set in the model, recorded.
+  void fitted(const std::string& name, double v, double lo, double hi, long n,
+              const std::string& method) {
     const sim::HumanParameter* p = sim::find_human_parameter(name);
     const double clamped = std::clamp(v, p->lo, p->hi);
     p->set(model, clamped);
     c.fitted.push_back({name, clamped, lo, hi, n, method});
-  };
+  }
 
-  // Every member's votes and departures.
+  void gather_members();
+  void fit_pace();
+  void fit_pauses();
+  void fit_departures();
+  void fit_late_joins();
+  void replay_what_was_seen();
+  void fit_reaction_lag();
+  std::vector<double> fit_view_delay();
+  void fit_judgement(const std::vector<double>& member_delay);
+  void fit_threshold();
+  void fit_wall_habit();
+  void record_wall_latency();
+  void note_unidentified();
+  void seen(double at_lag, std::size_t every, std::vector<double>& xs,
+            std::vector<std::uint8_t>& ys, std::vector<std::uint8_t>* walls = nullptr) const;
+
+  const std::vector<CalibrationRun> runs;
+  const double tau;  // the pause threshold
+  Calibration c;
+  sim::HumanModel& model = c.model;
   std::vector<Member> members;
+  // The gaps within spells, the pauses' excess over the threshold, and the
+  // time from first to last vote with the gaps it held.
+  stats::Summary gm;
+  std::vector<double> excess;
+  double span = 0;
+  long counted = 0;
+  // What the crowd saw in each run, and its sample spacing.
+  std::vector<std::vector<Seen>> error;
+  std::vector<double> error_dt;
+  // Each vote of a run that was seen: a turn or not, and its member.
+  std::vector<std::uint8_t> y;
+  std::vector<std::size_t> owner;
+  // The reaction's lag and its interval, and what each vote saw at the lag.
+  double lag = 0, lag_lo = 0, lag_hi = 0;
+  std::vector<double> x;
+  std::vector<std::uint8_t> walled;
+};
+
+// Every member's votes and departures.
+void Calibrating::gather_members() {
   for (std::size_t r = 0; r < runs.size(); ++r) {
     std::map<agg::MemberId, std::size_t> index;
     for (const sim::VoteRecord& v : runs[r].run.log.votes) {
@@ -163,13 +192,16 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
   }
   c.runs = static_cast<int>(runs.size());
   c.members = static_cast<int>(members.size());
+}
 
-  // Gaps within spells, and pauses.
-  std::vector<double> gaps, excess;
+// Gaps within spells (and the pauses' excess), then the shifted law of the
+// gaps. Members differ in pace, so the typical member's mean is the geometric
+// mean of members' own means (a pace factor has median 1), and each gap is
+// rescaled to it before the law is fitted.
+void Calibrating::fit_pace() {
+  std::vector<double> gaps;
   std::vector<double> owner_mean;  // by gap: its member's own mean gap (0: too few to tell)
   std::vector<std::pair<double, double>> member_means;  // (mean gap, its standard error)
-  double span = 0;
-  long counted = 0;
   for (const Member& m : members) {
     std::vector<double> own;
     for (std::size_t i = 1; i < m.votes.size(); ++i) {
@@ -199,11 +231,8 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
     throw std::invalid_argument("calibrate: too few votes: " + std::to_string(gaps.size()) +
                                 " gaps within spells of voting (at least 3 needed)");
 
-  // The shifted law of the gaps. Members differ in pace, so the typical
-  // member's mean is the geometric mean of members' own means (a pace factor
-  // has median 1), and each gap is rescaled to it before the law is fitted.
   const double shift = *std::min_element(gaps.begin(), gaps.end());
-  const stats::Summary gm = stats::summarize(gaps);
+  gm = stats::summarize(gaps);
   double typical = gm.mean, typical_lo = gm.mean - z95 * gm.sd / std::sqrt(double(gm.n)),
          typical_hi = gm.mean + z95 * gm.sd / std::sqrt(double(gm.n));
   std::string typical_method = "the mean gap within spells (gaps up to the pause threshold)";
@@ -249,8 +278,10 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
            "the spread of members' mean gaps less their sampling error");
   else
     c.not_fitted.push_back("pace_spread: fewer than 3 members with 10 gaps");
+}
 
-  // Pauses and spells.
+// Pauses and spells.
+void Calibrating::fit_pauses() {
   if (excess.size() >= 3) {
     const fit::DistributionFit p = fit::fit(fit::Law::exponential, excess);
     fitted("pause_mean_s", p.p1.value, p.p1.lo, p.p1.hi, p.n,
@@ -262,8 +293,10 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
   } else {
     c.not_fitted.push_back("pause_mean_s, active_mean_s: fewer than 3 pauses");
   }
+}
 
-  // Departures: the absence after each, less one mean gap, is a pause longer than leave_after.
+// Departures: the absence after each, less one mean gap, is a pause longer than leave_after.
+void Calibrating::fit_departures() {
   std::vector<double> absences;
   for (const Member& m : members)
     for (double d : m.departures) {
@@ -279,35 +312,37 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
   } else {
     c.not_fitted.push_back("leave_after_s: fewer than 3 departures followed by a return");
   }
+}
 
-  // Late joiners: a first vote after the threshold.
-  {
-    long late = 0;
-    double latest = 0;
-    for (const Member& m : members)
-      if (m.votes.front() > tau) {
-        ++late;
-        latest = std::max(latest, m.votes.front() - gm.mean);
-      }
-    const fit::Estimate share = fit::proportion(late, std::max<long>(1, c.members));
-    fitted("late_join_fraction", share.value, share.lo, share.hi, c.members,
-           "members whose first vote came after the pause threshold");
-    if (late >= 2 && latest > tau) {
-      // Joins seen as late are U(tau, max): the unbiased maximum, and its
-      // interval [latest, tau + (latest - tau) 0.05^(-1/n)].
-      const double n = static_cast<double>(late), seen = latest - tau;
-      fitted("late_join_max_s", tau + seen * (n + 1) / n, latest,
-             tau + seen * std::pow(0.05, -1.0 / n), late,
-             "the latest join (first vote less one gap) as the maximum of U(threshold, max)");
-    } else {
-      c.not_fitted.push_back("late_join_max_s: fewer than 2 late joiners");
+// Late joiners: a first vote after the threshold.
+void Calibrating::fit_late_joins() {
+  long late = 0;
+  double latest = 0;
+  for (const Member& m : members)
+    if (m.votes.front() > tau) {
+      ++late;
+      latest = std::max(latest, m.votes.front() - gm.mean);
     }
+  const fit::Estimate share = fit::proportion(late, std::max<long>(1, c.members));
+  fitted("late_join_fraction", share.value, share.lo, share.hi, c.members,
+         "members whose first vote came after the pause threshold");
+  if (late >= 2 && latest > tau) {
+    // Joins seen as late are U(tau, max): the unbiased maximum, and its
+    // interval [latest, tau + (latest - tau) 0.05^(-1/n)].
+    const double n = static_cast<double>(late), seen_late = latest - tau;
+    fitted("late_join_max_s", tau + seen_late * (n + 1) / n, latest,
+           tau + seen_late * std::pow(0.05, -1.0 / n), late,
+           "the latest join (first vote less one gap) as the maximum of U(threshold, max)");
+  } else {
+    c.not_fitted.push_back("late_join_max_s: fewer than 2 late joiners");
   }
+}
 
-  // What the crowd saw: replay each run, the heading error to the pursuit
-  // target every 10 ms.
-  std::vector<std::vector<Seen>> error(runs.size());
-  std::vector<double> error_dt(runs.size(), error_step_s);  // each run's sample spacing
+// What the crowd saw: replay each run, the heading error to the pursuit
+// target every 10 ms; then each vote of those runs, a turn or not.
+void Calibrating::replay_what_was_seen() {
+  error.assign(runs.size(), {});
+  error_dt.assign(runs.size(), error_step_s);  // each run's sample spacing
   for (std::size_t r = 0; r < runs.size(); ++r) {
     long step = 0;
     replay(runs[r].run, *runs[r].scenario, runs[r].run.aggregator, [&](const sim::Arena& a) {
@@ -328,256 +363,258 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
            heading_error(rules.side_target(a.scenario(), a.progress(), p, false, 1.5))});
     });
   }
-  // Each vote against what its member saw `lag` seconds before it.
-  std::vector<std::uint8_t> y;
-  std::vector<std::size_t> owner;  // member index, by vote
   for (std::size_t mi = 0; mi < members.size(); ++mi)
     if (!error[members[mi].run].empty())
       for (agg::Action a : members[mi].actions) {
         y.push_back(is_turn(a) ? 1 : 0);
         owner.push_back(mi);
       }
-  // The size of the heading error each vote saw; with `every` > 1, of every
-  // `every`-th vote only (and y to match, in `ys`).
-  // (`walled`, if given: whether a wall was ahead, where a member may keep to its side.)
-  auto seen = [&](double lag, std::size_t every, std::vector<double>& x,
-                  std::vector<std::uint8_t>& ys, std::vector<std::uint8_t>* walled = nullptr) {
-    x.clear();
-    ys.clear();
-    if (walled) walled->clear();
-    std::size_t v = 0;
-    for (const Member& m : members) {
-      const std::vector<Seen>& e = error[m.run];
-      if (e.empty()) continue;
-      for (double t : m.votes) {
-        if (v % every == 0) {
-          const Seen& s = seen_when(e, error_dt[m.run], t - lag);
-          x.push_back(std::abs(s.opening));
-          ys.push_back(y[v]);
-          if (walled) walled->push_back(std::isnan(s.left) ? 0 : 1);
-        }
-        ++v;
+}
+
+// The size of the heading error each vote saw `at_lag` seconds before it;
+// with `every` > 1, of every `every`-th vote only (and y to match, in `ys`).
+// (`walls`, if given: whether a wall was ahead, where a member may keep to its side.)
+void Calibrating::seen(double at_lag, std::size_t every, std::vector<double>& xs,
+                       std::vector<std::uint8_t>& ys, std::vector<std::uint8_t>* walls) const {
+  xs.clear();
+  ys.clear();
+  if (walls) walls->clear();
+  std::size_t v = 0;
+  for (const Member& m : members) {
+    const std::vector<Seen>& e = error[m.run];
+    if (e.empty()) continue;
+    for (double t : m.votes) {
+      if (v % every == 0) {
+        const Seen& s = seen_when(e, error_dt[m.run], t - at_lag);
+        xs.push_back(std::abs(s.opening));
+        ys.push_back(y[v]);
+        if (walls) walls->push_back(std::isnan(s.left) ? 0 : 1);
       }
+      ++v;
     }
-  };
-  std::vector<double> x;
+  }
+}
+
+// The reaction: the lag at which the votes are best explained by what was
+// seen: the profile likelihood of the logistic fit over lags, every 0.25 s
+// from 0 to 3 s then every 0.05 s around the best (on at most 4,000 votes);
+// its interval, the lags within 1.92 of the best log-likelihood. Then the
+// regression at that lag.
+void Calibrating::fit_reaction_lag() {
+  std::vector<double> xs;
   std::vector<std::uint8_t> ys;
+  const std::size_t every = std::max<std::size_t>(1, y.size() / 4000);
+  std::map<double, double> profile;  // lag -> log-likelihood
+  auto at = [&](double l) {
+    l = std::round(l * 100) / 100;
+    if (l < 0 || l > max_lag_s || profile.count(l)) return;
+    seen(l, every, xs, ys);
+    profile[l] = fit::logistic(xs, ys).log_likelihood;
+  };
+  auto best_lag = [&] {
+    return std::max_element(profile.begin(), profile.end(),
+                            [](const auto& a, const auto& b) { return a.second < b.second; })
+        ->first;
+  };
+  for (double l = 0; l <= max_lag_s + 1e-9; l += 0.25) at(l);
+  const double coarse = best_lag();
+  for (double l = coarse - 0.25; l <= coarse + 0.25 + 1e-9; l += 0.05) at(l);
+  const auto best = profile.find(best_lag());
+  lag = lag_lo = lag_hi = best->first;
+  for (const auto& [l, ll] : profile)
+    if (ll >= best->second - 1.92 * (every > 1 ? 1.0 / static_cast<double>(every) : 1.0)) {
+      lag_lo = std::min(lag_lo, l);
+      lag_hi = std::max(lag_hi, l);
+    }
+  c.lag_s = fit::Estimate{lag, lag_lo, lag_hi};
+  std::vector<std::uint8_t> turned;
+  seen(lag, 1, x, turned, &walled);
+  c.tolerance = fit::logistic(x, y);
+}
+
+// The view's delay: each member's video lag as its page reported it
+// (video_lag); the judgement's reaction is then what is left of the lag.
+// Returns each member's delay (the default where its page reported none).
+std::vector<double> Calibrating::fit_view_delay() {
+  std::vector<double> member_delay(members.size(), model.view_delay_s);
+  std::vector<double> logs;
+  for (std::size_t mi = 0; mi < members.size(); ++mi) {
+    const auto& lags = runs[members[mi].run].run.view_delay_s;
+    if (const auto it = lags.find(members[mi].id); it != lags.end() && it->second > 0) {
+      member_delay[mi] = it->second;
+      logs.push_back(std::log(it->second));
+    }
+  }
+  if (logs.empty()) {
+    c.not_fitted.push_back(
+        "view_delay_s, view_delay_spread: the log has no video lag from the workers' pages "
+        "(video_lag): the default kept, and the reaction fitted net of it");
+    return member_delay;
+  }
+  const stats::Summary ls = stats::summarize(logs);
+  const double median = std::exp(ls.mean);
+  const auto n = static_cast<long>(logs.size());
+  const std::string how = "the members' video lag (the median of each one's video_lag p50)";
+  fitted("view_delay_s", median, std::exp(ls.mean - ls.ci95_half), std::exp(ls.mean + ls.ci95_half),
+         n, how + ": their geometric mean");
+  if (logs.size() >= 3) {
+    const auto [spread_lo, spread_hi] = stats::sd_ci95(ls.sd, logs.size());
+    fitted("view_delay_spread", ls.sd, spread_lo, spread_hi, n,
+           how + ": the sd of their logs (chi-squared interval)");
+  } else
+    c.not_fitted.push_back("view_delay_spread: fewer than three members with a video lag");
+  for (std::size_t mi = 0; mi < members.size(); ++mi)
+    if (!runs[members[mi].run].run.view_delay_s.contains(members[mi].id))
+      member_delay[mi] = model.view_delay_s;
+  return member_delay;
+}
+
+// The judgement's likelihood (judgement.hpp), from the lag and the
+// regression's threshold: votes with no wall ahead in the five seconds
+// before them (the longest reaction; with a wall ahead a member may keep to
+// its side instead). Where it cannot be fitted, c.judgement stays empty.
+void Calibrating::fit_judgement(const std::vector<double>& member_delay) {
+  std::vector<std::vector<double>> opening(runs.size());
+  for (std::size_t r = 0; r < runs.size(); ++r)
+    for (const Seen& s : error[r]) opening[r].push_back(s.opening);
+  std::vector<fit::JudgedVote> judged;
+  for (std::size_t mi = 0; mi < members.size(); ++mi) {
+    const Member& m = members[mi];
+    if (error[m.run].empty()) continue;
+    for (std::size_t i = 0; i < m.votes.size(); ++i) {
+      bool walled_then = false;
+      for (double back = 0; back <= max_latency_s && !walled_then; back += 0.25)
+        walled_then = !std::isnan(seen_when(error[m.run], error_dt[m.run], m.votes[i] - back).left);
+      if (!walled_then)
+        judged.push_back(
+            {opening[m.run], error_dt[m.run], m.votes, m.actions, i, mi, member_delay[mi]});
+    }
+  }
   try {
-    // The reaction: the lag at which the votes are best explained by what was
-    // seen: the profile likelihood of the logistic fit over lags, every 0.25 s
-    // from 0 to 3 s then every 0.05 s around the best (on at most 4,000 votes);
-    // its interval, the lags within 1.92 of the best log-likelihood.
-    const std::size_t every = std::max<std::size_t>(1, y.size() / 4000);
-    std::map<double, double> profile;  // lag -> log-likelihood
-    auto at = [&](double lag) {
-      lag = std::round(lag * 100) / 100;
-      if (lag < 0 || lag > max_lag_s || profile.count(lag)) return;
-      seen(lag, every, x, ys);
-      profile[lag] = fit::logistic(x, ys).log_likelihood;
-    };
-    auto best_lag = [&] {
-      return std::max_element(profile.begin(), profile.end(),
-                              [](const auto& a, const auto& b) { return a.second < b.second; })
-          ->first;
-    };
-    for (double lag = 0; lag <= max_lag_s + 1e-9; lag += 0.25) at(lag);
-    const double coarse = best_lag();
-    for (double lag = coarse - 0.25; lag <= coarse + 0.25 + 1e-9; lag += 0.05) at(lag);
-    const auto best = profile.find(best_lag());
-    double lo = best->first, hi = best->first;
-    for (const auto& [lag, ll] : profile)
-      if (ll >= best->second - 1.92 * (every > 1 ? 1.0 / static_cast<double>(every) : 1.0)) {
-        lo = std::min(lo, lag);
-        hi = std::max(hi, lag);
-      }
-    c.lag_s = fit::Estimate{best->first, lo, hi};
-    std::vector<std::uint8_t> walled;
-    seen(best->first, 1, x, ys, &walled);
-    c.tolerance = fit::logistic(x, y);
-
-    // The judgement's likelihood (judgement.hpp), from the lag and the
-    // regression's threshold: votes with no wall ahead in the five seconds
-    // before them (the longest reaction; with a wall ahead a member may keep
-    // to its side instead).
-    std::vector<std::vector<double>> opening(runs.size());
-    for (std::size_t r = 0; r < runs.size(); ++r)
-      for (const Seen& s : error[r]) opening[r].push_back(s.opening);
-    // The view's delay: each member's video lag as its page reported it
-    // (video_lag); the judgement's reaction is then what is left of the lag.
-    std::vector<double> member_delay(members.size(), model.view_delay_s);
-    {
-      std::vector<double> logs;
-      for (std::size_t mi = 0; mi < members.size(); ++mi) {
-        const auto& lags = runs[members[mi].run].run.view_delay_s;
-        if (const auto it = lags.find(members[mi].id); it != lags.end() && it->second > 0) {
-          member_delay[mi] = it->second;
-          logs.push_back(std::log(it->second));
-        }
-      }
-      if (logs.empty()) {
-        c.not_fitted.push_back(
-            "view_delay_s, view_delay_spread: the log has no video lag from the workers' pages "
-            "(video_lag): the default kept, and the reaction fitted net of it");
-      } else {
-        const stats::Summary ls = stats::summarize(logs);
-        const double median = std::exp(ls.mean);
-        const auto n = static_cast<long>(logs.size());
-        const std::string how = "the members' video lag (the median of each one's video_lag p50)";
-        fitted("view_delay_s", median, std::exp(ls.mean - ls.ci95_half),
-               std::exp(ls.mean + ls.ci95_half), n, how + ": their geometric mean");
-        if (logs.size() >= 3) {
-          const auto [spread_lo, spread_hi] = stats::sd_ci95(ls.sd, logs.size());
-          fitted("view_delay_spread", ls.sd, spread_lo, spread_hi, n,
-                 how + ": the sd of their logs (chi-squared interval)");
-        } else
-          c.not_fitted.push_back("view_delay_spread: fewer than three members with a video lag");
-        for (std::size_t mi = 0; mi < members.size(); ++mi)
-          if (!runs[members[mi].run].run.view_delay_s.contains(members[mi].id))
-            member_delay[mi] = model.view_delay_s;
-      }
-    }
-    std::vector<fit::JudgedVote> judged;
-    for (std::size_t mi = 0; mi < members.size(); ++mi) {
-      const Member& m = members[mi];
-      if (error[m.run].empty()) continue;
-      for (std::size_t i = 0; i < m.votes.size(); ++i) {
-        bool walled_then = false;
-        for (double back = 0; back <= max_latency_s && !walled_then; back += 0.25)
-          walled_then =
-              !std::isnan(seen_when(error[m.run], error_dt[m.run], m.votes[i] - back).left);
-        if (!walled_then)
-          judged.push_back(
-              {opening[m.run], error_dt[m.run], m.votes, m.actions, i, mi, member_delay[mi]});
-      }
-    }
-    try {
-      c.judgement = fit::fit_judgement(judged, members.size(),
-                                       std::max(0.05, best->first - model.view_delay_s),
-                                       c.tolerance->threshold.value);
-    } catch (const std::invalid_argument& e) {
-      c.not_fitted.push_back(std::string("turn_release_ratio, release_spread, reaction_sigma: ") +
-                             e.what());
-    }
-    if (c.judgement) {
-      const fit::Judgement& j = *c.judgement;
-      const std::string how =
-          "maximum likelihood of the votes with no wall ahead over the reaction's and the "
-          "tolerance's spread, with random votes and a turn held to a ratio of the tolerance "
-          "(sandwich intervals, members as clusters; " +
-          std::to_string(j.votes) + " votes, " + std::to_string(j.held) + " after a turn vote)";
-      auto from = [&](const char* name, const fit::Estimate& e) {
-        fitted(name, e.value, e.lo, e.hi, j.votes, how);
-      };
-      from("reaction_median_s", j.reaction_median_s);
-      fitted("reaction_sigma", j.reaction_sigma.value, j.reaction_sigma.lo, j.reaction_sigma.hi,
-             j.votes, how + "; members' spread and each vote's together: reaction_spread kept");
-      from("turn_tolerance_rad", j.tolerance_rad);
-      fitted("tolerance_spread", j.tolerance_spread.value, j.tolerance_spread.lo,
-             j.tolerance_spread.hi, j.votes, how + "; members' spread and each vote's together");
-      fitted("turn_release_ratio", std::min(1.0, j.release_ratio.value),
-             std::min(1.0, j.release_ratio.lo), std::min(1.0, j.release_ratio.hi), j.votes, how);
-      from("release_spread", j.release_spread);
-      from("mistake_rate", j.mistake_rate);
-    } else {
-      fitted("reaction_median_s", best->first - model.view_delay_s, lo - model.view_delay_s,
-             hi - model.view_delay_s, static_cast<long>(y.size()),
-             "the lag (0..3 s, to 0.05 s) at which the heading error best explains the turn "
-             "votes (profile likelihood), less the view's delay");
-      const fit::Estimate& t = c.tolerance->threshold;
-      fitted("turn_tolerance_rad", t.value, t.lo, t.hi, c.tolerance->n,
-             "logistic regression of turn votes on the heading error one reaction before the vote "
-             "(P(turn) = 1/2)");
-      // Mistakes: well within the tolerance (under a quarter of it, where a
-      // member who sees a little late still sees no need) a member votes forward, so a turn
-      // there is a random action (which is a turn half the time); but not
-      // with a wall ahead, where it may be keeping to its side.
-      long inside = 0, turns = 0;
-      for (std::size_t i = 0; i < x.size(); ++i)
-        if (x[i] < model.turn_tolerance_rad / 4 && walled[i] == 0) {
-          ++inside;
-          turns += y[i];
-        }
-      if (inside >= 10) {
-        const fit::Estimate share = fit::proportion(turns, inside);
-        fitted(
-            "mistake_rate", std::min(1.0, 2 * share.value), 2 * share.lo,
-            std::min(1.0, 2 * share.hi), inside,
-            "twice the share of turn votes at a heading error under a quarter of the tolerance (a "
-            "random action is a turn half the time)");
-      } else {
-        c.not_fitted.push_back("mistake_rate: fewer than 10 votes well within the tolerance");
-      }
-      // Members' own thresholds.
-      std::vector<std::pair<double, double>> own;
-      std::size_t unfit = 0;  // members with 40 votes whose votes give no threshold
-      for (std::size_t mi = 0; mi < members.size(); ++mi) {
-        std::vector<double> mx;
-        std::vector<std::uint8_t> my;
-        for (std::size_t i = 0; i < x.size(); ++i)
-          if (owner[i] == mi) {
-            mx.push_back(x[i]);
-            my.push_back(y[i]);
-          }
-        if (mx.size() < 40) continue;
-        try {
-          const fit::Logistic l = fit::logistic(mx, my);
-          if (l.converged && l.threshold.value > 0 && std::isfinite(l.threshold.hi))
-            own.emplace_back(l.threshold.value, (l.threshold.hi - l.threshold.lo) / (2 * z95));
-          else
-            ++unfit;  // no threshold, or none with a bounded interval
-        } catch (const std::invalid_argument&) {
-          ++unfit;  // every vote a turn, or none, or one heading: no threshold
-        }
-      }
-      const std::string unfit_note =
-          unfit > 0
-              ? " (" + std::to_string(unfit) + " members whose votes give no threshold left out)"
-              : "";
-      if (const auto s = spread(own))
-        fitted("tolerance_spread", *s, *s, *s, static_cast<long>(own.size()),
-               "the spread of members' own thresholds less their sampling error" + unfit_note);
-      else
-        c.not_fitted.push_back("tolerance_spread: fewer than 3 members with 40 votes to fit" +
-                               unfit_note);
-    }
-
-    // Going around walls (habits.hpp), judged with the fitted reaction (and
-    // the view's delay: what was seen is that much older), tolerance and hold.
-    try {
-      const fit::SideHabit side = fit::fit_side_habit(wall_decisions(
-          members, runs, error, error_dt, model.reaction_median_s + model.view_delay_s,
-          model.turn_tolerance_rad, model.turn_release_ratio));
-      const std::string how =
-          "maximum likelihood over members' decisions after walls appeared where a side off the "
-          "opening's way calls for another vote (" +
-          std::to_string(side.walls) + " member-walls of " + std::to_string(side.members) +
-          " members)";
-      fitted("wall_side_habit", side.habit.value, side.habit.lo, side.habit.hi, side.decisions,
-             how);
-      if (side.habit.value > 0) {
-        fitted("left_share", side.left_share.value, side.left_share.lo, side.left_share.hi,
-               side.members, how);
-        fitted("wall_search_mean_s", side.search_mean_s.value, side.search_mean_s.lo,
-               side.search_mean_s.hi, side.decisions, how);
-      } else {
-        c.not_fitted.push_back(
-            "left_share, wall_search_mean_s: no side habit found to tell them by");
-      }
-      c.side_habit = side;
-    } catch (const std::invalid_argument& e) {
-      c.not_fitted.push_back(std::string("wall_side_habit, left_share, wall_search_mean_s: ") +
-                             e.what());
-    }
-
+    c.judgement =
+        fit::fit_judgement(judged, members.size(), std::max(0.05, lag - model.view_delay_s),
+                           c.tolerance->threshold.value);
   } catch (const std::invalid_argument& e) {
-    c.not_fitted.push_back(std::string("reaction_median_s, reaction_sigma, turn_tolerance_rad, "
-                                       "tolerance_spread, mistake_rate, turn_release_ratio, "
-                                       "release_spread: ") +
+    c.not_fitted.push_back(std::string("turn_release_ratio, release_spread, reaction_sigma: ") +
+                           e.what());
+    return;
+  }
+  const fit::Judgement& j = *c.judgement;
+  const std::string how =
+      "maximum likelihood of the votes with no wall ahead over the reaction's and the "
+      "tolerance's spread, with random votes and a turn held to a ratio of the tolerance "
+      "(sandwich intervals, members as clusters; " +
+      std::to_string(j.votes) + " votes, " + std::to_string(j.held) + " after a turn vote)";
+  auto from = [&](const char* name, const fit::Estimate& e) {
+    fitted(name, e.value, e.lo, e.hi, j.votes, how);
+  };
+  from("reaction_median_s", j.reaction_median_s);
+  fitted("reaction_sigma", j.reaction_sigma.value, j.reaction_sigma.lo, j.reaction_sigma.hi,
+         j.votes, how + "; members' spread and each vote's together: reaction_spread kept");
+  from("turn_tolerance_rad", j.tolerance_rad);
+  fitted("tolerance_spread", j.tolerance_spread.value, j.tolerance_spread.lo, j.tolerance_spread.hi,
+         j.votes, how + "; members' spread and each vote's together");
+  fitted("turn_release_ratio", std::min(1.0, j.release_ratio.value),
+         std::min(1.0, j.release_ratio.lo), std::min(1.0, j.release_ratio.hi), j.votes, how);
+  from("release_spread", j.release_spread);
+  from("mistake_rate", j.mistake_rate);
+}
+
+// Without the judgement: the reaction is the lag less the view's delay, the
+// tolerance the regression's threshold, mistakes and the members' thresholds
+// from the votes as the regression saw them.
+void Calibrating::fit_threshold() {
+  fitted("reaction_median_s", lag - model.view_delay_s, lag_lo - model.view_delay_s,
+         lag_hi - model.view_delay_s, static_cast<long>(y.size()),
+         "the lag (0..3 s, to 0.05 s) at which the heading error best explains the turn "
+         "votes (profile likelihood), less the view's delay");
+  const fit::Estimate& t = c.tolerance->threshold;
+  fitted("turn_tolerance_rad", t.value, t.lo, t.hi, c.tolerance->n,
+         "logistic regression of turn votes on the heading error one reaction before the vote "
+         "(P(turn) = 1/2)");
+  // Mistakes: well within the tolerance (under a quarter of it, where a
+  // member who sees a little late still sees no need) a member votes forward, so a turn
+  // there is a random action (which is a turn half the time); but not
+  // with a wall ahead, where it may be keeping to its side.
+  long inside = 0, turns = 0;
+  for (std::size_t i = 0; i < x.size(); ++i)
+    if (x[i] < model.turn_tolerance_rad / 4 && walled[i] == 0) {
+      ++inside;
+      turns += y[i];
+    }
+  if (inside >= 10) {
+    const fit::Estimate share = fit::proportion(turns, inside);
+    fitted("mistake_rate", std::min(1.0, 2 * share.value), 2 * share.lo,
+           std::min(1.0, 2 * share.hi), inside,
+           "twice the share of turn votes at a heading error under a quarter of the tolerance (a "
+           "random action is a turn half the time)");
+  } else {
+    c.not_fitted.push_back("mistake_rate: fewer than 10 votes well within the tolerance");
+  }
+  // Members' own thresholds.
+  std::vector<std::pair<double, double>> own;
+  std::size_t unfit = 0;  // members with 40 votes whose votes give no threshold
+  for (std::size_t mi = 0; mi < members.size(); ++mi) {
+    std::vector<double> mx;
+    std::vector<std::uint8_t> my;
+    for (std::size_t i = 0; i < x.size(); ++i)
+      if (owner[i] == mi) {
+        mx.push_back(x[i]);
+        my.push_back(y[i]);
+      }
+    if (mx.size() < 40) continue;
+    try {
+      const fit::Logistic l = fit::logistic(mx, my);
+      if (l.converged && l.threshold.value > 0 && std::isfinite(l.threshold.hi))
+        own.emplace_back(l.threshold.value, (l.threshold.hi - l.threshold.lo) / (2 * z95));
+      else
+        ++unfit;  // no threshold, or none with a bounded interval
+    } catch (const std::invalid_argument&) {
+      ++unfit;  // every vote a turn, or none, or one heading: no threshold
+    }
+  }
+  const std::string unfit_note =
+      unfit > 0 ? " (" + std::to_string(unfit) + " members whose votes give no threshold left out)"
+                : "";
+  if (const auto s = spread(own))
+    fitted("tolerance_spread", *s, *s, *s, static_cast<long>(own.size()),
+           "the spread of members' own thresholds less their sampling error" + unfit_note);
+  else
+    c.not_fitted.push_back("tolerance_spread: fewer than 3 members with 40 votes to fit" +
+                           unfit_note);
+}
+
+// Going around walls (habits.hpp), judged with the fitted reaction (and the
+// view's delay: what was seen is that much older), tolerance and hold.
+void Calibrating::fit_wall_habit() {
+  try {
+    const fit::SideHabit side = fit::fit_side_habit(
+        wall_decisions(members, runs, error, error_dt, model.reaction_median_s + model.view_delay_s,
+                       model.turn_tolerance_rad, model.turn_release_ratio));
+    const std::string how =
+        "maximum likelihood over members' decisions after walls appeared where a side off the "
+        "opening's way calls for another vote (" +
+        std::to_string(side.walls) + " member-walls of " + std::to_string(side.members) +
+        " members)";
+    fitted("wall_side_habit", side.habit.value, side.habit.lo, side.habit.hi, side.decisions, how);
+    if (side.habit.value > 0) {
+      fitted("left_share", side.left_share.value, side.left_share.lo, side.left_share.hi,
+             side.members, how);
+      fitted("wall_search_mean_s", side.search_mean_s.value, side.search_mean_s.lo,
+             side.search_mean_s.hi, side.decisions, how);
+    } else {
+      c.not_fitted.push_back("left_share, wall_search_mean_s: no side habit found to tell them by");
+    }
+    c.side_habit = side;
+  } catch (const std::invalid_argument& e) {
+    c.not_fitted.push_back(std::string("wall_side_habit, left_share, wall_search_mean_s: ") +
                            e.what());
   }
+}
 
-  // For the record, in runs with walls: the first turn vote after a wall
-  // appears (a reaction plus the wait for the member's next vote).
+// For the record, in runs with walls: the first turn vote after a wall
+// appears (a reaction plus the wait for the member's next vote).
+void Calibrating::record_wall_latency() {
   for (const Member& m : members)
     for (const sim::Event& e : runs[m.run].run.log.events) {
       if (e.kind != sim::EventKind::wall_spawned) continue;
@@ -589,109 +626,55 @@ Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateO
           break;
         }
     }
+}
 
+void Calibrating::note_unidentified() {
   for (const char* name :
        {"reaction_spread", "sees_drone", "content_skip", "discontent_repeat", "repeat_after_s"})
     c.not_fitted.push_back(std::string(name) + ": not identified by these logs (the default)");
-  return c;
 }
 
-nlohmann::json to_json(const Calibration& c, const std::string& what) {
-  nlohmann::json j = sim::to_json(c.model);
-  for (const FittedParameter& f : c.fitted) {
-    auto& p = j["parameters"][f.name];
-    p["source"] = "fitted: " + what + ": " + f.method + " (n = " + std::to_string(f.n) + ")";
-    p["ci95"] = {f.lo, f.hi};
-  }
-  j["parameters"]["interval_law"]["source"] =
-      "fitted: " + what + ": the best of exponential, gamma and lognormal by AIC";
-  nlohmann::json laws = nlohmann::json::array();
-  for (const fit::DistributionFit& l : c.interval_laws)
-    laws.push_back({{"law", fit::to_string(l.law)},
-                    {"aic", l.aic},
-                    {"log_likelihood", l.log_likelihood},
-                    {"ks_p", l.ks_p},
-                    {"mean", l.mean},
-                    {"n", l.n}});
-  j["calibration"] = {
-      {"runs", c.runs},        {"members", c.members},       {"votes", c.votes},
-      {"interval_laws", laws}, {"not_fitted", c.not_fitted}, {"wall_latency_s", c.wall_latency_s}};
-  if (c.lag_s) j["calibration"]["lag_s"] = {c.lag_s->value, c.lag_s->lo, c.lag_s->hi};
-  if (c.tolerance)
-    j["calibration"]["tolerance"] = {{"threshold", c.tolerance->threshold.value},
-                                     {"slope", c.tolerance->slope.value},
-                                     {"mcfadden_r2", c.tolerance->mcfadden_r2},
-                                     {"n", c.tolerance->n},
-                                     {"converged", c.tolerance->converged}};
-  if (c.judgement) {
-    auto estimate = [](const fit::Estimate& e) {
-      return nlohmann::json{{"value", e.value}, {"ci95", {e.lo, e.hi}}};
-    };
-    const fit::Judgement& f = *c.judgement;
-    j["calibration"]["judgement"] = {{"log_likelihood", f.log_likelihood},
-                                     {"votes", f.votes},
-                                     {"members", f.members},
-                                     {"after_a_turn", f.held},
-                                     {"release_ratio", estimate(f.release_ratio)},
-                                     {"mistake_rate", estimate(f.mistake_rate)}};
-  }
-  if (c.side_habit)
-    j["calibration"]["wall_side"] = {{"log_likelihood", c.side_habit->log_likelihood},
-                                     {"members", c.side_habit->members},
-                                     {"member_walls", c.side_habit->walls},
-                                     {"decisions", c.side_habit->decisions}};
-  return j;
+// One order for the same runs however the file numbered them (an
+// evaluation's workers number them as they finish).
+std::vector<CalibrationRun> in_order(const std::vector<CalibrationRun>& given) {
+  std::vector<const CalibrationRun*> order;
+  order.reserve(given.size());
+  for (const CalibrationRun& r : given) order.push_back(&r);
+  std::stable_sort(order.begin(), order.end(),
+                   [](const CalibrationRun* a, const CalibrationRun* b) {
+                     return std::tie(a->run.scenario, a->run.aggregator, a->run.seed, a->run.id) <
+                            std::tie(b->run.scenario, b->run.aggregator, b->run.seed, b->run.id);
+                   });
+  std::vector<CalibrationRun> runs;
+  runs.reserve(order.size());
+  for (const CalibrationRun* r : order) runs.push_back(*r);
+  return runs;
 }
 
-std::string describe(const Calibration& c) {
-  std::ostringstream out;
-  out.precision(4);
-  out << "calibrate: " << c.runs << " runs, " << c.members << " members, " << c.votes
-      << " votes\n\n";
-  for (const FittedParameter& f : c.fitted)
-    out << "  " << f.name << " = " << f.value << "  [" << f.lo << ", " << f.hi << "]  n = " << f.n
-        << "  (" << f.method << ")\n";
-  out << "  interval_law = " << sim::to_string(c.model.interval_law) << "\n\n";
-  out << "gaps within spells, less the shift, by AIC (best first):\n";
-  for (const fit::DistributionFit& l : c.interval_laws)
-    out << "  " << fit::to_string(l.law) << "  AIC " << l.aic << "  (delta "
-        << l.aic - c.interval_laws.front().aic << ")  mean " << l.mean << "  KS p " << l.ks_p
-        << "\n";
-  if (c.lag_s)
-    out << "\nfirst reading: the turn votes best explained by the error seen " << c.lag_s->value
-        << " s [" << c.lag_s->lo << ", " << c.lag_s->hi << "] before them";
-  if (c.tolerance)
-    out << "\nturn votes on the heading error: threshold " << c.tolerance->threshold.value
-        << " rad, slope " << c.tolerance->slope.value << ", McFadden R2 "
-        << c.tolerance->mcfadden_r2 << ", n = " << c.tolerance->n << "\n";
-  if (c.judgement) {
-    const fit::Judgement& j = *c.judgement;
-    auto line = [&](const char* name, const fit::Estimate& e) {
-      out << "  " << name << " " << e.value << " [" << e.lo << ", " << e.hi << "]\n";
-    };
-    out << "the judgement's likelihood (" << j.votes << " votes, " << j.held
-        << " after a turn vote, ln L " << j.log_likelihood << "):\n";
-    line("reaction median (s)", j.reaction_median_s);
-    line("reaction log-sd, members' and votes'", j.reaction_sigma);
-    line("tolerance (rad)", j.tolerance_rad);
-    line("tolerance log-sd, members' and votes'", j.tolerance_spread);
-    line("release ratio", j.release_ratio);
-    line("release log-sd", j.release_spread);
-    line("mistake rate", j.mistake_rate);
+}  // namespace
+
+Calibration calibrate(const std::vector<CalibrationRun>& given, const CalibrateOptions& options) {
+  Calibrating f(in_order(given), options);
+  f.gather_members();
+  f.fit_pace();
+  f.fit_pauses();
+  f.fit_departures();
+  f.fit_late_joins();
+  f.replay_what_was_seen();
+  try {
+    f.fit_reaction_lag();
+    f.fit_judgement(f.fit_view_delay());
+    if (!f.c.judgement) f.fit_threshold();
+    f.fit_wall_habit();
+  } catch (const std::invalid_argument& e) {
+    f.c.not_fitted.push_back(std::string("reaction_median_s, reaction_sigma, turn_tolerance_rad, "
+                                         "tolerance_spread, mistake_rate, turn_release_ratio, "
+                                         "release_spread: ") +
+                             e.what());
   }
-  if (c.side_habit)
-    out << "after walls: " << c.side_habit->decisions << " informative decisions at "
-        << c.side_habit->walls << " member-walls of " << c.side_habit->members << " members, ln L "
-        << c.side_habit->log_likelihood << "\n";
-  if (!c.wall_latency_s.empty()) {
-    double sum = 0;
-    for (double l : c.wall_latency_s) sum += l;
-    out << "first turn vote after a wall: mean " << sum / double(c.wall_latency_s.size())
-        << " s over " << c.wall_latency_s.size() << " members' reactions\n";
-  }
-  out << "\nnot fitted (defaults kept):\n";
-  for (const std::string& s : c.not_fitted) out << "  " << s << "\n";
-  return out.str();
+  f.record_wall_latency();
+  f.note_unidentified();
+  return std::move(f.c);
 }
 
 }  // namespace crowddrone::server

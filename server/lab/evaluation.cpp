@@ -188,7 +188,8 @@ std::vector<EvalRun> evaluate(const EvalSpec& spec, const std::filesystem::path&
           StoreObserver rec(mine, id);
           const auto t0 = std::chrono::steady_clock::now();
           const sim::SimulationResult r = sim::simulate(scenarios[sc], s, &rec);
-          mine.end_run(id, r.simulated_s, r.finished ? "goal" : "completed");
+          mine.end_run(id, r.simulated_s,
+                       r.finished ? rows::RunOutcome::goal : rows::RunOutcome::completed);
           if (!mine.flush()) throw std::runtime_error(mine.stats().last_error);
           const double wall =
               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -20,8 +20,8 @@
 #include <boost/beast/websocket.hpp>
 #include <deque>
 
+#include "server/base/log.hpp"
 #include "server/live/close_code.hpp"
-#include "server/live/log.hpp"
 #include "server/live/protocol.hpp"
 #include "server/live/session.hpp"
 
@@ -48,6 +48,9 @@ class AdminSession final : public AdminHandle,
         address_(std::move(address)) {
     signal_.expires_at(net::steady_timer::time_point::max());
   }
+  ~AdminSession() override { ctx_.admins.leave(this); }
+  AdminSession(const AdminSession&) = delete;
+  AdminSession& operator=(const AdminSession&) = delete;
 
   // From any thread.
   void push(std::shared_ptr<const std::string> message) override {
@@ -55,13 +58,11 @@ class AdminSession final : public AdminHandle,
               [self = this->shared_from_this(), m = std::move(message)]() mutable {
                 if (self->closed_) return;
                 if (self->queue_.size() >= max_queued) {  // behind: start it over
+                  // The writer fetches a hello (off the io thread) and puts
+                  // it before what is queued from now on.
                   self->queue_.clear();
-                  try {
-                    m = self->ctx_.admin->hello();
-                  } catch (const std::exception& e) {  // never out of the io thread
-                    log().error("admin: no hello for a dashboard behind: {}", e.what());
-                    return;
-                  }
+                  self->behind_ = true;
+                  ++self->restarts_;
                 }
                 self->queue_.push_back(std::move(m));
                 self->signal_.cancel();
@@ -128,12 +129,10 @@ class AdminSession final : public AdminHandle,
     // Registered before the hello is built, so that no live message falls
     // between them; those queued before it are older than it (their seq is
     // not above the hello's) and the page drops them.
-    {
-      std::lock_guard lock(ctx_.admins.mutex);
-      std::erase_if(ctx_.admins.sessions, [](const auto& w) { return w.expired(); });
-      ctx_.admins.sessions.push_back(std::weak_ptr<AdminHandle>(this->shared_from_this()));
-    }
-    queue_.push_front(ctx_.admin->hello());
+    ctx_.admins.join(this->shared_from_this());
+    std::shared_ptr<const std::string> hello =
+        co_await off_io(ctx_, [this] { return ctx_.admin->hello(); });
+    queue_.push_front(std::move(hello));
     net::co_spawn(ws_.get_executor(), write_loop(this->shared_from_this()),
                   LogCompletion{"admin write"});
     for (;;) {
@@ -182,6 +181,28 @@ class AdminSession final : public AdminHandle,
   static net::awaitable<void> write_loop(std::shared_ptr<AdminSession> self) {
     boost::system::error_code ec;
     while (!self->closed_ && !ec) {
+      if (self->behind_) {
+        // What is queued meanwhile was built before the hello (its seq not
+        // above the hello's: the page drops it) or after (the page applies
+        // it). Fallen behind again while waiting: another hello.
+        const std::uint64_t restart = self->restarts_;
+        std::shared_ptr<const std::string> hello;
+        try {
+          hello = co_await off_io(self->ctx_, [&self] { return self->ctx_.admin->hello(); });
+        } catch (const std::exception& e) {
+          log().error("admin: no hello for a dashboard behind: {}", e.what());
+          hello = nullptr;
+        }
+        if (!hello) {  // closed (1013): the page reconnects, and is sent a hello then
+          co_await self->ws_.async_close(websocket::close_code::try_again_later,
+                                         net::redirect_error(use_awaitable, ec));
+          break;
+        }
+        if (self->restarts_ != restart || self->closed_) continue;
+        self->queue_.push_front(std::move(hello));
+        self->behind_ = false;
+        continue;
+      }
       if (self->queue_.empty()) {
         boost::system::error_code wait_ec;
         co_await self->signal_.async_wait(net::redirect_error(use_awaitable, wait_ec));
@@ -202,17 +223,13 @@ class AdminSession final : public AdminHandle,
   std::string address_;
   std::deque<std::shared_ptr<const std::string>> queue_;  // strand
   bool closed_ = false;                                   // strand
-  bool waiting_ = false;  // strand: sent_by is waiting for the first bytes
+  bool behind_ = false;         // strand: the queue was full; the writer fetches a new hello
+  std::uint64_t restarts_ = 0;  // strand: how many times it was
+  bool waiting_ = false;        // strand: sent_by is waiting for the first bytes
 };
 
 void publish_to_admins(SessionContext& ctx, const std::shared_ptr<const std::string>& message) {
-  std::vector<std::shared_ptr<AdminHandle>> live;
-  {
-    std::lock_guard lock(ctx.admins.mutex);
-    for (const auto& w : ctx.admins.sessions)
-      if (auto s = w.lock()) live.push_back(std::move(s));
-  }
-  for (const auto& s : live) s->push(message);
+  ctx.admins.for_each([&message](AdminHandle& s) { s.push(message); });
 }
 
 template <class Stream>

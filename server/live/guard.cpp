@@ -4,7 +4,7 @@
 #include <boost/asio/ip/address.hpp>
 #include <nlohmann/json.hpp>
 
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 
 namespace crowddrone::server {
 
@@ -129,15 +129,37 @@ bool TokenBucket::take(Clock::time_point now) {
   return true;
 }
 
-const char* to_string(ConnectionKind kind) {
-  switch (kind) {
-    case ConnectionKind::http: return "http";
-    case ConnectionKind::worker: return "worker";
-    case ConnectionKind::viewer: return "viewer";
-    case ConnectionKind::admin: return "admin";
-  }
-  return "?";
+namespace {
+
+// Each kind of connection: its name and its two caps, in ConnectionKind's order.
+struct KindRow {
+  ConnectionKind kind;
+  const char* name;
+  int AddressBook::Caps::*cap;
+  int AddressBook::Caps::*per_address;
+};
+using Caps = AddressBook::Caps;
+constexpr KindRow kind_rows[] = {
+    {ConnectionKind::http, "http", &Caps::max_http, &Caps::http_per_address},
+    {ConnectionKind::worker, "worker", &Caps::max_workers, &Caps::workers_per_address},
+    {ConnectionKind::viewer, "viewer", &Caps::max_viewers, &Caps::viewers_per_address},
+    {ConnectionKind::admin, "admin", &Caps::max_admins, &Caps::admins_per_address},
+};
+static_assert(std::size(kind_rows) == connection_kinds);
+constexpr bool rows_in_order() {
+  for (std::size_t i = 0; i < std::size(kind_rows); ++i)
+    if (static_cast<std::size_t>(kind_rows[i].kind) != i) return false;
+  return true;
 }
+static_assert(rows_in_order());
+
+constexpr const KindRow& row_of(ConnectionKind kind) {
+  return kind_rows[static_cast<std::size_t>(kind)];
+}
+
+}  // namespace
+
+const char* to_string(ConnectionKind kind) { return row_of(kind).name; }
 
 AddressBook::Slot& AddressBook::Slot::operator=(Slot&& other) noexcept {
   if (this != &other) {
@@ -153,25 +175,9 @@ void AddressBook::Slot::release() {
   if (book_ != nullptr) std::exchange(book_, nullptr)->give_back(kind_, address_);
 }
 
-int AddressBook::cap(ConnectionKind kind) const {
-  switch (kind) {
-    case ConnectionKind::http: return caps_.max_http;
-    case ConnectionKind::worker: return caps_.max_workers;
-    case ConnectionKind::viewer: return caps_.max_viewers;
-    case ConnectionKind::admin: return caps_.max_admins;
-  }
-  return 0;
-}
+int AddressBook::cap(ConnectionKind kind) const { return caps_.*row_of(kind).cap; }
 
-int AddressBook::per_address(ConnectionKind kind) const {
-  switch (kind) {
-    case ConnectionKind::http: return caps_.http_per_address;
-    case ConnectionKind::worker: return caps_.workers_per_address;
-    case ConnectionKind::viewer: return caps_.viewers_per_address;
-    case ConnectionKind::admin: return caps_.admins_per_address;
-  }
-  return 0;
-}
+int AddressBook::per_address(ConnectionKind kind) const { return caps_.*row_of(kind).per_address; }
 
 std::string address_group(const std::string& address) {
   const auto a = parse_address(address);

@@ -84,6 +84,7 @@ class TokenBucket {
 };
 
 enum class ConnectionKind : std::uint8_t { http, worker, viewer, admin };
+inline constexpr std::size_t connection_kinds = 4;
 const char* to_string(ConnectionKind kind);
 
 class AddressBook {
@@ -146,7 +147,7 @@ class AddressBook {
   const Caps& caps() const { return caps_; }
 
  private:
-  static constexpr int kinds = 4;
+  static constexpr int kinds = static_cast<int>(connection_kinds);
   struct Entry {
     int open[kinds] = {};
     std::vector<std::chrono::steady_clock::time_point> members;  // within the last minute

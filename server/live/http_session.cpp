@@ -10,7 +10,7 @@
 #include <boost/beast/websocket/error.hpp>
 #include <boost/beast/websocket/rfc6455.hpp>
 
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 #include "server/live/session.hpp"
 
 namespace crowddrone::server {
@@ -194,10 +194,17 @@ net::awaitable<void> serve_http(SessionContext& ctx, Stream stream, AddressBook:
         co_await serve_viewer(ctx, std::move(stream), std::move(slot));
       co_return;
     }
-    const HttpResponse r =
-        ctx.router.handle({std::string(req.method_string()), std::string(target),
-                           std::string(req[http::field::authorization]), req.body(),
-                           client_address(peer, forwarded_for(req), cfg.trusted_proxies)});
+    // The dashboard's routes read the SQLite file: off the io threads.
+    const bool blocking = Router::is_admin_route(path);
+    HttpRequest asked{std::string(req.method_string()), std::string(target),
+                      std::string(req[http::field::authorization]), req.body(),
+                      client_address(peer, forwarded_for(req), cfg.trusted_proxies)};
+    // (Not a conditional expression: GCC 12 miscompiles a co_await inside one.)
+    HttpResponse r;
+    if (blocking)
+      r = co_await off_io(ctx, [&] { return ctx.router.handle(asked); });
+    else
+      r = ctx.router.handle(asked);
     const bool head = req.method() == http::verb::head;
     if (r.stream && !head) {
       // Chunked: one chunk at a time, each under the request's timeout.
@@ -214,7 +221,10 @@ net::awaitable<void> serve_http(SessionContext& ctx, Stream stream, AddressBook:
       while (more && !ec) {
         chunk.clear();
         try {
-          more = r.stream(chunk);
+          if (blocking)
+            more = co_await off_io(ctx, [&] { return r.stream(chunk); });
+          else
+            more = r.stream(chunk);
         } catch (const std::exception& e) {
           log().warn("http: {} failed half way: {}", target, e.what());
           break;  // closing the connection tells the client the body is cut short

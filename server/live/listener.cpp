@@ -10,6 +10,7 @@
 #include "server/live/listener.hpp"
 
 #include <openssl/ssl.h>
+#include <pthread.h>
 #include <sys/socket.h>
 #include <algorithm>
 #include <array>
@@ -26,7 +27,7 @@
 #include <thread>
 #include <vector>
 
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 #include "server/live/session.hpp"
 
 namespace crowddrone::server {
@@ -120,14 +121,16 @@ bool take_place(std::atomic<int>& count, int limit) {
 }  // namespace
 
 struct Listener::Impl {
-  // Refusals under way at once: fewer than the descriptors serve keeps in
-  // reserve past max_connections (64), which the store and the rest need too.
-  static constexpr int max_refusing = 32;
+  // Refusals under way at once: half the descriptors serve keeps in reserve
+  // past max_connections, which the store and the rest need too.
+  static constexpr int max_refusing = descriptor_reserve / 2;
   // Past those, a client whose health request is there when it is accepted
   // still gets its answer, up to these many at once (a flood that keeps
   // max_refusing busy, on a busy machine, would otherwise close a monitor's
   // connection with the rest).
-  static constexpr int max_refusing_health = 16;
+  static constexpr int max_refusing_health = descriptor_reserve / 4;
+  static_assert(max_refusing + max_refusing_health < descriptor_reserve,
+                "refusals must leave some of the reserve to the store and the listener");
   // What the sessions use comes first: the io_contexts, destroyed before it,
   // destroy the sessions still suspended in them (a Slot gives its place
   // back to the book; a session reads ctx).
@@ -141,6 +144,7 @@ struct Listener::Impl {
   SessionContext ctx;
   net::io_context ioc;
   net::io_context video{1};
+  net::io_context blocking{1};  // SessionContext::blocking
   tcp::acceptor acceptor;
   tcp::acceptor redirect;  // plain HTTP to HTTPS (open with TLS and redirect_http_port)
   unsigned short bound_port = 0;
@@ -151,7 +155,7 @@ struct Listener::Impl {
         book(caps_of(c)),
         tls(c.server.tls_cert.empty() ? nullptr : make_tls(c.server)),
         serving_tls(tls != nullptr),
-        ctx{config, r, f, ro, co, lobby, book, &video, {}, {}, nullptr},
+        ctx{config, r, f, ro, co, lobby, book, &video, &blocking, {}, {}, nullptr},
         ioc(c.server.threads),
         acceptor(ioc),
         redirect(ioc) {
@@ -432,12 +436,7 @@ void Listener::publish_admin(const std::shared_ptr<const std::string>& message) 
   publish_to_admins(impl_->ctx, message);
 }
 
-std::size_t Listener::admins() const {
-  std::lock_guard lock(impl_->ctx.admins.mutex);
-  return static_cast<std::size_t>(std::count_if(impl_->ctx.admins.sessions.begin(),
-                                                impl_->ctx.admins.sessions.end(),
-                                                [](const auto& w) { return !w.expired(); }));
-}
+std::size_t Listener::admins() const { return impl_->ctx.admins.size(); }
 
 std::vector<WorkerInfo> Listener::workers() const { return worker_infos(impl_->ctx); }
 
@@ -453,10 +452,7 @@ int Listener::kick_name(const std::string& name, const std::string& message) {
       message);
 }
 
-void Listener::ban_name(const std::string& name) {
-  std::lock_guard lock(impl_->ctx.workers.mutex);
-  impl_->ctx.workers.banned.insert(name);
-}
+void Listener::ban_name(const std::string& name) { impl_->ctx.workers.ban(name); }
 
 void Listener::run(bool handle_signals) {
   Impl& s = *impl_;
@@ -483,9 +479,14 @@ void Listener::run(bool handle_signals) {
     };
     wait_signal();
   }
-  // The video thread runs until stop(), viewers or not.
+  // The video thread and the blocking one run until stop(), work or not.
   auto video_work = net::make_work_guard(s.video);
   std::thread video([&] { s.video.run(); });
+  auto blocking_work = net::make_work_guard(s.blocking);
+  std::thread blocking([&] {
+    pthread_setname_np(pthread_self(), "crowddrone-read");
+    s.blocking.run();
+  });
   std::vector<std::thread> threads;
   for (int i = 1; i < s.config.server.threads; ++i) threads.emplace_back([&] { s.ioc.run(); });
   s.ioc.run();
@@ -493,11 +494,15 @@ void Listener::run(bool handle_signals) {
   video_work.reset();
   s.video.stop();
   video.join();
+  blocking_work.reset();
+  s.blocking.stop();
+  blocking.join();
 }
 
 void Listener::stop() {
   impl_->ioc.stop();
   impl_->video.stop();
+  impl_->blocking.stop();
 }
 
 }  // namespace crowddrone::server

@@ -12,7 +12,7 @@
 
 #include "server/live/admin_feed.hpp"
 
-#include "server/live/config.hpp"
+#include "server/base/config.hpp"
 #include "server/live/counters.hpp"
 #include "server/live/guard.hpp"
 #include "server/live/live_run.hpp"
@@ -37,9 +37,14 @@ struct WorkerInfo {
 
 class Listener {
  public:
+  /// The file descriptors the caller keeps past max_connections: the store,
+  /// the listener's own, and the refusals under way (which the listener keeps
+  /// below this).
+  static constexpr int descriptor_reserve = 64;
+
   /// Binds and listens (throws std::runtime_error naming the address when it
   /// cannot). `config.server.max_connections` is taken as given: the caller
-  /// clamps it to the descriptors it has.
+  /// clamps it to the descriptors it has, less descriptor_reserve.
   /// `lobby` is the study's (null in demo mode).
   Listener(const Config& config, LiveRun& run, FrameHub& frames, const Router& router,
            ServerCounters& counters, study::Lobby* lobby = nullptr);

@@ -6,7 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 #include "server/store/run_params.hpp"
 #include "sim/scenario_rules.hpp"
 
@@ -92,7 +92,7 @@ std::int64_t LiveRun::log_run_start(const sim::Scenario& scenario, const std::st
 }
 
 std::int64_t LiveRun::begin(const sim::Scenario& scenario, const std::string& aggregator,
-                            const std::string& ending) {
+                            rows::RunOutcome ending) {
   agg::make_aggregator(aggregator, config_.run.params);  // throws on an unknown one
   const std::int64_t id = log_run_start(scenario, aggregator);
   std::lock_guard lock(inputs_mutex_);
@@ -102,7 +102,7 @@ std::int64_t LiveRun::begin(const sim::Scenario& scenario, const std::string& ag
   return id;
 }
 
-void LiveRun::end(const std::string& outcome) {
+void LiveRun::end(rows::RunOutcome outcome) {
   std::lock_guard lock(inputs_mutex_);
   commands_.push_back({nullptr, {}, 0, outcome});
   active_ = false;
@@ -121,7 +121,7 @@ bool LiveRun::knows(const std::string& name) const {
 }
 
 void LiveRun::start_flight(const Command& c) {
-  if (flight_ && !flight_->over) end_flight(c.outcome.empty() ? "completed" : c.outcome);
+  if (flight_ && !flight_->over) end_flight(c.outcome);
   auto f = std::make_unique<Flight>();
   f->scenario = c.scenario;
   f->run = c.run;
@@ -145,7 +145,7 @@ void LiveRun::start_flight(const Command& c) {
     if (m.connected) store_->worker(c.run, id, keys_[id], "human", 0.0);
 }
 
-void LiveRun::end_flight(const std::string& outcome) {
+void LiveRun::end_flight(rows::RunOutcome outcome) {
   if (!flight_ || flight_->over) return;
   Flight& f = *flight_;
   f.over = true;
@@ -157,7 +157,7 @@ void LiveRun::end_flight(const std::string& outcome) {
     for (const auto& [id, m] : members_)
       if (m.connected) store_->worker_left(f.run, id, t);
   }
-  store_->end_run(f.run, t, f.arena->finished() ? "goal" : outcome);
+  store_->end_run(f.run, t, f.arena->finished() ? rows::RunOutcome::goal : outcome);
 }
 
 LiveRun::~LiveRun() { stop(); }
@@ -477,7 +477,7 @@ void LiveRun::loop() {
       window = Clock::now();
     }
   }
-  end_flight("stopped");
+  end_flight(rows::RunOutcome::stopped);
   publish();
   watch_store();
   std::lock_guard lock(inputs_mutex_);

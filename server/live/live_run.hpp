@@ -36,7 +36,7 @@
 #include <unordered_map>
 #include <vector>
 
-#include "server/live/config.hpp"
+#include "server/base/config.hpp"
 #include "server/live/protocol.hpp"
 #include "server/store/store.hpp"
 #include "sim/arena.hpp"
@@ -130,9 +130,9 @@ class LiveRun {
   /// run id. From any thread; the loop takes it at its next step. Throws on an
   /// unknown aggregator.
   std::int64_t begin(const sim::Scenario& scenario, const std::string& aggregator,
-                     const std::string& ending = "completed");
+                     rows::RunOutcome ending = rows::RunOutcome::completed);
   /// Ends the current run with `outcome`; the loop idles until begin().
-  void end(const std::string& outcome);
+  void end(rows::RunOutcome outcome);
   /// The member id `name` has (or will get when it joins): the same in every run.
   agg::MemberId member_of(const std::string& name);
   /// Whether `name` has a member already (it joined, or member_of named it).
@@ -206,7 +206,8 @@ class LiveRun {
     const sim::Scenario* scenario = nullptr;  // null: end the run
     std::string aggregator;
     std::int64_t run = 0;
-    std::string outcome;  // end: the run's; begin: the previous run's
+    rows::RunOutcome outcome =
+        rows::RunOutcome::completed;  // end: the run's; begin: the previous run's
   };
   // One run being flown (control loop only).
   struct Flight {
@@ -223,8 +224,8 @@ class LiveRun {
   void leave(agg::MemberId member, std::uint64_t generation);
   void prune(Clock::time_point now);  // under inputs_mutex_
   std::int64_t log_run_start(const sim::Scenario& scenario, const std::string& aggregator);
-  void start_flight(const Command& c);          // control loop
-  void end_flight(const std::string& outcome);  // control loop
+  void start_flight(const Command& c);        // control loop
+  void end_flight(rows::RunOutcome outcome);  // control loop
   void loop();
   void publish();
   void watch_store();  // logs the store's problems once a second (control loop)

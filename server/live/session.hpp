@@ -1,12 +1,13 @@
 // What the listener hands every connection, and the four kinds of session
 // (Boost.Beast, C++20 coroutines on one strand per connection):
 //   http_session.cpp    reads requests; routes them, or hands the stream on
-//   worker_session.cpp  the worker WebSocket (/ws) and the state broadcast
+//   worker_session.cpp  the worker WebSocket (/ws)
 //   admin_session.cpp   a dashboard's WebSocket (/ws/admin)
 //   viewer.cpp          one MJPEG viewer (/stream.mjpg)
 // Each session is a template over its stream, plain TCP (PlainStream) or TLS
 // over it (TlsStream), instantiated for both in its own file; the registries
-// hold them through a plain interface (WorkerHandle, AdminHandle).
+// (registry.hpp) hold them through a plain interface (WorkerHandle,
+// AdminHandle), and broadcast.cpp sends the workers the state through it.
 // Internal to server/live/: only the listener and the sessions include it.
 #pragma once
 
@@ -19,18 +20,17 @@
 #include <cstdint>
 #include <exception>
 #include <functional>
-#include <map>
 #include <memory>
-#include <mutex>
-#include <set>
 #include <string>
 #include <type_traits>
 #include <vector>
 
 #include "server/live/admin_feed.hpp"
 #include "server/live/listener.hpp"
+#include "server/live/off_io.hpp"
+#include "server/live/registry.hpp"
 
-#include "server/live/config.hpp"
+#include "server/base/config.hpp"
 #include "server/live/counters.hpp"
 #include "server/live/guard.hpp"
 #include "server/live/live_run.hpp"
@@ -80,30 +80,6 @@ class AdminHandle {
   virtual void push(std::shared_ptr<const std::string> message) = 0;
 };
 
-/// The demo's hold on a workerId, made by its first visit, which was given a
-/// session token: while the holder is connected, or until the token's expiry,
-/// the name is taken back only with that token.
-struct NameClaim {
-  std::weak_ptr<WorkerHandle> holder;  ///< the session flying under the name (expired: none)
-  std::int64_t expires_unix_s = 0;     ///< the token's expiry (Unix seconds)
-};
-
-/// Every open worker session, for the state broadcast; and the demo's bans and names.
-struct WorkerRegistry {
-  std::mutex mutex;
-  std::vector<std::weak_ptr<WorkerHandle>> sessions;
-  std::set<std::string> banned;  ///< workerIds refused (demo; a study bans in its lobby)
-  /// Demo: the named workers' claims (a study's tokens are its lobby's); a claim
-  /// with neither a holder nor life left is dropped at the next new claim.
-  std::map<std::string, NameClaim> claims;
-};
-
-/// Every authorized dashboard, for Listener::publish_admin.
-struct AdminRegistry {
-  std::mutex mutex;
-  std::vector<std::weak_ptr<AdminHandle>> sessions;
-};
-
 /// Shared by every session of one server; outlives them all.
 struct SessionContext {
   const Config& config;
@@ -116,8 +92,12 @@ struct SessionContext {
   /// Where plain MJPEG viewers are moved to (their own thread), so that
   /// writing video never delays a vote; null: they stay where they are.
   net::io_context* video = nullptr;
+  /// Where the calls that may read the disk run (the dashboard's hello, its
+  /// API and CSV export, all of which read the SQLite file): a thread of
+  /// their own, never an io thread. Null: the caller's thread (tests).
+  net::io_context* blocking = nullptr;
   WorkerRegistry workers;
-  AdminRegistry admins;
+  Registry<AdminHandle> admins;
   AdminFeed* admin = nullptr;  ///< the dashboard; null: /ws/admin is 404
 };
 
@@ -162,6 +142,12 @@ int close_workers(SessionContext& ctx, const std::function<bool(const WorkerInfo
 void publish_to_admins(SessionContext& ctx, const std::shared_ptr<const std::string>& message);
 /// Sends every worker the state at server.state_hz (runs forever).
 net::awaitable<void> broadcast_state(SessionContext& ctx);
+
+/// Runs `f` on ctx.blocking (off_io.hpp).
+template <class F>
+net::awaitable<std::invoke_result_t<F&>> off_io(SessionContext& ctx, F f) {
+  return off_io(ctx.blocking, std::move(f));
+}
 
 /// Whether a network error is the ordinary end of a connection (closed,
 /// reset, timed out, cancelled) rather than something worth a warning.

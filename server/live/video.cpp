@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <chrono>
 
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 #include "sim/jpeg.hpp"
 #include "sim/render.hpp"
 

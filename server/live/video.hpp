@@ -23,7 +23,7 @@
 #include <thread>
 #include <vector>
 
-#include "server/live/config.hpp"
+#include "server/base/config.hpp"
 #include "server/live/live_run.hpp"
 
 namespace crowddrone::server {

@@ -56,7 +56,7 @@
 #include <limits>
 #include <optional>
 
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 #include "server/live/session.hpp"
 
 namespace crowddrone::server {

@@ -1,4 +1,4 @@
-// The worker WebSocket (/ws) and the 10 Hz state broadcast. A session holds
+// The worker WebSocket (/ws). A session holds
 // its member through a LiveRun::Lease for exactly as long as it lives, so no
 // path out of it (close, error, exception, shutdown) leaks a member.
 //
@@ -6,9 +6,10 @@
 // and a small bounded queue of replies (welcome, phase, vote_ack, pong,
 // errors), drained by one writer coroutine on the session's strand, replies
 // first: a state message can never evict an ack or an error, and a slow
-// worker is sent the newest state only. The broadcast serializes the state
-// once per tick and hands every worker the same buffer; a worker's "you" is
-// encoded only when it changed.
+// worker is sent the newest state only. The broadcast (broadcast.cpp) hands
+// every worker the same buffer; a worker's "you" is encoded only when it
+// changed. The session is in the workers' registry from its accept to its
+// destructor.
 //
 // In a study the session is the lobby's Connection for its assignment: it
 // sends the phase messages, takes the member's lease only while flying (so
@@ -25,8 +26,8 @@
 #include <boost/beast/websocket.hpp>
 #include <tuple>
 
+#include "server/base/log.hpp"
 #include "server/live/close_code.hpp"
-#include "server/live/log.hpp"
 #include "server/live/outbound.hpp"
 #include "server/live/protocol.hpp"
 #include "server/live/router.hpp"
@@ -81,7 +82,10 @@ class WorkerSession final : public WorkerHandle,
         messages_(ctx.config.limits.messages_per_s, ctx.config.limits.message_burst) {
     signal_.expires_at(net::steady_timer::time_point::max());
   }
-  ~WorkerSession() override { end_membership(); }
+  ~WorkerSession() override {
+    ctx_.workers.leave(this);
+    end_membership();
+  }
   WorkerSession(const WorkerSession&) = delete;
   WorkerSession& operator=(const WorkerSession&) = delete;
 
@@ -148,11 +152,7 @@ class WorkerSession final : public WorkerHandle,
     co_await ws_.async_accept(req, use_awaitable);
     ctx_.counters.ws_sessions.fetch_add(1);
     counted_ = true;
-    {
-      std::lock_guard lock(ctx_.workers.mutex);
-      std::erase_if(ctx_.workers.sessions, [](const auto& w) { return w.expired(); });
-      ctx_.workers.sessions.push_back(std::weak_ptr<WorkerHandle>(this->shared_from_this()));
-    }
+    ctx_.workers.join(this->shared_from_this());
     net::co_spawn(ws_.get_executor(), write_loop(this->shared_from_this()),
                   LogCompletion{"worker write"});
     // The worker id of the URL, whole (a longer one is refused, not cut).
@@ -164,12 +164,7 @@ class WorkerSession final : public WorkerHandle,
       co_return;
     }
     if (ctx_.lobby == nullptr) {
-      bool banned = false;
-      {
-        std::lock_guard lock(ctx_.workers.mutex);
-        banned = !name.empty() && ctx_.workers.banned.contains(name);
-      }
-      if (banned) {
+      if (!name.empty() && ctx_.workers.banned(name)) {
         on_close("banned", "You cannot take part: the operator removed you.");
         co_await drain();
         co_return;
@@ -183,7 +178,7 @@ class WorkerSession final : public WorkerHandle,
       }
       // A named worker's first visit is given a token; while the name is in
       // use, only that token takes it back (see claim_name).
-      std::optional<Claim> claim;
+      std::optional<WorkerRegistry::Claim> claim;
       if (!name.empty()) {
         claim = claim_name(name, req.target());
         if (!claim) {
@@ -286,39 +281,19 @@ class WorkerSession final : public WorkerHandle,
     signal_.cancel();
   }
 
-  // Demo: what a named worker's visit made of its name.
-  struct Claim {
-    std::string token;                         // the name's, for the welcome
-    std::shared_ptr<WorkerHandle> taken_from;  // the session that had the name (null: none)
-  };
-
-  // Demo: a name in use (its holder connected, or its token not yet expired)
-  // is taken back only with the token its claim was given (made for the
-  // claim's expiry, so an older claim's token is no use), and this session
-  // becomes its holder. Any other name is claimed anew, with a new token that
-  // lives study.token_ttl_s. Null: refused, the claim untouched.
-  std::optional<Claim> claim_name(const std::string& name, std::string_view target) {
-    const std::string presented = query_param(target, "token", 128);
-    const auto now = static_cast<std::int64_t>(study::unix_now());
+  // Demo: the name's claim (WorkerRegistry::claim), with a token made for the
+  // claim's expiry that lives study.token_ttl_s. Null: refused.
+  std::optional<WorkerRegistry::Claim> claim_name(const std::string& name,
+                                                  std::string_view target) {
     const std::string& secret = ctx_.run.token_secret();
-    const std::weak_ptr<WorkerHandle> self(this->shared_from_this());
-    const auto lapsed = [now](const NameClaim& c) {
-      return c.holder.expired() && now >= c.expires_unix_s;
-    };
-    std::lock_guard lock(ctx_.workers.mutex);
-    auto& claims = ctx_.workers.claims;
-    if (auto it = claims.find(name); it != claims.end() && !lapsed(it->second)) {
-      NameClaim& held = it->second;
-      const std::string expected = study::make_token(secret, name, "", held.expires_unix_s);
-      if (!study::constant_time_equal(presented, expected)) return std::nullopt;
-      Claim taken{presented, held.holder.lock()};
-      held.holder = self;
-      return taken;
-    }
-    std::erase_if(claims, [&lapsed](const auto& entry) { return lapsed(entry.second); });
-    const auto expires = now + static_cast<std::int64_t>(ctx_.config.study.token_ttl_s);
-    claims[name] = NameClaim{self, expires};
-    return Claim{study::make_token(secret, name, "", expires), nullptr};
+    return ctx_.workers.claim(
+        name, query_param(target, "token", 128), this->shared_from_this(),
+        static_cast<std::int64_t>(study::unix_now()),
+        static_cast<std::int64_t>(ctx_.config.study.token_ttl_s),
+        [&](std::int64_t expires) { return study::make_token(secret, name, "", expires); },
+        [](const std::string& a, const std::string& b) {
+          return study::constant_time_equal(a, b);
+        });
   }
 
   // Study: the page's MTurk parameters and token go to the lobby.
@@ -563,40 +538,6 @@ class WorkerSession final : public WorkerHandle,
   }
 };
 
-namespace {
-
-// The open sessions, held for a moment outside the registry's lock.
-void open_sessions(SessionContext& ctx, std::vector<std::shared_ptr<WorkerHandle>>& live) {
-  live.clear();
-  std::lock_guard lock(ctx.workers.mutex);
-  for (const auto& w : ctx.workers.sessions)
-    if (auto s = w.lock()) live.push_back(std::move(s));
-}
-
-}  // namespace
-
-std::vector<WorkerInfo> worker_infos(SessionContext& ctx) {
-  std::vector<std::shared_ptr<WorkerHandle>> live;
-  open_sessions(ctx, live);
-  std::vector<WorkerInfo> out;
-  out.reserve(live.size());
-  for (const auto& s : live) out.push_back(s->info());
-  return out;
-}
-
-int close_workers(SessionContext& ctx, const std::function<bool(const WorkerInfo&)>& match,
-                  const std::string& message) {
-  std::vector<std::shared_ptr<WorkerHandle>> live;
-  open_sessions(ctx, live);
-  int closed = 0;
-  for (const auto& s : live) {
-    if (!match(s->info())) continue;
-    ++closed;
-    s->close_from_outside("kicked", message);
-  }
-  return closed;
-}
-
 template <class Stream>
 net::awaitable<void> serve_worker(SessionContext& ctx, Stream stream, Request req,
                                   AddressBook::Slot slot, std::string client) {
@@ -609,55 +550,5 @@ template net::awaitable<void> serve_worker(SessionContext&, PlainStream, Request
                                            std::string);
 template net::awaitable<void> serve_worker(SessionContext&, TlsStream, Request, AddressBook::Slot,
                                            std::string);
-
-net::awaitable<void> broadcast_state(SessionContext& ctx) {
-  constexpr std::size_t slice_size = 200;
-  net::steady_timer timer(co_await net::this_coro::executor);
-  const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-      std::chrono::duration<double>(1.0 / ctx.config.server.state_hz));
-  auto next = std::chrono::steady_clock::now();
-  std::vector<std::shared_ptr<WorkerHandle>> live;
-  // The dashboard's latency column: every worker pinged about every 5 s.
-  const auto ping_ticks = static_cast<std::size_t>(std::max(1.0, 5.0 * ctx.config.server.state_hz));
-  std::size_t tick = 0;
-  for (;;) {
-    next += period;
-    timer.expires_at(next);
-    co_await timer.async_wait(use_awaitable);
-    const std::shared_ptr<const LiveState> st = ctx.run.state();
-    open_sessions(ctx, live);
-    // Each session is pinged once every ping_ticks broadcasts, a slice of
-    // them at each, so that the pings spread over the period.
-    ++tick;
-    // One serialization per tick, the same immutable buffer for every worker.
-    const auto message = std::make_shared<const std::string>(protocol::encode(st->shared));
-    // Handed out in slices spread over the first half of the period: a vote
-    // read meanwhile (and its ack) waits behind one slice's writes, not
-    // behind a state for every worker.
-    const std::size_t slices = (live.size() + slice_size - 1) / slice_size;
-    for (std::size_t j = 0; j < slices; ++j) {
-      if (j > 0) {
-        timer.expires_after(period / static_cast<int>(2 * slices));
-        co_await timer.async_wait(use_awaitable);
-      }
-      for (std::size_t i = j * slice_size; i < std::min(live.size(), (j + 1) * slice_size); ++i) {
-        const auto& s = live[i];
-        const bool ping = (i + tick) % ping_ticks == 0;
-        if (!s->wants_state()) {
-          if (ping) s->request_ping();
-          continue;
-        }
-        protocol::You you;
-        you.id = s->member();
-        if (auto m = st->members.find(you.id); m != st->members.end()) {
-          you.last_vote = m->second.last_vote;
-          you.weight = protocol::you_weight(m->second.weight);
-        }
-        you.leader = st->shared.leader == you.id;
-        s->send_state(message, you, ping);
-      }
-    }
-  }
-}
 
 }  // namespace crowddrone::server

@@ -80,40 +80,68 @@ bool read_run(sqlite::Connection& c, std::int64_t id, StoredRun& r) {
   return found;
 }
 
+namespace {
+
+// One table's rows of a run, whole statements with the run and the cursor
+// bound: `first` from the start (on the (run, t) index), `after` past the
+// cursor's rowid (the unary + keeps SQLite off that index, which would
+// rescan the run).
+struct RowQuery {
+  std::string_view first, after;
+};
+constexpr RowQuery votes_query{
+    "SELECT rowid, t, worker, action FROM votes WHERE run = ?1 AND accepted ORDER BY rowid",
+    "SELECT rowid, t, worker, action FROM votes WHERE +run = ?1 AND rowid > ?2 AND accepted "
+    "ORDER BY rowid"};
+constexpr RowQuery decisions_query{
+    "SELECT rowid, t, linear, angular FROM decisions WHERE run = ?1 ORDER BY rowid",
+    "SELECT rowid, t, linear, angular FROM decisions WHERE +run = ?1 AND rowid > ?2 "
+    "ORDER BY rowid"};
+constexpr RowQuery trajectory_query{
+    "SELECT rowid, t, x, y, z, yaw, vx, vy, vz, yaw_rate, linear, angular, executing "
+    "FROM trajectory WHERE run = ?1 ORDER BY rowid",
+    "SELECT rowid, t, x, y, z, yaw, vx, vy, vz, yaw_rate, linear, angular, executing "
+    "FROM trajectory WHERE +run = ?1 AND rowid > ?2 ORDER BY rowid"};
+constexpr RowQuery events_query{
+    "SELECT rowid, t, kind, idx, data FROM events WHERE run = ?1 ORDER BY rowid",
+    "SELECT rowid, t, kind, idx, data FROM events WHERE +run = ?1 AND rowid > ?2 ORDER BY rowid"};
+
+}  // namespace
+
 void read_run_rows(sqlite::Connection& c, std::int64_t id, RunCursor& cursor, StoredRun& r) {
-  // From the start: the (run, t) indexes; after a cursor: the rowid range
-  // (the unary + keeps SQLite off the index, which would rescan the run).
-  const auto rows = [&](std::string_view columns, std::string_view table, std::int64_t& last,
-                        std::string_view filter, auto&& row) {
-    std::string sql = "SELECT rowid, " + std::string(columns) + " FROM " + std::string(table);
-    sql += last == 0 ? " WHERE run = ?" : " WHERE +run = ? AND rowid > " + std::to_string(last);
-    sql += std::string(filter) + " ORDER BY rowid";
-    each(c, sql, id, [&](const sqlite::Statement& s) {
-      last = s.int64(0);
-      row(s);
-    });
+  const auto rows = [&](const RowQuery& q, std::int64_t& last, auto&& row) {
+    std::optional<sqlite::Statement> s;
+    try {
+      s.emplace(c.prepare(last == 0 ? q.first : q.after));
+    } catch (const StoreError& e) {
+      throw StoreError(c.file() + ": not a CrowdDrone log (" + c.errmsg() + ")", e.code);
+    }
+    s->bind(1, id);
+    if (last != 0) s->bind(2, last);
+    while (s->step()) {
+      last = s->int64(0);
+      row(*s);
+    }
   };
-  rows("t, worker, action", "votes", cursor.votes, " AND accepted",
-       [&](const sqlite::Statement& s) {
-         r.log.votes.push_back({s.real(1), static_cast<agg::MemberId>(s.int64(2)),
-                                agg::parse_action(s.text(3)).value_or(agg::Action::forward)});
-       });
-  rows("t, linear, angular", "decisions", cursor.decisions, "", [&](const sqlite::Statement& s) {
+  rows(votes_query, cursor.votes, [&](const sqlite::Statement& s) {
+    r.log.votes.push_back({s.real(1), static_cast<agg::MemberId>(s.int64(2)),
+                           agg::parse_action(s.text(3)).value_or(agg::Action::forward)});
+  });
+  rows(decisions_query, cursor.decisions, [&](const sqlite::Statement& s) {
     r.log.decisions.push_back({s.real(1), {s.integer(2), s.integer(3)}});
   });
-  rows("t, x, y, z, yaw, vx, vy, vz, yaw_rate, linear, angular, executing", "trajectory",
-       cursor.trajectory, "", [&](const sqlite::Statement& s) {
-         sim::Sample x;
-         x.t_s = s.real(1);
-         x.position_m = {s.real(2), s.real(3), s.real(4)};
-         x.yaw_rad = s.real(5);
-         x.velocity_mps = {s.real(6), s.real(7), s.real(8)};
-         x.yaw_rate_rps = s.real(9);
-         x.executed = {s.integer(10), s.integer(11)};
-         x.executing = s.integer(12) != 0;
-         r.log.samples.push_back(x);
-       });
-  rows("t, kind, idx, data", "events", cursor.events, "", [&](const sqlite::Statement& s) {
+  rows(trajectory_query, cursor.trajectory, [&](const sqlite::Statement& s) {
+    sim::Sample x;
+    x.t_s = s.real(1);
+    x.position_m = {s.real(2), s.real(3), s.real(4)};
+    x.yaw_rad = s.real(5);
+    x.velocity_mps = {s.real(6), s.real(7), s.real(8)};
+    x.yaw_rate_rps = s.real(9);
+    x.executed = {s.integer(10), s.integer(11)};
+    x.executing = s.integer(12) != 0;
+    r.log.samples.push_back(x);
+  });
+  rows(events_query, cursor.events, [&](const sqlite::Statement& s) {
     const std::string name = s.text(2);
     const std::optional<sim::EventKind> kind = event_kind(name);
     if (!kind) {

@@ -90,7 +90,7 @@ void Event::bind(sqlite::Statement& s) const {
 void RunEnd::bind(sqlite::Statement& s) const {
   s.bind(1, ended_at_utc);
   s.bind(2, duration_s);
-  s.bind(3, outcome);
+  s.bind(3, to_string(outcome));
   s.bind(4, run);
 }
 

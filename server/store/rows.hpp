@@ -124,10 +124,27 @@ struct Event {
   void bind(sqlite::Statement& s) const;
 };
 
+/// How a run ended (runs.outcome): flown to its end, its goal reached, the
+/// server stopped, or the operator switched, skipped (a study), restarted or
+/// ended it.
+enum class RunOutcome { completed, goal, stopped, switched, skipped, restarted, ended };
+constexpr std::string_view to_string(RunOutcome o) {
+  switch (o) {
+    case RunOutcome::completed: return "completed";
+    case RunOutcome::goal: return "goal";
+    case RunOutcome::stopped: return "stopped";
+    case RunOutcome::switched: return "switched";
+    case RunOutcome::skipped: return "skipped";
+    case RunOutcome::restarted: return "restarted";
+    case RunOutcome::ended: return "ended";
+  }
+  return "completed";
+}
+
 struct RunEnd {
   std::int64_t run = 0;
   double duration_s = 0;
-  std::string outcome;  ///< completed, goal, stopped, ...
+  RunOutcome outcome = RunOutcome::completed;
   std::string ended_at_utc;
 
   static constexpr std::string_view sql =

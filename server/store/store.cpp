@@ -246,7 +246,7 @@ void Store::append(rows::Row row) {
   if (wake) wake_.notify_one();
 }
 
-void Store::end_run(std::int64_t run, double duration_s, const std::string& outcome) {
+void Store::end_run(std::int64_t run, double duration_s, rows::RunOutcome outcome) {
   append(rows::RunEnd{run, duration_s, outcome, utc_now()});
 }
 void Store::worker(std::int64_t run, std::int64_t worker, const std::string& name,

@@ -147,8 +147,8 @@ class Store {
   void append(rows::Row row);
 
   // Thin wrappers over append(), building the typed row.
-  /// Queues the run's end: duration and outcome ("completed", "goal", "stopped", ...).
-  void end_run(std::int64_t run, double duration_s, const std::string& outcome);
+  /// Queues the run's end: duration and outcome.
+  void end_run(std::int64_t run, double duration_s, rows::RunOutcome outcome);
   void worker(std::int64_t run, std::int64_t worker, const std::string& name,
               const std::string& kind, double joined_t);
   void worker_left(std::int64_t run, std::int64_t worker, double left_t);

@@ -408,11 +408,11 @@ bool Lobby::next_run(double now) {
   std::lock_guard lock(mutex_);
   if (flight_ != Flight::flying) return false;
   flight_plan_[run_index_].duration_s = runs_.elapsed_s();  // what it flew
-  next_in_plan(now, "skipped");
+  next_in_plan(now, rows::RunOutcome::skipped);
   return true;
 }
 
-void Lobby::next_in_plan(double now, const std::string& ending) {
+void Lobby::next_in_plan(double now, rows::RunOutcome ending) {
   if (++run_index_ < flight_plan_.size())
     begin_run(now, ending);
   else
@@ -432,7 +432,7 @@ std::int64_t Lobby::switch_aggregator(const std::string& aggregator, double now)
   flight_plan_.insert(flight_plan_.begin() + static_cast<std::ptrdiff_t>(run_index_) + 1,
                       std::move(rest));
   ++run_index_;
-  begin_run(now, "switched");
+  begin_run(now, rows::RunOutcome::switched);
   return run_;
 }
 
@@ -530,7 +530,8 @@ void Lobby::tick(double now) {
   if (flight_ == Flight::calling && now >= call_deadline_) start_flight(now);
   if (flight_ == Flight::flying) {
     const PlanRun& r = flight_plan_[run_index_];
-    if (runs_.elapsed_s() >= r.duration_s || runs_.finished()) next_in_plan(now, "completed");
+    if (runs_.elapsed_s() >= r.duration_s || runs_.finished())
+      next_in_plan(now, rows::RunOutcome::completed);
   }
   if (settings_.auto_call && flight_ == Flight::idle && !plan_.empty() &&
       count(Phase::lobby) + bots_ >= settings_.min_crowd && count(Phase::lobby) > 0)
@@ -591,7 +592,7 @@ void Lobby::start_flight(double now) {
   begin_run(now);
 }
 
-void Lobby::begin_run(double now, const std::string& ending) {
+void Lobby::begin_run(double now, rows::RunOutcome ending) {
   run_ = runs_.begin(flight_plan_[run_index_], ending);
   for (auto& [key, e] : entries_) {
     if (e.phase == Phase::flying || (e.phase == Phase::called && e.ready)) {
@@ -613,7 +614,8 @@ void Lobby::fly(Entry& e, Trigger t, double now) {
 }
 
 void Lobby::finish_flight(double now, bool completed) {
-  if (flight_ == Flight::flying) runs_.end(completed ? "completed" : "ended");
+  if (flight_ == Flight::flying)
+    runs_.end(completed ? rows::RunOutcome::completed : rows::RunOutcome::ended);
   for (auto& [key, e] : entries_) {
     if (e.phase == Phase::flying)
       move(e, Trigger::plan_done, now, completed ? "plan_done" : "flight_ended");

@@ -99,8 +99,8 @@ class RunControl {
   virtual ~RunControl() = default;
   /// Ends the current run, if any (its outcome `ending`: completed, or
   /// switched or skipped by the admin), and starts this one; returns its run id.
-  virtual std::int64_t begin(const PlanRun& run, const std::string& ending) = 0;
-  virtual void end(const std::string& outcome) = 0;
+  virtual std::int64_t begin(const PlanRun& run, rows::RunOutcome ending) = 0;
+  virtual void end(rows::RunOutcome outcome) = 0;
   virtual double elapsed_s() const = 0;  ///< of the current run
   virtual bool finished() const = 0;     ///< the current run reached its goal
   /// The member id a worker flies as (the same in every run).
@@ -261,8 +261,8 @@ class Lobby {
   void announce(double now);             // the warning, or (none set) the call
   void come_back(Entry& e, double now);  // a heartbeat from an away worker
   void start_flight(double now);
-  void begin_run(double now, const std::string& ending = "completed");
-  void next_in_plan(double now, const std::string& ending);  // the next run, or the flight's end
+  void begin_run(double now, rows::RunOutcome ending = rows::RunOutcome::completed);
+  void next_in_plan(double now, rows::RunOutcome ending);  // the next run, or the flight's end
   void fly(Entry& e, Trigger t, double now);
   void finish_flight(double now, bool completed);
   double waited(const Entry& e, double now) const;

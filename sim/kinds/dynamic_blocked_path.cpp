@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <span>
 
@@ -133,14 +134,14 @@ class DynamicBlockedPath final : public ScenarioRules {
       const Trigger& trig = s.triggers[i];
       p.fired[i] = true;
       const int coin = effects.toss();
-      std::string ys;
+      nlohmann::json ys = nlohmann::json::array();
       for (const Box& b : wall_sections(s, trig, after.y, coin)) {
         effects.add_wall(b);
         p.walls.push_back(b);
-        ys += (ys.empty() ? "" : ",") + event_number(b.centre.y);
+        ys.push_back(event_number(b.centre.y));
       }
       effects.emit(EventKind::wall_spawned, static_cast<int>(i),
-                   "{\"x\":" + event_number(trig.spawn_x_m) + ",\"sections_y\":[" + ys + "]}");
+                   nlohmann::json{{"x", event_number(trig.spawn_x_m)}, {"sections_y", ys}}.dump());
     }
     if (!p.goal_reached && s.goal_region.contains(after.xy())) {
       p.goal_reached = true;

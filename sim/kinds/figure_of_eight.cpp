@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <nlohmann/json.hpp>
 
 #include "sim/metrics.hpp"
 #include "sim/scenario_reader.hpp"
@@ -99,9 +100,9 @@ class FigureOfEight final : public ScenarioRules {
       const double off = std::hypot(q.x - ring.centre.x, q.y - ring.centre.y, q.z - ring.centre.z);
       if (off <= s.ring_radius_m) {
         ++p.rings_passed;
-        effects.emit(EventKind::ring_passed, ring.id,
-                     "{\"path_index\":" + std::to_string(p.next_ring) +
-                         ",\"passed\":" + std::to_string(p.rings_passed) + "}");
+        effects.emit(
+            EventKind::ring_passed, ring.id,
+            nlohmann::json{{"path_index", p.next_ring}, {"passed", p.rings_passed}}.dump());
         p.next_ring = (p.next_ring + 1) % s.path.size();
       }
     }

@@ -14,6 +14,7 @@
 #include "server/admin/gate.hpp"
 #include "tests/store/helpers.hpp"
 #include "tests/support/csv.hpp"
+#include "tests/support/eventually.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server;
@@ -31,10 +32,10 @@ struct Flights final : study::RunControl {
   std::function<const sim::Scenario&(const std::string&)> scenario;
   Flights(LiveRun& r, std::function<const sim::Scenario&(const std::string&)> s)
       : run(r), scenario(std::move(s)) {}
-  std::int64_t begin(const study::PlanRun& r, const std::string& ending) override {
+  std::int64_t begin(const study::PlanRun& r, rows::RunOutcome ending) override {
     return run.begin(scenario(r.scenario), r.aggregator, ending);
   }
-  void end(const std::string& outcome) override { run.end(outcome); }
+  void end(rows::RunOutcome outcome) override { run.end(outcome); }
   double elapsed_s() const override { return run.time_s(); }
   bool finished() const override { return run.finished(); }
   agg::MemberId member_of(const std::string& w) override { return run.member_of(w); }
@@ -121,12 +122,7 @@ struct Server {
   // Waits until the control loop has taken what was asked.
   template <class F>
   bool until(F&& done, std::chrono::milliseconds limit = 3000ms) {
-    const auto end = std::chrono::steady_clock::now() + limit;
-    while (std::chrono::steady_clock::now() < end) {
-      if (done()) return true;
-      std::this_thread::sleep_for(20ms);
-    }
-    return done();
+    return crowddrone::test::eventually(std::forward<F>(done), limit, 20ms);
   }
   double count(const std::string& sql) {
     store->flush();
@@ -523,7 +519,7 @@ TEST_CASE("a run longer than the dashboard keeps: bounded rows, the window kept,
 
 TEST_CASE("runs, one run's report and CSV export of a finished run", "[admin]") {
   Server s("runs");
-  std::this_thread::sleep_for(1500ms);
+  REQUIRE(s.until([&] { return s.run->time_s() >= 1.5; }, 20s));  // a run with rows to export
   const std::int64_t id = s.run->run_id();
   s.post("end", json::object());
   REQUIRE(s.until([&] { return !s.run->state()->active; }));

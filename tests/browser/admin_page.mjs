@@ -10,7 +10,7 @@ import { execFileSync } from 'node:child_process';
 import { readFileSync } from 'node:fs';
 import { join } from 'node:path';
 
-import { artifacts, check, finish, launch, startServerFor, stopServer, tempDir } from './harness.mjs';
+import { artifacts, cameraShows, check, finish, launch, startServerFor, stopServer, tempDir } from './harness.mjs';
 
 const db = join(tempDir('crowddrone-admin-'), 'admin.db');
 const { server, url, admin } = await startServerFor([
@@ -115,10 +115,7 @@ try {
                              null, { timeout: 10000 }).catch(() => {});
   check(await page.textContent('#status') === 'live',
         `admin: /ws/admin is live (${await page.textContent('#status')})`);
-  // (the wait's own answer: naturalWidth reads 0 for a moment while the next frame's
-  // blob loads)
-  check(await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
-                                   null, { timeout: 10000 }).then(() => true, () => false),
+  check(await cameraShows(page, 10000),
         'admin: the camera streams (natural width 640)');
 
   // The lobby fills; the researcher calls the flight.

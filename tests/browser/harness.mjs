@@ -18,6 +18,15 @@ export function check(ok, what) {
   else { failed++; console.log(`FAILED: ${what}`); }
 }
 // Prints the count (the last line) and exits non-zero on any failure.
+// Whether the page's camera (#camera) shows a frame of the stream (its
+// natural width 640) within `timeout` ms. The wait's own answer, not a
+// reading after it: naturalWidth reads 0 for a moment while the next frame's
+// blob loads.
+export function cameraShows(page, timeout = 15000) {
+  return page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640, null,
+                              { timeout }).then(() => true, () => false);
+}
+
 export function finish() {
   console.log(`${passed} passed, ${failed} failed`);
   process.exit(failed === 0 ? 0 : 1);

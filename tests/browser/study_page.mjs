@@ -11,7 +11,7 @@ import { randomBytes } from 'node:crypto';
 import { createServer } from 'node:http';
 import { join } from 'node:path';
 
-import { artifacts, check, finish, launch, startServer, stopServer, tempDir } from './harness.mjs';
+import { artifacts, cameraShows, check, finish, launch, startServer, stopServer, tempDir } from './harness.mjs';
 
 const db = join(tempDir('crowddrone-study-'), 'study.db');
 const adminToken = randomBytes(16).toString('hex');
@@ -106,10 +106,7 @@ try {
   check(await preview.isVisible('#panel-preview') && await preview.isVisible('.instructions') &&
         !(await preview.isVisible('.pad')) && !(await preview.isVisible('#panel-lobby')),
         'preview: instructions and the key diagram, no pad, no lobby');
-  // (the wait's own answer: naturalWidth reads 0 for a moment while the next frame's
-  // blob loads)
-  check(await preview.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
-                                   null, { timeout: 15000 }).then(() => true, () => false),
+  check(await cameraShows(preview),
         'preview: the live camera is shown (natural width 640)');
   await preview.keyboard.press('ArrowUp');
   await preview.waitForTimeout(500);
@@ -227,10 +224,7 @@ try {
   await waitPhase(page, 'flying', 15000);
   check(await page.isVisible('#camera') && await page.isVisible('.pad'), 'flying: camera and pad shown');
   check(await page.title() === title, 'flying: the title stops flashing');
-  // (the wait's own answer: naturalWidth reads 0 for a moment while the next frame's
-  // blob loads)
-  check(await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
-                                   null, { timeout: 5000 }).then(() => true, () => false),
+  check(await cameraShows(page, 5000),
         'flying: camera frames arrive (natural width 640)');
   check(/\d of 2/.test(await page.textContent('#run-label')),
         `flying: the run index is shown ("${await page.textContent('#run-label')}")`);

@@ -7,7 +7,7 @@
 import { execFileSync } from 'node:child_process';
 import { join } from 'node:path';
 
-import { artifacts, check, finish, launch, startServer, stopServer, tempDir } from './harness.mjs';
+import { artifacts, cameraShows, check, finish, launch, startServer, stopServer, tempDir } from './harness.mjs';
 
 const db = join(tempDir('crowddrone-e2e-'), 'e2e.db');
 const { server, url } = await startServer(['--db', db, '--bots', 'optimal:2']);
@@ -16,10 +16,7 @@ const context = await launch();
 try {
   const page = await context.newPage();
   await page.goto(url + '?workerId=E2E_WORKER');
-  // (the wait's own answer: naturalWidth reads 0 for a moment while the next frame's
-  // blob loads)
-  check(await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
-                                   null, { timeout: 15000 }).then(() => true, () => false),
+  check(await cameraShows(page),
         'camera frames arrive (natural width 640)');
   await page.waitForFunction(() => document.getElementById('status').textContent === 'connected',
                              null, { timeout: 10000 });

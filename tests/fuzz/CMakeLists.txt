@@ -13,7 +13,7 @@ find_package(Catch2 2 REQUIRED)
 set(root ${PROJECT_SOURCE_DIR})
 add_library(crowddrone_fuzz_targets STATIC
   ${root}/server/cli/vote_lines.cpp
-  ${root}/server/live/config.cpp
+  ${root}/server/base/config.cpp
   ${root}/server/live/protocol.cpp
   ${root}/server/live/router.cpp
   ${root}/server/mturk/answer.cpp

@@ -1,4 +1,4 @@
-// The server's configuration (server/live/config.hpp): load_config on the
+// The server's configuration (server/base/config.hpp): load_config on the
 // input written to a file of this process's own under /tmp, and
 // set_config_value with the key and value split from the input at its first
 // '=' ("run.hold_s=2"; inputs without one test load_config alone).
@@ -18,7 +18,7 @@
 #include <string>
 #include <string_view>
 
-#include "server/live/config.hpp"
+#include "server/base/config.hpp"
 #include "tests/fuzz/check.hpp"
 
 using namespace crowddrone::server;

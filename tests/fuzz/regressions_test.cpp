@@ -9,8 +9,8 @@
 #include <vector>
 
 #include "aggregators/aggregator.hpp"
+#include "server/base/config.hpp"
 #include "server/cli/vote_lines.hpp"
-#include "server/live/config.hpp"
 #include "server/mturk/answer.hpp"
 #include "server/study/token.hpp"
 

@@ -2,7 +2,7 @@
 #include <catch2/catch.hpp>
 #include <fstream>
 
-#include "server/live/config.hpp"
+#include "server/base/config.hpp"
 #include "tests/support/scratch.hpp"
 
 using namespace crowddrone::server;

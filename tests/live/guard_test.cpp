@@ -3,7 +3,7 @@
 // members per minute, the HTTPS redirect's location, and their configuration.
 #include <catch2/catch.hpp>
 
-#include "server/live/config.hpp"
+#include "server/base/config.hpp"
 #include "server/live/guard.hpp"
 #include "server/live/router.hpp"
 

@@ -93,9 +93,11 @@ TEST_CASE("votes over the WebSocket fly the drone and are logged with the trajec
   CHECK_FALSE(c.state_before_you);  // the worker's own part comes before its first state
   CHECK(c.you["id"] == welcome["id"]);
   CHECK(c.you["last_vote"].is_null());
-  // Let it take off, then vote forward every 0.25 s for 4 s.
-  std::this_thread::sleep_for(2500ms);
-  const auto before = c.until("state");
+  // Let it take off (2.5 s of the run), then vote forward every 0.25 s for 4 s.
+  nlohmann::json before;
+  for (int i = 0; i < 200 && !(before.is_object() && before["t"].get<double>() >= 2.5); ++i)
+    before = c.until("state");
+  REQUIRE(before.is_object());
   int sent = 0, acks = 0;
   for (int i = 0; i < 16; ++i) {
     c.vote("forward");
@@ -385,7 +387,10 @@ TEST_CASE("SIGKILL mid-run leaves an intact log with every committed row", "[sto
   const fs::path dir = fresh_dir("kill");
   {
     ServerProcess server(dir / "run.db", {"--bots", "optimal:3"});
-    std::this_thread::sleep_for(3000ms);
+    // Killed once the log holds 2.5 s of the run.
+    REQUIRE(crowddrone::test::eventually(
+        [&] { return Db(dir / "run.db").scalar("SELECT IFNULL(MAX(t), 0) FROM trajectory") > 2.5; },
+        20s));
     CHECK(server.stop(SIGKILL) == 128 + SIGKILL);
   }
   Db db(dir / "run.db");
@@ -464,7 +469,13 @@ TEST_CASE("the 503 past the connection limit is a complete HTTP response", "[htt
 TEST_CASE("consecutive frames of a moving drone differ", "[video]") {
   const fs::path dir = fresh_dir("moving");
   ServerProcess server(dir / "run.db", {"--bots", "optimal:5"});
-  std::this_thread::sleep_for(1500ms);  // off the ground and under way
+  // Off the ground and under way: 1.5 s of the run.
+  REQUIRE(crowddrone::test::eventually(
+      [&] {
+        const std::string body = body_of(get(server.port(), "/api/state"));
+        return !body.empty() && nlohmann::json::parse(body)["t"].get<double>() >= 1.5;
+      },
+      20s));
   const auto frames = read_mjpeg(server.port(), 31);
   REQUIRE(frames.size() == 31);
   int differ = 0;
@@ -491,7 +502,11 @@ TEST_CASE("closing one of a worker's two sockets leaves the other in the run", "
   beast::error_code ec;
   old_socket->ws.close(websocket::close_code::normal, ec);  // the server may have closed it first
   old_socket.reset();
-  std::this_thread::sleep_for(300ms);
+  // The old socket's end is through (one worker session left) before the vote.
+  const auto sessions = [&] {
+    return nlohmann::json::parse(body_of(get(server.port(), "/api/health")))["workers"];
+  };
+  REQUIRE(crowddrone::test::eventually([&] { return sessions() == 1; }, 10s));
   fresh.vote("left");
   const nlohmann::json reply = fresh.until("vote_ack", 3000ms);
   CHECK(reply != nullptr);
@@ -540,11 +555,18 @@ TEST_CASE("the log records the start, joins, leaves, refusals and the stop", "[l
     net::io_context ioc;
     tcp::socket extra(ioc);
     extra.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), server.port()));
-    std::this_thread::sleep_for(100ms);
-    CHECK(status_of(get(server.port(), "/")) == 503);  // the third connection
+    // The third connection, once the second is accepted and counted.
+    CHECK(crowddrone::test::eventually([&] { return status_of(get(server.port(), "/")) == 503; },
+                                       10s, 50ms));
     w.ws.close(websocket::close_code::normal);
   }
-  std::this_thread::sleep_for(300ms);
+  // The worker's leave is through (so that it is logged) before the stop.
+  REQUIRE(crowddrone::test::eventually(
+      [&] {
+        const std::string body = body_of(get(server.port(), "/api/health"));
+        return !body.empty() && nlohmann::json::parse(body)["workers"] == 0;
+      },
+      10s));
   CHECK(server.stop(SIGTERM) == 0);
   const std::string log = server.stderr_text();
   INFO(log);
@@ -571,7 +593,9 @@ TEST_CASE("a database deleted mid-run is reported, not silently lost", "[store]"
   const fs::path dir = fresh_dir("deleted");
   const fs::path db = dir / "run.db";
   ServerProcess server(db, {"--bots", "optimal:3"});
-  std::this_thread::sleep_for(1000ms);
+  // Under way: the log holds a second of the run.
+  REQUIRE(crowddrone::test::eventually(
+      [&] { return Db(db).scalar("SELECT IFNULL(MAX(t), 0) FROM trajectory") > 1.0; }, 20s));
   CHECK_THAT(get(server.port(), "/api/health"), Catch::Contains("\"status\":\"ok\""));
   fs::remove(db);  // an operator's mistake, a cleanup script...
   bool degraded = false;

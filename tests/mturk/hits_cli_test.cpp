@@ -13,6 +13,7 @@
 #include "server/store/store.hpp"
 #include "tests/mturk/fake_mturk.hpp"
 #include "tests/mturk/hits_support.hpp"
+#include "tests/support/eventually.hpp"
 #include "tests/support/loopback.hpp"
 #include "tests/support/server_process.hpp"
 
@@ -118,9 +119,13 @@ TEST_CASE("hits create posts the study's page, and hits pay pays everyone once, 
   // A crash while approving: MTurk approved A1, the answer never came.
   fake.stall_next("ApproveAssignment", /*apply=*/true);
   const pid_t approving = start(dir, with({"pay", "--yes"}));
-  for (int i = 0; i < 200 && fake.calls()["ApproveAssignment"] == 0; ++i)
-    std::this_thread::sleep_for(50ms);
-  std::this_thread::sleep_for(200ms);
+  // Killed once MTurk has applied the approval (its answer stalled).
+  const auto approved = [&] {
+    for (const auto& x : fake.assignments())
+      if (x.id == a1 && x.status == "Approved") return true;
+    return false;
+  };
+  REQUIRE(crowddrone::test::eventually(approved, 10s, 50ms));
   ::kill(approving, SIGKILL);
   CHECK(finish(dir, approving).status == 128 + SIGKILL);
   CHECK(payment_state(db, a1, "approve") == "requested");
@@ -129,7 +134,7 @@ TEST_CASE("hits create posts the study's page, and hits pay pays everyone once, 
   // A crash between the record and MTurk's answer: the bonus went through, the answer never came.
   fake.stall_next("SendBonus", /*apply=*/true);
   const pid_t crashing = start(dir, with({"pay", "--yes"}));
-  for (int i = 0; i < 200 && fake.bonuses().empty(); ++i) std::this_thread::sleep_for(50ms);
+  REQUIRE(crowddrone::test::eventually([&] { return !fake.bonuses().empty(); }, 10s, 50ms));
   REQUIRE(fake.bonuses().size() == 1);
   ::kill(crashing, SIGKILL);
   CHECK(finish(dir, crashing).status == 128 + SIGKILL);

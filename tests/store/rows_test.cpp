@@ -34,7 +34,7 @@ TEST_CASE("every row kind lands in its table with each field in its column", "[s
     s.executing = true;
     store.append(rows::TrajectorySample{run, s});
     store.append(rows::Event{run, 5.0, "aggregator_switched", 3, "{\"to\":\"mob\"}"});
-    store.append(rows::RunEnd{run, 9.5, "stopped", "2024-01-01T00:00:00Z"});
+    store.append(rows::RunEnd{run, 9.5, rows::RunOutcome::stopped, "2024-01-01T00:00:00Z"});
     store.append(rows::AssignmentSeen{"AS1", "W1", "H1", "https://x.test", 1.7e9 + 0.25, "lobby",
                                       "C0DE", 0.5, 0.125, 10, 0.75});
     store.append(rows::PhaseChange{"AS1", 1.7e9 + 1.5, "done", "plan_done", "completed"});

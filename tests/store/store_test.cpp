@@ -32,7 +32,7 @@ TEST_CASE("a new database gets the schema, WAL and the version, and reopening ke
     s.t_s = 0.02;
     store.sample(run, s);
     store.event(run, {1.0, sim::EventKind::ring_passed, 2, "{}"});
-    store.end_run(run, 3.0, "completed");
+    store.end_run(run, 3.0, rows::RunOutcome::completed);
     REQUIRE(store.flush());
     CHECK(store.stats().rows_written == 8);
   }

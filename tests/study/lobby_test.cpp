@@ -32,13 +32,13 @@ struct Runs final : RunControl {
   std::vector<std::string> endings;  // of the run before each begun
   double t = 0;
   bool goal = false;
-  std::int64_t begin(const PlanRun& r, const std::string& ending) override {
+  std::int64_t begin(const PlanRun& r, rows::RunOutcome ending) override {
     begun.push_back(r);
-    endings.push_back(ending);
+    endings.emplace_back(rows::to_string(ending));
     t = 0;
     return static_cast<std::int64_t>(begun.size());
   }
-  void end(const std::string& outcome) override { ended.push_back(outcome); }
+  void end(rows::RunOutcome outcome) override { ended.emplace_back(rows::to_string(outcome)); }
   double elapsed_s() const override { return t; }
   bool finished() const override { return goal; }
   agg::MemberId member_of(const std::string& w) override {

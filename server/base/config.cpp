@@ -1,4 +1,4 @@
-#include "server/live/config.hpp"
+#include "server/base/config.hpp"
 
 #include <boost/asio/ip/address.hpp>
 #include <fstream>

@@ -1,4 +1,4 @@
-#include "server/live/log.hpp"
+#include "server/base/log.hpp"
 
 #include <spdlog/sinks/stdout_color_sinks.h>
 
