@@ -161,7 +161,8 @@ Dashboard::Control Dashboard::control(std::string_view action, const json& body)
     if (auto a = text_field(body, "aggregator")) aggregator = *a;
     if (auto e = check_aggregator(aggregator)) return refuse(400, *e);
     if (auto e = check_scenario(scenario)) return refuse(400, *e);
-    return ok({{"run", src_.run.begin(src_.scenario(scenario), aggregator, rows::RunOutcome::restarted)}});
+    return ok({{"run",
+                src_.run.begin(src_.scenario(scenario), aggregator, rows::RunOutcome::restarted)}});
   }
   if (action == "end") {
     if (lobby != nullptr)
