@@ -1,5 +1,6 @@
 # The process, one folder per idea (each its own library):
 #   base/   the process's log and its configuration, below live/, admin/ and cli/
+#   janus/  WebRTC video: the VP8 encoder, RTP to Janus, Janus's configuration and process
 #   store/  the SQLite log: the store, the log reader, one RAII SQLite wrapper
 #   study/  the retainer lobby: phases, plan, pay rules, session tokens
 #   mturk/  the MTurk requester API: SigV4, credentials, the HTTPS client, the recruiting loop
@@ -20,6 +21,7 @@ add_subdirectory(store)
 add_subdirectory(study)
 add_subdirectory(mturk)
 add_subdirectory(base)
+add_subdirectory(janus)
 add_subdirectory(lab)
 add_subdirectory(live)
 add_subdirectory(admin)
@@ -43,6 +45,7 @@ function(crowddrone_forbid_includes target pattern)
   add_dependencies(${target} ${target}_layers)
 endfunction()
 crowddrone_forbid_includes(crowddrone_base "server/(live|lab|cli|admin|store)/")
+crowddrone_forbid_includes(crowddrone_janus "server/(live|lab|cli|admin|store|study|mturk)/")
 crowddrone_forbid_includes(crowddrone_live "server/(lab|admin)/")
 crowddrone_forbid_includes(crowddrone_lab "server/(live|admin)/")
 crowddrone_forbid_includes(crowddrone_store "server/(live|lab|cli|study|admin)/")

@@ -10,6 +10,7 @@ import { setPhase, showPhase, TERMINAL } from './study.js';
 import { alertState, askNotifications, framed, notificationState, startAlert, stopAlert,
   testSound, turnOn, unlockAudio, watchAlert } from './alert.js';
 import { behindText, Camera } from './camera.js';
+import { WebRtcCamera } from './webrtc_camera.js';
 import { isOwnWindow, navigateTo, openFromClick, stopWatching, takeHandoffCode,
   tellOpener, watchWindow } from './popout.js';
 
@@ -92,13 +93,36 @@ function showYou(you) {
 
 // The camera streams only where the page shows it: a lobby of a hundred waiting workers
 // should not pull a hundred MJPEG streams. camera.js reads it, and knows each frame's age.
-const cam = new Camera($('camera'), (age) => { $('video-behind').textContent = behindText(age); });
+// With video.transport "webrtc" (/api/video) the picture comes through Janus instead
+// (webrtc_camera.js), and back to MJPEG when WebRTC fails.
+const showAge = (age) => { $('video-behind').textContent = behindText(age); };
+const mjpeg = new Camera($('camera'), showAge);
+let cam = mjpeg;
 let cameraOn = false;
 function camera(on) {
   if (on === cameraOn) return;
   cameraOn = on;
   if (on) cam.start(); else cam.stop();
 }
+function useMjpeg() {
+  const was = cameraOn;
+  if (was) cam.stop();
+  cam = mjpeg;
+  $('camera-rtc').hidden = true;
+  $('camera').hidden = false;
+  if (was) cam.start();
+}
+fetch('/api/video', { cache: 'no-store' }).then((r) => (r.ok ? r.json() : null)).then((v) => {
+  if (!v || v.transport !== 'webrtc') return;
+  const url = v.janus_url || `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.hostname}:${v.janus_port}/`;
+  const was = cameraOn;
+  if (was) cam.stop();
+  cam = new WebRtcCamera($('camera-rtc'), showAge, { janus_url: url, mountpoint: v.mountpoint },
+                         () => useMjpeg());
+  $('camera').hidden = true;
+  $('camera-rtc').hidden = false;
+  if (was) cam.start();
+}).catch(() => {});
 
 // Returns whether the message went out (false while the socket reconnects).
 function send(msg) {

@@ -65,6 +65,15 @@ target_link_libraries(lab_test PRIVATE crowddrone::lab SQLite::SQLite3 Boost::he
 target_compile_definitions(lab_test PRIVATE CROWDDRONE_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
 catch_discover_tests(lab_test TEST_PREFIX "lab/")
 
+# WebRTC video's sending side: RTP packets, the VP8 encoder against FFmpeg's
+# decoder, the sender's datagrams on loopback; Debian's janus started from
+# the generated configuration and asked over its WebSocket API.
+add_executable(janus_test janus/video_test.cpp janus/janus_test.cpp)
+target_include_directories(janus_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(janus_test PRIVATE crowddrone::janus PkgConfig::FFMPEG Boost::system
+  nlohmann_json::nlohmann_json catch_main crowddrone_warnings)
+catch_discover_tests(janus_test TEST_PREFIX "janus/")
+
 add_executable(live_unit_test live/config_test.cpp live/live_run_test.cpp live/outbound_test.cpp
   live/protocol_test.cpp live/registry_test.cpp live/router_test.cpp live/guard_test.cpp)
 target_link_libraries(live_unit_test PRIVATE crowddrone::live catch_main crowddrone_warnings)
@@ -293,8 +302,15 @@ if(NFQ_FOUND)
             --down-delay-ms 500 --up-delay-ms 500
             --emulator $<TARGET_FILE:line_emulator> --
             ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/netem/video_page.mjs slow 18083)
+  # The worker page with WebRTC video: Chromium plays the camera through the Janus serve
+  # starts, page and Janus meeting on a dummy link in the namespace (Janus gathers no ICE
+  # candidate on loopback); with no Janus, the MJPEG fallback (tests/browser/webrtc_page.mjs).
+  add_test(NAME netem/webrtc-page
+    COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/netem none --port 18090 --link 10.77.0.1/24
+            --emulator $<TARGET_FILE:line_emulator> --
+            ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/webrtc_page.mjs 18090)
   set_tests_properties(netem/video-home netem/video-poor netem/video-page-home
-                       netem/video-page-slow PROPERTIES
+                       netem/video-page-slow netem/webrtc-page PROPERTIES
     ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
     TIMEOUT 180 RUN_SERIAL TRUE)
 else()

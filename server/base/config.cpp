@@ -234,6 +234,21 @@ const std::vector<Key>& keys() {
       {"video.fps", number(&Config::video, &Config::Video::fps, 0.5, 120)},
       {"video.adapt", flag(&Config::video, &Config::Video::adapt)},
       {"video.jpeg_quality", whole(&Config::video, &Config::Video::jpeg_quality, 1, 100)},
+      {"video.transport",
+       [](Config& c, const json& v) {
+         const std::string t = as_string(v);
+         if (t != "mjpeg" && t != "webrtc") throw std::invalid_argument("expected mjpeg or webrtc");
+         c.video.transport = t;
+       }},
+      {"janus.start", flag(&Config::janus, &Config::Janus::start)},
+      {"janus.binary", text(&Config::janus, &Config::Janus::binary)},
+      {"janus.dir", text(&Config::janus, &Config::Janus::dir)},
+      {"janus.ws_port", whole(&Config::janus, &Config::Janus::ws_port, 1, 65535)},
+      {"janus.video_port", whole(&Config::janus, &Config::Janus::video_port, 1, 65534)},
+      {"janus.data_port", whole(&Config::janus, &Config::Janus::data_port, 1, 65535)},
+      {"janus.mountpoint", whole(&Config::janus, &Config::Janus::mountpoint, 1, 1 << 30)},
+      {"janus.ice_enforce", text(&Config::janus, &Config::Janus::ice_enforce)},
+      {"janus.bitrate_kbps", whole(&Config::janus, &Config::Janus::bitrate_kbps, 50, 20000)},
       {"study.enabled", flag(&Config::study, &study::Settings::enabled)},
       {"study.plan", [](Config& c, const json& v) { c.study.plan = as_plan(v); }},
       {"study.shuffle", flag(&Config::study, &study::Settings::shuffle)},
@@ -381,6 +396,10 @@ void set_config_value(Config& config, const std::string& key, const std::string&
                           "study.plan",
                           "study.secret",
                           "admin.token",
+                          "video.transport",
+                          "janus.binary",
+                          "janus.dir",
+                          "janus.ice_enforce",
                           "mturk.endpoint",
                           "mturk.profile",
                           "mturk.url",

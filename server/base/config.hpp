@@ -71,7 +71,23 @@ struct Config {
     double fps = 30;
     int jpeg_quality = 80;
     bool adapt = true;  ///< each viewer's level from what its line delivers (else the best)
+    /// "mjpeg" (/stream.mjpg to each viewer) or "webrtc" (one VP8 encode per
+    /// frame to Janus, which fans it out; the page falls back to MJPEG).
+    std::string transport = "mjpeg";
   } video;
+  /// Janus, with video.transport "webrtc": started by serve (`start`) with a
+  /// configuration it writes, or one already running on these ports.
+  struct Janus {
+    bool start = true;
+    std::string binary = "janus";
+    std::string dir;        ///< its generated configuration and log ("": next to the database)
+    int ws_port = 8188;     ///< its WebSocket API, on 127.0.0.1
+    int video_port = 5004;  ///< the mountpoint's RTP (and RTCP on the next port)
+    int data_port = 5006;   ///< its data port: one frame message per frame
+    int mountpoint = 1;
+    std::string ice_enforce;  ///< interfaces or prefixes for ICE ("": all but loopback)
+    int bitrate_kbps = 800;   ///< VP8's target
+  } janus;
   study::Settings study;  ///< serve --study
   mturk::Settings mturk;  ///< `hits` and serve --study --recruit
   struct Admin {

@@ -30,6 +30,16 @@ std::string health_json(const HealthSources& s) {
       {"p50", lag_p50.empty() ? nlohmann::ordered_json(nullptr)
                               : nlohmann::ordered_json(lag_p50[lag_p50.size() / 2])},
       {"p95", lag_p50.empty() ? nlohmann::ordered_json(nullptr) : nlohmann::ordered_json(lag_p95)}};
+  // The WebRTC sender's counts (null with MJPEG alone).
+  nlohmann::ordered_json webrtc = nullptr;
+  if (const auto w = s.video.webrtc())
+    webrtc = {{"frames", w->frames},
+              {"keyframes", w->keyframes},
+              {"keyframe_requests", w->keyframe_requests},
+              {"packets", w->packets},
+              {"bytes", w->bytes},
+              {"send_errors", w->send_errors},
+              {"last_encode_ms", w->last_encode_ms}};
   // "degraded" while the store cannot write, and for good once a row is lost.
   const bool degraded = ss.degraded || ss.rows_dropped > 0;
   nlohmann::ordered_json j = {
@@ -63,6 +73,8 @@ std::string health_json(const HealthSources& s) {
           {"p95", rs.frame_p95_ms},
           {"p99", rs.frame_p99_ms},
           {"samples", rs.frame_samples}}},
+        {"transport", s.config.video.transport},
+        {"webrtc", webrtc},
         {"error", s.video.error()}}},
       {"store",
        {{"degraded", ss.degraded},

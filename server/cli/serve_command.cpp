@@ -3,11 +3,14 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <cmath>
 #include <csignal>
 #include <deque>
 #include <iostream>
 #include <map>
 #include <optional>
+
+#include <nlohmann/json.hpp>
 
 #include "server/admin/dashboard.hpp"
 #include "server/base/clock.hpp"
@@ -15,6 +18,8 @@
 #include "server/base/log.hpp"
 #include "server/cli/cli.hpp"
 #include "server/cli/health.hpp"
+#include "server/janus/janus_process.hpp"
+#include "server/janus/sender.hpp"
 #include "server/live/listener.hpp"
 #include "server/live/live_run.hpp"
 #include "server/live/protocol.hpp"
@@ -149,6 +154,10 @@ struct Serving {
   ServerCounters counters;
   FrameHub frames;
   std::unique_ptr<LiveRun> run;
+  // video.transport "webrtc": Janus (when serve starts it) and the sender to
+  // it, made before the pipeline that sends through it and gone after it.
+  std::unique_ptr<janus::JanusProcess> janus;
+  std::unique_ptr<janus::Sender> webrtc;
   std::unique_ptr<VideoPipeline> video;
   std::unique_ptr<LiveRunControl> control;
   std::unique_ptr<study::Lobby> lobby;
@@ -247,6 +256,38 @@ void prepare_process(Config& config) {
   }
 }
 
+// WebRTC video (video.transport "webrtc"): Janus started with a generated
+// configuration in janus.dir (next to the database by default) unless
+// janus.start is off, and the sender of the render thread's frames to its
+// mountpoint. Throws when Janus or the encoder cannot start.
+void open_webrtc(Serving& s) {
+  const Config::Janus& j = s.config.janus;
+  if (j.start) {
+    janus::JanusSettings js;
+    js.binary = j.binary;
+    const std::filesystem::path db(s.config.database);
+    js.dir = j.dir.empty() ? db.parent_path() / (db.stem().string() + "-janus")
+                           : std::filesystem::path(j.dir);
+    js.ws_port = j.ws_port;
+    js.video_port = j.video_port;
+    js.data_port = j.data_port;
+    js.mountpoint = j.mountpoint;
+    js.ice_enforce = j.ice_enforce;
+    s.janus = std::make_unique<janus::JanusProcess>(js);
+    log().info("video: Janus {} started (pid {}), WebSocket on 127.0.0.1:{}, its log {}", j.binary,
+               s.janus->pid(), j.ws_port, s.janus->log_file().string());
+  }
+  janus::SenderSettings ss;
+  ss.video_port = j.video_port;
+  ss.data_port = j.data_port;
+  ss.vp8.width = s.config.video.width;
+  ss.vp8.height = s.config.video.height;
+  ss.vp8.fps = static_cast<int>(std::lround(s.config.video.fps));
+  ss.vp8.keyframe_every = std::max(1, 2 * ss.vp8.fps);
+  ss.vp8.bitrate_kbps = j.bitrate_kbps;
+  s.webrtc = std::make_unique<janus::Sender>(ss);
+}
+
 // The study: the lobby, its secret (kept in the database unless configured),
 // the assignments of an earlier start and the database's HITs (without
 // counts until the watch's first wake).
@@ -288,6 +329,13 @@ void open_listener(Serving& s) {
                             s.http.get(), s.dashboard.get(), s.lobby.get(), s.recruiter.get()});
       },
       [&s] { return protocol::encode(s.run->state()->shared); });
+  const Config& c = s.config;
+  s.router->set_video(c.video.transport == "webrtc"
+                          ? nlohmann::json{{"transport", "webrtc"},
+                                           {"janus_port", c.janus.ws_port},
+                                           {"mountpoint", c.janus.mountpoint}}
+                                .dump()
+                          : nlohmann::json{{"transport", "mjpeg"}}.dump());
   s.http =
       std::make_unique<Listener>(s.config, *s.run, s.frames, *s.router, s.counters, s.lobby.get());
 }
@@ -436,6 +484,7 @@ int shut_down(Serving& s) {
     s.lobby->checkpoint(study::unix_now());  // who was here until now
   }
   s.video->stop();
+  if (s.janus) s.janus->stop();
   s.run->stop();
   // close(), not flush(): the rows a full disk still holds back are given up
   // and counted, so these counts are final (after a failed flush they were
@@ -479,7 +528,8 @@ int serve_command(std::span<const std::string> args) {
     prepare_process(s.config);
     s.run = std::make_unique<LiveRun>(s.config, *s.scenario, s.store.get(),
                                       /*start=*/!s.studying);
-    s.video = std::make_unique<VideoPipeline>(s.config, *s.run, s.frames);
+    if (s.config.video.transport == "webrtc") open_webrtc(s);
+    s.video = std::make_unique<VideoPipeline>(s.config, *s.run, s.frames, s.webrtc.get());
     if (s.studying) open_study(s);
     open_listener(s);
     if (recruit) check_recruit(s, opts);

@@ -25,5 +25,5 @@ crowddrone_heavy_sources(admin_session.cpp http_session.cpp listener.cpp viewer.
   worker_session.cpp)
 target_include_directories(crowddrone_live PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(crowddrone_live
-  PUBLIC crowddrone::base crowddrone::store crowddrone::study crowddrone::sim nlohmann_json::nlohmann_json spdlog::spdlog
+  PUBLIC crowddrone::base crowddrone::janus crowddrone::store crowddrone::study crowddrone::sim nlohmann_json::nlohmann_json spdlog::spdlog
   PRIVATE Boost::system OpenSSL::SSL OpenSSL::Crypto Threads::Threads crowddrone_warnings)

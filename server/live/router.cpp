@@ -128,6 +128,15 @@ std::string https_location(std::string_view host, std::string_view target,
   return out + std::string(target);
 }
 
+namespace {
+
+constexpr std::pair<std::string_view, const char*> debian_scripts[] = {
+    {"/js/janus.js", "/usr/share/javascript/janus-gateway/janus.js"},
+    {"/js/adapter.js", "/usr/share/javascript/webrtc-adapter/adapter.min.js"},
+};
+
+}  // namespace
+
 std::string_view mime_type(const std::filesystem::path& file) {
   const std::string ext = file.extension().string();
   if (ext == ".html") return "text/html; charset=utf-8";
@@ -170,13 +179,26 @@ HttpResponse Router::handle(const HttpRequest& req) const {
     return r;
   }
   const std::string_view path = std::string_view(req.target).substr(0, req.target.find('?'));
-  if (path == "/api/health" || path == "/api/state") {
+  if (path == "/api/health" || path == "/api/state" || path == "/api/video") {
     HttpResponse r;
     r.content_type = "application/json";
-    r.body = path == "/api/health" ? health_() : state_();
+    r.body = path == "/api/health" ? health_() : path == "/api/state" ? state_() : video_;
     r.headers.emplace_back("Cache-Control", "no-store");
     return r;
   }
+  // Janus's JavaScript and WebRTC's adapter, from Debian's packages (no CDN).
+  for (const auto& [script, file] : debian_scripts)
+    if (path == script) {
+      std::ifstream in(file, std::ios::binary);
+      if (!in) return text(404, "not found (scripts/setup installs libjs-janus-gateway)\n");
+      std::stringstream body;
+      body << in.rdbuf();
+      HttpResponse r;
+      r.content_type = "text/javascript; charset=utf-8";
+      r.body = body.str();
+      r.headers.emplace_back("Cache-Control", "max-age=86400");
+      return r;
+    }
   const auto file = resolve_static(root_, req.target);
   if (!file) return text(404, "not found\n");
   // The dashboard's page by another spelling (/admin/%69ndex.html, ...) is still its.

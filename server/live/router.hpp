@@ -66,6 +66,9 @@ class Router {
   /// admin's token itself. Without one, those routes are 404.
   using AdminHandler = std::function<HttpResponse(const HttpRequest&)>;
   void set_admin(AdminHandler handler);
+  /// What /api/video answers: the page's video transport and where Janus is
+  /// (serve sets it; {"transport":"mjpeg"} until then).
+  void set_video(std::string json) { video_ = std::move(json); }
   /// Whether `path` (no query) is one the admin handler answers.
   static bool is_admin_route(std::string_view path);
   HttpResponse handle(const HttpRequest& request) const;
@@ -74,6 +77,7 @@ class Router {
   std::filesystem::path root_;
   std::function<std::string()> health_, state_;
   AdminHandler admin_;
+  std::string video_ = R"({"transport":"mjpeg"})";
 };
 
 }  // namespace crowddrone::server

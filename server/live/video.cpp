@@ -95,8 +95,9 @@ std::size_t FrameHub::viewers() const {
   return n;
 }
 
-VideoPipeline::VideoPipeline(const Config& config, LiveRun& run, FrameHub& hub)
-    : config_(config), run_(run), hub_(hub) {
+VideoPipeline::VideoPipeline(const Config& config, LiveRun& run, FrameHub& hub,
+                             janus::Sender* webrtc)
+    : config_(config), run_(run), hub_(hub), webrtc_(webrtc) {
   thread_ = std::thread([this] { loop(); });
 }
 
@@ -106,6 +107,11 @@ void VideoPipeline::stop() {
   stop_.store(true);
   hub_.wake();
   if (thread_.joinable()) thread_.join();
+}
+
+std::optional<janus::SenderStats> VideoPipeline::webrtc() const {
+  if (webrtc_ == nullptr) return std::nullopt;
+  return webrtc_->stats();
 }
 
 std::string VideoPipeline::error() const {
@@ -135,7 +141,7 @@ void VideoPipeline::loop() {
       std::chrono::duration<double>(1.0 / config_.video.fps));
   auto next = Clock::now();
   while (!stop_.load()) {
-    if (hub_.viewers() == 0) {
+    if (hub_.viewers() == 0 && webrtc_ == nullptr) {
       // Nobody watches: draw nothing, and the votes of the steps passed
       // meanwhile are never seen (no vote-to-frame sample).
       if (!idle_.exchange(true)) hub_.forget_latest();
@@ -157,7 +163,12 @@ void VideoPipeline::loop() {
       set->drawn_unix_ms = std::chrono::duration<double, std::milli>(
                                std::chrono::system_clock::now().time_since_epoch())
                                .count();
-      const unsigned wanted = hub_.wanted_levels();
+      // One VP8 encode per frame for every WebRTC viewer (Janus fans it out),
+      // before the JPEGs: the video that costs least reaches its viewers first.
+      if (webrtc_ != nullptr) webrtc_->send(image, set->drawn_unix_ms, set->seq);
+      // With no MJPEG viewer (WebRTC only), no JPEG.
+      const unsigned wanted = hub_.viewers() == 0 ? 0U : hub_.wanted_levels();
+      if (wanted == 0) hub_.forget_latest();  // the next MJPEG viewer is not shown an old one
       for (std::size_t k = 0; k < video_levels; ++k) {
         if ((wanted & (1U << k)) == 0) continue;
         const VideoLevel& level = video_level_table[k];
@@ -174,7 +185,7 @@ void VideoPipeline::loop() {
         set->jpeg[k] = std::make_shared<const std::string>(bytes.begin(), bytes.end());
       }
       run_.frame_encoded(pose.step, Clock::now());
-      hub_.publish(std::move(set));
+      if (wanted != 0) hub_.publish(std::move(set));
     } catch (const std::exception& e) {
       bool fresh = false;  // logged once per new failure, not every frame (outside the lock)
       {

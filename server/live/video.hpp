@@ -19,11 +19,13 @@
 #include <condition_variable>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "server/base/config.hpp"
+#include "server/janus/sender.hpp"
 #include "server/live/live_run.hpp"
 
 namespace crowddrone::server {
@@ -94,14 +96,19 @@ class FrameHub {
 class VideoPipeline {
  public:
   /// Starts the render thread. If no GL context can be made the pipeline
-  /// reports it in error() and publishes nothing; the run goes on.
-  VideoPipeline(const Config& config, LiveRun& run, FrameHub& hub);
+  /// reports it in error() and publishes nothing; the run goes on. With
+  /// `webrtc` (video.transport "webrtc") every frame is drawn and sent to
+  /// Janus through it, whether or not an MJPEG viewer watches; it must
+  /// outlive the pipeline.
+  VideoPipeline(const Config& config, LiveRun& run, FrameHub& hub, janus::Sender* webrtc = nullptr);
   ~VideoPipeline();
   void stop();
   std::string error() const;
   double last_frame_ms() const { return last_frame_ms_.load(); }
   /// Nobody watches: nothing is drawn.
   bool idle() const { return idle_.load(); }
+  /// The WebRTC sender's counts (null: MJPEG only).
+  std::optional<janus::SenderStats> webrtc() const;
 
  private:
   void loop();
@@ -109,6 +116,7 @@ class VideoPipeline {
   Config config_;
   LiveRun& run_;
   FrameHub& hub_;
+  janus::Sender* webrtc_;
   std::atomic<bool> stop_{false};
   std::atomic<double> last_frame_ms_{0};
   std::atomic<bool> idle_{false};

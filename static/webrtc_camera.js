@@ -1,0 +1,187 @@
+// The drone's camera through WebRTC (video.transport "webrtc"): Janus's streaming plugin
+// plays the server's VP8 stream into a <video>, with janus.js and adapter.js from Debian
+// (served by our server under /js/, no CDN). It has the MJPEG camera's interface (start,
+// stop, pong, summary) so that the page uses either; when WebRTC fails (no Janus, ICE that
+// never connects, no frame within FIRST_FRAME_MS) it calls onFail once and the page goes
+// back to MJPEG.
+//
+// Each frame's age: the server sends, per frame, {seq, rtp, drawn_unix_ms} on the
+// mountpoint's data channel. Janus rewrites the RTP timestamps of each viewer by a constant
+// (mod 2^32), so a frame shown (requestVideoFrameCallback's rtpTimestamp) is matched to its
+// message by that offset: the candidates are the offsets that match the first frame shown
+// to a recent message, and a candidate stays while every later frame matches a message with
+// it (the draw times are not evenly spaced, so one remains after a few frames).
+
+const FIRST_FRAME_MS = 8000;   // no picture by then: MJPEG
+const KEEP_MS = 5000;          // frame messages kept this long
+const SHOW_AFTER_MATCHES = 3;  // an offset is trusted once this many frames agreed on it
+
+let scripts = null;
+function loadScripts() {
+  const one = (src) => new Promise((resolve, reject) => {
+    const s = document.createElement('script');
+    s.src = src;
+    s.onload = resolve;
+    s.onerror = () => reject(new Error(`cannot load ${src}`));
+    document.head.appendChild(s);
+  });
+  scripts ??= one('/js/adapter.js').then(() => one('/js/janus.js'));
+  return scripts;
+}
+
+export class WebRtcCamera {
+  constructor(video, onAge, settings, onFail) {
+    this.video = video;
+    this.onAge = onAge;
+    this.settings = settings;  // {janus_url, mountpoint}
+    this.onFail = onFail;
+    this.on = false;
+    this.failed = false;
+    this.janus = null;
+    this.offsetMs = 0;
+    this.synced = false;
+    this.bestRtt = Infinity;
+    this.ages = [];
+    this.since = performance.now();
+    this.frames = new Map();    // RTP timestamp as sent -> {seq, drawn}
+    this.candidates = null;     // RTP offsets still possible (null: none seen yet)
+    this.matched = 0;
+    this.offset = null;         // the offset, once trusted
+    this.timer = null;
+  }
+
+  pong(serverMs, sentAt, receivedAt) {
+    const rtt = receivedAt - sentAt;
+    this.bestRtt += 5;
+    if (!Number.isFinite(serverMs) || rtt > this.bestRtt) return;
+    this.bestRtt = rtt;
+    this.offsetMs = serverMs - (sentAt + receivedAt) / 2;
+    this.synced = true;
+  }
+
+  summary() {
+    const now = performance.now();
+    const ages = this.ages.sort((a, b) => a - b);
+    const seconds = (now - this.since) / 1000;
+    this.ages = [];
+    this.since = now;
+    if (!ages.length || seconds <= 0) return null;
+    const at = (q) => ages[Math.min(ages.length - 1, Math.floor(q * ages.length))];
+    return { p50_ms: Math.round(at(0.5)), p95_ms: Math.round(at(0.95)),
+             fps: Math.round(ages.length / seconds * 10) / 10, frames: ages.length };
+  }
+
+  async start() {
+    if (this.on || this.failed) return;
+    this.on = true;
+    this.timer = setTimeout(() => this.fail('no picture within ' + FIRST_FRAME_MS + ' ms'),
+                            FIRST_FRAME_MS);
+    try {
+      await loadScripts();
+    } catch (e) {
+      this.fail(e.message);
+      return;
+    }
+    const Janus = window.Janus;
+    Janus.init({ debug: ['error'], dependencies: Janus.useDefaultDependencies(), callback: () => {
+      if (!this.on) return;
+      this.janus = new Janus({
+        server: this.settings.janus_url, iceServers: [],
+        success: () => this.attach(Janus),
+        error: (e) => this.fail('janus: ' + e),
+      });
+    } });
+  }
+
+  attach(Janus) {
+    let handle = null;
+    this.janus.attach({
+      plugin: 'janus.plugin.streaming',
+      success: (h) => { handle = h; h.send({ message: { request: 'watch', id: this.settings.mountpoint } }); },
+      error: (e) => this.fail('attach: ' + e),
+      onmessage: (msg, jsep) => {
+        if (msg && msg.error) { this.fail('streaming: ' + msg.error); return; }
+        if (!jsep) return;
+        handle.createAnswer({
+          jsep, tracks: [{ type: 'data' }],
+          success: (answer) => handle.send({ message: { request: 'start' }, jsep: answer }),
+          error: (e) => this.fail('answer: ' + e),
+        });
+      },
+      onremotetrack: (track, mid, on) => {
+        if (!on || track.kind !== 'video' || this.video.srcObject) return;
+        Janus.attachMediaStream(this.video, new MediaStream([track]));
+        this.video.muted = true;
+        this.video.play().catch(() => {});
+        this.video.requestVideoFrameCallback((now, meta) => this.shown(now, meta));
+      },
+      ondata: (data) => this.message(data),
+      iceState: (state) => { if (state === 'failed') this.fail('ICE failed'); },
+    });
+  }
+
+  // A frame message: text, or (as Janus 1.1 relays a text data port) its bytes.
+  message(data) {
+    let m;
+    try {
+      m = JSON.parse(typeof data === 'string' ? data : new TextDecoder().decode(data));
+    } catch (e) { return; }
+    if (m.type !== 'frame' || !Number.isFinite(m.rtp)) return;
+    this.video.dataset.frameMessages = String((Number(this.video.dataset.frameMessages) || 0) + 1);
+    this.frames.set(m.rtp >>> 0, { seq: m.seq, drawn: m.drawn_unix_ms });
+    const old = Date.now() + this.offsetMs - KEEP_MS;
+    for (const [ts, f] of this.frames) { if (f.drawn < old) this.frames.delete(ts); else break; }
+  }
+
+  shown(now, meta) {
+    if (!this.on) return;
+    this.video.requestVideoFrameCallback((n, m) => this.shown(n, m));
+    clearTimeout(this.timer);
+    this.timer = null;
+    this.video.dataset.framesShown = String((Number(this.video.dataset.framesShown) || 0) + 1);
+    this.video.dataset.rtpTimestamps = String(Number.isFinite(meta.rtpTimestamp));
+    if (!Number.isFinite(meta.rtpTimestamp)) return;
+    const rtp = meta.rtpTimestamp >>> 0;
+    if (this.offset === null) {
+      const fits = [...this.frames.keys()].map((sent) => (rtp - sent) >>> 0);
+      this.candidates = this.candidates === null ? new Set(fits)
+        : new Set(fits.filter((c) => this.candidates.has(c)));
+      if (this.candidates.size === 1 && ++this.matched >= SHOW_AFTER_MATCHES)
+        this.offset = [...this.candidates][0];
+      if (this.candidates.size === 0) { this.candidates = null; this.matched = 0; }
+      this.video.dataset.offsetCandidates = String(this.candidates ? this.candidates.size : 0);
+      if (this.offset === null) return;
+    }
+    const frame = this.frames.get((rtp - this.offset) >>> 0);
+    if (!frame || !this.synced) return;
+    // When the frame is on the screen, in the server's clock, less when it was drawn.
+    const shownAt = Date.now() + this.offsetMs + (meta.expectedDisplayTime - now);
+    const age = Math.max(0, shownAt - frame.drawn);
+    this.video.dataset.frameSeq = String(frame.seq);
+    this.video.dataset.frameAge = String(Math.round(age));
+    this.ages.push(age);
+    this.onAge(age);
+  }
+
+  fail(why) {
+    if (this.failed) return;
+    this.failed = true;
+    console.warn('webrtc camera: ' + why + ': back to MJPEG');
+    this.stop();
+    this.onFail(why);
+  }
+
+  stop() {
+    this.on = false;
+    clearTimeout(this.timer);
+    this.timer = null;
+    if (this.janus) { try { this.janus.destroy({ cleanupHandles: true }); } catch (e) { /* gone */ } }
+    this.janus = null;
+    this.video.srcObject = null;
+    this.frames.clear();
+    this.candidates = null;
+    this.matched = 0;
+    this.offset = null;
+    this.onAge(null);
+  }
+}
