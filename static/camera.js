@@ -19,24 +19,22 @@
 // A stream that breaks (the server drops a viewer that has not read for 30 s, or the line
 // fails) is opened again at once, then with a growing pause.
 
+import { FrameAges } from './frame_ages.js';
+
 const SHOW_BEHIND_MS = 400;  // "video N ms behind" from this age on
 const STALE_MS = 1000;       // a frame this old, after a gap, waits for a newer one (at first;
                              // then twice the median age of the last frames shown, >= 300 ms)
 const STALE_MIN_MS = 300;
 const STALE_WAIT_MS = 1000;  // the gap, and how long it waits
 
-export class Camera {
+export class Camera extends FrameAges {
   constructor(img, onAge) {
+    super();
     this.img = img;
     this.onAge = onAge;       // called with the age of each frame shown (ms), or null
     this.on = false;
     this.abort = null;
     this.url = null;          // the blob URL shown now
-    this.offsetMs = 0;        // server clock - this page's clock
-    this.synced = false;      // a pong has set offsetMs (no ages before it)
-    this.bestRtt = Infinity;
-    this.ages = [];           // since the last summary
-    this.since = performance.now();
     this.retry = 0;
     this.shownAt = -Infinity; // performance.now() of the last frame shown
     this.held = null;         // a stale frame waiting for a newer one
@@ -45,17 +43,6 @@ export class Camera {
     this.recent = [];         // the ages of the last 30 frames shown
     this.next = null;         // the newest frame read, for the next paint
     this.painting = false;
-  }
-
-  // A pong's server time, for the clock offset (the sample with the shortest round trip
-  // of the recent ones wins; a slowly growing allowance lets the offset follow drift).
-  pong(serverMs, sentAt, receivedAt) {
-    const rtt = receivedAt - sentAt;
-    this.bestRtt += 5;
-    if (!Number.isFinite(serverMs) || rtt > this.bestRtt) return;
-    this.bestRtt = rtt;
-    this.offsetMs = serverMs - (sentAt + receivedAt) / 2;
-    this.synced = true;
   }
 
   start() {
@@ -74,19 +61,6 @@ export class Camera {
     if (this.url) URL.revokeObjectURL(this.url);
     this.url = null;
     this.onAge(null);
-  }
-
-  // The frames shown since the last call: {p50_ms, p95_ms, fps, frames}, or null.
-  summary() {
-    const now = performance.now();
-    const ages = this.ages.sort((a, b) => a - b);
-    const seconds = (now - this.since) / 1000;
-    this.ages = [];
-    this.since = now;
-    if (!ages.length || seconds <= 0) return null;
-    const at = (q) => ages[Math.min(ages.length - 1, Math.floor(q * ages.length))];
-    return { p50_ms: Math.round(at(0.5)), p95_ms: Math.round(at(0.95)),
-             fps: Math.round(ages.length / seconds * 10) / 10, frames: ages.length };
   }
 
   async read() {
@@ -154,7 +128,7 @@ export class Camera {
 
   age(part) {
     return this.synced && Number.isFinite(part.time)
-      ? Math.max(0, Date.now() + this.offsetMs - part.time) : null;
+      ? Math.max(0, this.serverNow() - part.time) : null;
   }
 
   skip() {

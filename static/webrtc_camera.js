@@ -12,6 +12,8 @@
 // to a recent message, and a candidate stays while every later frame matches a message with
 // it (the draw times are not evenly spaced, so one remains after a few frames).
 
+import { FrameAges } from './frame_ages.js';
+
 const FIRST_FRAME_MS = 8000;   // no picture by then: MJPEG
 const KEEP_MS = 5000;          // frame messages kept this long
 const SHOW_AFTER_MATCHES = 3;  // an offset is trusted once this many frames agreed on it
@@ -29,8 +31,9 @@ function loadScripts() {
   return scripts;
 }
 
-export class WebRtcCamera {
+export class WebRtcCamera extends FrameAges {
   constructor(video, onAge, settings, onFail) {
+    super();
     this.video = video;
     this.onAge = onAge;
     this.settings = settings;  // {janus_url, mountpoint}
@@ -38,37 +41,11 @@ export class WebRtcCamera {
     this.on = false;
     this.failed = false;
     this.janus = null;
-    this.offsetMs = 0;
-    this.synced = false;
-    this.bestRtt = Infinity;
-    this.ages = [];
-    this.since = performance.now();
     this.frames = new Map();    // RTP timestamp as sent -> {seq, drawn}
     this.candidates = null;     // RTP offsets still possible (null: none seen yet)
     this.matched = 0;
     this.offset = null;         // the offset, once trusted
     this.timer = null;
-  }
-
-  pong(serverMs, sentAt, receivedAt) {
-    const rtt = receivedAt - sentAt;
-    this.bestRtt += 5;
-    if (!Number.isFinite(serverMs) || rtt > this.bestRtt) return;
-    this.bestRtt = rtt;
-    this.offsetMs = serverMs - (sentAt + receivedAt) / 2;
-    this.synced = true;
-  }
-
-  summary() {
-    const now = performance.now();
-    const ages = this.ages.sort((a, b) => a - b);
-    const seconds = (now - this.since) / 1000;
-    this.ages = [];
-    this.since = now;
-    if (!ages.length || seconds <= 0) return null;
-    const at = (q) => ages[Math.min(ages.length - 1, Math.floor(q * ages.length))];
-    return { p50_ms: Math.round(at(0.5)), p95_ms: Math.round(at(0.95)),
-             fps: Math.round(ages.length / seconds * 10) / 10, frames: ages.length };
   }
 
   async start() {
@@ -129,7 +106,7 @@ export class WebRtcCamera {
     if (m.type !== 'frame' || !Number.isFinite(m.rtp)) return;
     this.video.dataset.frameMessages = String((Number(this.video.dataset.frameMessages) || 0) + 1);
     this.frames.set(m.rtp >>> 0, { seq: m.seq, drawn: m.drawn_unix_ms });
-    const old = Date.now() + this.offsetMs - KEEP_MS;
+    const old = this.serverNow() - KEEP_MS;
     for (const [ts, f] of this.frames) { if (f.drawn < old) this.frames.delete(ts); else break; }
   }
 
@@ -155,7 +132,7 @@ export class WebRtcCamera {
     const frame = this.frames.get((rtp - this.offset) >>> 0);
     if (!frame || !this.synced) return;
     // When the frame is on the screen, in the server's clock, less when it was drawn.
-    const shownAt = Date.now() + this.offsetMs + (meta.expectedDisplayTime - now);
+    const shownAt = this.serverNow() + (meta.expectedDisplayTime - now);
     const age = Math.max(0, shownAt - frame.drawn);
     this.video.dataset.frameSeq = String(frame.seq);
     this.video.dataset.frameAge = String(Math.round(age));

@@ -160,6 +160,12 @@ Router::Router(std::filesystem::path static_dir, std::function<std::string()> he
 
 void Router::set_admin(AdminHandler handler) { admin_ = std::move(handler); }
 
+std::optional<std::filesystem::path> Router::packaged_script(std::string_view path) {
+  for (const auto& [script, file] : debian_scripts)
+    if (path == script) return std::filesystem::path(file);
+  return std::nullopt;
+}
+
 bool Router::is_admin_route(std::string_view path) {
   return path == "/admin" || path == "/admin/" || path == "/admin/index.html" ||
          path.starts_with("/api/admin/");
@@ -187,18 +193,17 @@ HttpResponse Router::handle(const HttpRequest& req) const {
     return r;
   }
   // Janus's JavaScript and WebRTC's adapter, from Debian's packages (no CDN).
-  for (const auto& [script, file] : debian_scripts)
-    if (path == script) {
-      std::ifstream in(file, std::ios::binary);
-      if (!in) return text(404, "not found (scripts/setup installs libjs-janus-gateway)\n");
-      std::stringstream body;
-      body << in.rdbuf();
-      HttpResponse r;
-      r.content_type = "text/javascript; charset=utf-8";
-      r.body = body.str();
-      r.headers.emplace_back("Cache-Control", "max-age=86400");
-      return r;
-    }
+  if (const auto script = packaged_script(path)) {
+    std::ifstream in(*script, std::ios::binary);
+    if (!in) return text(404, "not found (scripts/setup installs libjs-janus-gateway)\n");
+    std::stringstream body;
+    body << in.rdbuf();
+    HttpResponse r;
+    r.content_type = "text/javascript; charset=utf-8";
+    r.body = body.str();
+    r.headers.emplace_back("Cache-Control", "max-age=86400");
+    return r;
+  }
   const auto file = resolve_static(root_, req.target);
   if (!file) return text(404, "not found\n");
   // The dashboard's page by another spelling (/admin/%69ndex.html, ...) is still its.

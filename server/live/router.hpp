@@ -71,6 +71,8 @@ class Router {
   void set_video(std::string json) { video_ = std::move(json); }
   /// Whether `path` (no query) is one the admin handler answers.
   static bool is_admin_route(std::string_view path);
+  /// The Debian file a path of /js/ serves (Janus's JavaScript, adapter.js), if it is one.
+  static std::optional<std::filesystem::path> packaged_script(std::string_view path);
   HttpResponse handle(const HttpRequest& request) const;
 
  private:

@@ -122,7 +122,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     });
   const HttpResponse res = router.handle(req);
   const std::string_view path = target.substr(0, target.find('?'));
-  const bool api = path == "/api/health" || path == "/api/state";
+  const bool api = path == "/api/health" || path == "/api/state" || path == "/api/video";
+  const auto script = Router::packaged_script(path);
   const bool get = req.method == "GET" || req.method == "HEAD";
   if (admin_calls > 0) {
     FUZZ_CHECK(admin_calls == 1, "handle: the admin handler called twice");
@@ -139,6 +140,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     FUZZ_CHECK(res.status == 405, "handle: a method other than GET or HEAD not 405");
   } else if (api) {
     FUZZ_CHECK(res.status == 200 && res.content_type == "application/json", "handle: the API");
+  } else if (script) {
+    FUZZ_CHECK(res.status == (std::filesystem::exists(*script) ? 200 : 404) &&
+                   (res.status != 200 || res.body == contents(*script)),
+               "handle: a packaged script not served as its file");
   } else if (file) {
     FUZZ_CHECK(res.status == 200, "handle: a resolved file not served");
     FUZZ_CHECK(res.body == contents(*file), "handle: another file's bytes");

@@ -124,3 +124,35 @@ TEST_CASE("the dashboard's routes go to the admin handler, and only those", "[ht
   CHECK(js.body == "code");
   std::filesystem::remove_all(dir);
 }
+
+TEST_CASE("/api/video says the transport, and /js/ serves Debian's Janus and adapter scripts",
+          "[http]") {
+  Router router(
+      ".", [] { return std::string("{}"); }, [] { return std::string("{}"); });
+  HttpRequest r;
+  r.method = "GET";
+  r.target = "/api/video";
+  HttpResponse v = router.handle(r);
+  CHECK(v.status == 200);
+  CHECK(v.content_type == "application/json");
+  CHECK(v.body == R"({"transport":"mjpeg"})");
+  router.set_video(R"({"transport":"webrtc","janus_port":8188,"mountpoint":1})");
+  CHECK(router.handle(r).body == R"({"transport":"webrtc","janus_port":8188,"mountpoint":1})");
+  for (const char* path : {"/js/janus.js", "/js/adapter.js"}) {
+    r.target = path;
+    const auto file = Router::packaged_script(path);
+    REQUIRE(file);
+    const HttpResponse s = router.handle(r);
+    INFO(path);
+    if (fs::exists(*file)) {
+      CHECK(s.status == 200);
+      CHECK(s.content_type == "text/javascript; charset=utf-8");
+      CHECK(s.body.size() == fs::file_size(*file));
+    } else {
+      CHECK(s.status == 404);
+    }
+  }
+  CHECK_FALSE(Router::packaged_script("/js/other.js"));
+  r.target = "/js/other.js";
+  CHECK(router.handle(r).status == 404);
+}
