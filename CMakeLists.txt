@@ -7,6 +7,18 @@ set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
+# ccache, where installed (scripts/setup installs it): a rebuild of what was
+# built before, in this clone or another (CCACHE_BASEDIR makes the paths in
+# the cache relative to the source tree), takes minutes less. Off with
+# -DCROWDDRONE_CCACHE=OFF; a launcher given on the command line wins.
+option(CROWDDRONE_CCACHE "Compile through ccache when it is installed" ON)
+find_program(CROWDDRONE_CCACHE_PROGRAM ccache)
+if(CROWDDRONE_CCACHE AND CROWDDRONE_CCACHE_PROGRAM AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER
+      ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${PROJECT_SOURCE_DIR} CCACHE_NOHASHDIR=1
+      ${CROWDDRONE_CCACHE_PROGRAM})
+endif()
+
 option(CROWDDRONE_BUILD_TESTS "Build the Catch2 tests" ON)
 option(CROWDDRONE_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(CROWDDRONE_BUILD_FUZZERS "Build only the libFuzzer harnesses of tests/fuzz (the fuzz preset)" OFF)

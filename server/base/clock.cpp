@@ -75,8 +75,11 @@ void Clock::stop() {
   Impl& s = *impl_;
   s.stopped = true;
   if (!s.thread.joinable()) return;
-  // On the clock's own thread: a running tick ends first, then the wait is cancelled.
-  net::post(s.ioc, [&s] { s.timer.cancel(); });
+  // A running tick ends first; then run() returns, whatever is pending. (Not a
+  // posted timer.cancel(): when the timer has just expired, its handler is
+  // already queued as a success, runs after the cancel, and arms the timer
+  // again, and run() never returns.)
+  s.ioc.stop();
   s.thread.join();
 }
 

@@ -1,7 +1,7 @@
 // A clock of its own: one thread running an Asio io_context, on which `tick`
 // runs every `period` on a steady timer (at start + k * period, so that a slow
 // tick does not shift the ones after it; ticks missed while one ran are
-// skipped, not run back to back). stop() cancels the timer at once rather than
+// skipped, not run back to back). stop() stops its io_context at once rather than
 // waiting out a sleep. The dashboard's live view and the lobby's timeouts and
 // calls run on one each: both may read or write the SQLite file, which no io
 // thread does.
@@ -27,7 +27,7 @@ class Clock {
 
   /// Starts the thread; the first tick is at once.
   void start();
-  /// Cancels the timer, lets a running tick finish and joins the thread.
+  /// Lets a running tick finish, ends the wait and joins the thread.
   /// Idempotent; a stopped clock is not started again.
   void stop();
   /// How many ticks have run (tests).

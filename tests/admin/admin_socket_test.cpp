@@ -174,7 +174,7 @@ TEST_CASE("the dashboard over sockets: token, live view, controls a worker sees,
   // the worker's client answers pings while it reads.
   for (const auto until = std::chrono::steady_clock::now() + 6s;
        std::chrono::steady_clock::now() < until;)
-    w.read(200ms);
+    w.read(1000ms);
   const json timed = until_live(dash, [](const json& m) {
     const json* r = crowd_row(m, "W1");
     return r != nullptr && (*r)["latency_ms"].is_number();

@@ -10,11 +10,13 @@
 
 #include "server/janus/janus_process.hpp"
 #include "server/janus/sender.hpp"
+#include "tests/support/bounded.hpp"
 #include "tests/support/eventually.hpp"
 #include "tests/support/scratch.hpp"
 
 using namespace crowddrone;
 using namespace crowddrone::server::janus;
+using crowddrone::test::bounded;
 using nlohmann::json;
 namespace net = boost::asio;
 namespace beast = boost::beast;
@@ -47,7 +49,10 @@ struct JanusApi {
     ws.set_option(websocket::stream_base::decorator([](websocket::request_type& r) {
       r.set(beast::http::field::sec_websocket_protocol, "janus-protocol");
     }));
-    ws.handshake("127.0.0.1", "/");
+    beast::get_lowest_layer(ws).expires_after(5s);
+    if (const auto ec =
+            bounded(ioc, [&](auto h) { ws.async_handshake("127.0.0.1", "/", std::move(h)); }))
+      throw beast::system_error(ec);
     session = ask({{"janus", "create"}})["data"]["id"];
     handle = ask({{"janus", "attach"}, {"plugin", "janus.plugin.streaming"}})["data"]["id"];
   }
@@ -60,7 +65,8 @@ struct JanusApi {
     for (;;) {
       beast::flat_buffer b;
       beast::get_lowest_layer(ws).expires_after(5s);
-      ws.read(b);
+      if (const auto ec = bounded(ioc, [&](auto h) { ws.async_read(b, std::move(h)); }))
+        throw beast::system_error(ec);
       json j = json::parse(beast::buffers_to_string(b.data()));
       if (j.value("transaction", "") == tx && j.value("janus", "") != "ack") return j;
     }

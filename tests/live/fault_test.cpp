@@ -355,7 +355,7 @@ TEST_CASE("10,000 pings in a burst: dropped past the limit, the run and others u
   int pongs = 0, told = 0;
   const auto end = std::chrono::steady_clock::now() + 1500ms;
   while (std::chrono::steady_clock::now() < end) {
-    const std::string m = flood.read(500ms);
+    const std::string m = flood.read(1000ms);
     if (m.find("\"pong\"") != std::string::npos) ++pongs;
     if (m.find("too_many_messages") != std::string::npos) ++told;
   }
@@ -391,7 +391,7 @@ TEST_CASE("a worker that never reads for a minute: memory stays bounded", "[faul
   const long start = rss_kib(server.pid());
   for (int s = 0; s < 60; ++s) {
     deaf.vote(s % 2 == 0 ? "left" : "right");
-    for (int i = 0; i < 20; ++i) reader.read(60ms);  // the other one keeps up
+    for (int i = 0; i < 20; ++i) reader.read(1000ms);  // the other one keeps up
   }
   const long end = rss_kib(server.pid());
   INFO("RSS " << start << " kB after 3 s, " << end << " kB after a minute more");

@@ -37,8 +37,14 @@ std::vector<std::vector<std::uint8_t>> read_mjpeg(unsigned short port, int frame
   s.expires_after(limit);
   std::size_t pos = 0;
   while (static_cast<int>(out.size()) < frames) {
-    beast::error_code ec;
-    const std::size_t n = s.read_some(net::buffer(buf), ec);
+    std::size_t n = 0;
+    const beast::error_code ec = bounded(ioc, [&](auto h) {
+      s.async_read_some(net::buffer(buf),
+                        [&n, h = std::move(h)](beast::error_code e, std::size_t got) mutable {
+                          n = got;
+                          h(e);
+                        });
+    });
     data.append(buf, n);
     if (ec) break;
     for (;;) {
@@ -177,7 +183,7 @@ TEST_CASE("bad WebSocket input: errors for bad messages, 1009 for big frames, fl
     for (int i = 0; i < 50 && !ec; ++i) {
       beast::get_lowest_layer(c.ws).expires_after(3s);
       c.buffer.clear();
-      c.ws.read(c.buffer, ec);
+      ec = bounded(c.ioc, [&](auto h) { c.ws.async_read(c.buffer, std::move(h)); });
     }
     CHECK(ec == websocket::error::closed);
     CHECK(c.ws.reason().code == websocket::close_code::too_big);
@@ -458,7 +464,7 @@ TEST_CASE("the 503 past the connection limit is a complete HTTP response", "[htt
   http::response<http::string_body> res;
   beast::error_code ec;
   s.expires_after(3s);
-  http::read(s, buffer, res, ec);
+  ec = bounded(ioc, [&](auto h) { http::async_read(s, buffer, res, std::move(h)); });
   REQUIRE_FALSE(ec);
   CHECK(res.result_int() == 503);
   CHECK(res.body() == "server is at capacity\n");

@@ -10,6 +10,7 @@
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <future>
+#include <memory>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
@@ -145,6 +146,31 @@ TEST_CASE("the clock ticks on its own thread, goes on after a tick throws, and s
   const auto stopped_at = clock.ticks();
   std::this_thread::sleep_for(60ms);  // three periods: none may come
   CHECK(clock.ticks() == stopped_at);
+}
+
+TEST_CASE("a clock stops whenever its stop meets its timer", "[live]") {
+  // A timer that has just expired has its handler queued as a success: a
+  // stop that only cancelled the timer lost to it now and then (1 in about a
+  // hundred of the dashboard's 250 ms clock), the handler armed the timer
+  // again and the serve process never ended. With a 1 ms period every stop
+  // meets a timer about to expire.
+  int stopped_in_time = 0;
+  for (int i = 0; i < 400; ++i) {
+    auto* clock = new Clock("crowddrone-race", "the racing clock", 1ms, [] {});
+    clock->start();
+    std::this_thread::sleep_for(std::chrono::microseconds(i * 37 % 2000));
+    auto stopped = std::make_shared<std::atomic<bool>>(false);
+    std::thread([clock, stopped] {
+      clock->stop();
+      stopped->store(true);
+    }).detach();
+    if (!crowddrone::test::eventually([&] { return stopped->load(); }, 5s)) {
+      FAIL("stop() did not return within 5 s (stop " << i << ")");  // the clock is left
+    }
+    delete clock;
+    ++stopped_in_time;
+  }
+  CHECK(stopped_in_time == 400);
 }
 
 TEST_CASE("a blocking call runs on its own thread and the caller resumes on its executor",

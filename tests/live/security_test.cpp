@@ -62,7 +62,8 @@ struct TlsClient {
     beast::get_lowest_layer(*stream).connect(
         tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
     beast::get_lowest_layer(*stream).expires_after(5s);
-    stream->handshake(ssl::stream_base::client, ec);
+    ec = bounded(ioc,
+                 [&](auto h) { stream->async_handshake(ssl::stream_base::client, std::move(h)); });
   }
   std::string organisation() {
     X509* cert = SSL_get1_peer_certificate(stream->native_handle());
@@ -75,10 +76,11 @@ struct TlsClient {
   http::response<http::string_body> get(const std::string& target) {
     http::request<http::empty_body> req{http::verb::get, target, 11};
     req.set(http::field::host, "localhost");
-    http::write(*stream, req, ec);
+    beast::get_lowest_layer(*stream).expires_after(5s);
+    ec = bounded(ioc, [&](auto h) { http::async_write(*stream, req, std::move(h)); });
     beast::flat_buffer b;
     http::response<http::string_body> res;
-    if (!ec) http::read(*stream, b, res, ec);
+    if (!ec) ec = bounded(ioc, [&](auto h) { http::async_read(*stream, b, res, std::move(h)); });
     return res;
   }
 };
@@ -112,10 +114,13 @@ TEST_CASE("HTTPS and WSS with a verified certificate, reloaded on SIGHUP, and th
     TlsClient c(server.port(), {cert});
     REQUIRE_FALSE(c.ec);
     websocket::stream<beast::ssl_stream<beast::tcp_stream>&> ws(*c.stream);
-    ws.handshake("localhost", "/ws?workerId=SECURE", c.ec);
+    beast::get_lowest_layer(*c.stream).expires_after(5s);
+    c.ec = bounded(c.ioc, [&](auto h) {
+      ws.async_handshake("localhost", "/ws?workerId=SECURE", std::move(h));
+    });
     REQUIRE_FALSE(c.ec);
     beast::flat_buffer b;
-    ws.read(b, c.ec);
+    c.ec = bounded(c.ioc, [&](auto h) { ws.async_read(b, std::move(h)); });
     REQUIRE_FALSE(c.ec);
     CHECK_THAT(beast::buffers_to_string(b.data()), Catch::Contains("\"welcome\""));
   }

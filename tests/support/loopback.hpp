@@ -13,7 +13,9 @@
 #include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
+#include <utility>
 
+#include "tests/support/bounded.hpp"
 #include "tests/support/eventually.hpp"
 #include "tests/support/scratch.hpp"
 
@@ -58,16 +60,18 @@ struct Client {
 
   Client(unsigned short port, const std::string& target) {
     beast::get_lowest_layer(ws).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
-    ws.handshake("127.0.0.1", target);
+    beast::get_lowest_layer(ws).expires_after(10s);
+    if (const beast::error_code ec =
+            bounded(ioc, [&](auto h) { ws.async_handshake("127.0.0.1", target, std::move(h)); }))
+      throw beast::system_error(ec);
+    beast::get_lowest_layer(ws).expires_never();
   }
   void send(const std::string& text) { ws.write(net::buffer(text)); }
   // The next message, or "" on timeout / close.
   std::string read(std::chrono::milliseconds timeout = 3000ms) {
     beast::get_lowest_layer(ws).expires_after(timeout);
     buffer.clear();
-    beast::error_code ec;
-    ws.read(buffer, ec);
-    if (ec) return "";
+    if (bounded(ioc, [&](auto h) { ws.async_read(buffer, std::move(h)); })) return "";
     return beast::buffers_to_string(buffer.data());
   }
   // Reads until a message of `type` arrives; returns it parsed (null on timeout).
@@ -99,8 +103,14 @@ inline std::string raw_http(unsigned short port, const std::string& bytes,
   char buf[4096];
   s.expires_after(wait);
   for (;;) {
-    beast::error_code ec;
-    const std::size_t n = s.read_some(net::buffer(buf), ec);
+    std::size_t n = 0;
+    const beast::error_code ec = bounded(ioc, [&](auto h) {
+      s.async_read_some(net::buffer(buf),
+                        [&n, h = std::move(h)](beast::error_code e, std::size_t got) mutable {
+                          n = got;
+                          h(e);
+                        });
+    });
     out.append(buf, n);
     if (ec) break;
   }
@@ -117,6 +127,7 @@ inline std::string get(unsigned short port, const std::string& target) {
   return raw_http(port, "GET " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
 }
 
+using crowddrone::test::bounded;
 using crowddrone::test::eventually;
 
 struct Db {
@@ -169,11 +180,12 @@ inline http::response<http::string_body> fetch(unsigned short port, http::verb m
   req.body() = body;
   req.prepare_payload();
   s.expires_after(10s);
-  http::write(s, req);
   beast::flat_buffer buffer;
   http::response_parser<http::string_body> parser;
   parser.body_limit(64 * 1024 * 1024);
-  http::read(s, buffer, parser);
+  beast::error_code ec = bounded(ioc, [&](auto h) { http::async_write(s, req, std::move(h)); });
+  if (!ec) ec = bounded(ioc, [&](auto h) { http::async_read(s, buffer, parser, std::move(h)); });
+  if (ec) throw beast::system_error(ec);
   return parser.release();
 }
 
@@ -203,14 +215,16 @@ struct From {
       ws.set_option(websocket::stream_base::decorator(
           [origin](websocket::request_type& req) { req.set(http::field::origin, origin); }));
     beast::get_lowest_layer(ws).expires_after(10s);
-    ws.handshake(response, "127.0.0.1:" + std::to_string(port), target, ec);
+    ec = bounded(ioc, [&](auto h) {
+      ws.async_handshake(response, "127.0.0.1:" + std::to_string(port), target, std::move(h));
+    });
     beast::get_lowest_layer(ws).expires_never();
   }
   int status() const { return static_cast<int>(response.result_int()); }
   std::string read(std::chrono::milliseconds timeout = 3000ms) {
     beast::get_lowest_layer(ws).expires_after(timeout);
     buffer.clear();
-    ws.read(buffer, ec);
+    ec = bounded(ioc, [&](auto h) { ws.async_read(buffer, std::move(h)); });
     return ec ? std::string() : beast::buffers_to_string(buffer.data());
   }
   nlohmann::json until(const std::string& type, std::chrono::milliseconds timeout = 5000ms) {

@@ -9,6 +9,8 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -74,11 +76,33 @@ class ServerProcess {
   pid_t pid() const { return pid_; }
   std::string stderr_text() const { return read(out_ + ".err"); }
 
+  /// How long stop() waits for the process to end; far more than a shutdown
+  /// takes under the sanitizers (a few seconds at most).
+  static constexpr std::chrono::seconds stop_limit{60};
+
   /// Sends `sig` and waits; returns the exit status (128 + signal if killed).
+  /// A server that has not ended after stop_limit has hung: its threads'
+  /// stacks go to stderr (gdb, where installed), it is killed, and the result
+  /// is -1, which no test takes for a clean stop.
   int stop(int sig) {
     ::kill(pid_, sig);
     int status = 0;
-    waitpid(pid_, &status, 0);
+    const auto deadline = std::chrono::steady_clock::now() + stop_limit;
+    while (waitpid(pid_, &status, WNOHANG) != pid_) {
+      if (std::chrono::steady_clock::now() > deadline) {
+        std::fprintf(stderr, "the server (pid %d) did not stop within %lld s of signal %d\n",
+                     static_cast<int>(pid_), static_cast<long long>(stop_limit.count()), sig);
+        const std::string gdb =
+            "gdb -p " + std::to_string(pid_) + " -batch -ex 'thread apply all bt' >&2 2>/dev/null";
+        if (std::system(gdb.c_str()) != 0) std::fprintf(stderr, "(no stacks: gdb failed)\n");
+        std::fprintf(stderr, "its stderr:\n%s\n", read(out_ + ".err").c_str());
+        ::kill(pid_, SIGKILL);
+        waitpid(pid_, nullptr, 0);
+        pid_ = -1;
+        return -1;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
     pid_ = -1;
     return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   }
