@@ -10,7 +10,7 @@ import { setPhase, showPhase, TERMINAL } from './study.js';
 import { alertState, askNotifications, framed, notificationState, startAlert, stopAlert,
   testSound, turnOn, unlockAudio, watchAlert } from './alert.js';
 import { behindText, Camera } from './camera.js';
-import { WebRtcCamera } from './webrtc_camera.js';
+import { WebRtcCamera, webrtcSettings } from './webrtc_camera.js';
 import { isOwnWindow, navigateTo, openFromClick, stopWatching, takeHandoffCode,
   tellOpener, watchWindow } from './popout.js';
 
@@ -112,13 +112,11 @@ function useMjpeg() {
   $('camera').hidden = false;
   if (was) cam.start();
 }
-fetch('/api/video', { cache: 'no-store' }).then((r) => (r.ok ? r.json() : null)).then((v) => {
-  if (!v || v.transport !== 'webrtc') return;
-  const url = v.janus_url || `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.hostname}:${v.janus_port}/`;
+webrtcSettings().then((settings) => {
+  if (!settings) return;
   const was = cameraOn;
   if (was) cam.stop();
-  cam = new WebRtcCamera($('camera-rtc'), showAge, { janus_url: url, mountpoint: v.mountpoint },
-                         () => useMjpeg());
+  cam = new WebRtcCamera($('camera-rtc'), showAge, settings, () => useMjpeg());
   $('camera').hidden = true;
   $('camera-rtc').hidden = false;
   if (was) cam.start();

@@ -18,6 +18,19 @@ const FIRST_FRAME_MS = 8000;   // no picture by then: MJPEG
 const KEEP_MS = 5000;          // frame messages kept this long
 const SHOW_AFTER_MATCHES = 3;  // an offset is trusted once this many frames agreed on it
 
+// The camera's transport, from /api/video: {janus_url, mountpoint} when it is WebRTC, else
+// null. janus.url may be empty (Janus's own port on this page's host) or a path on this
+// page's host and port (nginx proxying Janus's WebSocket, deploy/).
+export async function webrtcSettings() {
+  const r = await fetch('/api/video', { cache: 'no-store' });
+  const v = r.ok ? await r.json() : null;
+  if (!v || v.transport !== 'webrtc') return null;
+  const ws = location.protocol === 'https:' ? 'wss' : 'ws';
+  const url = !v.janus_url ? `${ws}://${location.hostname}:${v.janus_port}/`
+    : v.janus_url.startsWith('/') ? `${ws}://${location.host}${v.janus_url}` : v.janus_url;
+  return { janus_url: url, mountpoint: v.mountpoint };
+}
+
 let scripts = null;
 function loadScripts() {
   const one = (src) => new Promise((resolve, reject) => {

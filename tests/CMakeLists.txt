@@ -313,6 +313,16 @@ if(NFQ_FOUND)
                        netem/video-page-slow netem/webrtc-page PROPERTIES
     ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
     TIMEOUT 180 RUN_SERIAL TRUE)
+  # WebRTC video behind the shipped nginx site: Janus's WebSocket through
+  # deploy/crowddrone-janus.conf, the worker page in chromium playing the camera
+  # (tests/deploy/nginx_janus.mjs), in a namespace with a veth link for ICE.
+  add_test(NAME deploy/nginx-janus
+    COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/netem none --port 18095 --link 10.78.0.1/24
+            --emulator $<TARGET_FILE:line_emulator> --
+            ${NODE} ${CMAKE_CURRENT_SOURCE_DIR}/deploy/nginx_janus.mjs)
+  set_tests_properties(deploy/nginx-janus PROPERTIES
+    ENVIRONMENT "CROWDDRONE_BIN=$<TARGET_FILE:crowddrone>;NGINX_BIN=${NGINX};CROWDDRONE_ARTIFACTS=${PROJECT_BINARY_DIR}/test-artifacts"
+    TIMEOUT 120 RESOURCE_LOCK chromium)
 else()
   message(STATUS "libnetfilter_queue not found (libnetfilter-queue-dev, scripts/setup): "
     "no line_emulator for scripts/netem")

@@ -1,6 +1,7 @@
 #include "server/base/config.hpp"
 
 #include <boost/asio/ip/address.hpp>
+#include <cstdio>
 #include <fstream>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -249,6 +250,38 @@ const std::vector<Key>& keys() {
       {"janus.mountpoint", whole(&Config::janus, &Config::Janus::mountpoint, 1, 1 << 30)},
       {"janus.ice_enforce", text(&Config::janus, &Config::Janus::ice_enforce)},
       {"janus.bitrate_kbps", whole(&Config::janus, &Config::Janus::bitrate_kbps, 50, 20000)},
+      {"janus.rtp_ports",
+       [](Config& c, const json& v) {
+         const std::string t = as_string(v);
+         unsigned low = 0, high = 0;
+         char dash = 0, rest = 0;
+         if (std::sscanf(t.c_str(), "%u%c%u%c", &low, &dash, &high, &rest) != 3 || dash != '-' ||
+             low < 1024 || high > 65535 || low > high)
+           throw std::invalid_argument("expected LOW-HIGH, UDP ports from 1024 to 65535");
+         c.janus.rtp_ports = t;
+       }},
+      {"janus.relays",
+       [](Config& c, const json& v) {
+         std::vector<std::string> list = as_string_list(v);
+         for (std::string& a : list) {
+           boost::system::error_code ec;
+           const auto address = boost::asio::ip::make_address_v4(a, ec);
+           if (ec)
+             throw std::invalid_argument("expected IPv4 addresses ('" + a + "' is not one)");
+           a = address.to_string();
+         }
+         c.janus.relays = std::move(list);
+       }},
+      {"janus.url",
+       [](Config& c, const json& v) {
+         const std::string t = as_string(v);
+         if (!t.empty() && !t.starts_with("ws://") && !t.starts_with("wss://") &&
+             !t.starts_with("/"))
+           throw std::invalid_argument(
+               "expected \"\", a ws:// or wss:// URL, or a path on the pages' host such as "
+               "/janus-ws/");
+         c.janus.url = t;
+       }},
       {"study.enabled", flag(&Config::study, &study::Settings::enabled)},
       {"study.plan", [](Config& c, const json& v) { c.study.plan = as_plan(v); }},
       {"study.shuffle", flag(&Config::study, &study::Settings::shuffle)},
@@ -400,6 +433,8 @@ void set_config_value(Config& config, const std::string& key, const std::string&
                           "janus.binary",
                           "janus.dir",
                           "janus.ice_enforce",
+                          "janus.rtp_ports",
+                          "janus.url",
                           "mturk.endpoint",
                           "mturk.profile",
                           "mturk.url",

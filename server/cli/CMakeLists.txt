@@ -3,9 +3,11 @@ add_library(crowddrone_cli
   aggregate_command.cpp
   calibrate_command.cpp
   cli.cpp cli.hpp
+  configure.cpp configure.hpp
   evaluate_command.cpp
   health.cpp health.hpp
   hits_command.cpp hits.hpp hits_pay.cpp
+  relay_command.cpp
   render_command.cpp
   replay_command.cpp
   report_command.cpp

@@ -71,6 +71,10 @@ int render_command(std::span<const std::string> args);
 /// balance, review, pay, block, notify).
 int hits_command(std::span<const std::string> args);
 
+/// `crowddrone relay`: on another machine, a Janus whose mountpoint the drone's
+/// server also sends its camera to (janus.relays), for a share of the audience.
+int relay_command(std::span<const std::string> args);
+
 /// The config directory: --config-dir, $CROWDDRONE_CONFIG_DIR, or the source tree's config/.
 std::filesystem::path config_dir(const Options& opts);
 

@@ -17,6 +17,7 @@
 #include "server/base/config.hpp"
 #include "server/base/log.hpp"
 #include "server/cli/cli.hpp"
+#include "server/cli/configure.hpp"
 #include "server/cli/health.hpp"
 #include "server/janus/janus_process.hpp"
 #include "server/janus/sender.hpp"
@@ -38,25 +39,6 @@
 namespace crowddrone::server {
 
 namespace {
-
-// --set KEY=V,KEY=V: a comma starts a new item only where KEY= follows, so a
-// value may hold commas (study.plan=a:b:1,a:c:1).
-std::vector<std::string> split_sets(const std::string& text) {
-  std::vector<std::string> items;
-  std::size_t pos = 0;
-  while (pos <= text.size()) {
-    const std::size_t comma = std::min(text.find(',', pos), text.size());
-    std::string item = text.substr(pos, comma - pos);
-    const std::size_t eq = item.find('=');
-    const bool starts_key = eq != std::string::npos && item.find(':') > eq;
-    if (!items.empty() && !starts_key)
-      items.back() += "," + item;
-    else
-      items.push_back(std::move(item));
-    pos = comma + 1;
-  }
-  return items;
-}
 
 // The scenarios of the process: loaded once, on first use (the plan's at
 // start; one the dashboard adds to the plan later), kept at stable addresses
@@ -173,37 +155,6 @@ struct Serving {
   std::optional<Clock> lobby_clock;             // timeouts, calls, the plan's runs
 };
 
-// config/crowddrone.json, then --config FILE, then the flags and --set.
-// Throws ConfigError (or std::invalid_argument) naming the bad key.
-Config configure(const Options& opts, const std::filesystem::path& cdir) {
-  Config config = load_config(cdir / "crowddrone.json");
-  if (auto file = opts.get("config")) config = load_config(*file, config);
-  const std::pair<const char*, const char*> flags[] = {{"port", "server.port"},
-                                                       {"bind", "server.bind"},
-                                                       {"threads", "server.threads"},
-                                                       {"db", "database"},
-                                                       {"scenario", "run.scenario"},
-                                                       {"aggregator", "run.aggregator"},
-                                                       {"bots", "run.bots"},
-                                                       {"seed", "run.seed"},
-                                                       {"static-dir", "server.static_dir"},
-                                                       {"log-level", "server.log_level"},
-                                                       {"plan", "study.plan"}};
-  for (const auto& [flag, key] : flags)
-    if (auto v = opts.get(flag)) set_config_value(config, key, *v);
-  if (opts.has("study")) config.study.enabled = true;
-  if (auto sets = opts.get("set")) {
-    for (const std::string& item : split_sets(*sets)) {
-      const std::size_t eq = item.find('=');
-      if (eq == std::string::npos)
-        throw ConfigError("--set: expected KEY=VALUE, got '" + item + "'");
-      set_config_value(config, item.substr(0, eq), item.substr(eq + 1));
-    }
-  }
-  validate(config);
-  return config;
-}
-
 // Every scenario the run or the plan flies loads (or a clear error), and the
 // store opens its file.
 void load(Serving& s) {
@@ -273,11 +224,13 @@ void open_webrtc(Serving& s) {
     js.data_port = j.data_port;
     js.mountpoint = j.mountpoint;
     js.ice_enforce = j.ice_enforce;
+    js.rtp_port_range = j.rtp_ports;
     s.janus = std::make_unique<janus::JanusProcess>(js);
     log().info("video: Janus {} started (pid {}), WebSocket on 127.0.0.1:{}, its log {}", j.binary,
                s.janus->pid(), j.ws_port, s.janus->log_file().string());
   }
   janus::SenderSettings ss;
+  ss.relays = j.relays;
   ss.video_port = j.video_port;
   ss.data_port = j.data_port;
   ss.vp8.width = s.config.video.width;
@@ -333,6 +286,7 @@ void open_listener(Serving& s) {
   s.router->set_video(c.video.transport == "webrtc"
                           ? nlohmann::json{{"transport", "webrtc"},
                                            {"janus_port", c.janus.ws_port},
+                                           {"janus_url", c.janus.url},
                                            {"mountpoint", c.janus.mountpoint}}
                                 .dump()
                           : nlohmann::json{{"transport", "mjpeg"}}.dump());

@@ -92,9 +92,9 @@ std::vector<JanusFile> janus_config(const JanusSettings& s) {
             << "  media = (\n"
             << "    { type = \"video\", mid = \"v\", label = \"camera\", port = " << s.video_port
             << ", rtcpport = " << s.video_port + 1
-            << ", pt = 100, codec = \"vp8\", iface = \"127.0.0.1\" },\n"
+            << ", pt = 100, codec = \"vp8\", iface = " << quoted(s.media_iface) << " },\n"
             << "    { type = \"data\", mid = \"d\", label = \"frames\", port = " << s.data_port
-            << ", iface = \"127.0.0.1\", datatype = \"text\" }\n"
+            << ", iface = " << quoted(s.media_iface) << ", datatype = \"text\" }\n"
             << "  )\n"
             << "}\n";
   std::ostringstream ws;

@@ -31,6 +31,8 @@ struct JanusSettings {
   int video_port = 5004;  ///< the mountpoint's RTP video port (and RTCP on the next one)
   int data_port = 5006;   ///< its data port: one text message per datagram, to each viewer
   int mountpoint = 1;
+  std::string media_iface =
+      "127.0.0.1";          ///< where the mountpoint receives the RTP (a relay: its address)
   std::string admin_key;    ///< the streaming plugin's key to create mountpoints ("": random)
   std::string ice_enforce;  ///< interfaces or address prefixes ICE may use ("": all but loopback)
   std::string rtp_port_range = "20000-40000";  ///< ICE's ports

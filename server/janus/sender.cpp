@@ -28,10 +28,23 @@ sockaddr_in address_of(const std::string& host, int port) {
 
 }  // namespace
 
+// Where a host gets the stream: the mountpoint's RTP and data ports, and its
+// RTCP port (the sender reports).
+struct Destination {
+  sockaddr_in video{}, data{}, rtcp{};
+};
+
 struct Sender::Impl {
-  explicit Impl(const SenderSettings& s)
-      : settings(s), encoder(s.vp8), video_to(address_of(s.host, s.video_port)) {
-    if (s.data_port != 0) data_to = address_of(s.host, s.data_port);
+  explicit Impl(const SenderSettings& s) : settings(s), encoder(s.vp8) {
+    std::vector<std::string> hosts = {s.host};
+    hosts.insert(hosts.end(), s.relays.begin(), s.relays.end());
+    for (const std::string& host : hosts) {
+      Destination d;
+      d.video = address_of(host, s.video_port);
+      if (s.data_port != 0) d.data = address_of(host, s.data_port);
+      d.rtcp = address_of(host, s.video_port + 1);
+      destinations.push_back(d);
+    }
     stream.payload_type = s.payload_type;
     stream.mtu = s.mtu;
     std::random_device seed;
@@ -42,7 +55,6 @@ struct Sender::Impl {
     if (socket < 0 || rtcp < 0)
       throw std::runtime_error(std::string("video: no UDP socket for Janus: ") +
                                std::strerror(errno));
-    rtcp_to = address_of(s.host, s.video_port + 1);
   }
   ~Impl() {
     if (socket >= 0) ::close(socket);
@@ -70,7 +82,7 @@ struct Sender::Impl {
   SenderSettings settings;
   Vp8Encoder encoder;
   RtpStream stream;
-  sockaddr_in video_to{}, data_to{}, rtcp_to{};
+  std::vector<Destination> destinations;  // our Janus first, then the relays
   int socket = -1;
   int rtcp = -1;  // sender reports out, keyframe requests in (the port Janus latches)
   double report_at_ms = 0;
@@ -102,12 +114,18 @@ void Sender::send(const sim::Image& picture, double drawn_unix_ms, std::uint64_t
   if (drawn_unix_ms - m.report_at_ms >= 1000) {
     m.report_at_ms = drawn_unix_ms;
     const auto sr = sender_report(m.stream.ssrc, drawn_unix_ms, ts, m.packets_sent, m.octets_sent);
-    if (::sendto(m.rtcp, sr.data(), sr.size(), 0, reinterpret_cast<const sockaddr*>(&m.rtcp_to),
-                 sizeof m.rtcp_to) != static_cast<ssize_t>(sr.size()))
-      ++errors;
+    for (const Destination& d : m.destinations)
+      if (::sendto(m.rtcp, sr.data(), sr.size(), 0, reinterpret_cast<const sockaddr*>(&d.rtcp),
+                   sizeof d.rtcp) != static_cast<ssize_t>(sr.size()))
+        ++errors;
   }
+  // The counts are the stream's (what one host gets); a datagram any host
+  // refuses is an error.
   for (const std::vector<std::uint8_t>& p : packetize_vp8(m.stream, frame.bytes, ts)) {
-    if (m.send_to(m.video_to, p.data(), p.size())) {
+    bool sent = true;
+    for (const Destination& d : m.destinations)
+      sent = m.send_to(d.video, p.data(), p.size()) && sent;
+    if (sent) {
       ++packets;
       bytes += p.size();
       ++m.packets_sent;
@@ -123,9 +141,9 @@ void Sender::send(const sim::Image& picture, double drawn_unix_ms, std::uint64_t
         {"rtp", ts},
         {"drawn_unix_ms",
          drawn_unix_ms}}.dump();
-    if (!m.send_to(m.data_to, reinterpret_cast<const std::uint8_t*>(message.data()),
-                   message.size()))
-      ++errors;
+    for (const Destination& d : m.destinations)
+      if (!m.send_to(d.data, reinterpret_cast<const std::uint8_t*>(message.data()), message.size()))
+        ++errors;
   }
   std::lock_guard lock(m.stats_mutex);
   ++m.stats.frames;

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "server/janus/rtp.hpp"
 #include "server/janus/vp8_encoder.hpp"
@@ -21,6 +22,10 @@ namespace crowddrone::server::janus {
 
 struct SenderSettings {
   std::string host = "127.0.0.1";
+  /// More hosts that get every datagram on the same ports: relay Janus
+  /// (`crowddrone relay`) whose mountpoint listens there, each serving a share
+  /// of the audience. The encode stays one per frame.
+  std::vector<std::string> relays;
   int video_port = 0;  ///< the mountpoint's RTP video port
   int data_port = 0;   ///< its data port (0: no frame messages)
   Vp8Settings vp8;

@@ -12,16 +12,40 @@ import { buildMetricRows, wireControls } from './panels.js';
 import { wireCrowd } from './crowd.js';
 import { drawReportSoon, loadRuns, wireRuns } from './runs.js';
 import { connect, render } from './socket.js';
+import { WebRtcCamera, webrtcSettings } from '../webrtc_camera.js';
+
+// The camera: MJPEG, whose stream reconnects when it breaks (the server restarted, the
+// network blinked); with video.transport "webrtc" the picture comes through Janus as on the
+// worker page (../webrtc_camera.js), the MJPEG stream closed meanwhile, and back to it when
+// WebRTC fails.
+function wireCamera() {
+  const camera = $('camera');
+  let mjpeg = true;
+  camera.addEventListener('error', () => {
+    if (mjpeg) setTimeout(() => { if (mjpeg) camera.src = '/stream.mjpg?' + Date.now(); }, 2000);
+  });
+  webrtcSettings().then((settings) => {
+    if (!settings) return;
+    const video = $('camera-rtc');
+    const rtc = new WebRtcCamera(video, () => {}, settings, () => {
+      video.hidden = true;
+      camera.hidden = false;
+      mjpeg = true;
+      camera.src = '/stream.mjpg?' + Date.now();
+    });
+    mjpeg = false;
+    camera.removeAttribute('src');
+    camera.hidden = true;
+    video.hidden = false;
+    rtc.start();
+  }).catch(() => {});
+}
 
 function wire() {
   wireCrowd();
   wireControls();
   wireRuns();
-  // The camera's stream reconnects when it breaks (the server restarted, the network blinked).
-  const camera = $('camera');
-  camera.addEventListener('error', () => {
-    setTimeout(() => { camera.src = '/stream.mjpg?' + Date.now(); }, 2000);
-  });
+  wireCamera();
   // Canvases follow their boxes' widths (a rotated tablet, a resized window).
   const observer = new ResizeObserver(() => { scheduleDraw(); drawReportSoon(); });
   for (const id of ['map', 'timeline', 'report-map', 'report-bars']) observer.observe($(id).parentElement);

@@ -20,79 +20,18 @@
 // First, nginx -t parses the shipped deploy/nginx.conf, with a self-signed
 // certificate for the Let's Encrypt paths and loopback ports for 80 and 443.
 // NGINX_BIN names nginx (default /usr/sbin/nginx).
-import { spawn, spawnSync } from 'node:child_process';
+import { spawnSync } from 'node:child_process';
 import { randomBytes } from 'node:crypto';
 import { copyFileSync, existsSync, mkdirSync, readFileSync, writeFileSync } from 'node:fs';
 import http from 'node:http';
-import net from 'node:net';
-import { dirname, join, resolve } from 'node:path';
-import { fileURLToPath } from 'node:url';
+import { join } from 'node:path';
 
 import { artifacts, check, finish, launch, startServerFor, stopServer, tempDir } from '../browser/harness.mjs';
-
-const nginxBin = process.env.NGINX_BIN || '/usr/sbin/nginx';
-const root = resolve(dirname(fileURLToPath(import.meta.url)), '..', '..');
-const shippedLocations = join(root, 'deploy', 'crowddrone-locations.conf');
-const shippedTls = join(root, 'deploy', 'crowddrone-tls.conf');
-const shippedSite = join(root, 'deploy', 'nginx.conf');
-
-// Every process started here is killed on every way out.
-const children = new Set();
-const own = (child) => {
-  children.add(child);
-  child.on('exit', () => children.delete(child));
-  return child;
-};
-process.on('exit', () => { for (const c of children) c.kill('SIGKILL'); });
-for (const s of ['SIGINT', 'SIGTERM']) process.on(s, () => process.exit(1));
+import { freePort, nginxTest, own, proxyConfig, request, shippedJanus, shippedLocations, shippedSite,
+         shippedTls, sleep, startNginx, stopNginx } from './nginx_harness.mjs';
 
 let failures = 0;
 const expect = (ok, what) => { if (!ok) failures++; check(ok, what); return ok; };
-
-const freePort = () => new Promise((done, fail) => {
-  const s = net.createServer();
-  s.on('error', fail);
-  s.listen(0, '127.0.0.1', () => { const { port } = s.address(); s.close(() => done(port)); });
-});
-
-// Runs nginx -t; resolves with {ok, said} (what nginx printed).
-function nginxTest(prefix, conf, errorLog) {
-  const r = spawnSync(nginxBin, ['-t', '-p', prefix + '/', '-c', conf, '-e', errorLog], { encoding: 'utf8' });
-  if (r.error) return { ok: false, said: `${nginxBin}: ${r.error.message}` };
-  return { ok: r.status === 0, said: (r.stderr + r.stdout).trim() };
-}
-
-// The temporary nginx around the shipped locations: everything nginx writes under `dir`.
-function proxyConfig(dir, nginxPort, serverPort) {
-  return `# written by tests/deploy/nginx_proxy.mjs
-daemon off;
-master_process off;
-worker_processes 1;
-pid ${dir}/nginx.pid;
-error_log ${dir}/error.log info;
-events { worker_connections 256; }
-http {
-  access_log ${dir}/access.log;
-  client_body_temp_path ${dir}/body;
-  proxy_temp_path ${dir}/proxy;
-  fastcgi_temp_path ${dir}/fastcgi;
-  uwsgi_temp_path ${dir}/uwsgi;
-  scgi_temp_path ${dir}/scgi;
-  upstream crowddrone_test {
-    server 127.0.0.1:${serverPort};
-    keepalive 4;
-  }
-  server {
-    # A small send buffer toward the clients, as over a slow link: a viewer that
-    # stops reading backs up to the server after seconds, not megabytes.
-    listen 127.0.0.1:${nginxPort} sndbuf=32k;
-    server_name localhost;
-    set $crowddrone_upstream crowddrone_test;
-    include ${shippedLocations};
-  }
-}
-`;
-}
 
 // The shipped site file in a wrapper for nginx -t, which binds the listening
 // sockets: in a temporary copy the certificate paths name a self-signed pair,
@@ -104,6 +43,7 @@ async function checkShippedSite() {
   mkdirSync(join(dir, 'snippets'));
   copyFileSync(shippedLocations, join(dir, 'snippets', 'crowddrone-locations.conf'));
   copyFileSync(shippedTls, join(dir, 'snippets', 'crowddrone-tls.conf'));
+  copyFileSync(shippedJanus, join(dir, 'snippets', 'crowddrone-janus.conf'));
   const cert = join(dir, 'cert.pem'), key = join(dir, 'key.pem');
   const made = spawnSync('openssl', ['req', '-x509', '-newkey', 'rsa:2048', '-nodes', '-days', '1',
     '-subj', '/CN=drone1.study.example.org', '-keyout', key, '-out', cert], { encoding: 'utf8' });
@@ -140,56 +80,8 @@ http {
                `loopback ports)${t.ok ? '' : ': ' + t.said}`);
 }
 
-// Starts nginx; resolves once it answers /api/health through the proxy.
-async function startNginx(dir, conf, port) {
-  const errorLog = join(dir, 'error.log');
-  const t = nginxTest(dir, conf, errorLog);
-  if (!t.ok) throw new Error(`nginx -t refuses ${conf}:\n${t.said}`);
-  const nginx = own(spawn(nginxBin, ['-p', dir + '/', '-c', conf, '-e', errorLog],
-                          { stdio: ['ignore', 'inherit', 'inherit'] }));
-  let exited = null;
-  nginx.on('exit', (code, signal) => { exited = signal || code; });
-  const deadline = Date.now() + 10000;
-  for (;;) {
-    if (exited !== null) {
-      throw new Error(`nginx exited (${exited}): ` +
-                      (existsSync(errorLog) ? readFileSync(errorLog, 'utf8') : ''));
-    }
-    const r = await request({ port, path: '/api/health' }).catch(() => null);
-    if (r && r.status === 200) return nginx;
-    if (Date.now() > deadline) throw new Error('nginx did not answer /api/health within 10 s');
-    await sleep(100);
-  }
-}
-
-async function stopNginx(nginx) {
-  if (nginx.exitCode !== null || nginx.signalCode !== null) return;
-  const gone = new Promise((done) => nginx.on('exit', done));
-  nginx.kill('SIGTERM');
-  const timer = setTimeout(() => nginx.kill('SIGKILL'), 5000);
-  await gone;
-  clearTimeout(timer);
-}
-
-// One plain request to the proxy from `from` (a loopback address of its own);
-// resolves with the status and the body.
-function request({ port, path, from = '127.0.0.1', headers = {} }) {
-  return new Promise((done, fail) => {
-    const req = http.get({ host: '127.0.0.1', port, path, localAddress: from, headers, agent: false },
-      (res) => {
-        let body = '';
-        res.setEncoding('utf8');
-        res.on('data', (d) => { body += d; });
-        res.on('end', () => done({ status: res.statusCode, body }));
-      });
-    req.on('error', fail);
-    req.setTimeout(5000, () => req.destroy(new Error(`GET ${path}: no answer in 5 s`)));
-  });
-}
-
 const health = async (port) =>
   JSON.parse((await request({ port, path: '/api/health', from: '127.0.0.4' })).body);
-const sleep = (ms) => new Promise((done) => setTimeout(done, ms));
 
 // Waits (5 s at most) until the server holds no viewer: nginx closes its
 // upstream side when it notices a client gone, the server the viewer's place

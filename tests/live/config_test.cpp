@@ -74,6 +74,31 @@ TEST_CASE("mturk settings: checked, and text keys stay text", "[config]") {
   CHECK_THROWS_WITH(set_config_value(c, "mturk.url", "study.example"), Catch::Contains("https://"));
 }
 
+TEST_CASE("the janus keys: checked, shipped as the defaults", "[config]") {
+  const Config shipped = load_config(fs::path(CROWDDRONE_CONFIG_DIR) / "crowddrone.json");
+  const Config::Janus d;
+  CHECK(shipped.janus.rtp_ports == d.rtp_ports);
+  CHECK(shipped.janus.url == d.url);
+  CHECK(shipped.janus.relays == d.relays);
+  Config c;
+  set_config_value(c, "janus.rtp_ports", "20000-20999");
+  set_config_value(c, "janus.url", "/janus-ws/");
+  set_config_value(c, "janus.relays", "10.0.0.2,10.0.0.3");
+  CHECK(c.janus.rtp_ports == "20000-20999");
+  CHECK(c.janus.url == "/janus-ws/");
+  CHECK(c.janus.relays == std::vector<std::string>{"10.0.0.2", "10.0.0.3"});
+  set_config_value(c, "janus.url", "wss://video.example.org/janus");
+  CHECK(c.janus.url == "wss://video.example.org/janus");
+  for (const char* bad :
+       {"20000", "20000-", "30000-20000", "80-90", "20000-70000", "1-2-3", "20000-20999x"})
+    CHECK_THROWS_WITH(set_config_value(c, "janus.rtp_ports", bad), Catch::Contains("LOW-HIGH"));
+  CHECK_THROWS_WITH(set_config_value(c, "janus.url", "http://x/"), Catch::Contains("ws://"));
+  CHECK_THROWS_WITH(set_config_value(c, "janus.relays", "10.0.0.256"),
+                    Catch::Contains("IPv4 addresses"));
+  CHECK_THROWS_WITH(set_config_value(c, "janus.relays", "::1"), Catch::Contains("IPv4"));
+  CHECK(c.janus.relays == std::vector<std::string>{"10.0.0.2", "10.0.0.3"});  // unchanged
+}
+
 TEST_CASE("bad configuration values are errors naming the key", "[config]") {
   CHECK_THAT(error_of(R"({"run": {"hold_s": -1}})"),
              Catch::Contains("run.hold_s: expected a number in"));

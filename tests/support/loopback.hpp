@@ -28,6 +28,7 @@ namespace websocket = beast::websocket;
 using tcp = net::ip::tcp;
 using namespace std::chrono_literals;
 namespace fs = std::filesystem;
+using crowddrone::test::bounded;
 
 inline fs::path fresh_dir(const std::string& name) {
   return crowddrone::test::scratch_dir("live-" + name);
@@ -127,7 +128,6 @@ inline std::string get(unsigned short port, const std::string& target) {
   return raw_http(port, "GET " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
 }
 
-using crowddrone::test::bounded;
 using crowddrone::test::eventually;
 
 struct Db {

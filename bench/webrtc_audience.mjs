@@ -1,0 +1,123 @@
+// An audience of WebRTC viewers on one machine, run by hand (docs/SCALING.md): inside a
+// network namespace with a veth link (scripts/netem none --link 10.79.0.1/24: Janus gathers
+// no ICE candidate on loopback), it starts the server with video.transport "webrtc", and one
+// headless Chromium page opens VIEWERS watches of the camera's mountpoint through Janus's
+// JavaScript library (one Janus session, one handle and one RTCPeerConnection each; the
+// tracks go to no <video>, so the page decodes only what WebRTC itself decodes). Once all
+// play, for SECONDS: the CPU of the server, of Janus and of Chromium (/proc/PID/stat, % of
+// one core), the viewers receiving frames and the bytes they received (getStats), the
+// encoder's frames (/api/health). Prints one JSON line.
+//
+//   scripts/netem none --port 18400 --link 10.79.0.1/24 -- node bench/webrtc_audience.mjs 300 20
+import { execFileSync } from 'node:child_process';
+import { readFileSync } from 'node:fs';
+import { join } from 'node:path';
+
+import { launch, startServerFor, stopServer, tempDir } from '../tests/browser/harness.mjs';
+
+const viewers = Number(process.argv[2] || 300);
+const seconds = Number(process.argv[3] || 20);
+const port = 18400;
+const hz = 100;  // USER_HZ
+
+const ticks = (pid) => {
+  const f = readFileSync(`/proc/${pid}/stat`, 'utf8');
+  const fields = f.slice(f.lastIndexOf(')') + 2).split(' ');
+  return Number(fields[11]) + Number(fields[12]);  // utime + stime
+};
+const pids = (pattern) => {
+  try {
+    return execFileSync('pgrep', ['-f', pattern], { encoding: 'utf8' }).trim().split('\n').map(Number);
+  } catch {
+    return [];
+  }
+};
+const sum = (list) => list.reduce((n, pid) => { try { return n + ticks(pid); } catch { return n; } }, 0);
+
+const dir = tempDir('crowddrone-webrtc-audience-');
+const { server, url } = await startServerFor(
+  ['--db', join(dir, 'run.db'), '--bots', 'optimal:2', '--set', 'video.transport=webrtc',
+   '--set', `janus.dir=${join(dir, 'janus')},janus.ice_enforce=crowddrone0`,
+   '--set', 'janus.ws_port=18488,janus.video_port=15404,janus.data_port=15406'],
+  { url: /Open (http:\/\/[^ ]+\/)/ }, port);
+const context = await launch(['--disable-features=WebRtcHideLocalIpsWithMdns']);
+let result = { viewers };
+try {
+  const page = await context.newPage();
+  await page.goto(new URL('/api/video', url).href);
+  await page.addScriptTag({ url: '/js/adapter.js' });
+  await page.addScriptTag({ url: '/js/janus.js' });
+  const started = Date.now();
+  const playing = await page.evaluate(async ({ n, ws }) => {
+    const Janus = window.Janus;
+    await new Promise((done) => Janus.init({ debug: false, callback: done }));
+    const janus = await new Promise((done, fail) => {
+      const j = new Janus({ server: ws, iceServers: [], success: () => done(j), error: fail });
+    });
+    window.handles = [];
+    const watch = () => new Promise((done) => {
+      let handle = null;
+      const timer = setTimeout(() => done(false), 30000);
+      janus.attach({
+        plugin: 'janus.plugin.streaming',
+        success: (h) => { handle = h; h.send({ message: { request: 'watch', id: 1 } }); },
+        error: () => done(false),
+        onmessage: (msg, jsep) => {
+          if (!jsep) return;
+          handle.createAnswer({ jsep, tracks: [{ type: 'data' }],
+                                success: (answer) => handle.send({ message: { request: 'start' }, jsep: answer }),
+                                error: () => done(false) });
+        },
+        onremotetrack: (track, mid, on) => {
+          if (on && track.kind === 'video') { window.handles.push(handle); clearTimeout(timer); done(true); }
+        },
+      });
+    });
+    let ok = 0;
+    for (let i = 0; i < n; i += 10) {
+      const batch = await Promise.all(Array.from({ length: Math.min(10, n - i) }, watch));
+      ok += batch.filter(Boolean).length;
+    }
+    return ok;
+  }, { n: viewers, ws: `ws://${new URL(url).hostname}:18488/` });
+  const setup_s = (Date.now() - started) / 1000;
+  const received = () => page.evaluate(async () => {
+    let bytes = 0, frames = 0, receiving = 0;
+    for (const h of window.handles) {
+      const stats = await h.webrtcStuff.pc.getStats();
+      stats.forEach((s) => {
+        if (s.type !== 'inbound-rtp' || s.kind !== 'video') return;
+        bytes += s.bytesReceived || 0;
+        frames += s.framesDecoded || 0;
+      });
+      receiving += 1;
+    }
+    return { bytes, frames, receiving };
+  });
+  await page.waitForTimeout(3000);
+  const janusPids = pids('janus -F');
+  const chromePids = pids('chromium');
+  const health0 = await (await fetch(new URL('/api/health', url))).json();
+  const r0 = await received();
+  const t0 = { at: Date.now(), server: sum([server.pid]), janus: sum(janusPids), chrome: sum(chromePids) };
+  await page.waitForTimeout(seconds * 1000);
+  const t1 = { at: Date.now(), server: sum([server.pid]), janus: sum(janusPids), chrome: sum(chromePids) };
+  const r1 = await received();
+  const health1 = await (await fetch(new URL('/api/health', url))).json();
+  const span = (t1.at - t0.at) / 1000;
+  const pct = (a, b) => Math.round((b - a) / hz / span * 1000) / 10;
+  result = {
+    viewers, playing, setup_s: Math.round(setup_s),
+    server_cpu_pct: pct(t0.server, t1.server), janus_cpu_pct: pct(t0.janus, t1.janus),
+    chromium_cpu_pct: pct(t0.chrome, t1.chrome),
+    received_mbit_s: Math.round((r1.bytes - r0.bytes) * 8 / span / 1e5) / 10,
+    decoded_fps_per_viewer: Math.round((r1.frames - r0.frames) / span / Math.max(1, playing) * 10) / 10,
+    encoded_fps: Math.round((health1.video.webrtc.frames - health0.video.webrtc.frames) / span * 10) / 10,
+    encoder_kbit_s: Math.round((health1.video.webrtc.bytes - health0.video.webrtc.bytes) * 8 / span / 1000),
+    last_encode_ms: health1.video.webrtc.last_encode_ms, seconds: Math.round(span),
+  };
+} finally {
+  await context.close();
+  result.server_exit = await stopServer(server);
+}
+console.log(JSON.stringify(result));
