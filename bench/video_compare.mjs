@@ -3,7 +3,8 @@
 // the given transport (WebRTC through the Janus serve starts, its ICE ports on the line),
 // opens the worker page in Chromium (headless), lets the line settle, then for SECONDS:
 //   kbit/s        the line's down direction: the bytes the emulator's down rules passed
-//                 (iptables' counters: the page's socket, the MJPEG stream or the RTP), per s
+//                 (iptables' counters), per s: all, and apart the TCP of the page's port
+//                 (its WebSocket, and the MJPEG stream) and the UDP of Janus's ICE ports
 //   fps           frames the page showed per second
 //   age p50/p95   each shown frame's age, as the page computes it for video_lag (camera.js,
 //                 webrtc_camera.js: on screen minus drawn, on the server's clock)
@@ -13,15 +14,15 @@
 // and for WebRTC the frames the <video> decoded and dropped and the encoder's counters
 // (/api/health). Prints one JSON line: {transport, ...figures}.
 //
-//   node bench/video_compare.mjs mjpeg|webrtc PORT SECONDS
+//   node bench/video_compare.mjs mjpeg|mjpeg-640|webrtc PORT SECONDS
 import { execFileSync } from 'node:child_process';
 import { join } from 'node:path';
 
 import { launch, startServerFor, stopServer, tempDir } from '../tests/browser/harness.mjs';
 
 const [transport = 'mjpeg', portArg = '18300', secondsArg = '20'] = process.argv.slice(2);
-if (!['mjpeg', 'webrtc'].includes(transport)) {
-  console.error('usage: node bench/video_compare.mjs mjpeg|webrtc PORT SECONDS');
+if (!['mjpeg', 'mjpeg-640', 'webrtc'].includes(transport)) {
+  console.error('usage: node bench/video_compare.mjs mjpeg|mjpeg-640|webrtc PORT SECONDS');
   process.exit(2);
 }
 const seconds = Number(secondsArg);
@@ -32,18 +33,25 @@ const pct = (xs, q) => {
 
 // The bytes the line's down direction has passed: iptables' counters of the rules that
 // send packets to the emulator's down queue (scripts/netem: NFQUEUE num 0).
+// Per protocol: TCP is the page's port (its HTTP, its WebSocket and the MJPEG stream), UDP
+// Janus's ICE ports (the RTP and the data channel).
 function downBytes() {
   const out = execFileSync('iptables', ['-L', 'INPUT', '-v', '-x', '-n'], { encoding: 'utf8' });
-  let bytes = 0;
+  const bytes = { tcp: 0, udp: 0 };
   for (const line of out.split('\n')) {
-    if (/NFQUEUE num 0\b/.test(line)) bytes += Number(line.trim().split(/\s+/)[1]);
+    if (!/NFQUEUE num 0\b/.test(line)) continue;
+    const f = line.trim().split(/\s+/);
+    bytes[{ 6: 'tcp', 17: 'udp' }[f[3]] ?? f[3]] += Number(f[1]);
   }
   return bytes;
 }
 
 const dir = tempDir('crowddrone-video-compare-');
+// mjpeg-640: MJPEG with video.adapt off, every frame 640x480 as WebRTC's (the shipped
+// MJPEG lowers its level, down to 320x240, on a line that cannot carry it).
 const args = ['--db', join(dir, 'run.db'), '--bots', 'optimal:2',
-              '--set', `video.transport=${transport}`];
+              '--set', `video.transport=${transport === 'webrtc' ? 'webrtc' : 'mjpeg'}`];
+if (transport === 'mjpeg-640') args.push('--set', 'video.adapt=false');
 if (transport === 'webrtc') {
   args.push('--set', `janus.dir=${join(dir, 'janus')},janus.ice_enforce=crowddrone0`,
             '--set', 'janus.rtp_ports=20000-20999,janus.ws_port=18388',
@@ -86,10 +94,13 @@ try {
       .observe(e, { attributes: true, attributeFilter: ['data-frame-seq'] });
     window.votes.length = 0;
   }, id);
+  // WebRTC: every frame on screen counts (requestVideoFrameCallback, data-frames-shown),
+  // also one whose frame message was lost; its age needs the message.
   const statsOf = () => page.evaluate(async () => {
     const v = document.getElementById('camera-rtc');
     const q = v.getVideoPlaybackQuality ? v.getVideoPlaybackQuality() : {};
-    return { decoded: q.totalVideoFrames || 0, dropped: q.droppedVideoFrames || 0 };
+    return { decoded: q.totalVideoFrames || 0, dropped: q.droppedVideoFrames || 0,
+             shown: Number(v.dataset.framesShown || 0) };
   });
   const before = { bytes: downBytes(), at: Date.now(), quality: await statsOf() };
   const keys = ['ArrowUp', 'ArrowLeft', 'ArrowRight'];
@@ -113,8 +124,12 @@ try {
   }
   result = {
     transport,
-    kbit_s: Math.round((after.bytes - before.bytes) * 8 / span / 1000),
-    fps: Math.round(shown.length / span * 10) / 10,
+    kbit_s: Math.round((after.bytes.tcp + after.bytes.udp - before.bytes.tcp - before.bytes.udp) *
+                       8 / span / 1000),
+    tcp_kbit_s: Math.round((after.bytes.tcp - before.bytes.tcp) * 8 / span / 1000),
+    udp_kbit_s: Math.round((after.bytes.udp - before.bytes.udp) * 8 / span / 1000),
+    fps: Math.round((transport === 'webrtc' ? after.quality.shown - before.quality.shown
+      : shown.length) / span * 10) / 10,
     age_p50_ms: pct(ages, 0.5), age_p95_ms: pct(ages, 0.95),
     press_to_picture_p50_ms: pct(pressToPicture, 0.5),
     press_to_picture_p95_ms: pct(pressToPicture, 0.95), presses: pressToPicture.length,

@@ -69,7 +69,10 @@ try {
                                 error: () => done(false) });
         },
         onremotetrack: (track, mid, on) => {
-          if (on && track.kind === 'video') { window.handles.push(handle); clearTimeout(timer); done(true); }
+          if (!on || track.kind !== 'video' || window.handles.includes(handle)) return;
+          window.handles.push(handle);
+          clearTimeout(timer);
+          done(true);
         },
       });
     });

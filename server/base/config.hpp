@@ -86,7 +86,7 @@ struct Config {
     int data_port = 5006;   ///< its data port: one frame message per frame
     int mountpoint = 1;
     std::string ice_enforce;  ///< interfaces or prefixes for ICE ("": all but loopback)
-    int bitrate_kbps = 800;   ///< VP8's target
+    int bitrate_kbps = 600;   ///< VP8's target
     std::string rtp_ports = "20000-40000";  ///< the UDP ports ICE may use, "LOW-HIGH"
     std::string url;  ///< the pages' URL of its WebSocket API ("": ws(s)://their host:ws_port/)
     std::vector<std::string> relays;  ///< IPv4 addresses of relay Janus (`crowddrone relay`)

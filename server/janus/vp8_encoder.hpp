@@ -21,7 +21,7 @@ struct EncoderError : std::runtime_error {
 struct Vp8Settings {
   int width = 640, height = 480;
   int fps = 30;
-  int bitrate_kbps = 800;   ///< the target; libvpx's rate control keeps near it
+  int bitrate_kbps = 600;   ///< the target; libvpx's rate control keeps near it
   int keyframe_every = 60;  ///< frames (2 s at 30 fps)
 };
 
