@@ -27,6 +27,18 @@ export function cameraShows(page, timeout = 15000) {
                               { timeout }).then(() => true, () => false);
 }
 
+// A small picture of what the element `id` (the camera's <img> or <video>) shows, as a data
+// URL, to see it change.
+export function snapshot(page, id) {
+  return page.evaluate((el) => {
+    const c = document.createElement('canvas');
+    c.width = 160;
+    c.height = 120;
+    c.getContext('2d').drawImage(document.getElementById(el), 0, 0, 160, 120);
+    return c.toDataURL();
+  }, id);
+}
+
 export function finish() {
   console.log(`${passed} passed, ${failed} failed`);
   process.exit(failed === 0 ? 0 : 1);

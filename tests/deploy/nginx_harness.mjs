@@ -2,11 +2,14 @@
 // scripts/netem): free ports, nginx -t, a temporary nginx as the calling user around the
 // shipped locations, plain requests through it, and children killed on every way out.
 import { spawn, spawnSync } from 'node:child_process';
+import { randomBytes } from 'node:crypto';
 import { existsSync, readFileSync } from 'node:fs';
 import http from 'node:http';
 import net from 'node:net';
 import { dirname, join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
+
+import { stopServer } from '../browser/harness.mjs';
 
 export const nginxBin = process.env.NGINX_BIN || '/usr/sbin/nginx';
 const root = resolve(dirname(fileURLToPath(import.meta.url)), '..', '..');
@@ -127,3 +130,37 @@ export function request({ port, path, from = '127.0.0.1', headers = {} }) {
 }
 
 export const sleep = (ms) => new Promise((done) => setTimeout(done, ms));
+
+// A WebSocket handshake from `from` (a loopback address of its own), with an Origin and
+// more headers if given; resolves with the status (101 or the refusal) and the answer's
+// headers.
+export function handshake({ port, path, origin, from = '127.0.0.2', extra = {} }) {
+  return new Promise((done, fail) => {
+    const headers = { Connection: 'Upgrade', Upgrade: 'websocket', 'Sec-WebSocket-Version': '13',
+                      'Sec-WebSocket-Key': randomBytes(16).toString('base64'), ...extra };
+    if (origin) headers.Origin = origin;
+    const req = http.request({ host: '127.0.0.1', port, path, headers, localAddress: from, agent: false });
+    req.on('upgrade', (res, socket) => { socket.destroy(); done({ status: res.statusCode, headers: res.headers }); });
+    req.on('response', (res) => { res.resume(); done({ status: res.statusCode, headers: res.headers }); });
+    req.on('error', fail);
+    req.setTimeout(5000, () => req.destroy(new Error(`${path}: no handshake answer in 5 s`)));
+    req.end();
+  });
+}
+
+// The end of a test: the browser, nginx and the server stopped, in that order; returns the
+// server's exit status (null when none was started).
+export async function stopAll({ context, nginx, server }) {
+  if (context) await context.close().catch(() => {});
+  if (nginx) await stopNginx(nginx);
+  if (!server) return null;
+  return server.exitCode ?? server.signalCode ?? await stopServer(server);
+}
+
+// After a failure: the end of nginx's error log in `dir`, printed.
+export function printErrorLog(dir) {
+  const errorLog = join(dir, 'error.log');
+  if (!existsSync(errorLog) || !readFileSync(errorLog, 'utf8').trim()) return;
+  console.log(`nginx's error log (${errorLog}), the end:`);
+  console.log(readFileSync(errorLog, 'utf8').trim().split('\n').slice(-30).join('\n'));
+}

@@ -11,33 +11,22 @@
 // subprotocol passed both ways), plays the camera through Janus (640 wide, frames decoded,
 // the picture changing), and no MJPEG viewer is open; nginx's access log shows the upgrade
 // (101) of /janus-ws/; a raw handshake without the subprotocol is refused by Janus.
-import { randomBytes } from 'node:crypto';
-import { existsSync, readFileSync, writeFileSync } from 'node:fs';
-import http from 'node:http';
+import { readFileSync, writeFileSync } from 'node:fs';
 import { join } from 'node:path';
 
-import { artifacts, check, finish, launch, startServerFor, stopServer, tempDir } from '../browser/harness.mjs';
-import { freePort, own, proxyConfig, request, startNginx, stopNginx } from './nginx_harness.mjs';
+import { artifacts, check, finish, launch, snapshot, startServerFor, tempDir }
+  from '../browser/harness.mjs';
+import { freePort, handshake, own, printErrorLog, proxyConfig, request, startNginx, stopAll }
+  from './nginx_harness.mjs';
 
 let failures = 0;
 const expect = (ok, what) => { if (!ok) failures++; check(ok, what); return ok; };
 
 // A WebSocket handshake to Janus through the proxy: the status and the subprotocol chosen.
-function janusHandshake(port, protocol) {
-  return new Promise((done, fail) => {
-    const headers = { Connection: 'Upgrade', Upgrade: 'websocket', 'Sec-WebSocket-Version': '13',
-                      'Sec-WebSocket-Key': randomBytes(16).toString('base64') };
-    if (protocol) headers['Sec-WebSocket-Protocol'] = protocol;
-    const req = http.request({ host: '127.0.0.1', port, path: '/janus-ws/', headers, agent: false });
-    req.on('upgrade', (res, socket) => {
-      socket.destroy();
-      done({ status: res.statusCode, protocol: res.headers['sec-websocket-protocol'] ?? null });
-    });
-    req.on('response', (res) => { res.resume(); done({ status: res.statusCode, protocol: null }); });
-    req.on('error', fail);
-    req.setTimeout(5000, () => req.destroy(new Error('/janus-ws/: no handshake answer in 5 s')));
-    req.end();
-  });
+async function janusHandshake(port, protocol) {
+  const r = await handshake({ port, path: '/janus-ws/', from: '127.0.0.1',
+                              extra: protocol ? { 'Sec-WebSocket-Protocol': protocol } : {} });
+  return { status: r.status, protocol: r.headers['sec-websocket-protocol'] ?? null };
 }
 
 const dir = tempDir('crowddrone-nginx-janus-');
@@ -75,15 +64,9 @@ try {
   expect(sockets.includes(`ws://127.0.0.1:${port}/janus-ws/`) &&
          !sockets.some((u) => u.includes(`:${janusPort}`)),
          `the page opened Janus at /janus-ws/ on nginx's port, never Janus's own (${sockets.join(', ')})`);
-  const snapshot = () => page.evaluate(() => {
-    const c = document.createElement('canvas');
-    c.width = 64; c.height = 48;
-    c.getContext('2d').drawImage(document.getElementById('camera-rtc'), 0, 0, 64, 48);
-    return c.toDataURL();
-  });
-  const first = await snapshot();
+  const first = await snapshot(page, 'camera-rtc');
   await page.waitForTimeout(1000);
-  expect(await snapshot() !== first, 'the picture changes as the drone flies');
+  expect(await snapshot(page, 'camera-rtc') !== first, 'the picture changes as the drone flies');
   const health = JSON.parse((await request({ port, path: '/api/health' })).body);
   expect(health.viewers === 0 && health.video.webrtc.frames > 30,
          `no MJPEG viewer; the encoder sends (${health.viewers} viewers, ` +
@@ -108,16 +91,8 @@ try {
 } catch (e) {
   expect(false, 'the run: ' + e.message);
 } finally {
-  if (context) await context.close().catch(() => {});
-  if (nginx) await stopNginx(nginx);
-  if (server) {
-    const code = server.exitCode ?? server.signalCode ?? await stopServer(server);
-    expect(code === 0, `the server (and its Janus) stop cleanly on SIGTERM (${code})`);
-  }
+  const code = await stopAll({ context, nginx, server });
+  if (code !== null) expect(code === 0, `the server (and its Janus) stop cleanly on SIGTERM (${code})`);
 }
-const errorLog = join(dir, 'error.log');
-if (failures > 0 && existsSync(errorLog) && readFileSync(errorLog, 'utf8').trim()) {
-  console.log(`nginx's error log (${errorLog}), the end:`);
-  console.log(readFileSync(errorLog, 'utf8').trim().split('\n').slice(-30).join('\n'));
-}
+if (failures > 0) printErrorLog(dir);
 finish();

@@ -21,14 +21,17 @@
 // certificate for the Let's Encrypt paths and loopback ports for 80 and 443.
 // NGINX_BIN names nginx (default /usr/sbin/nginx).
 import { spawnSync } from 'node:child_process';
-import { randomBytes } from 'node:crypto';
-import { copyFileSync, existsSync, mkdirSync, readFileSync, writeFileSync } from 'node:fs';
+import { copyFileSync, mkdirSync, readFileSync, writeFileSync } from 'node:fs';
 import http from 'node:http';
 import { join } from 'node:path';
 
-import { artifacts, check, finish, launch, startServerFor, stopServer, tempDir } from '../browser/harness.mjs';
-import { freePort, nginxTest, own, proxyConfig, request, shippedJanus, shippedLocations, shippedSite,
-         shippedTls, sleep, startNginx, stopNginx } from './nginx_harness.mjs';
+import { artifacts, check, finish, launch, snapshot, startServerFor, tempDir }
+  from '../browser/harness.mjs';
+import { freePort, handshake, nginxTest, own, proxyConfig, request, shippedJanus, shippedLocations,
+         shippedSite, shippedTls, sleep, printErrorLog, startNginx, stopAll } from './nginx_harness.mjs';
+
+// A WebSocket handshake's status through the proxy (101 or the refusal).
+const status = async (options) => (await handshake(options)).status;
 
 let failures = 0;
 const expect = (ok, what) => { if (!ok) failures++; check(ok, what); return ok; };
@@ -122,21 +125,6 @@ function openStream({ port, from, headers = {} }) {
   });
 }
 
-// A WebSocket handshake through the proxy; resolves with the status (101 or the refusal).
-function handshake({ port, path, origin, from = '127.0.0.2', extra = {} }) {
-  return new Promise((done, fail) => {
-    const headers = { Connection: 'Upgrade', Upgrade: 'websocket', 'Sec-WebSocket-Version': '13',
-                      'Sec-WebSocket-Key': randomBytes(16).toString('base64'), ...extra };
-    if (origin) headers.Origin = origin;
-    const req = http.request({ host: '127.0.0.1', port, path, headers, localAddress: from, agent: false });
-    req.on('upgrade', (res, socket) => { socket.destroy(); done(res.statusCode); });
-    req.on('response', (res) => { res.resume(); done(res.statusCode); });
-    req.on('error', fail);
-    req.setTimeout(5000, () => req.destroy(new Error(`${path}: no handshake answer in 5 s`)));
-    req.end();
-  });
-}
-
 // ---------------------------------------------------------------- the run
 
 const dir = tempDir('crowddrone-nginx-');
@@ -171,17 +159,11 @@ try {
     await page.waitForFunction(() => document.getElementById('camera').naturalWidth === 640,
                                null, { timeout: 15000 });
     check(true, 'camera frames arrive through nginx (natural width 640)');
-    const snapshot = () => page.evaluate(() => {
-      const c = document.createElement('canvas');
-      c.width = 160; c.height = 120;
-      c.getContext('2d').drawImage(document.getElementById('camera'), 0, 0, 160, 120);
-      return c.toDataURL();
-    });
-    const first = await snapshot();
+    const first = await snapshot(page, 'camera');
     let changed = false;
     for (let i = 0; i < 50 && !changed; i++) {
       await page.waitForTimeout(100);
-      changed = (await snapshot()) !== first;
+      changed = (await snapshot(page, 'camera')) !== first;
     }
     expect(changed, 'the camera image changes over time (the stream keeps flowing)');
     await page.keyboard.press('ArrowUp');
@@ -256,37 +238,29 @@ try {
   for (const s of [a, b, c, spoofed, other]) s.close();
 
   // 4. The Origin check through the proxy.
-  const same = await handshake({ port, path: '/ws', origin: base });
+  const same = await status({ port, path: '/ws', origin: base });
   expect(same === 101, `a WebSocket from the proxy's own origin is accepted (${same})`);
-  const foreign = await handshake({ port, path: '/ws', origin: 'http://evil.example' });
+  const foreign = await status({ port, path: '/ws', origin: 'http://evil.example' });
   expect(foreign === 403, `a WebSocket opened by a foreign page is refused (${foreign})`);
-  const foreignAdmin = await handshake({ port, path: '/ws/admin', origin: 'https://evil.example' });
+  const foreignAdmin = await status({ port, path: '/ws/admin', origin: 'https://evil.example' });
   expect(foreignAdmin === 403, `the dashboard's socket from a foreign page is refused (${foreignAdmin})`);
   // The scheme: nginx says what the page used (X-Forwarded-Proto, here http), whatever
   // the client claims; the server believes the header from its trusted proxy only.
   const https = { 'X-Forwarded-Proto': 'https' };
-  const claimed = await handshake({ port, path: '/ws', origin: `https://127.0.0.1:${port}`, extra: https });
+  const claimed = await status({ port, path: '/ws', origin: `https://127.0.0.1:${port}`, extra: https });
   expect(claimed === 403, `a client's own X-Forwarded-Proto does not pass through nginx (${claimed})`);
-  const trusted = await handshake({ port: serverPort, path: '/ws', from: '127.0.0.1', extra: https,
+  const trusted = await status({ port: serverPort, path: '/ws', from: '127.0.0.1', extra: https,
                                     origin: `https://127.0.0.1:${serverPort}` });
   expect(trusted === 101, `from the trusted proxy, X-Forwarded-Proto https makes the https page's ` +
                           `origin the expected one (${trusted})`);
-  const untrusted = await handshake({ port: serverPort, path: '/ws', from: '127.0.0.2', extra: https,
+  const untrusted = await status({ port: serverPort, path: '/ws', from: '127.0.0.2', extra: https,
                                       origin: `https://127.0.0.1:${serverPort}` });
   expect(untrusted === 403, `from anyone else, X-Forwarded-Proto is ignored (${untrusted})`);
 } catch (e) {
   expect(false, 'the run: ' + e.message);
 } finally {
-  if (context) await context.close().catch(() => {});
-  if (nginx) await stopNginx(nginx);
-  if (server) {
-    const code = server.exitCode ?? server.signalCode ?? await stopServer(server);
-    expect(code === 0, `the server stops cleanly on SIGTERM (${code})`);
-  }
+  const code = await stopAll({ context, nginx, server });
+  if (code !== null) expect(code === 0, `the server stops cleanly on SIGTERM (${code})`);
 }
-const errorLog = join(dir, 'error.log');
-if (failures > 0 && existsSync(errorLog) && readFileSync(errorLog, 'utf8').trim()) {
-  console.log(`nginx's error log (${errorLog}), the end:`);
-  console.log(readFileSync(errorLog, 'utf8').trim().split('\n').slice(-30).join('\n'));
-}
+if (failures > 0) printErrorLog(dir);
 finish();

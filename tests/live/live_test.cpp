@@ -37,14 +37,7 @@ std::vector<std::vector<std::uint8_t>> read_mjpeg(unsigned short port, int frame
   s.expires_after(limit);
   std::size_t pos = 0;
   while (static_cast<int>(out.size()) < frames) {
-    std::size_t n = 0;
-    const beast::error_code ec = bounded(ioc, [&](auto h) {
-      s.async_read_some(net::buffer(buf),
-                        [&n, h = std::move(h)](beast::error_code e, std::size_t got) mutable {
-                          n = got;
-                          h(e);
-                        });
-    });
+    const auto [ec, n] = crowddrone::test::bounded_read_some(ioc, s, net::buffer(buf));
     data.append(buf, n);
     if (ec) break;
     for (;;) {

@@ -2,6 +2,7 @@
 // io_context, for the tests' clients. Header-only.
 #pragma once
 
+#include <cstddef>
 #include <utility>
 
 #include <boost/asio/io_context.hpp>
@@ -27,6 +28,23 @@ boost::beast::error_code bounded(boost::asio::io_context& ioc, Initiate&& initia
   while (!done && ioc.run_one() != 0) {
   }
   return result;
+}
+
+// One read_some of `stream` into `buffer`, bounded as above: why it ended
+// (none) and the bytes read.
+template <class Stream, class Buffer>
+std::pair<boost::beast::error_code, std::size_t> bounded_read_some(boost::asio::io_context& ioc,
+                                                                   Stream& stream,
+                                                                   const Buffer& buffer) {
+  std::size_t n = 0;
+  const boost::beast::error_code ec = bounded(ioc, [&](auto done) {
+    stream.async_read_some(
+        buffer, [&n, done = std::move(done)](boost::beast::error_code e, std::size_t got) mutable {
+          n = got;
+          done(e);
+        });
+  });
+  return {ec, n};
 }
 
 }  // namespace crowddrone::test

@@ -104,14 +104,7 @@ inline std::string raw_http(unsigned short port, const std::string& bytes,
   char buf[4096];
   s.expires_after(wait);
   for (;;) {
-    std::size_t n = 0;
-    const beast::error_code ec = bounded(ioc, [&](auto h) {
-      s.async_read_some(net::buffer(buf),
-                        [&n, h = std::move(h)](beast::error_code e, std::size_t got) mutable {
-                          n = got;
-                          h(e);
-                        });
-    });
+    const auto [ec, n] = crowddrone::test::bounded_read_some(ioc, s, net::buffer(buf));
     out.append(buf, n);
     if (ec) break;
   }
