@@ -84,6 +84,38 @@ double luma_of(const sim::Image& im) {
   return sum / (im.width * im.height);
 }
 
+// A UDP socket bound to `address` (a port of the kernel's choosing unless
+// `port`), with a large receive buffer; returns it and its port.
+std::pair<int, int> bound_udp(const char* address, int port = 0) {
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  REQUIRE(fd >= 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  REQUIRE(::inet_pton(AF_INET, address, &a.sin_addr) == 1);
+  REQUIRE(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
+  socklen_t n = sizeof a;
+  REQUIRE(::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n) == 0);
+  const int big = 4 << 20;
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+  return {fd, static_cast<int>(ntohs(a.sin_port))};
+}
+
+// Every datagram that arrives until none has for 500 ms.
+std::vector<std::vector<std::uint8_t>> read_all(int fd) {
+  std::vector<std::vector<std::uint8_t>> out;
+  for (;;) {
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, 500) <= 0) break;
+    std::vector<std::uint8_t> buf(65536);
+    const ssize_t n = ::recv(fd, buf.data(), buf.size(), 0);
+    if (n <= 0) break;
+    buf.resize(static_cast<std::size_t>(n));
+    out.push_back(std::move(buf));
+  }
+  return out;
+}
+
 }  // namespace
 
 TEST_CASE("a VP8 frame's RTP packets: header, descriptor, marker, sizes, sequence", "[janus]") {
@@ -158,21 +190,8 @@ TEST_CASE("VP8 frames decode to the picture, with keyframes every 2 s and on req
 TEST_CASE("the sender's datagrams on loopback: RTP that decodes, and one frame message each",
           "[janus]") {
   // Two UDP sockets on loopback stand in for Janus's video and data ports.
-  auto bound = [] {
-    const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-    REQUIRE(fd >= 0);
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    REQUIRE(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
-    socklen_t n = sizeof a;
-    REQUIRE(::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n) == 0);
-    const int big = 4 << 20;
-    ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
-    return std::pair{fd, static_cast<int>(ntohs(a.sin_port))};
-  };
-  const auto [video_fd, video_port] = bound();
-  const auto [data_fd, data_port] = bound();
+  const auto [video_fd, video_port] = bound_udp("127.0.0.1");
+  const auto [data_fd, data_port] = bound_udp("127.0.0.1");
   SenderSettings ss;
   ss.video_port = video_port;
   ss.data_port = data_port;
@@ -180,19 +199,6 @@ TEST_CASE("the sender's datagrams on loopback: RTP that decodes, and one frame m
   ss.vp8.height = 240;
   Sender sender(ss);
   for (int t = 0; t < 10; ++t) sender.send(picture(320, 240, t), 1.7e12 + t * 33.3, t + 1);
-  auto read_all = [](int fd) {
-    std::vector<std::vector<std::uint8_t>> out;
-    for (;;) {
-      pollfd p{fd, POLLIN, 0};
-      if (::poll(&p, 1, 500) <= 0) break;
-      std::vector<std::uint8_t> buf(65536);
-      const ssize_t n = ::recv(fd, buf.data(), buf.size(), 0);
-      if (n <= 0) break;
-      buf.resize(static_cast<std::size_t>(n));
-      out.push_back(std::move(buf));
-    }
-    return out;
-  };
   const auto rtp = read_all(video_fd);
   const auto data = read_all(data_fd);
   ::close(video_fd);
@@ -225,6 +231,43 @@ TEST_CASE("the sender's datagrams on loopback: RTP that decodes, and one frame m
   CHECK(st.keyframes >= 1);
   CHECK(st.packets == rtp.size());
   CHECK(st.send_errors == 0);
+}
+
+TEST_CASE("relays get every datagram of the one encode, on the same ports", "[janus]") {
+  // Our Janus on 127.0.0.1, a relay on 127.0.0.2 (loopback too), the same ports.
+  const auto [video_fd, video_port] = bound_udp("127.0.0.1");
+  const auto [data_fd, data_port] = bound_udp("127.0.0.1");
+  const auto [relay_video_fd, rv] = bound_udp("127.0.0.2", video_port);
+  const auto [relay_data_fd, rd] = bound_udp("127.0.0.2", data_port);
+  const auto [relay_rtcp_fd, rr] = bound_udp("127.0.0.2", video_port + 1);
+  CHECK(rv == video_port);
+  CHECK(rd == data_port);
+  CHECK(rr == video_port + 1);
+  SenderSettings ss;
+  ss.video_port = video_port;
+  ss.data_port = data_port;
+  ss.relays = {"127.0.0.2"};
+  ss.vp8.width = 320;
+  ss.vp8.height = 240;
+  Sender sender(ss);
+  for (int t = 0; t < 5; ++t) sender.send(picture(320, 240, t), 1.7e12 + t * 33.3, t + 1);
+  const auto rtp = read_all(video_fd), relay_rtp = read_all(relay_video_fd);
+  const auto data = read_all(data_fd), relay_data = read_all(relay_data_fd);
+  const auto relay_reports = read_all(relay_rtcp_fd);
+  for (const int fd : {video_fd, data_fd, relay_video_fd, relay_data_fd, relay_rtcp_fd})
+    ::close(fd);
+  REQUIRE(!rtp.empty());
+  CHECK(relay_rtp == rtp);  // the same packets, in the same order
+  CHECK(data.size() == 5);
+  CHECK(relay_data == data);
+  CHECK(relay_reports.size() == 1);  // the first frame's sender report
+  const SenderStats st = sender.stats();
+  CHECK(st.frames == 5);            // one encode per frame, whatever the hosts
+  CHECK(st.packets == rtp.size());  // the stream's count, not the hosts'
+  CHECK(st.send_errors == 0);
+  // A relay that is not an IPv4 address is refused at once.
+  ss.relays = {"relay.example.org"};
+  CHECK_THROWS_WITH(Sender(ss), Catch::Contains("not an IPv4 address"));
 }
 
 TEST_CASE("a sender report says when, and a viewer's PLI or FIR asks for a keyframe", "[janus]") {
