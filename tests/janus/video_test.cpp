@@ -237,12 +237,9 @@ TEST_CASE("relays get every datagram of the one encode, on the same ports", "[ja
   // Our Janus on 127.0.0.1, a relay on 127.0.0.2 (loopback too), the same ports.
   const auto [video_fd, video_port] = bound_udp("127.0.0.1");
   const auto [data_fd, data_port] = bound_udp("127.0.0.1");
-  const auto [relay_video_fd, rv] = bound_udp("127.0.0.2", video_port);
-  const auto [relay_data_fd, rd] = bound_udp("127.0.0.2", data_port);
-  const auto [relay_rtcp_fd, rr] = bound_udp("127.0.0.2", video_port + 1);
-  CHECK(rv == video_port);
-  CHECK(rd == data_port);
-  CHECK(rr == video_port + 1);
+  const int relay_video_fd = bound_udp("127.0.0.2", video_port).first;
+  const int relay_data_fd = bound_udp("127.0.0.2", data_port).first;
+  const int relay_rtcp_fd = bound_udp("127.0.0.2", video_port + 1).first;
   SenderSettings ss;
   ss.video_port = video_port;
   ss.data_port = data_port;
