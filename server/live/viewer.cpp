@@ -16,7 +16,10 @@
 // up with 95% or more delivered at a load under 0.3 (the next level's frames
 // are up to twice as large) and no frame in the window longer to leave than
 // the time between two, for up_hold (6 s, doubled up to 60 s after each
-// step up that had to be taken back), and no queue on the line. The queue is
+// step up that had to be taken back), and no queue on the line, and only where
+// the next level's frames would lose a segment (and so come a round trip
+// late) in fewer than one in ten, from the share of bytes the line had to
+// resend in the last 10 s and the frames' segments. The queue is
 // the smoothed round trip over its floor (the least of the last 10 s): past
 // 50 ms it steps down at once (at most once a second), so that a step up the
 // line cannot carry is taken back before it has cost the picture seconds; a
@@ -47,6 +50,7 @@
 
 #include <fmt/format.h>
 #include <algorithm>
+#include <cmath>
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
@@ -55,6 +59,7 @@
 #include <deque>
 #include <limits>
 #include <optional>
+#include <utility>
 
 #include "server/base/log.hpp"
 #include "server/live/session.hpp"
@@ -96,17 +101,23 @@ void tune(tcp::socket& socket, const std::string& congestion) {
 
 // What the peer has taken (tcpi_bytes_acked, u64 at byte 120 of the kernel's
 // struct tcp_info, Linux 4.1 on), its advertised receive window (tcpi_snd_wnd,
-// u32 at byte 228, Linux 6.2 on) and the smoothed round trip (tcpi_rtt, u32
-// microseconds at byte 68): glibc's netinet/tcp.h (which Asio includes, and
-// which clashes with linux/tcp.h) stops before the first two. Nothing on an
+// u32 at byte 228, Linux 6.2 on), the smoothed round trip (tcpi_rtt, u32
+// microseconds at byte 68), the segment size (tcpi_snd_mss, u32 at 16) and the
+// bytes sent and sent again (tcpi_bytes_sent and tcpi_bytes_retrans, u64 at
+// 200 and 208, Linux 4.19 on): glibc's netinet/tcp.h (which Asio includes, and
+// which clashes with linux/tcp.h) stops before most of them. Nothing on an
 // older kernel (a shorter struct).
 struct PeerProgress {
   std::uint64_t acked = 0;
   std::uint32_t window = 0;
   std::uint32_t rtt_us = 0;
+  std::uint32_t mss = 0;
+  std::uint64_t sent = 0;
+  std::uint64_t resent = 0;
 };
 std::optional<PeerProgress> peer_progress(int fd) {
-  constexpr std::size_t rtt_at = 68, acked_at = 120, window_at = 228;
+  constexpr std::size_t mss_at = 16, rtt_at = 68, acked_at = 120, sent_at = 200, resent_at = 208,
+                        window_at = 228;
   std::array<unsigned char, 256> info{};
   socklen_t len = info.size();
   if (::getsockopt(fd, IPPROTO_TCP, TCP_INFO, info.data(), &len) != 0 ||
@@ -116,6 +127,9 @@ std::optional<PeerProgress> peer_progress(int fd) {
   std::memcpy(&p.acked, info.data() + acked_at, sizeof p.acked);
   std::memcpy(&p.window, info.data() + window_at, sizeof p.window);
   std::memcpy(&p.rtt_us, info.data() + rtt_at, sizeof p.rtt_us);
+  std::memcpy(&p.mss, info.data() + mss_at, sizeof p.mss);
+  std::memcpy(&p.sent, info.data() + sent_at, sizeof p.sent);
+  std::memcpy(&p.resent, info.data() + resent_at, sizeof p.resent);
   return p;
 }
 
@@ -146,6 +160,42 @@ class QueueDelay {
   std::uint32_t previous_ = std::numeric_limits<std::uint32_t>::max();
   Clock::time_point bucket_at_{};
 };
+
+// The line's loss: the share of the bytes sent in the last 10 s that had to
+// be sent again (none known below 64 kB sent).
+class LineLoss {
+ public:
+  void add(Clock::time_point now, std::uint64_t sent, std::uint64_t resent) {
+    samples_.push_back({now, sent, resent});
+    while (samples_.size() > 2 && now - samples_[1].at > window) samples_.pop_front();
+  }
+  std::optional<double> share() const {
+    if (samples_.size() < 2) return std::nullopt;
+    const Sample& a = samples_.front();
+    const Sample& b = samples_.back();
+    if (b.sent < a.sent + 64 * 1024) return std::nullopt;
+    return static_cast<double>(b.resent - a.resent) / static_cast<double>(b.sent - a.sent);
+  }
+
+ private:
+  static constexpr auto window = std::chrono::seconds(10);
+  struct Sample {
+    Clock::time_point at;
+    std::uint64_t sent, resent;
+  };
+  std::deque<Sample> samples_;
+};
+
+// A frame that loses a segment comes a round trip late (or more: the loss of
+// its last segment waits for a probe), so the share of frames that lose one
+// is the share that come late. A step up is taken only where the next
+// level's frames would lose one in fewer than max_late_share of them, from
+// the line's loss and the frame's segments: on a line losing 2%, a frame of
+// 14 segments (the best level at 640x480) loses one in four.
+constexpr double max_late_share = 0.1;
+// The size of a level's frames against the next better one's, until the
+// viewer has sent some of the better (measured at 640x480 in the arenas).
+constexpr double next_level_growth = 2.5;
 
 template <class Stream>
 class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewer<Stream>> {
@@ -224,6 +274,9 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
       co_await drained(socket, ec);
       if (ec) break;
       counters_.frames_sent.fetch_add(1);
+      double& mean = level_bytes_[lvl];
+      mean = mean == 0 ? static_cast<double>(jpeg->size())
+                       : 0.9 * mean + 0.1 * static_cast<double>(jpeg->size());
       const auto left = Clock::now();
       adapt(left, left - sent_at);
     }
@@ -269,6 +322,8 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
       if (!p) co_return true;  // not known here: no bound
       const auto now = Clock::now();
       queue_.add(now, p->rtt_us);
+      loss_.add(now, p->sent, p->resent);
+      mss_ = p->mss;
       if (now - widest_at_ > std::chrono::seconds(2)) widest_ = 0;  // forget an old peak
       if (p->window >= widest_) {
         widest_ = p->window;
@@ -341,10 +396,27 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
         up_hold_ = std::min(up_hold_ * 2, std::chrono::seconds(60));
       set_level(lvl + 1, now, share, load);
     } else if (share >= 0.95 && load < 0.3 && peak < 1 && queue_ms < queue_up_ms && lvl > 0 &&
-               now - level_changed_ >= up_hold_) {
+               now - level_changed_ >= up_hold_ && few_late_at(lvl - 1)) {
       last_up_ = now;
       set_level(lvl - 1, now, share, load);
     }
+  }
+
+  // Whether the frames of level `lvl` would lose a segment in fewer than
+  // max_late_share of them on this line (true while its loss is not known).
+  bool few_late_at(std::size_t lvl) {
+    const std::optional<double> loss = loss_.share();
+    if (!loss || mss_ == 0) return true;
+    double bytes = level_bytes_[lvl];
+    if (bytes == 0) bytes = level_bytes_[lvl + 1] * next_level_growth;
+    const double segments = std::ceil(bytes / mss_);
+    const double late = 1 - std::pow(1 - std::min(*loss, 1.0), segments);
+    if (late < max_late_share) return true;
+    if (std::exchange(told_held_, true)) return false;
+    log().debug("viewer: stays at level {}: {:.1f}% of the line's bytes resent, frames of {} "
+                "segments would lose one in {:.0f}%",
+                lvl + 1, 100 * *loss, segments, 100 * late);
+    return false;
   }
 
   static void trim(std::deque<Clock::time_point>& times, Clock::time_point now) {
@@ -361,6 +433,7 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
                   level_.load(), lvl, share, load);
     level_.store(lvl);
     level_changed_ = now;
+    told_held_ = false;
     delivered_.clear();
     offered_.clear();
     sending_.clear();
@@ -389,6 +462,10 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
   Clock::time_point level_changed_{}, last_up_{};
   std::chrono::seconds up_hold_{6};
   QueueDelay queue_;
+  LineLoss loss_;
+  std::uint32_t mss_ = 0;
+  std::array<double, video_levels> level_bytes_{};  // the mean frame sent at each level
+  bool told_held_ = false;  // the log says once per level why it stays
   std::uint32_t widest_ = 0;  // the widest window the viewer advertised lately
   Clock::time_point widest_at_{};
   std::size_t last_frame_bytes_ = 0;

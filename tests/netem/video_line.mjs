@@ -18,7 +18,8 @@
 //                100 ms (notsent), in kB, frames (of the run's mean size) and seconds of video
 //   vote -> ack  the worker's
 // Checked, per line (its RTT): home (and good, none) lag p95 <= RTT + 150 ms at >= 20
-// frames/s; poor lag p95 <= RTT + 300 ms; then the viewer stops reading for 10 s: under
+// frames/s; poor lag p95 <= RTT + 300 ms and no step up to larger frames (its 2% loss would
+// make them late); then the viewer stops reading for 10 s: under
 // 512 kB of stale frames come first, then a current one (lag <= RTT + 300 ms) within 1.5 s.
 // (What a page shows after a pause is browser/netem-page's: camera.js skips stale frames.)
 // Prints the figures and ok:/FAILED: lines, then the count. CHECK=0 prints the figures only
@@ -219,6 +220,10 @@ if (profile === 'home' || profile === 'good' || profile === 'none') {
 } else {
   check(lag95 <= RTT + 300, `${profile}: video lag p95 ${ms(lag95)} ms <= RTT + 300 ms`);
   check(fps >= 3, `${profile}: ${fps.toFixed(1)} frames/s, a picture that moves (>= 3)`);
+  // A line that loses 2% of its packets: a step up to frames that would lose a segment
+  // (and come a round trip late) in one of ten or more is not taken (it cost the tail).
+  const ups = got.filter((f, i) => i > 0 && f.level < got[i - 1].level).length;
+  check(ups === 0, `${profile}: no step up to larger frames in the window (${ups}; levels ${levels})`);
 }
 check(Math.max(0, ...unsentWindow) <= 2 * frameBytes + 16384,
       `no more than about a frame unsent in the server's socket (max ${Math.max(0, ...unsentWindow)} bytes)`);
