@@ -286,7 +286,11 @@ TEST_CASE("SIGSTOP for 5 s then SIGCONT: workers recover without reconnecting", 
 TEST_CASE("a reconnect storm of 2,000 workers: all are back, none lost", "[fault]") {
   raise_descriptors();
   const fs::path dir = fresh_dir("storm");
-  ServerProcess server(dir / "run.db", open_limits());
+  // States at 2 Hz, not 10: what is tested is the reconnection. At 10 Hz the
+  // sanitized server spends most of two cores sending 2,000 workers their
+  // states, and on a machine also busy with something else the storm's
+  // handshakes time out and are tried again faster than they are answered.
+  ServerProcess server(dir / "run.db", open_limits("server.state_hz=2"));
   std::vector<std::string> tokens;  // each name's, kept as the page keeps it
   {
     Crowd first(server.port(), 2000, /*voting=*/false);
