@@ -8,8 +8,17 @@
 // one core), the viewers receiving frames and the bytes they received (getStats), the
 // encoder's frames (/api/health). Prints one JSON line.
 //
+// RECEIVER=gst: the viewers are bench/webrtc_receivers.py's instead (GStreamer's
+// webrtcbin, the video's RTP into a fakesink: the whole WebRTC path, no decoding; on two
+// cores Chromium could not carry 300 decoding viewers), at nice 19, and the receiver's
+// CPU is theirs.
+//
 //   scripts/netem none --port 18400 --link 10.79.0.1/24 -- node bench/webrtc_audience.mjs 300 20
-import { execFileSync } from 'node:child_process';
+// SET=KEY=VALUE,... sets more of the server's configuration (e.g. janus.event_loops=2).
+//
+//   RECEIVER=gst scripts/netem none --port 18400 --link 10.79.0.1/24 -- \
+//     node bench/webrtc_audience.mjs 300 20
+import { execFileSync, spawn } from 'node:child_process';
 import { readFileSync } from 'node:fs';
 import { join } from 'node:path';
 
@@ -38,10 +47,63 @@ const dir = tempDir('crowddrone-webrtc-audience-');
 const { server, url } = await startServerFor(
   ['--db', join(dir, 'run.db'), '--bots', 'optimal:2', '--set', 'video.transport=webrtc',
    '--set', `janus.dir=${join(dir, 'janus')},janus.ice_enforce=crowddrone0`,
-   '--set', 'janus.ws_port=18488,janus.video_port=15404,janus.data_port=15406'],
+   '--set', 'janus.ws_port=18488,janus.video_port=15404,janus.data_port=15406',
+   ...(process.env.SET ? ['--set', process.env.SET] : [])],
   { url: /Open (http:\/\/[^ ]+\/)/ }, port);
-const context = await launch(['--disable-features=WebRtcHideLocalIpsWithMdns']);
 let result = { viewers };
+const cpuOf = (receiverPids) => ({ at: Date.now(), server: sum([server.pid]),
+                                   janus: sum(pids('janus -F')), receiver: sum(receiverPids) });
+const cpuBetween = (t0, t1) => {
+  const span = (t1.at - t0.at) / 1000;
+  const pct = (a, b) => Math.round((b - a) / hz / span * 1000) / 10;
+  return { server_cpu_pct: pct(t0.server, t1.server), janus_cpu_pct: pct(t0.janus, t1.janus),
+           receiver_cpu_pct: pct(t0.receiver, t1.receiver), span };
+};
+const encoder = (h0, h1, span) => ({
+  encoded_fps: Math.round((h1.video.webrtc.frames - h0.video.webrtc.frames) / span * 10) / 10,
+  encoder_kbit_s: Math.round((h1.video.webrtc.bytes - h0.video.webrtc.bytes) * 8 / span / 1000),
+  last_encode_ms: h1.video.webrtc.last_encode_ms,
+});
+const health = async () => (await fetch(new URL('/api/health', url))).json();
+if (process.env.RECEIVER === 'gst') {
+  try {
+    const script = new URL('./webrtc_receivers.py', import.meta.url).pathname;
+    // At the lowest priority: they stand for the viewers' own machines, and take what Janus
+    // and the server leave (what they lose for it is in lost_share).
+    const receiver = spawn('nice', ['-n', '19', '/usr/bin/python3', script, `ws://${new URL(url).hostname}:18488/`, '1',
+                                                String(viewers), String(seconds)],
+                           { stdio: ['ignore', 'pipe', 'inherit'] });
+    const lines = [];
+    let wake = () => {};
+    let rest = '';
+    receiver.stdout.on('data', (d) => {
+      rest += d;
+      for (let i; (i = rest.indexOf('\n')) >= 0; rest = rest.slice(i + 1)) lines.push(JSON.parse(rest.slice(0, i)));
+      wake();
+    });
+    const next = () => new Promise((done) => {
+      const look = () => (lines.length ? done(lines.shift()) : (wake = look));
+      look();
+    });
+    const ready = await next();
+    // Sampled over the receiver's own held span: it waits 3 s, then SECONDS.
+    await new Promise((r) => setTimeout(r, 3000));
+    const t0 = cpuOf([receiver.pid]);
+    const h0 = await health();
+    const got = await next();
+    const t1 = cpuOf([receiver.pid]);
+    const h1 = await health();
+    const cpu = cpuBetween(t0, t1);
+    result = { viewers, receiver: 'gst', ready: ready.ready, ...got, ...cpu, ...encoder(h0, h1, cpu.span) };
+    delete result.span;
+    await new Promise((done) => receiver.on('exit', done));
+  } finally {
+    result.server_exit = await stopServer(server);
+  }
+  console.log(JSON.stringify(result));
+  process.exit(0);
+}
+const context = await launch(['--disable-features=WebRtcHideLocalIpsWithMdns']);
 try {
   const page = await context.newPage();
   await page.goto(new URL('/api/video', url).href);

@@ -250,6 +250,7 @@ const std::vector<Key>& keys() {
       {"janus.mountpoint", whole(&Config::janus, &Config::Janus::mountpoint, 1, 1 << 30)},
       {"janus.ice_enforce", text(&Config::janus, &Config::Janus::ice_enforce)},
       {"janus.bitrate_kbps", whole(&Config::janus, &Config::Janus::bitrate_kbps, 50, 20000)},
+      {"janus.event_loops", whole(&Config::janus, &Config::Janus::event_loops, 0, 256)},
       {"janus.rtp_ports",
        [](Config& c, const json& v) {
          const std::string t = as_string(v);

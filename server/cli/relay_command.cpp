@@ -81,6 +81,7 @@ int relay_command(std::span<const std::string> args) {
   js.media_iface = listen;
   js.ice_enforce = j.ice_enforce;
   js.rtp_port_range = j.rtp_ports;
+  js.event_loops = j.event_loops;
   std::signal(SIGPIPE, SIG_IGN);
   try {
     janus::JanusProcess janus(js);

@@ -225,6 +225,7 @@ void open_webrtc(Serving& s) {
     js.mountpoint = j.mountpoint;
     js.ice_enforce = j.ice_enforce;
     js.rtp_port_range = j.rtp_ports;
+    js.event_loops = j.event_loops;
     s.janus = std::make_unique<janus::JanusProcess>(js);
     log().info("video: Janus {} started (pid {}), WebSocket on 127.0.0.1:{}, its log {}", j.binary,
                s.janus->pid(), j.ws_port, s.janus->log_file().string());

@@ -73,8 +73,9 @@ std::vector<JanusFile> janus_config(const JanusSettings& s) {
        << "  debug_level = 4\n"
        << "  debug_timestamps = true\n"
        << "  debug_colors = false\n"
-       << "  admin_secret = " << quoted(s.admin_key) << "\n"
-       << "}\n"
+       << "  admin_secret = " << quoted(s.admin_key) << "\n";
+  if (s.event_loops > 0) core << "  event_loops = " << s.event_loops << "\n";
+  core << "}\n"
        << "certificates: {\n}\n"
        << "media: {\n  rtp_port_range = " << quoted(s.rtp_port_range) << "\n}\n"
        << "nat: {\n  nice_debug = false\n  ignore_mdns = true\n";

@@ -36,6 +36,7 @@ struct JanusSettings {
   std::string admin_key;    ///< the streaming plugin's key to create mountpoints ("": random)
   std::string ice_enforce;  ///< interfaces or address prefixes ICE may use ("": all but loopback)
   std::string rtp_port_range = "20000-40000";  ///< ICE's ports
+  int event_loops = 0;  ///< media threads shared by the handles (0: a thread per handle)
 };
 
 /// The files of the folder (name and text), as they are written.

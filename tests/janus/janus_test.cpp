@@ -71,6 +71,15 @@ struct JanusApi {
       if (j.value("transaction", "") == tx && j.value("janus", "") != "ack") return j;
     }
   }
+  // Janus's own description of itself: asked outside the session.
+  json server_info() {
+    const auto s = session, h = handle;
+    session = handle = 0;
+    json j = ask({{"janus", "info"}});
+    session = s;
+    handle = h;
+    return j;
+  }
   // The mountpoint's whole description (its secret shows the ports too).
   json info(int id, const std::string& secret) {
     return ask(
@@ -89,6 +98,25 @@ sim::Image grey(int w, int h, std::uint8_t v) {
 }
 
 }  // namespace
+
+TEST_CASE("janus.event_loops: Janus shares that many media loops among the handles", "[janus]") {
+  const int loops = GENERATE(0, 2);
+  JanusSettings s;
+  s.dir = crowddrone::test::scratch_dir("janus-loops");
+  s.ws_port = free_port(SOCK_STREAM);
+  s.video_port = free_port(SOCK_DGRAM);
+  s.data_port = free_port(SOCK_DGRAM);
+  s.event_loops = loops;
+  JanusProcess janus(s);
+  REQUIRE(janus.running());
+  INFO(janus.log_tail());
+  JanusApi api(s.ws_port);
+  const json info = api.server_info();
+  INFO(info.dump());
+  REQUIRE(info.contains("static-event-loops"));
+  CHECK(info["static-event-loops"] == loops);  // 0: a loop of its own per handle
+  CHECK(janus.stop() == 0);
+}
 
 TEST_CASE("the generated Janus serves the camera's mountpoint, and our RTP reaches it", "[janus]") {
   JanusSettings s;

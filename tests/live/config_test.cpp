@@ -80,7 +80,11 @@ TEST_CASE("the janus keys: checked, shipped as the defaults", "[config]") {
   CHECK(shipped.janus.rtp_ports == d.rtp_ports);
   CHECK(shipped.janus.url == d.url);
   CHECK(shipped.janus.relays == d.relays);
+  CHECK(shipped.janus.event_loops == d.event_loops);
   Config c;
+  set_config_value(c, "janus.event_loops", "2");
+  CHECK(c.janus.event_loops == 2);
+  CHECK_THROWS(set_config_value(c, "janus.event_loops", "-1"));
   set_config_value(c, "janus.rtp_ports", "20000-20999");
   set_config_value(c, "janus.url", "/janus-ws/");
   set_config_value(c, "janus.relays", "10.0.0.2,10.0.0.3");
