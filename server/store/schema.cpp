@@ -65,7 +65,7 @@ CREATE INDEX weights_run_t ON weights (run, t);
 CREATE INDEX trajectory_run_t ON trajectory (run, t);
 CREATE INDEX events_run_t ON events (run, t);
 )sql",
-    // 1 -> 2: the study (issue 10). Times are unix seconds (UTC, fractional).
+    // 1 -> 2: the study. Times are unix seconds (UTC, fractional).
     R"sql(
 CREATE TABLE assignments (
   assignment           TEXT PRIMARY KEY,   -- MTurk assignmentId
@@ -154,7 +154,7 @@ SELECT assignment, worker, hit, phase, exit_status, code, waiting_s, flying_s, v
        CASE WHEN participated = 1 THEN base_rule_usd ELSE 0.0 END + waiting_usd AS total_usd
 FROM judged;
 )sql",
-    // 2 -> 3: the MTurk log (issue 11). Times are unix seconds (UTC, fractional).
+    // 2 -> 3: the MTurk log. Times are unix seconds (UTC, fractional).
     R"sql(
 CREATE TABLE hits (
   hit          TEXT PRIMARY KEY,      -- MTurk HITId
@@ -198,7 +198,7 @@ CREATE TABLE payments (
 CREATE INDEX mturk_calls_at ON mturk_calls (at);
 CREATE INDEX payments_assignment ON payments (assignment);
 )sql",
-    // 3 -> 4: the admin dashboard (issue 12): every control an operator used.
+    // 3 -> 4: the admin dashboard: every control an operator used.
     R"sql(
 CREATE TABLE admin_actions (
   id      INTEGER PRIMARY KEY,
@@ -211,7 +211,7 @@ CREATE TABLE admin_actions (
 );
 CREATE INDEX admin_actions_at ON admin_actions (at);
 )sql",
-    // 4 -> 5: trust nothing the URL says (issue 25): taking part is judged by
+    // 4 -> 5: trust nothing the URL says: taking part is judged by
     // attention (votes spread over the flight's 10-s windows), and what `hits
     // pay` refused to pay, and why, is kept.
     R"sql(
@@ -288,7 +288,7 @@ SELECT assignment, worker, hit, phase, exit_status, code, waiting_s, flying_s, v
        CASE WHEN participated = 1 THEN base_rule_usd ELSE 0.0 END + waiting_usd AS total_usd
 FROM paid;
 )sql",
-    // 5 -> 6: the video's lag as each worker's page saw it (issue 27).
+    // 5 -> 6: the video's lag as each worker's page saw it.
     R"sql(
 CREATE TABLE video_lag (
   id          INTEGER PRIMARY KEY,

@@ -193,6 +193,51 @@ TEST_CASE("a sweep of a human model parameter runs, records and reports every po
                              Catch::Contains("| Borda least stationary | figure-of-eight |"));
   CHECK(fs::exists(dir / "out" / "positional_error_m_turn_tolerance_rad_0.1.png"));
   CHECK(fs::exists(dir / "out" / "sweep_figure-of-eight_positional_error_m.png"));
+  // Speed and stationary time against the swept parameter, every run counted.
+  CHECK(fs::exists(dir / "out" / "sweep_figure-of-eight_rings_per_min.png"));
+  CHECK(fs::exists(dir / "out" / "sweep_figure-of-eight_stationary_s_per_min.png"));
+  CHECK_THAT(text.str(), Catch::Contains(" changes at |"));
+  // No claim unjudged where some runs have the metric: at a point where any
+  // run passed two rings, time between rings gets a verdict, the runs that
+  // did not ranked slower (censored), not dropped.
+  std::map<double, int> measured, censored;
+  for (const EvalRun& r : runs) ++(r.metrics.time_between_rings_s ? measured : censored)[*r.point];
+  // The claim's cells in a report: "", claim, scenario, one per point, changes at.
+  const auto row_of = [](const std::string& report) {
+    std::vector<std::string> cells;
+    std::istringstream lines(report);
+    for (std::string line; std::getline(lines, line);)
+      if (line.rfind("| Borda fastest between rings | figure-of-eight |", 0) == 0) {
+        std::istringstream parts(line);
+        for (std::string cell; std::getline(parts, cell, '|');) cells.push_back(cell);
+      }
+    return cells;
+  };
+  const std::vector<std::string> cells = row_of(text.str());
+  INFO("measured at 0.1: " << measured[0.1] << ", censored " << censored[0.1]
+                           << "; at 1.2: " << measured[1.2] << ", censored " << censored[1.2]);
+  REQUIRE(cells.size() >= 5);
+  const double points[] = {0.1, 1.2};
+  for (int i = 0; i < 2; ++i) {
+    INFO("at " << points[i] << ": " << cells[3 + i]);
+    CHECK((measured[points[i]] > 0) == (cells[3 + i].find("n/a") == std::string::npos));
+  }
+  // A point where some runs passed two rings and some did not (as under a
+  // longer delay): the runs' first repeats made censored, the claim is still
+  // judged there, and the report counts them.
+  REQUIRE(measured[1.2] == 4);
+  std::vector<EvalRun> mixed = runs;
+  for (EvalRun& r : mixed)
+    if (*r.point == 1.2 && r.repeat == 0) r.metrics.time_between_rings_s.reset();
+  write_report(mixed, dir / "mixed", "sweep", config);
+  std::ifstream mixed_md(dir / "mixed" / "report.md");
+  std::stringstream mixed_text;
+  mixed_text << mixed_md.rdbuf();
+  const std::vector<std::string> mixed_cells = row_of(mixed_text.str());
+  REQUIRE(mixed_cells.size() >= 5);
+  INFO("at 1.2, two of four censored: " << mixed_cells[4]);
+  CHECK(mixed_cells[4].find("n/a") == std::string::npos);
+  CHECK_THAT(mixed_text.str(), Catch::Contains("+1 censored"));
   fs::remove_all(dir);
 }
 
