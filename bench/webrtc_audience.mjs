@@ -51,13 +51,29 @@ const { server, url } = await startServerFor(
    ...(process.env.SET ? ['--set', process.env.SET] : [])],
   { url: /Open (http:\/\/[^ ]+\/)/ }, port);
 let result = { viewers };
+// The namespace's UDP counters (/proc/net/snmp): datagrams a socket's full buffer dropped on
+// the way in (a receiver that did not read in time) or that could not be sent.
+const udp = () => {
+  const rows = readFileSync('/proc/net/snmp', 'utf8').split('\n').filter((l) => l.startsWith('Udp:'));
+  const names = rows[0].split(/\s+/), values = rows[1].split(/\s+/).map(Number);
+  return Object.fromEntries(names.map((n, i) => [n, values[i]]));
+};
+// Everything sent inside the namespace goes through its loopback: Janus's packets to the
+// viewers are nearly all of it (the server's one stream to Janus is 0.6 Mbit/s).
+const loBytes = () => Number(readFileSync('/sys/class/net/lo/statistics/tx_bytes', 'utf8'));
 const cpuOf = (receiverPids) => ({ at: Date.now(), server: sum([server.pid]),
-                                   janus: sum(pids('janus -F')), receiver: sum(receiverPids) });
+                                   janus: sum(pids('janus -F')), receiver: sum(receiverPids),
+                                   udp: udp(), lo: loBytes() });
 const cpuBetween = (t0, t1) => {
   const span = (t1.at - t0.at) / 1000;
   const pct = (a, b) => Math.round((b - a) / hz / span * 1000) / 10;
   return { server_cpu_pct: pct(t0.server, t1.server), janus_cpu_pct: pct(t0.janus, t1.janus),
-           receiver_cpu_pct: pct(t0.receiver, t1.receiver), span };
+           receiver_cpu_pct: pct(t0.receiver, t1.receiver), span,
+           loopback_mbit_s: Math.round((t1.lo - t0.lo) * 8 / span / 1e5) / 10,
+           udp_out_datagrams: t1.udp.OutDatagrams - t0.udp.OutDatagrams,
+           udp_in_datagrams: t1.udp.InDatagrams - t0.udp.InDatagrams,
+           udp_receive_buffer_drops: t1.udp.RcvbufErrors - t0.udp.RcvbufErrors,
+           udp_send_buffer_drops: t1.udp.SndbufErrors - t0.udp.SndbufErrors };
 };
 const encoder = (h0, h1, span) => ({
   encoded_fps: Math.round((h1.video.webrtc.frames - h0.video.webrtc.frames) / span * 10) / 10,

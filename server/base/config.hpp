@@ -87,7 +87,7 @@ struct Config {
     int mountpoint = 1;
     std::string ice_enforce;  ///< interfaces or prefixes for ICE ("": all but loopback)
     int bitrate_kbps = 600;   ///< VP8's target
-    int event_loops = 0;      ///< Janus's media threads shared by all handles (0: one per handle)
+    int event_loops = 2;      ///< Janus's media threads shared by all handles (0: one per handle)
     std::string rtp_ports = "20000-40000";  ///< the UDP ports ICE may use, "LOW-HIGH"
     std::string url;  ///< the pages' URL of its WebSocket API ("": ws(s)://their host:ws_port/)
     std::vector<std::string> relays;  ///< IPv4 addresses of relay Janus (`crowddrone relay`)

@@ -82,8 +82,8 @@ TEST_CASE("the janus keys: checked, shipped as the defaults", "[config]") {
   CHECK(shipped.janus.relays == d.relays);
   CHECK(shipped.janus.event_loops == d.event_loops);
   Config c;
-  set_config_value(c, "janus.event_loops", "2");
-  CHECK(c.janus.event_loops == 2);
+  set_config_value(c, "janus.event_loops", "0");
+  CHECK(c.janus.event_loops == 0);
   CHECK_THROWS(set_config_value(c, "janus.event_loops", "-1"));
   set_config_value(c, "janus.rtp_ports", "20000-20999");
   set_config_value(c, "janus.url", "/janus-ws/");
