@@ -50,11 +50,11 @@
 
 #include <fmt/format.h>
 #include <algorithm>
-#include <cmath>
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/asio/use_awaitable.hpp>
+#include <cmath>
 #include <cstring>
 #include <deque>
 #include <limits>
@@ -413,9 +413,10 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
     const double late = 1 - std::pow(1 - std::min(*loss, 1.0), segments);
     if (late < max_late_share) return true;
     if (std::exchange(told_held_, true)) return false;
-    log().debug("viewer: stays at level {}: {:.1f}% of the line's bytes resent, frames of {} "
-                "segments would lose one in {:.0f}%",
-                lvl + 1, 100 * *loss, segments, 100 * late);
+    log().debug(
+        "viewer: stays at level {}: {:.1f}% of the line's bytes resent, frames of {} "
+        "segments would lose one in {:.0f}%",
+        lvl + 1, 100 * *loss, segments, 100 * late);
     return false;
   }
 
@@ -465,7 +466,7 @@ class Viewer final : public FrameSink, public std::enable_shared_from_this<Viewe
   LineLoss loss_;
   std::uint32_t mss_ = 0;
   std::array<double, video_levels> level_bytes_{};  // the mean frame sent at each level
-  bool told_held_ = false;  // the log says once per level why it stays
+  bool told_held_ = false;                          // the log says once per level why it stays
   std::uint32_t widest_ = 0;  // the widest window the viewer advertised lately
   Clock::time_point widest_at_{};
   std::size_t last_frame_bytes_ = 0;
