@@ -173,7 +173,7 @@ class LineLoss {
     if (samples_.size() < 2) return std::nullopt;
     const Sample& a = samples_.front();
     const Sample& b = samples_.back();
-    if (b.sent < a.sent + 64 * 1024) return std::nullopt;
+    if (b.sent < a.sent + std::uint64_t{64} * 1024) return std::nullopt;
     return static_cast<double>(b.resent - a.resent) / static_cast<double>(b.sent - a.sent);
   }
 
