@@ -14,10 +14,10 @@
 // CPU is theirs.
 //
 //   scripts/netem none --port 18400 --link 10.79.0.1/24 -- node bench/webrtc_audience.mjs 300 20
-// SET=KEY=VALUE,... sets more of the server's configuration (e.g. janus.event_loops=2).
-//
 //   RECEIVER=gst scripts/netem none --port 18400 --link 10.79.0.1/24 -- \
 //     node bench/webrtc_audience.mjs 300 20
+//
+// SET=KEY=VALUE,... sets more of the server's configuration (e.g. janus.event_loops=0).
 import { execFileSync, spawn } from 'node:child_process';
 import { readFileSync } from 'node:fs';
 import { join } from 'node:path';
@@ -176,26 +176,23 @@ try {
     return { bytes, frames, receiving };
   });
   await page.waitForTimeout(3000);
-  const janusPids = pids('janus -F');
   const chromePids = pids('chromium');
-  const health0 = await (await fetch(new URL('/api/health', url))).json();
+  const health0 = await health();
   const r0 = await received();
-  const t0 = { at: Date.now(), server: sum([server.pid]), janus: sum(janusPids), chrome: sum(chromePids) };
+  const t0 = cpuOf(chromePids);
   await page.waitForTimeout(seconds * 1000);
-  const t1 = { at: Date.now(), server: sum([server.pid]), janus: sum(janusPids), chrome: sum(chromePids) };
+  const t1 = cpuOf(chromePids);
   const r1 = await received();
-  const health1 = await (await fetch(new URL('/api/health', url))).json();
-  const span = (t1.at - t0.at) / 1000;
-  const pct = (a, b) => Math.round((b - a) / hz / span * 1000) / 10;
+  const health1 = await health();
+  const cpu = cpuBetween(t0, t1);
+  const { span } = cpu;
   result = {
     viewers, playing, setup_s: Math.round(setup_s),
-    server_cpu_pct: pct(t0.server, t1.server), janus_cpu_pct: pct(t0.janus, t1.janus),
-    chromium_cpu_pct: pct(t0.chrome, t1.chrome),
+    server_cpu_pct: cpu.server_cpu_pct, janus_cpu_pct: cpu.janus_cpu_pct,
+    chromium_cpu_pct: cpu.receiver_cpu_pct,
     received_mbit_s: Math.round((r1.bytes - r0.bytes) * 8 / span / 1e5) / 10,
     decoded_fps_per_viewer: Math.round((r1.frames - r0.frames) / span / Math.max(1, playing) * 10) / 10,
-    encoded_fps: Math.round((health1.video.webrtc.frames - health0.video.webrtc.frames) / span * 10) / 10,
-    encoder_kbit_s: Math.round((health1.video.webrtc.bytes - health0.video.webrtc.bytes) * 8 / span / 1000),
-    last_encode_ms: health1.video.webrtc.last_encode_ms, seconds: Math.round(span),
+    ...encoder(health0, health1, span), seconds: Math.round(span),
   };
 } finally {
   await context.close();
